@@ -97,7 +97,7 @@ def test_pulses_are_shaped_and_bounded():
 
 def test_streaming_events_equal_batch_events():
     ch, mech, phys = run_state()
-    n = 2400
+    n = 3300  # 110 s: several puffs whatever the seed's stream (7 with seed 0)
     live = StreamingExpression(ch, body_mass_kg=mech.body_mass_kg, displaced_mass_kg=mech.displaced_mass_kg,
                                dt_nominal_s=1 / FPS)
     regions = mech.power_w_by_region

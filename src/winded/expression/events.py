@@ -26,6 +26,7 @@ resumed frame by frame with the same numbers as a batch run.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -108,10 +109,49 @@ def pulse_length_s(peak_s: float, k: float) -> float:
     return float(peak_s * u[np.argmax(g < 1e-3)])
 
 
-def _rng(*key) -> np.random.Generator:
-    # = np.random.default_rng(list(key)) (same stream), without its argument dispatch: a crowd
-    # makes three per member
-    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(list(key))))
+_MASK64 = (1 << 64) - 1
+_GOLDEN64 = 0x9E3779B97F4A7C15
+
+
+def _mix64(z: int) -> int:
+    """SplitMix64's output function (Steele, Lea & Flood 2014, "Fast splittable pseudorandom
+    number generators", OOPSLA; the constants of Vigna's reference splitmix64.c)."""
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK64
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK64
+    return z ^ (z >> 31)
+
+
+class PortableRng:
+    """The events' random stream: SplitMix64, the same numbers in winded's C runtime
+    (runtime/src/wd_events.c; docs/runtime.md, "Random numbers").  numpy's generators are not
+    portable to a small C library (PCG64 needs 128-bit arithmetic, its exponential a ziggurat
+    table), so both sides use this one.
+
+    key : integers (seed, stream, ...); state = mix(state + golden + k) for each k, from 0.
+    uniform(lo, hi) = lo + (hi - lo) u with u = (next >> 11) 2^-53 in [0, 1);
+    exponential() = -log1p(-u) (inversion: libm's log1p on both sides)."""
+
+    __slots__ = ("state",)
+
+    def __init__(self, *key):
+        s = 0
+        for k in key:
+            s = _mix64((s + _GOLDEN64 + (int(k) & _MASK64)) & _MASK64)
+        self.state = s
+
+    def _unit(self) -> float:
+        self.state = (self.state + _GOLDEN64) & _MASK64
+        return (_mix64(self.state) >> 11) * (1.0 / 9007199254740992.0)
+
+    def uniform(self, low: float = 0.0, high: float = 1.0) -> float:
+        return low + (high - low) * self._unit()
+
+    def exponential(self) -> float:
+        return -math.log1p(-self._unit())
+
+
+def _rng(*key) -> PortableRng:
+    return PortableRng(*key)
 
 
 def _first_at_least(lam, cols, target):
