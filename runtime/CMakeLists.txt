@@ -1,0 +1,51 @@
+cmake_minimum_required(VERSION 3.13)
+project(winded_runtime C)
+
+set(CMAKE_C_STANDARD 11)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_C_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+option(WINDED_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(WINDED_FUZZ "Build the libFuzzer harness (clang)" OFF)
+
+# -ffp-contract=off: no fused multiply-adds, so results match the Python reference (numpy does
+# not fuse) on every architecture
+set(WINDED_FLAGS -Wall -Wextra -ffp-contract=off -fvisibility=hidden)
+if(WINDED_SANITIZE)
+  list(APPEND WINDED_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+set(WINDED_SOURCES src/wd_core.c src/wd_body.c src/wd_pipeline.c src/wd_model.c)
+add_library(winded SHARED ${WINDED_SOURCES})
+target_include_directories(winded PUBLIC include)
+target_compile_options(winded PRIVATE ${WINDED_FLAGS})
+target_compile_definitions(winded PRIVATE WINDED_BUILD_SHARED)
+target_link_libraries(winded PRIVATE m)
+
+add_library(winded_static STATIC ${WINDED_SOURCES})
+target_include_directories(winded_static PUBLIC include)
+target_compile_options(winded_static PRIVATE ${WINDED_FLAGS})
+target_link_libraries(winded_static PUBLIC m)
+
+enable_testing()
+add_executable(test_winded tests/test_winded.c)
+target_link_libraries(test_winded winded_static)
+target_compile_options(test_winded PRIVATE -Wall -Wextra)
+add_test(NAME api COMMAND test_winded)
+
+add_executable(bvh_character examples/bvh_character.c)
+target_link_libraries(bvh_character winded_static)
+
+add_executable(bench_winded tests/bench_winded.c)
+target_link_libraries(bench_winded winded_static)
+
+if(WINDED_FUZZ)
+  add_executable(fuzz_loaders fuzz/fuzz_loaders.c ${WINDED_SOURCES})
+  target_include_directories(fuzz_loaders PRIVATE include)
+  target_compile_options(fuzz_loaders PRIVATE -fsanitize=fuzzer,address,undefined -ffp-contract=off)
+  target_link_options(fuzz_loaders PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_libraries(fuzz_loaders m)
+endif()

@@ -1,0 +1,547 @@
+/* Physiology (winded.physiology.heart/epoc/person), expression (winded.expression: rules,
+ * filters, events) and retargeting (winded.retarget), one character, one frame at a time.
+ * Each function follows its Python reference line by line, in the same order of operations, so
+ * that the two agree to rounding; the constants name their sources there. */
+#include <stdarg.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "wd_internal.h"
+
+void wd_set_error(char *buf, size_t n, const char *fmt, ...)
+{
+    if (!buf || n == 0) return;
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, n, fmt, ap);
+    va_end(ap);
+}
+
+/* ================================================================ person and heart params */
+#define VO2_REST 3.5
+/* NetFit resting-HR chart (winded.physiology.person._REST_HR_CHART): class midpoints */
+static const double CHART_TL[7] = {0.0, 2.0, 4.0, 6.0, 7.0, 8.5, 10.0};
+static const double CHART_MEN[7] = {(82 + 86) / 2.0, (74 + 81) / 2.0, (70 + 73) / 2.0, (66 + 69) / 2.0,
+                                    (62 + 65) / 2.0, (56 + 61) / 2.0, (49 + 55) / 2.0};
+static const double CHART_WOMEN[7] = {(85 + 89) / 2.0, (79 + 84) / 2.0, (74 + 78) / 2.0, (70 + 73) / 2.0,
+                                      (66 + 69) / 2.0, (61 + 65) / 2.0, (54 + 60) / 2.0};
+
+static double np_interp(double x, const double *xp, const double *fp, int n)
+{
+    if (x <= xp[0]) return fp[0];
+    if (x >= xp[n - 1]) return fp[n - 1];
+    int j = 0;
+    while (j < n - 2 && x >= xp[j + 1]) j++;
+    if (x == xp[j]) return fp[j];
+    double slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j]);
+    return slope * (x - xp[j]) + fp[j];
+}
+
+static int in_range(double v, double lo, double hi) { return v >= lo && v <= hi; }
+
+int wd_heart_params_init(wd_heart_params *p, const winded_options *o, char *err, size_t n)
+{
+    if (!in_range(o->age_years, 10, 100)) return wd_set_error(err, n, "age must be 10-100 years, got %g", o->age_years), WINDED_ERR_ARGUMENT;
+    if (o->sex < 0 || o->sex > 2) return wd_set_error(err, n, "sex must be 0 (unspecified), 1 (female) or 2 (male), got %d", o->sex), WINDED_ERR_ARGUMENT;
+    if (!in_range(o->height_m, 1.0, 2.5)) return wd_set_error(err, n, "height must be 1-2.5 m, got %g", o->height_m), WINDED_ERR_ARGUMENT;
+    if (!in_range(o->mass_kg, 20, 300)) return wd_set_error(err, n, "mass must be 20-300 kg, got %g", o->mass_kg), WINDED_ERR_ARGUMENT;
+    if (!in_range(o->training_level, 0, 10)) return wd_set_error(err, n, "training level must be 0-10, got %g", o->training_level), WINDED_ERR_ARGUMENT;
+    if (!isnan(o->hr_rest_bpm) && !in_range(o->hr_rest_bpm, 25, 120)) return wd_set_error(err, n, "resting HR must be 25-120 bpm, got %g", o->hr_rest_bpm), WINDED_ERR_ARGUMENT;
+    if (!isnan(o->hr_max_bpm) && !in_range(o->hr_max_bpm, 100, 240)) return wd_set_error(err, n, "maximal HR must be 100-240 bpm, got %g", o->hr_max_bpm), WINDED_ERR_ARGUMENT;
+    if (!isnan(o->vo2max_ml_kg_min) && !in_range(o->vo2max_ml_kg_min, 10, 95)) return wd_set_error(err, n, "VO2max must be 10-95 ml/kg/min, got %g", o->vo2max_ml_kg_min), WINDED_ERR_ARGUMENT;
+    if (o->heart_model != WINDED_HEART_IMPROVED && o->heart_model != WINDED_HEART_PAPER) return wd_set_error(err, n, "heart model must be 0 (improved) or 1 (paper), got %d", o->heart_model), WINDED_ERR_ARGUMENT;
+    double tl = o->training_level, age = o->age_years;
+    double hr_max = isnan(o->hr_max_bpm) ? 208.0 - 0.7 * age : o->hr_max_bpm; /* Tanaka 2001 */
+    double hr_rest;
+    if (!isnan(o->hr_rest_bpm)) hr_rest = o->hr_rest_bpm;
+    else {
+        double men = np_interp(tl, CHART_TL, CHART_MEN, 7), women = np_interp(tl, CHART_TL, CHART_WOMEN, 7);
+        hr_rest = o->sex == WINDED_SEX_MALE ? men : (o->sex == WINDED_SEX_FEMALE ? women : 0.5 * (men + women));
+        if (age >= 36 && age <= 65) hr_rest += 1.0;
+    }
+    if (hr_max <= hr_rest + 20) return wd_set_error(err, n, "maximal HR (%.0f bpm) must exceed resting HR (%.0f bpm) by more than 20 bpm", hr_max, hr_rest), WINDED_ERR_ARGUMENT;
+    double vo2max = o->vo2max_ml_kg_min;
+    if (isnan(vo2max)) { /* Jackson et al. 1990 */
+        double bmi = o->mass_kg / pow(o->height_m, 2.0);
+        double sex_code = o->sex == WINDED_SEX_MALE ? 1.0 : (o->sex == WINDED_SEX_FEMALE ? 0.0 : 0.5);
+        double v = 56.363 + 1.921 * tl - 0.381 * age - 0.754 * bmi + 10.987 * sex_code;
+        vo2max = v > 15.0 ? v : 15.0;
+    }
+    double train = 1.0 - 0.04 * (tl - 5.0);
+    p->paper = o->heart_model == WINDED_HEART_PAPER;
+    p->hr_rest = hr_rest;
+    p->hr_max = hr_max;
+    p->vo2max = vo2max;
+    p->mass = o->mass_kg;
+    p->tl = tl;
+    p->efficiency = 1.4;
+    p->t_root = 7.13 + 0.42 * tl;
+    p->c_inc = 0.0056 - 0.00043 * tl;
+    p->c_dec = 0.0009 + 0.00025 * tl;
+    p->tau_on = 48.8 * train;
+    p->tau_off = 102.1 * train;
+    p->drift_gain = 0.25 * wd_clip(1.0 - 0.08 * (tl - 5.0), 0.2, 2.0);
+    p->epoc_ref = 60.6 * wd_clip(1.0 + 0.12 * (tl - 7.0), 0.3, 2.0);
+    return WINDED_OK;
+}
+
+void wd_heart_state_init(wd_heart_state *s)
+{
+    memset(s, 0, sizeof *s);
+    s->mets_filtered = 1.0;
+}
+
+/* winded.physiology.epoc */
+#define EPOC_A 14.06391
+#define EPOC_B 4.10281
+#define EPOC_K0 0.08419
+#define EPOC_I_HALF 0.55077
+#define EPOC_S 0.11145
+
+static double epoc_k(double i) { return EPOC_K0 / (1.0 + exp((i - EPOC_I_HALF) / EPOC_S)); }
+
+static double epoc_step(double e, double i, double dt_s)
+{
+    double a_floor = exp(EPOC_B * (0.15 - 1.0));
+    double a = EPOC_A * fmax(exp(EPOC_B * (i - 1.0)) - a_floor, 0.0);
+    double k = epoc_k(i);
+    double dt_min = dt_s / 60.0, kdt = k * dt_min, decay = exp(-kdt);
+    double gain = (kdt > 1e-9 ? -expm1(-kdt) / fmax(kdt, 1e-300) : 1.0) * a * dt_min;
+    return e * decay + gain;
+}
+
+void wd_heart_step(wd_heart_state *s, double power, double dt, const wd_heart_params *p, double observed,
+                   double gain)
+{
+    const double w_per_kg_per_met = 3.5 * 20.92 / 60.0;
+    double w_in = fmin(1.0 + fmax(power, 0.0) / (p->efficiency * w_per_kg_per_met), 40.0);
+    double a_in = exp(-dt / 2.0);
+    double w_f = w_in + (s->mets_filtered - w_in) * a_in;
+    double w = 0.5 * (s->mets_filtered + w_f);
+    double n0 = s->nhr, n1, drift1;
+    if (p->paper) {
+        double d = w - p->t_root;
+        int up = d > 0;
+        double k = fabs(d) * (up ? p->c_inc : p->c_dec) * (dt / 1.0);
+        double m = up ? 1.0 - n0 : n0;
+        double m1 = m / (1.0 + k * m);
+        n1 = up ? 1.0 - m1 : m1;
+        drift1 = s->drift;
+    } else {
+        double x = (w - 1.0) * VO2_REST / (p->vo2max - VO2_REST);
+        double i_now = (VO2_REST + n0 * (p->vo2max - VO2_REST)) / p->vo2max;
+        x = x + 1.0 * epoc_k(i_now) * s->epoc / (p->vo2max - VO2_REST);
+        double a = exp(-dt / 420.0);
+        double drift_ss = p->drift_gain * fmax(x - 0.5, 0.0);
+        drift1 = drift_ss + (s->drift - drift_ss) * a;
+        double target = wd_clip01(x + 0.5 * (s->drift + drift1));
+        double tau = target > n0 ? p->tau_on * (0.4 + (1.0 - 0.4) * target) : p->tau_off;
+        n1 = target + (n0 - target) * exp(-dt / tau);
+    }
+    if (!isnan(observed)) n1 = isnan(gain) ? wd_clip01(observed) : n1 + gain * (wd_clip01(observed) - n1);
+    n1 = wd_clip01(n1);
+    double nm = 0.5 * (n0 + n1);
+    double vo2 = VO2_REST + nm * (p->vo2max - VO2_REST);
+    s->epoc = epoc_step(s->epoc, vo2 / p->vo2max, dt);
+    s->energy = s->energy + vo2 * p->mass * 1e-3 * 5.0 * dt / 60.0;
+    s->strain = nm + (s->strain - nm) * exp(-dt / 60.0);
+    s->time_s += dt;
+    s->nhr = n1;
+    s->mets_filtered = w_f;
+    s->drift = drift1;
+}
+
+void wd_phys_frame_of(const wd_heart_state *s, const wd_heart_params *p, wd_phys_frame *f)
+{
+    double n = s->nhr;
+    f->nhr = n;
+    f->hr_bpm = p->hr_rest + n * (p->hr_max - p->hr_rest);
+    f->vo2 = VO2_REST + n * (p->vo2max - VO2_REST);
+    f->resp_bpm = 13.5 + n * (50.0 - 13.5);
+    f->epoc = s->epoc;
+    f->energy = s->energy;
+    double f_epoc = 1.0 - exp(-s->epoc / (3.0 * p->epoc_ref));
+    double u = wd_clip((s->strain - 0.6) / 0.4, 0.0, 1.0);
+    double f_strain = 0.6 * (u * u);
+    f->fatigue = wd_clip(1.0 - (1.0 - f_epoc) * (1.0 - f_strain), 0.0, 1.0);
+}
+
+/* ================================================================ random numbers (events.PortableRng) */
+#define GOLDEN64 0x9E3779B97F4A7C15ULL
+static uint64_t mix64(uint64_t z)
+{
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    return z ^ (z >> 31);
+}
+
+void wd_rng_init(wd_rng *r, const int64_t *key, int n)
+{
+    uint64_t s = 0;
+    for (int i = 0; i < n; i++) s = mix64(s + GOLDEN64 + (uint64_t)key[i]);
+    r->state = s;
+}
+
+static double rng_unit(wd_rng *r)
+{
+    r->state += GOLDEN64;
+    return (double)(mix64(r->state) >> 11) * (1.0 / 9007199254740992.0);
+}
+
+double wd_rng_uniform(wd_rng *r, double lo, double hi) { return lo + (hi - lo) * rng_unit(r); }
+double wd_rng_exponential(wd_rng *r) { return -log1p(-rng_unit(r)); }
+
+/* ================================================================ events (winded.expression.events) */
+/* EventParams defaults */
+#define PUFF_REST 0.1
+#define PUFF_FATIGUE 3.0
+#define PUFF_RESP 3.0
+#define GULP_REST 0.5
+#define GULP_RATE 4.0
+static const double REFRACTORY[2] = {2.0, 4.0};
+static const double PEAK[2] = {0.12, 0.3};
+static const double SHAPE[2] = {2.0, 3.0};
+#define AMPLITUDE_MIN 0.6
+
+static double powk(double u, double k) { return k == 2.0 ? u * u : pow(u, k); }
+
+static double pulse_length(double peak, double k)
+{
+    /* np.linspace(1, 60, 6000): first u where the pulse < 1e-3 */
+    double step = (60.0 - 1.0) / 5999.0;
+    for (int i = 0; i < 6000; i++) {
+        double u = i == 5999 ? 60.0 : i * step + 1.0;
+        double g = powk(u, k) * exp(k * (1.0 - u));
+        if (g < 1e-3) return peak * u;
+    }
+    return peak * 1.0;
+}
+
+void wd_events_init(wd_events *e, uint64_t seed)
+{
+    memset(e, 0, sizeof *e);
+    for (int i = 0; i < 2; i++) {
+        int64_t key[3] = {(int64_t)seed, 7919, i};
+        wd_rng_init(&e->rng[i], key, 3);
+        e->threshold[i] = wd_rng_exponential(&e->rng[i]);
+        e->since[i] = 0.0;
+        e->t_since[i] = INFINITY;
+        e->length[i] = pulse_length(PEAK[i], SHAPE[i]);
+    }
+    int64_t key[3] = {(int64_t)seed, 7919, 99};
+    wd_rng ph;
+    wd_rng_init(&ph, key, 3);
+    e->phase = wd_rng_uniform(&ph, 0.0, 2 * WD_PI);
+}
+
+/* one frame at time t (dt since the previous one): returns the pulse sum, sets *fired */
+static double events_train(wd_events *e, int i, double rate, double t, double dt, int *fired)
+{
+    double lam = rate * dt, tt = dt;
+    double last_lam = -e->since[i], last_t = -e->t_since[i];
+    *fired = 0;
+    if (lam >= last_lam + e->threshold[i] && tt >= last_t + REFRACTORY[i] - 1e-9) {
+        last_lam = lam;
+        last_t = tt;
+        double u = wd_rng_uniform(&e->rng[i], 0.0, 1.0);
+        e->threshold[i] = wd_rng_exponential(&e->rng[i]);
+        if (e->n_active[i] == WD_MAX_PULSES) { /* documented bound: the oldest visible pulse goes */
+            memmove(e->te[i], e->te[i] + 1, (WD_MAX_PULSES - 1) * sizeof(double));
+            memmove(e->u[i], e->u[i] + 1, (WD_MAX_PULSES - 1) * sizeof(double));
+            e->n_active[i]--;
+        }
+        e->te[i][e->n_active[i]] = t;
+        e->u[i][e->n_active[i]] = u;
+        e->n_active[i]++;
+        *fired = 1;
+    }
+    e->since[i] = lam - last_lam;
+    e->t_since[i] = tt - last_t;
+    /* render, oldest first; drop the pulses that ended */
+    double out = 0.0, length = e->length[i];
+    int keep = 0;
+    for (int k = 0; k < e->n_active[i]; k++) {
+        double te = e->te[i][k], uu = e->u[i][k];
+        if (t >= te && t < te + length) {
+            double tau = t - te;
+            double x = fmax(tau / PEAK[i], 0.0);
+            double g = tau >= 0 ? powk(x, SHAPE[i]) * exp(SHAPE[i] * (1.0 - x)) : 0.0;
+            if (!(tau < length)) g = 0.0;
+            out += (AMPLITUDE_MIN + (1.0 - AMPLITUDE_MIN) * uu) * g;
+        }
+        if (te + length > t) {
+            e->te[i][keep] = te;
+            e->u[i][keep] = uu;
+            keep++;
+        }
+    }
+    e->n_active[i] = keep;
+    return fmin(out, 1.0);
+}
+
+/* ================================================================ rules (winded.expression.rules) */
+/* de Leva region mass fractions, mean of female and male (rules.REGION_MASS_FRACTION) */
+static const double REGION_MASS_FRACTION[4] = {
+    (0.0668 + 0.0694) / 2, (0.4257 + 0.4346) / 2,
+    (2 * (0.0255 + 0.0138 + 0.0056) + 2 * (0.0271 + 0.0162 + 0.0061)) / 2,
+    (2 * (0.1478 + 0.0481 + 0.0129) + 2 * (0.1416 + 0.0433 + 0.0137)) / 2};
+
+/* decay_recursion for one frame: the closed form's arithmetic, not a y0 + u */
+static double decay_sum(double a, double u, double prev)
+{
+    double L = fmax(log(wd_clip(a, 1e-300, 1.0)), -50.0);
+    return (prev + u * exp(-L)) * exp(L);
+}
+static double decay_max(double a, double u, double prev)
+{
+    double L = fmax(log(wd_clip(a, 1e-300, 1.0)), -50.0);
+    return fmax(prev, u * exp(-L)) * exp(L);
+}
+
+static double smoothstep(double x, double lo, double hi)
+{
+    double u = wd_clip((x - lo) / (hi - lo), 0.0, 1.0);
+    return u * u * (3.0 - 2.0 * u);
+}
+
+typedef struct { double comps[4], fatigue, resp, mouth_breathing; } rules_out;
+
+static void rules_frame(wd_expression *x, double power_w, const double *regions, double nhr, double rr,
+                        double epoc, double dt, rules_out *o)
+{
+    wd_rules_state *st = &x->rules;
+    double P = fmax(power_w, 0.0), R[4];
+    for (int k = 0; k < 4; k++) R[k] = fmax(regions[k], 0.0);
+    if (!st->started) {
+        st->power_lp = P;
+        memcpy(st->region_lp, R, sizeof R);
+        st->started = 1;
+    }
+    double a = exp(-dt / 0.35); /* exertion_smoothing_s */
+    double P_lp = decay_sum(a, (1 - a) * P, st->power_lp), R_lp[4];
+    for (int k = 0; k < 4; k++) R_lp[k] = decay_sum(a, (1 - a) * R[k], st->region_lp[k]);
+    double total = ((R_lp[0] + R_lp[1]) + R_lp[2]) + R_lp[3];
+    double weighted = R_lp[0] * REGION_MASS_FRACTION[0] + R_lp[1] * REGION_MASS_FRACTION[1]
+                      + R_lp[2] * REGION_MASS_FRACTION[2] + R_lp[3] * REGION_MASS_FRACTION[3];
+    double legs = REGION_MASS_FRACTION[3];
+    double active = total > 1e-9 ? weighted / fmax(total, 1e-9) : legs;
+    double muscle = sqrt(legs / active);                        /* muscle_mass_exponent 0.5 */
+    double load = x->displaced_mass / x->body_mass;             /* load_exponent 1 */
+    double power_eff = P_lp / x->body_mass * load * muscle;
+    double e = power_eff / 10.0;                                /* exertion_ref_w_per_kg */
+    double exertion = 1.0 - exp(-(e * e));                      /* exertion_shape 2 */
+    double drive = 1.0 * wd_clip(nhr, 0.0, 1.0) + 0.6 * fmax(epoc, 0.0) / 50.0;
+    double fatigue = 1.0 - exp(-drive);
+    double tau_rec = 3.0 * (1.0 + 6.0 * fatigue) / (1.0 + 0.15 * x->tl);
+    double strain = decay_max(exp(-dt / tau_rec), exertion, st->strain);
+    double resp = wd_clip((rr - 12.0) / (50.0 - 12.0), 0.0, 1.0);
+    double stretch = 1.0 - (1.0 - 0.85 * strain) * (1.0 - 0.45 * fatigue);
+    double demand = 0.6 * resp + 0.6 * fatigue;
+    double mb = smoothstep(demand, 0.3, 0.3 + 0.5);
+    double mouth_open = 0.75 * mb;
+    double relax = smoothstep(fatigue, 0.6 - 0.2 / 2, 0.6 + 0.2 / 2);
+    double squint = (1.0 - relax) * 0.9 * strain + relax * 0.3;
+    double brows = 0.8 * strain - 0.9 * fatigue;
+    st->power_lp = P_lp;
+    memcpy(st->region_lp, R_lp, sizeof R_lp);
+    st->strain = strain;
+    o->comps[0] = wd_clip(stretch, 0, 1);
+    o->comps[1] = wd_clip(mouth_open, 0, 1);
+    o->comps[2] = wd_clip(squint, 0, 1);
+    o->comps[3] = wd_clip(brows, -1, 1);
+    o->fatigue = fatigue;
+    o->resp = resp;
+    o->mouth_breathing = mb;
+}
+
+/* ================================================================ Hampel (filters.StreamingHampel) */
+static double median_of(const double *v, int n)
+{
+    double s[WD_MAX_HAMPEL];
+    memcpy(s, v, (size_t)n * sizeof(double));
+    for (int i = 1; i < n; i++) { /* insertion sort: n <= 41 */
+        double x = s[i];
+        int j = i - 1;
+        while (j >= 0 && s[j] > x) { s[j + 1] = s[j]; j--; }
+        s[j + 1] = x;
+    }
+    return s[n / 2];
+}
+
+static void hampel_init(wd_hampel *h, int half)
+{
+    memset(h, 0, sizeof *h);
+    h->h = half;
+    h->size = 2 * half + 1;
+}
+
+static void hampel_push(wd_hampel *h, const double *x, double *out)
+{
+    const double n_sigma = 3.0, min_jump = 0.1, mad_to_sigma = 1.4826;
+    int size = h->size;
+    double col[WD_MAX_HAMPEL];
+    int slot;
+    if (h->n == 0) {
+        for (int i = 0; i < size; i++) memcpy(h->buf[i], x, 4 * sizeof(double));
+        h->head = 0;
+        slot = size - 1;
+    } else {
+        slot = h->head;                 /* overwrite the oldest */
+        memcpy(h->buf[slot], x, 4 * sizeof(double));
+        h->head = (h->head + 1) % size;
+    }
+    double med[4], dev[4];
+    for (int c = 0; c < 4; c++) {
+        for (int i = 0; i < size; i++) col[i] = h->buf[i][c];
+        med[c] = median_of(col, size);
+        dev[c] = fabs(x[c] - med[c]);
+    }
+    if (h->n == 0) for (int i = 0; i < size; i++) memcpy(h->dev[i], dev, sizeof dev);
+    else memcpy(h->dev[slot], dev, sizeof dev);
+    h->n++;
+    for (int c = 0; c < 4; c++) {
+        for (int i = 0; i < size; i++) col[i] = h->dev[i][c];
+        double mad = median_of(col, size);
+        int mask = (dev[c] > n_sigma * mad_to_sigma * mad) && (dev[c] > min_jump);
+        if (h->have_prev) mask = mask && fabs(x[c] - h->prev_out[c]) > min_jump;
+        else mask = 0;
+        out[c] = mask ? med[c] : x[c];
+    }
+    memcpy(h->prev_out, out, 4 * sizeof(double));
+    h->have_prev = 1;
+}
+
+/* ================================================================ expression (StreamingExpression) */
+void wd_expression_init(wd_expression *x, const winded_options *o, double body_mass, double displaced_mass,
+                        double dt_nominal, const winded_face_model *model)
+{
+    memset(x, 0, sizeof *x);
+    x->body_mass = body_mass;
+    x->displaced_mass = fmax(displaced_mass, body_mass);
+    x->tl = o->training_level;
+    memcpy(x->expr, o->expressiveness, sizeof x->expr);
+    int h = (int)rint(0.04 / dt_nominal); /* FilterParams.half_window: Python round, half to even */
+    if (h < 1) h = 1;
+    if (h > (WD_MAX_HAMPEL - 1) / 2) h = (WD_MAX_HAMPEL - 1) / 2;
+    hampel_init(&x->hampel, h);
+    wd_events_init(&x->events, o->seed);
+    x->model = model;
+}
+
+static void model_predict(const winded_face_model *m, const double *f, double *out)
+{
+    double xs[4];
+    for (int d = 0; d < 4; d++) xs[d] = (f[d] - m->mean[d]) / m->scale[d];
+    for (int c = 0; c < 4; c++) {
+        double s = 0.0;
+        const double *sv = m->sv[c];
+        for (int i = 0; i < m->n_sv[c]; i++) {
+            double d0 = xs[0] - sv[4 * i], d1 = xs[1] - sv[4 * i + 1], d2 = xs[2] - sv[4 * i + 2], d3 = xs[3] - sv[4 * i + 3];
+            s += exp(-m->gamma[c] * (((d0 * d0 + d1 * d1) + d2 * d2) + d3 * d3)) * m->dual[c][i];
+        }
+        out[c] = s + m->intercept[c];
+    }
+}
+
+int winded_face_model_predict(const winded_face_model *model, const double features[4], double out[4])
+{
+    if (!model || !features || !out) return WINDED_ERR_ARGUMENT;
+    model_predict(model, features, out);
+    return WINDED_OK;
+}
+
+void wd_expression_push(wd_expression *x, double power_w, const double regions[4], double work_j, double nhr,
+                        double rr, double epoc, double dt, wd_expr_frame *out)
+{
+    x->time_s = x->started ? x->time_s + dt : 0.0;
+    x->started = 1;
+    rules_out r;
+    rules_frame(x, power_w, regions, nhr, rr, epoc, dt, &r);
+    double raw[4], mb = r.mouth_breathing;
+    memcpy(raw, r.comps, sizeof raw);
+    if (x->model) {
+        double f[4] = {work_j, power_w, nhr, epoc};
+        model_predict(x->model, f, raw);
+        for (int c = 0; c < 3; c++) raw[c] = wd_clip(raw[c], 0.0, 1.0);
+        raw[3] = wd_clip(raw[3], -1.0, 1.0);
+        mb = wd_clip(raw[1] / fmax(0.75, 1e-9), 0.0, 1.0);
+    }
+    double clean[4];
+    hampel_push(&x->hampel, raw, clean);
+    if (x->have_last) {
+        double st = 5.0 * dt; /* FilterParams.max_rate_per_s */
+        for (int c = 0; c < 4; c++) clean[c] = wd_clip(clean[c], x->last_out[c] - st, x->last_out[c] + st);
+    }
+    memcpy(x->last_out, clean, sizeof clean);
+    x->have_last = 1;
+    for (int c = 0; c < 4; c++) out->comps[c] = clean[c] * x->expr[c];
+    for (int c = 0; c < 3; c++) out->comps[c] = wd_clip(out->comps[c], 0.0, 1.0);
+    out->comps[3] = wd_clip(out->comps[3], -1.0, 1.0);
+    double puff = (PUFF_REST + PUFF_FATIGUE * r.fatigue + PUFF_RESP * r.resp) / 60.0;
+    double gulp = (GULP_REST + GULP_RATE * r.fatigue * r.resp) / 60.0;
+    int f0, f1;
+    out->puff = events_train(&x->events, 0, puff, x->time_s, dt, &f0);
+    out->gulp = events_train(&x->events, 1, gulp, x->time_s, dt, &f1);
+    out->fired = f0 | (f1 << 1);
+    double phase = x->events.phase + (2 * WD_PI) * (rr / 60.0 * dt);
+    x->events.phase = fmod(phase, 2 * WD_PI);
+    if (x->events.phase < 0) x->events.phase += 2 * WD_PI;
+    double cycle = 0.5 * (1.0 - cos(phase));
+    out->breath = wd_clip(0.25 * mb * cycle * x->expr[1], 0.0, 1.0); /* breath_depth */
+}
+
+/* ================================================================ ARKit and FACS (winded.retarget) */
+enum { A_JAW_OPEN = 17, A_MOUTH_CLOSE = 18, A_FUNNEL = 19, A_PUCKER = 20, A_STRETCH_L = 29, A_STRETCH_R = 30,
+       A_ROLL_LOWER = 31, A_PRESS_L = 35, A_PRESS_R = 36, A_UPPER_UP_L = 39, A_UPPER_UP_R = 40, A_BROW_DOWN_L = 41,
+       A_BROW_DOWN_R = 42, A_BROW_INNER_UP = 43, A_CHEEK_PUFF = 46, A_CHEEK_SQUINT_L = 47, A_CHEEK_SQUINT_R = 48,
+       A_EYE_SQUINT_L = 5, A_EYE_SQUINT_R = 12 };
+
+void wd_to_arkit(const double c[4], double puff, double gulp, double breath, double out[52])
+{
+    double bd = fmax(c[3], 0.0), bu = fmax(-c[3], 0.0);
+    for (int i = 0; i < 52; i++) out[i] = 0.0;
+    /* DEFAULT_ARKIT_MAPPING, sources in its order */
+    out[A_STRETCH_L] = c[0] * 1.0;
+    out[A_STRETCH_R] = c[0] * 1.0;
+    out[A_UPPER_UP_L] = c[0] * 0.3;
+    out[A_UPPER_UP_R] = c[0] * 0.3;
+    out[A_JAW_OPEN] = c[1] * 1.0 + breath * 1.0;
+    out[A_EYE_SQUINT_L] = c[2] * 1.0;
+    out[A_EYE_SQUINT_R] = c[2] * 1.0;
+    out[A_CHEEK_SQUINT_L] = c[2] * 0.5;
+    out[A_CHEEK_SQUINT_R] = c[2] * 0.5;
+    out[A_BROW_DOWN_L] = bd * 1.0;
+    out[A_BROW_DOWN_R] = bd * 1.0;
+    out[A_BROW_INNER_UP] = bu * 1.0;
+    out[A_CHEEK_PUFF] = puff * 1.0;
+    out[A_FUNNEL] = puff * 0.6;
+    out[A_PUCKER] = puff * 0.3;
+    out[A_PRESS_L] = gulp * 0.8;
+    out[A_PRESS_R] = gulp * 0.8;
+    out[A_ROLL_LOWER] = gulp * 0.5;
+    out[A_MOUTH_CLOSE] = gulp * 0.5;
+    for (int i = 0; i < 52; i++) out[i] = wd_clip(out[i], 0.0, 1.0);
+    out[A_JAW_OPEN] *= 1.0 - 0.8 * wd_clip(gulp, 0.0, 1.0); /* GULP_JAW_CLOSE */
+    out[A_MOUTH_CLOSE] = fmin(out[A_MOUTH_CLOSE], out[A_JAW_OPEN]);
+}
+
+static const char *const FACS_NAMES[WINDED_N_FACS] = {"AU20", "AU10", "AU26", "AU7", "AU6", "AU4", "AU1", "AU34",
+                                                      "AU22", "AU18", "AU24", "AU28", "AD80", "AU27", "AU25"};
+
+const char *winded_facs_name(int i) { return i >= 0 && i < WINDED_N_FACS ? FACS_NAMES[i] : NULL; }
+
+int winded_facs(const winded_frame *f, double *out, int n_out)
+{
+    if (!f || !out || n_out < WINDED_N_FACS) return WINDED_ERR_ARGUMENT;
+    const double *c = f->components;
+    double bd = fmax(c[3], 0.0), bu = fmax(-c[3], 0.0);
+    double v[15] = {c[0] * 1.0, c[0] * 0.3, c[1] * 1.0 + f->breath_cycle * 1.0, c[2] * 1.0, c[2] * 0.5, bd * 1.0,
+                    bu * 1.0, f->breath_puff * 1.0, f->breath_puff * 0.6, f->breath_puff * 0.3, f->gulp * 0.8,
+                    f->gulp * 0.5, f->gulp * 1.0, 0, 0};
+    double jaw = wd_clip(c[1] + f->breath_cycle, 0.0, 1.0);
+    for (int i = 0; i < 13; i++) v[i] = wd_clip(v[i], 0.0, 1.0);
+    v[13] = wd_clip((jaw - 0.6) / 0.4, 0.0, 1.0);
+    v[14] = wd_clip(jaw * 5.0, 0.0, 1.0);
+    memcpy(out, v, sizeof v);
+    return WINDED_OK;
+}

@@ -1,0 +1,166 @@
+/* Internal types of libwinded.  Every array has a fixed size: a handle is one block. */
+#ifndef WD_INTERNAL_H
+#define WD_INTERNAL_H
+
+#include <math.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "winded.h"
+
+#define WD_PI 3.141592653589793
+#define WD_MAX_SEG 17       /* 14 de Leva segments (whole trunk) + 3 loads */
+#define WD_MAX_K 4          /* joints in one CoM formula */
+#define WD_MAX_HAMPEL 21    /* window frames: 2 h + 1, h <= 10 (dt_nominal >= 1/240 s) */
+#define WD_WORK_CAP 256     /* ticks in the 1 s work window at 120 Hz: 121 at most */
+#define WD_MAX_PULSES 64    /* visible pulses per event train */
+
+/* ---------------------------------------------------------------- physiology */
+typedef struct {
+    int paper;
+    double hr_rest, hr_max, vo2max, mass, tl, efficiency, t_root, c_inc, c_dec, tau_on, tau_off, drift_gain,
+        epoc_ref;
+} wd_heart_params;
+
+typedef struct {
+    double time_s, nhr, mets_filtered, drift, epoc, energy, strain;
+} wd_heart_state;
+
+typedef struct {
+    double nhr, hr_bpm, vo2, resp_bpm, fatigue, epoc, energy;
+} wd_phys_frame;
+
+int wd_heart_params_init(wd_heart_params *p, const winded_options *o, char *err, size_t n);
+void wd_heart_state_init(wd_heart_state *s);
+/* observed: NaN = none; gain: NaN = replace (recording), else steering gain */
+void wd_heart_step(wd_heart_state *s, double power_w_per_kg, double dt, const wd_heart_params *p,
+                   double observed, double gain);
+void wd_phys_frame_of(const wd_heart_state *s, const wd_heart_params *p, wd_phys_frame *f);
+
+/* ---------------------------------------------------------------- events */
+typedef struct { uint64_t state; } wd_rng;
+void wd_rng_init(wd_rng *r, const int64_t *key, int n);
+double wd_rng_uniform(wd_rng *r, double lo, double hi);
+double wd_rng_exponential(wd_rng *r);
+
+typedef struct {
+    wd_rng rng[2];
+    double threshold[2], since[2], t_since[2];
+    double te[2][WD_MAX_PULSES], u[2][WD_MAX_PULSES];
+    int n_active[2];
+    double phase;
+    double length[2];
+} wd_events;
+
+void wd_events_init(wd_events *e, uint64_t seed);
+
+/* ---------------------------------------------------------------- expression */
+typedef struct {
+    double power_lp, region_lp[4], strain;
+    int started;
+} wd_rules_state;
+
+typedef struct {
+    int h, size, n;
+    double buf[WD_MAX_HAMPEL][4], dev[WD_MAX_HAMPEL][4];
+    int head; /* index of the oldest sample */
+    double prev_out[4];
+    int have_prev;
+} wd_hampel;
+
+typedef struct {
+    double body_mass, displaced_mass, tl;
+    double expr[4];
+    wd_rules_state rules;
+    wd_hampel hampel;
+    double last_out[4];
+    int have_last;
+    wd_events events;
+    double time_s;
+    int started;
+    const winded_face_model *model;
+} wd_expression;
+
+typedef struct {
+    double comps[4], puff, gulp, breath;
+    int fired;
+} wd_expr_frame;
+
+void wd_expression_init(wd_expression *x, const winded_options *o, double body_mass, double displaced_mass,
+                        double dt_nominal, const winded_face_model *model);
+void wd_expression_push(wd_expression *x, double power_w, const double regions[4], double work_j, double nhr,
+                        double rr, double epoc, double dt, wd_expr_frame *out);
+void wd_to_arkit(const double comps[4], double puff, double gulp, double breath, double out[52]);
+
+/* ---------------------------------------------------------------- body and mechanics */
+typedef struct {
+    int n_seg, n_joints;
+    double mass[WD_MAX_SEG], inertia[WD_MAX_SEG][3];
+    int region[WD_MAX_SEG]; /* 0 head, 1 trunk, 2 arms, 3 legs */
+    int nk[WD_MAX_SEG], cidx[WD_MAX_SEG][WD_MAX_K];
+    double cw[WD_MAX_SEG][WD_MAX_K];
+    int attach[WD_MAX_SEG];
+    double offset[WD_MAX_SEG][3], frame_q[WD_MAX_SEG][4];
+    double body_mass, total_mass;
+} wd_body;
+
+/* pos0: rest world positions (n x 3, rotations identity) of the present bones `bones`. */
+int wd_body_build(wd_body *b, int n, const int *bones, const int *parents, const double *pos0, int sex,
+                  double mass_kg, const double loads[3], char *err, size_t errn);
+void wd_segment_state(const wd_body *b, const double *pos, const double *rot, double *com, double *q);
+
+#define WD_X_MAX (WD_MAX_SEG * 7)
+typedef struct {
+    double power_w, power_w_per_kg, work_j, regions[4], t_s;
+} wd_mech_frame;
+
+typedef struct {
+    const wd_body *body;
+    double dt, max_gap_s, window_s;
+    double b0, b1, b2, a1, a2, zi0[2];
+    int nx;
+    /* state */
+    int have_last, have_zi, have_prev;
+    double last_t, tick;
+    double last_x[WD_X_MAX], zi[2][WD_X_MAX];
+    int n_hist;
+    double hist_c[3][WD_MAX_SEG][3], hist_q[3][WD_MAX_SEG][4];
+    double prev_e[3][WD_MAX_SEG];
+    double work_t[WD_WORK_CAP], work_v[WD_WORK_CAP];
+    int work_head, work_n;
+    double work_sum;
+    wd_mech_frame frame;
+    int glitches;
+    long rejected;
+} wd_mechanics;
+
+int wd_mechanics_init(wd_mechanics *m, const wd_body *body, double cutoff_hz, double window_s, double rate_hz,
+                      double max_gap_s);
+void wd_mechanics_reset(wd_mechanics *m);
+void wd_mechanics_push(wd_mechanics *m, const double *pos, const double *rot, double t, wd_mech_frame *out);
+
+/* ---------------------------------------------------------------- helpers */
+void wd_set_error(char *buf, size_t n, const char *fmt, ...);
+static inline double wd_clip(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
+static inline double wd_clip01(double x) { return fmin(fmax(x, 0.0), 1.0); }
+static inline void wd_quat_mul(const double *a, const double *b, double *o)
+{
+    double ax = a[0], ay = a[1], az = a[2], aw = a[3], bx = b[0], by = b[1], bz = b[2], bw = b[3];
+    o[0] = aw * bx + ax * bw + ay * bz - az * by;
+    o[1] = aw * by - ax * bz + ay * bw + az * bx;
+    o[2] = aw * bz + ax * by - ay * bx + az * bw;
+    o[3] = aw * bw - ax * bx - ay * by - az * bz;
+}
+
+extern const char *const wd_bone_names[WINDED_N_BONES];
+extern const int wd_bone_parent[WINDED_N_BONES];
+
+struct winded_face_model {
+    double mean[4], scale[4];
+    int n_sv[4];
+    double gamma[4], intercept[4];
+    double *sv[4], *dual[4];
+    size_t bytes;
+};
+
+#endif

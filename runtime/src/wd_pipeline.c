@@ -1,0 +1,530 @@
+/* The character and crowd handles: winded.live.engine.StreamingPipeline, frame by frame
+ * (forward kinematics, stature and scale, gaps and rest, the held power of the physiology
+ * step, the face computed at most once per mechanics tick). */
+#include <stdlib.h>
+#include <string.h>
+
+#include "wd_internal.h"
+
+#define MAX_BRIDGE_S 10.0
+#define DEFAULT_EXTENT 0.893 /* engine._DEFAULT_EXTENT: joint extent of the default humanoid / stature */
+
+const char *const wd_bone_names[WINDED_N_BONES] = {
+    "Hips", "Spine", "LeftUpperLeg", "RightUpperLeg", "Chest", "LeftLowerLeg", "RightLowerLeg", "UpperChest",
+    "LeftFoot", "RightFoot", "Neck", "LeftToes", "LeftShoulder", "RightToes", "RightShoulder", "Head", "LeftUpperArm",
+    "RightUpperArm", "LeftEye", "RightEye", "Jaw", "LeftLowerArm", "RightLowerArm", "LeftHand", "RightHand",
+    "LeftThumbProximal", "LeftIndexProximal", "LeftMiddleProximal", "LeftRingProximal", "LeftLittleProximal",
+    "RightThumbProximal", "RightIndexProximal", "RightMiddleProximal", "RightRingProximal", "RightLittleProximal",
+    "LeftThumbIntermediate", "LeftIndexIntermediate", "LeftMiddleIntermediate", "LeftRingIntermediate",
+    "LeftLittleIntermediate", "RightThumbIntermediate", "RightIndexIntermediate", "RightMiddleIntermediate",
+    "RightRingIntermediate", "RightLittleIntermediate", "LeftThumbDistal", "LeftIndexDistal", "LeftMiddleDistal",
+    "LeftRingDistal", "LeftLittleDistal", "RightThumbDistal", "RightIndexDistal", "RightMiddleDistal",
+    "RightRingDistal", "RightLittleDistal"};
+const int wd_bone_parent[WINDED_N_BONES] = {-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 7, 9, 7, 10, 12, 14, 15, 15,
+                                            15, 16, 17, 21, 22, 23, 23, 23, 23, 23, 24, 24, 24, 24, 24, 25, 26,
+                                            27, 28, 29, 30, 31, 32, 33, 34, 35, 36, 37, 38, 39, 40, 41, 42, 43, 44};
+static const char *const ARKIT[WINDED_N_ARKIT] = {
+    "eyeBlinkLeft", "eyeLookDownLeft", "eyeLookInLeft", "eyeLookOutLeft", "eyeLookUpLeft", "eyeSquintLeft",
+    "eyeWideLeft", "eyeBlinkRight", "eyeLookDownRight", "eyeLookInRight", "eyeLookOutRight", "eyeLookUpRight",
+    "eyeSquintRight", "eyeWideRight", "jawForward", "jawLeft", "jawRight", "jawOpen", "mouthClose", "mouthFunnel",
+    "mouthPucker", "mouthLeft", "mouthRight", "mouthSmileLeft", "mouthSmileRight", "mouthFrownLeft",
+    "mouthFrownRight", "mouthDimpleLeft", "mouthDimpleRight", "mouthStretchLeft", "mouthStretchRight",
+    "mouthRollLower", "mouthRollUpper", "mouthShrugLower", "mouthShrugUpper", "mouthPressLeft", "mouthPressRight",
+    "mouthLowerDownLeft", "mouthLowerDownRight", "mouthUpperUpLeft", "mouthUpperUpRight", "browDownLeft",
+    "browDownRight", "browInnerUp", "browOuterUpLeft", "browOuterUpRight", "cheekPuff", "cheekSquintLeft",
+    "cheekSquintRight", "noseSneerLeft", "noseSneerRight", "tongueOut"};
+
+const char *winded_version(void) { return "1.0"; }
+const char *winded_bone_name(int id) { return id >= 0 && id < WINDED_N_BONES ? wd_bone_names[id] : NULL; }
+int winded_bone_parent(int id) { return id >= 0 && id < WINDED_N_BONES ? wd_bone_parent[id] : -2; }
+const char *winded_arkit_name(int i) { return i >= 0 && i < WINDED_N_ARKIT ? ARKIT[i] : NULL; }
+
+static int lower(int c) { return c >= 'A' && c <= 'Z' ? c + 32 : c; }
+int winded_bone_id(const char *name)
+{
+    if (!name) return -1;
+    for (int i = 0; i < WINDED_N_BONES; i++) {
+        const char *a = wd_bone_names[i], *b = name;
+        while (*a && *b && lower(*a) == lower(*b)) { a++; b++; }
+        if (!*a && !*b) return i;
+    }
+    return -1;
+}
+
+void winded_options_init(winded_options *o)
+{
+    if (!o) return;
+    memset(o, 0, sizeof *o);
+    o->age_years = 30.0;
+    o->sex = WINDED_SEX_UNSPECIFIED;
+    o->height_m = 1.75;
+    o->mass_kg = 70.0;
+    o->training_level = 5.0;
+    o->hr_rest_bpm = o->hr_max_bpm = o->vo2max_ml_kg_min = NAN;
+    for (int i = 0; i < 4; i++) o->expressiveness[i] = 1.0;
+    o->heart_model = WINDED_HEART_IMPROVED;
+    o->gap_s = 0.5;
+}
+
+struct winded_character {
+    winded_options opts;
+    int n, mode;
+    int bones[WINDED_N_BONES], parents[WINDED_N_BONES], child[WINDED_N_BONES], dir_ok[WINDED_N_BONES];
+    double rest_local[WINDED_N_BONES * 3], rest_dirs[WINDED_N_BONES * 3], last_rot[WINDED_N_BONES * 4];
+    double stature, scale;
+    wd_body body;
+    wd_mechanics mech;
+    wd_heart_params hp;
+    wd_heart_state hs;
+    wd_expression expr;
+    const winded_face_model *model;
+    int have_expr, have_t, in_gap, have_face_tick, have_t_face;
+    double t_last, held_power, face_tick, t_face;
+    long gaps, frames;
+    double measured_hr, target_nhr, target_tau;
+    winded_frame last_out;
+    char err[WINDED_ERROR_LEN];
+};
+
+static int fail(winded_character *ch, int code, const char *fmt, const char *what, double v)
+{
+    if (what) wd_set_error(ch->err, sizeof ch->err, fmt, what, v);
+    else wd_set_error(ch->err, sizeof ch->err, "%s", fmt);
+    return code;
+}
+
+static void fk(const winded_character *ch, const double *lp, const double *lq, const double *root_p,
+               const double *root_q, double *P, double *Q)
+{
+    static const double zero[3] = {0, 0, 0}, ident[4] = {0, 0, 0, 1};
+    if (!root_p) root_p = zero;
+    if (!root_q) root_q = ident;
+    for (int j = 0; j < ch->n; j++) {
+        int p = ch->parents[j];
+        double tx = lp[3 * j], ty = lp[3 * j + 1], tz = lp[3 * j + 2];
+        const double *b = lq + 4 * j, *a = p < 0 ? root_q : Q + 4 * p, *pp = p < 0 ? root_p : P + 3 * p;
+        double ax = a[0], ay = a[1], az = a[2], aw = a[3];
+        double cx = 2.0 * (ay * tz - az * ty), cy = 2.0 * (az * tx - ax * tz), cz = 2.0 * (ax * ty - ay * tx);
+        P[3 * j] = pp[0] + tx + aw * cx + (ay * cz - az * cy);
+        P[3 * j + 1] = pp[1] + ty + aw * cy + (az * cx - ax * cz);
+        P[3 * j + 2] = pp[2] + tz + aw * cz + (ax * cy - ay * cx);
+        wd_quat_mul(a, b, Q + 4 * j);
+    }
+}
+
+static int check_options(const winded_options *o, char *err, size_t n)
+{
+    for (int i = 0; i < 4; i++)
+        if (!(o->expressiveness[i] >= 0 && o->expressiveness[i] <= 5))
+            return wd_set_error(err, n, "expressiveness[%d] must be 0-5, got %g", i, o->expressiveness[i]), WINDED_ERR_ARGUMENT;
+    const double loads[3] = {o->load_left_kg, o->load_right_kg, o->load_back_kg};
+    static const char *names[3] = {"load_left_kg", "load_right_kg", "load_back_kg"};
+    for (int i = 0; i < 3; i++)
+        if (!(loads[i] >= 0 && loads[i] <= 200))
+            return wd_set_error(err, n, "%s must be 0-200 kg, got %g", names[i], loads[i]), WINDED_ERR_ARGUMENT;
+    if (!(o->gap_s > 0 && o->gap_s <= 3600)) return wd_set_error(err, n, "gap_s must be in (0, 3600] s, got %g", o->gap_s), WINDED_ERR_ARGUMENT;
+    return WINDED_OK;
+}
+
+static int init_character(winded_character *ch, const winded_options *opts, int n_bones, const int *bones,
+                          const double *rest_m, int mode, const winded_face_model *model, char *err, size_t errn)
+{
+    memset(ch, 0, sizeof *ch);
+    if (!opts || !bones || !rest_m) return wd_set_error(err, errn, "options, bones and rest_m must not be NULL"), WINDED_ERR_ARGUMENT;
+    if (n_bones < 1 || n_bones > WINDED_N_BONES) return wd_set_error(err, errn, "n_bones must be 1-%d, got %d", WINDED_N_BONES, n_bones), WINDED_ERR_ARGUMENT;
+    if (mode != WINDED_POSE_LOCAL && mode != WINDED_POSE_WORLD) return wd_set_error(err, errn, "mode must be 0 (local) or 1 (world), got %d", mode), WINDED_ERR_ARGUMENT;
+    if (bones[0] != 0) return wd_set_error(err, errn, "bones[0] must be Hips (id 0), got %d", bones[0]), WINDED_ERR_ARGUMENT;
+    for (int i = 1; i < n_bones; i++)
+        if (bones[i] <= bones[i - 1] || bones[i] >= WINDED_N_BONES)
+            return wd_set_error(err, errn, "bones[%d] = %d: ids must be strictly increasing and below %d (winded_bone_id order)", i, bones[i], WINDED_N_BONES), WINDED_ERR_ARGUMENT;
+    for (int i = 0; i < 3 * n_bones; i++)
+        if (!isfinite(rest_m[i])) return wd_set_error(err, errn, "rest_m[%d] (bone %s) is not finite", i, wd_bone_names[bones[i / 3]]), WINDED_ERR_ARGUMENT;
+    int rc = wd_heart_params_init(&ch->hp, opts, err, errn);
+    if (rc) return rc;
+    if ((rc = check_options(opts, err, errn))) return rc;
+    ch->opts = *opts;
+    ch->n = n_bones;
+    ch->mode = mode;
+    ch->model = model;
+    memcpy(ch->bones, bones, (size_t)n_bones * sizeof(int));
+    for (int i = 0; i < n_bones; i++) { /* nearest present ancestor (vmc.present_parents) */
+        int p = wd_bone_parent[bones[i]], pi = -1;
+        while (p >= 0 && pi < 0) {
+            for (int k = 0; k < i; k++) if (bones[k] == p) pi = k;
+            if (pi < 0) p = wd_bone_parent[p];
+        }
+        ch->parents[i] = pi;
+    }
+    double pos0[WINDED_N_BONES * 3], rot0[WINDED_N_BONES * 4];
+    for (int i = 0; i < n_bones; i++) { rot0[4 * i] = rot0[4 * i + 1] = rot0[4 * i + 2] = 0; rot0[4 * i + 3] = 1; }
+    if (mode == WINDED_POSE_LOCAL) {
+        memcpy(ch->rest_local, rest_m, (size_t)n_bones * 3 * sizeof(double));
+        fk(ch, ch->rest_local, rot0, NULL, NULL, pos0, ch->last_rot);
+        memcpy(ch->last_rot, rot0, (size_t)n_bones * 4 * sizeof(double));
+    } else {
+        memcpy(pos0, rest_m, (size_t)n_bones * 3 * sizeof(double));
+        for (int j = 0; j < n_bones; j++) ch->child[j] = -1;
+        for (int j = n_bones - 1; j >= 0; j--) if (ch->parents[j] >= 0) ch->child[ch->parents[j]] = j;
+        for (int j = 0; j < n_bones; j++) {
+            double *d = ch->rest_dirs + 3 * j;
+            d[0] = d[1] = d[2] = 0;
+            ch->dir_ok[j] = 0;
+            if (ch->child[j] < 0) continue;
+            for (int c = 0; c < 3; c++) d[c] = pos0[3 * ch->child[j] + c] - pos0[3 * j + c];
+            double nn = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+            ch->dir_ok[j] = nn > 1e-6;
+            if (ch->dir_ok[j]) for (int c = 0; c < 3; c++) d[c] /= nn;
+        }
+    }
+    double ymin = INFINITY, ymax = -INFINITY;
+    for (int i = 0; i < n_bones; i++) { ymin = fmin(ymin, pos0[3 * i + 1]); ymax = fmax(ymax, pos0[3 * i + 1]); }
+    ch->stature = (ymax - ymin) / DEFAULT_EXTENT;
+    ch->scale = 1.0;
+    if (opts->height_given && ch->stature > 0.3) ch->scale = opts->height_m / ch->stature;
+    for (int i = 0; i < 3 * n_bones; i++) pos0[i] *= ch->scale;
+    double loads[3] = {opts->load_left_kg, opts->load_right_kg, opts->load_back_kg};
+    rc = wd_body_build(&ch->body, n_bones, bones, ch->parents, pos0, opts->sex, opts->mass_kg, loads, err, errn);
+    if (rc) return rc;
+    wd_mechanics_init(&ch->mech, &ch->body, 6.0, 1.0, 120.0, MAX_BRIDGE_S);
+    wd_heart_state_init(&ch->hs);
+    ch->measured_hr = ch->target_nhr = ch->target_tau = NAN;
+    return WINDED_OK;
+}
+
+int winded_character_create(const winded_options *opts, int n_bones, const int *bones, const double *rest_m,
+                            int mode, const winded_face_model *model, winded_character **out, char *err,
+                            size_t err_len)
+{
+    if (!out) return wd_set_error(err, err_len, "out must not be NULL"), WINDED_ERR_ARGUMENT;
+    *out = NULL;
+    winded_character *ch = malloc(sizeof *ch);
+    if (!ch) return wd_set_error(err, err_len, "out of memory"), WINDED_ERR_ARGUMENT;
+    int rc = init_character(ch, opts, n_bones, bones, rest_m, mode, model, err, err_len);
+    if (rc) { free(ch); return rc; }
+    *out = ch;
+    return WINDED_OK;
+}
+
+void winded_character_destroy(winded_character *ch) { free(ch); }
+const char *winded_character_error(const winded_character *ch) { return ch ? ch->err : "NULL handle"; }
+
+int winded_character_info(const winded_character *ch, winded_info *info)
+{
+    if (!ch || !info) return WINDED_ERR_ARGUMENT;
+    info->n_bones = ch->n;
+    info->n_segments = ch->body.n_seg;
+    info->stature_estimate_m = ch->stature;
+    info->scale = ch->scale;
+    info->body_mass_kg = ch->body.body_mass;
+    info->displaced_mass_kg = ch->body.total_mass;
+    info->frames = ch->frames;
+    info->gaps = ch->gaps;
+    info->rejected_frames = ch->mech.rejected;
+    info->bytes = sizeof *ch;
+    return WINDED_OK;
+}
+
+static void make_frame(winded_character *ch, double t, const double *comps, double puff, double gulp, double breath,
+                       int fired, const wd_mech_frame *mech, const wd_phys_frame *pf, int at_rest, winded_frame *o)
+{
+    o->t_s = t;
+    memcpy(o->components, comps, 4 * sizeof(double));
+    o->breath_puff = puff;
+    o->gulp = gulp;
+    o->breath_cycle = breath;
+    wd_to_arkit(comps, puff, gulp, breath, o->arkit);
+    o->fired = fired;
+    o->at_rest = at_rest;
+    (void)ch;
+    o->nhr = pf->nhr;
+    o->hr_bpm = pf->hr_bpm;
+    o->vo2_ml_kg_min = pf->vo2;
+    o->respiration_rate_bpm = pf->resp_bpm;
+    o->fatigue = pf->fatigue;
+    o->epoc_ml_kg = pf->epoc;
+    o->energy_kcal = pf->energy;
+    o->power_w_per_kg = mech->power_w_per_kg;
+    o->power_w = mech->power_w;
+    o->work_j = mech->work_j;
+}
+
+static void advance(winded_character *ch, double t, const wd_mech_frame *mech, int at_rest)
+{
+    double dt = 0.0;
+    int have_dt = ch->have_t;
+    if (have_dt) {
+        dt = t - ch->t_last;
+        double obs = NAN, gain = NAN;
+        if (!isnan(ch->measured_hr)) obs = (ch->measured_hr - ch->hp.hr_rest) / (ch->hp.hr_max - ch->hp.hr_rest);
+        else if (!isnan(ch->target_nhr)) { obs = ch->target_nhr; gain = -expm1(-dt / ch->target_tau); }
+        wd_heart_step(&ch->hs, ch->held_power, dt, &ch->hp, obs, gain);
+    }
+    ch->held_power = mech->power_w_per_kg;
+    wd_phys_frame pf;
+    wd_phys_frame_of(&ch->hs, &ch->hp, &pf);
+    static const double zeros[4] = {0, 0, 0, 0};
+    if (!ch->have_expr) {
+        if (!have_dt) {
+            ch->t_last = t;
+            ch->have_t = 1;
+            make_frame(ch, t, zeros, 0, 0, 0, 0, mech, &pf, at_rest, &ch->last_out);
+            return;
+        }
+        double dtn = wd_clip(fmax(dt, ch->mech.dt), 1.0 / 240, 1.0 / 15);
+        wd_expression_init(&ch->expr, &ch->opts, ch->body.body_mass, ch->body.total_mass, dtn, ch->model);
+        ch->have_expr = 1;
+    }
+    if (!at_rest && ch->have_face_tick && mech->t_s == ch->face_tick) {
+        ch->t_last = t;
+        winded_frame prev = ch->last_out;
+        make_frame(ch, t, prev.components, prev.breath_puff, prev.gulp, prev.breath_cycle, 0, mech, &pf, 0,
+                   &ch->last_out);
+        memcpy(ch->last_out.arkit, prev.arkit, sizeof prev.arkit);
+        return;
+    }
+    double dt_face = t - (ch->have_t_face ? ch->t_face : ch->t_last);
+    wd_expr_frame ef;
+    wd_expression_push(&ch->expr, mech->power_w, mech->regions, mech->work_j, pf.nhr, pf.resp_bpm, pf.epoc, dt_face,
+                       &ef);
+    ch->face_tick = mech->t_s;
+    ch->have_face_tick = 1;
+    ch->t_face = t;
+    ch->have_t_face = 1;
+    ch->t_last = t;
+    make_frame(ch, t, ef.comps, ef.puff, ef.gulp, ef.breath, ef.fired, mech, &pf, at_rest, &ch->last_out);
+}
+
+static void rest_until(winded_character *ch, double t)
+{
+    if (!ch->in_gap) { ch->gaps++; ch->in_gap = 1; }
+    ch->held_power = 0.0;
+    while (ch->have_t && t - ch->t_last > 1e-4) {
+        double remaining = t - ch->t_last, step_s;
+        if (remaining > 10.0) step_s = fmin(fmax(remaining - 10.0, 1.0 / 30), 59.0);
+        else step_s = fmin(remaining, 1.0 / 30);
+        if (remaining - step_s < 1e-4) step_s = remaining;
+        double tt = ch->t_last + step_s;
+        wd_mech_frame rest = {0.0, 0.0, 0.0, {0, 0, 0, 0}, tt};
+        advance(ch, tt, &rest, 1);
+    }
+}
+
+static int check_time(winded_character *ch, double t)
+{
+    if (!isfinite(t)) return fail(ch, WINDED_ERR_INPUT, "frame time %s is not finite", "t_s", t);
+    if (ch->have_t && t - ch->t_last < 1e-4) {
+        wd_set_error(ch->err, sizeof ch->err, "frame time %.6f s does not follow %.6f s by 0.1 ms or more", t, ch->t_last);
+        return WINDED_ERR_INPUT;
+    }
+    return WINDED_OK;
+}
+
+static int push_world_scaled(winded_character *ch, const double *pos, const double *rot, double t, int gap,
+                             winded_frame *out)
+{
+    if (ch->have_t) {
+        double dt = t - ch->t_last;
+        int g = gap < 0 ? dt > ch->opts.gap_s : gap;
+        if (ch->in_gap || g || dt > MAX_BRIDGE_S) {
+            rest_until(ch, t - 1.0 / 60);
+            ch->held_power = 0.0;
+            wd_mechanics_reset(&ch->mech);
+            ch->in_gap = 0;
+        }
+    }
+    wd_mech_frame mech;
+    wd_mechanics_push(&ch->mech, pos, rot, t, &mech);
+    advance(ch, t, &mech, 0);
+    ch->frames++;
+    if (out) *out = ch->last_out;
+    return WINDED_OK;
+}
+
+static int finite_rows(const double *v, int n, int w, int allow_nan_rows, int *bad)
+{
+    for (int i = 0; i < n; i++) {
+        int nan_row = isnan(v[w * i]);
+        for (int c = 0; c < w; c++) {
+            double x = v[w * i + c];
+            if (nan_row && allow_nan_rows) { if (!isnan(x)) { *bad = i; return 0; } continue; }
+            if (!isfinite(x)) { *bad = i; return 0; }
+        }
+    }
+    return 1;
+}
+
+int winded_character_push_world(winded_character *ch, const double *pos, const double *rot, double t_s, int gap,
+                                winded_frame *out)
+{
+    if (!ch) return WINDED_ERR_ARGUMENT;
+    if (!pos) return fail(ch, WINDED_ERR_ARGUMENT, "positions must not be NULL", NULL, 0);
+    if (ch->mode != WINDED_POSE_WORLD) return fail(ch, WINDED_ERR_STATE, "push_world on a character created for local poses (mode 0)", NULL, 0);
+    int rc = check_time(ch, t_s), bad = -1;
+    if (rc) return rc;
+    if (!finite_rows(pos, ch->n, 3, 0, &bad)) { wd_set_error(ch->err, sizeof ch->err, "position of bone %s is not finite", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
+    if (rot && !finite_rows(rot, ch->n, 4, 1, &bad)) { wd_set_error(ch->err, sizeof ch->err, "rotation of bone %s is not finite (a row of NaN means: not given)", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
+    double P[WINDED_N_BONES * 3], Q[WINDED_N_BONES * 4];
+    int n = ch->n;
+    for (int j = 0; j < n; j++) {
+        const double *r = rot ? rot + 4 * j : NULL;
+        if (r && !isnan(r[0])) { memcpy(Q + 4 * j, r, 4 * sizeof(double)); continue; }
+        double *q = Q + 4 * j;
+        q[0] = q[1] = q[2] = 0;
+        q[3] = 1;
+        if (!ch->dir_ok[j]) continue;
+        const double *p0 = pos + 3 * j, *p1 = pos + 3 * ch->child[j];
+        double b[3] = {p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]};
+        double nb = sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]);
+        if (!(nb > 1e-6)) continue;
+        for (int c = 0; c < 3; c++) b[c] /= nb;
+        const double *a = ch->rest_dirs + 3 * j;
+        double v[4] = {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0],
+                       1.0 + (a[0] * b[0] + a[1] * b[1] + a[2] * b[2])};
+        double nq = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + v[3] * v[3]);
+        if (nq < 1e-9) { /* opposite: any perpendicular axis, 180 degrees */
+            double x[3] = {1, 0, 0}, y[3] = {0, 1, 0}, pp[3];
+            pp[0] = a[1] * x[2] - a[2] * x[1]; pp[1] = a[2] * x[0] - a[0] * x[2]; pp[2] = a[0] * x[1] - a[1] * x[0];
+            if (sqrt(pp[0] * pp[0] + pp[1] * pp[1] + pp[2] * pp[2]) < 1e-6) {
+                pp[0] = a[1] * y[2] - a[2] * y[1]; pp[1] = a[2] * y[0] - a[0] * y[2]; pp[2] = a[0] * y[1] - a[1] * y[0];
+            }
+            double np_ = sqrt(pp[0] * pp[0] + pp[1] * pp[1] + pp[2] * pp[2]);
+            v[0] = pp[0] / np_; v[1] = pp[1] / np_; v[2] = pp[2] / np_; v[3] = 0.0;
+            nq = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + v[3] * v[3]);
+        }
+        for (int c = 0; c < 4; c++) q[c] = v[c] / nq;
+    }
+    for (int i = 0; i < 3 * n; i++) P[i] = ch->scale != 1.0 ? pos[i] * ch->scale : pos[i];
+    return push_world_scaled(ch, P, Q, t_s, gap, out);
+}
+
+int winded_character_push_local(winded_character *ch, const double *local_pos, const double *local_rot,
+                                const double *root_pos, const double *root_rot, double t_s, int gap,
+                                winded_frame *out)
+{
+    if (!ch) return WINDED_ERR_ARGUMENT;
+    if (!local_rot) return fail(ch, WINDED_ERR_ARGUMENT, "local rotations must not be NULL", NULL, 0);
+    if (ch->mode != WINDED_POSE_LOCAL) return fail(ch, WINDED_ERR_STATE, "push_local on a character created for world poses (mode 1)", NULL, 0);
+    int rc = check_time(ch, t_s), bad = -1;
+    if (rc) return rc;
+    if (!finite_rows(local_rot, ch->n, 4, 1, &bad)) { wd_set_error(ch->err, sizeof ch->err, "local rotation of bone %s is not finite (a row of NaN means: hold the last one)", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
+    if (local_pos && !finite_rows(local_pos, ch->n, 3, 1, &bad)) { wd_set_error(ch->err, sizeof ch->err, "local position of bone %s is not finite (a row of NaN means: the rest offset)", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
+    if (root_pos && !(isfinite(root_pos[0]) && isfinite(root_pos[1]) && isfinite(root_pos[2]))) return fail(ch, WINDED_ERR_INPUT, "root position is not finite", NULL, 0);
+    if (root_rot && !(isfinite(root_rot[0]) && isfinite(root_rot[1]) && isfinite(root_rot[2]) && isfinite(root_rot[3]))) return fail(ch, WINDED_ERR_INPUT, "root rotation is not finite", NULL, 0);
+    int n = ch->n;
+    double lp[WINDED_N_BONES * 3], P[WINDED_N_BONES * 3], Q[WINDED_N_BONES * 4];
+    for (int j = 0; j < n; j++) {
+        const double *src = local_pos && !isnan(local_pos[3 * j]) ? local_pos + 3 * j : ch->rest_local + 3 * j;
+        memcpy(lp + 3 * j, src, 3 * sizeof(double));
+        if (!isnan(local_rot[4 * j])) memcpy(ch->last_rot + 4 * j, local_rot + 4 * j, 4 * sizeof(double));
+    }
+    fk(ch, lp, ch->last_rot, root_pos, root_rot, P, Q);
+    for (int i = 0; i < 3 * n; i++) {
+        if (ch->scale != 1.0) P[i] *= ch->scale;
+        if (!isfinite(P[i])) return fail(ch, WINDED_ERR_INPUT, "non-finite pose after forward kinematics", NULL, 0);
+    }
+    return push_world_scaled(ch, P, Q, t_s, gap, out);
+}
+
+int winded_character_idle(winded_character *ch, double t_s, winded_frame *out)
+{
+    if (!ch) return WINDED_ERR_ARGUMENT;
+    if (!ch->have_t) return fail(ch, WINDED_ERR_STATE, "idle() before any frame", NULL, 0);
+    if (!isfinite(t_s)) return fail(ch, WINDED_ERR_INPUT, "idle time %s is not finite", "t_s", t_s);
+    if (!ch->in_gap) { ch->in_gap = 1; ch->gaps++; }
+    rest_until(ch, t_s);
+    if (out) *out = ch->last_out;
+    return WINDED_OK;
+}
+
+int winded_character_set_expressiveness(winded_character *ch, const double e[4])
+{
+    if (!ch) return WINDED_ERR_ARGUMENT;
+    if (!e) return fail(ch, WINDED_ERR_ARGUMENT, "expressiveness must not be NULL", NULL, 0);
+    for (int i = 0; i < 4; i++)
+        if (!(e[i] >= 0 && e[i] <= 5)) {
+            wd_set_error(ch->err, sizeof ch->err, "expressiveness[%d] must be 0-5, got %g", i, e[i]);
+            return WINDED_ERR_ARGUMENT;
+        }
+    memcpy(ch->opts.expressiveness, e, 4 * sizeof(double));
+    memcpy(ch->expr.expr, e, 4 * sizeof(double));
+    return WINDED_OK;
+}
+
+int winded_character_set_measured_hr(winded_character *ch, double hr_bpm)
+{
+    if (!ch) return WINDED_ERR_ARGUMENT;
+    if (!isnan(hr_bpm) && !(hr_bpm >= 20 && hr_bpm <= 260)) { wd_set_error(ch->err, sizeof ch->err, "measured HR must be 20-260 bpm or NaN, got %g", hr_bpm); return WINDED_ERR_ARGUMENT; }
+    ch->measured_hr = hr_bpm;
+    return WINDED_OK;
+}
+
+int winded_character_set_nhr_target(winded_character *ch, double nhr, double tau_s)
+{
+    if (!ch) return WINDED_ERR_ARGUMENT;
+    if (!isnan(nhr) && !(nhr >= 0 && nhr <= 1)) { wd_set_error(ch->err, sizeof ch->err, "NHR target must be 0-1 or NaN, got %g", nhr); return WINDED_ERR_ARGUMENT; }
+    if (!isnan(nhr) && !(tau_s > 0 && tau_s <= 1e4)) { wd_set_error(ch->err, sizeof ch->err, "tau_s must be in (0, 10000] s, got %g", tau_s); return WINDED_ERR_ARGUMENT; }
+    ch->target_nhr = nhr;
+    ch->target_tau = tau_s;
+    return WINDED_OK;
+}
+
+/* ================================================================ crowd */
+struct winded_crowd {
+    int n, n_bones;
+    winded_character *members;
+    char err[WINDED_ERROR_LEN];
+};
+
+int winded_crowd_create(int n, const winded_options *opts, int n_bones, const int *bones, const double *rest_m,
+                        int mode, winded_crowd **out, char *err, size_t err_len)
+{
+    if (!out) return wd_set_error(err, err_len, "out must not be NULL"), WINDED_ERR_ARGUMENT;
+    *out = NULL;
+    if (n < 1 || n > 10000000) return wd_set_error(err, err_len, "n must be 1-10000000, got %d", n), WINDED_ERR_ARGUMENT;
+    if (!opts) return wd_set_error(err, err_len, "opts must not be NULL"), WINDED_ERR_ARGUMENT;
+    winded_crowd *c = calloc(1, sizeof *c);
+    if (!c) return wd_set_error(err, err_len, "out of memory"), WINDED_ERR_ARGUMENT;
+    c->members = malloc((size_t)n * sizeof *c->members);
+    if (!c->members) { free(c); return wd_set_error(err, err_len, "out of memory for %d characters", n), WINDED_ERR_ARGUMENT; }
+    char sub[WINDED_ERROR_LEN];
+    for (int i = 0; i < n; i++) {
+        int rc = init_character(&c->members[i], &opts[i], n_bones, bones, rest_m, mode, NULL, sub, sizeof sub);
+        if (rc) {
+            wd_set_error(err, err_len, "member %d: %s", i, sub);
+            free(c->members);
+            free(c);
+            return rc;
+        }
+    }
+    c->n = n;
+    c->n_bones = n_bones;
+    *out = c;
+    return WINDED_OK;
+}
+
+void winded_crowd_destroy(winded_crowd *c)
+{
+    if (!c) return;
+    free(c->members);
+    free(c);
+}
+
+const char *winded_crowd_error(const winded_crowd *c) { return c ? c->err : "NULL handle"; }
+
+winded_character *winded_crowd_member(winded_crowd *c, int i) { return c && i >= 0 && i < c->n ? &c->members[i] : NULL; }
+
+int winded_crowd_push_world(winded_crowd *c, const double *pos, const double *rot, double t_s, winded_frame *out)
+{
+    if (!c) return WINDED_ERR_ARGUMENT;
+    if (!pos || !out) { wd_set_error(c->err, sizeof c->err, "positions and out must not be NULL"); return WINDED_ERR_ARGUMENT; }
+    size_t B = (size_t)c->n_bones;
+    for (int i = 0; i < c->n; i++) {
+        int rc = winded_character_push_world(&c->members[i], pos + 3 * B * i, rot ? rot + 4 * B * i : NULL, t_s, -1,
+                                             out + i);
+        if (rc) {
+            wd_set_error(c->err, sizeof c->err, "member %d: %s", i, c->members[i].err);
+            return rc;
+        }
+    }
+    return WINDED_OK;
+}

@@ -1,0 +1,165 @@
+/* ctest: the C API's own checks (argument checking, error messages, no crash on bad input,
+ * run-time changes).  Numerical conformance with the Python reference is
+ * tests/test_runtime_conformance.py. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "winded.h"
+
+#define M_PI 3.141592653589793
+
+static int failures = 0;
+#define CHECK(cond, ...) do { if (!(cond)) { failures++; fprintf(stderr, "FAIL %s:%d: ", __FILE__, __LINE__); fprintf(stderr, __VA_ARGS__); fputc('\n', stderr); } } while (0)
+
+/* a T-pose of the 15 body bones winded needs plus neck, toes: (bone, world position) */
+static const char *BONES[] = {"Hips", "Spine", "LeftUpperLeg", "RightUpperLeg", "Chest", "LeftLowerLeg",
+                              "RightLowerLeg", "LeftFoot", "RightFoot", "Neck", "LeftToes", "RightToes", "Head",
+                              "LeftUpperArm", "RightUpperArm", "LeftLowerArm", "RightLowerArm", "LeftHand",
+                              "RightHand"};
+#define NB ((int)(sizeof BONES / sizeof *BONES))
+static const double WORLD[NB][3] = {
+    {0, 0.93, 0}, {0, 1.05, 0}, {0.09, 0.90, 0}, {-0.09, 0.90, 0}, {0, 1.2, 0}, {0.09, 0.5, 0}, {-0.09, 0.5, 0},
+    {0.09, 0.07, 0}, {-0.09, 0.07, 0}, {0, 1.45, 0}, {0.09, 0.02, 0.13}, {-0.09, 0.02, 0.13}, {0, 1.58, 0},
+    {0.2, 1.42, 0}, {-0.2, 1.42, 0}, {0.48, 1.42, 0}, {-0.48, 1.42, 0}, {0.74, 1.42, 0}, {-0.74, 1.42, 0}};
+
+static int ids[NB];
+static double rest[NB * 3];
+
+static void pose(double t, double *pos)
+{
+    /* walking in place: legs and arms swing, the body bobs */
+    for (int i = 0; i < NB; i++) {
+        pos[3 * i] = WORLD[i][0];
+        pos[3 * i + 1] = WORLD[i][1] + 0.03 * sin(4 * M_PI * t);
+        pos[3 * i + 2] = WORLD[i][2] + (WORLD[i][1] < 0.8 ? 0.25 * sin(2 * M_PI * t) * (i % 2 ? 1 : -1) * (0.9 - WORLD[i][1]) : 0);
+    }
+}
+
+int main(void)
+{
+    char err[WINDED_ERROR_LEN];
+    winded_options o;
+    winded_options_init(&o);
+    /* sort bones into id order */
+    int order[NB];
+    for (int i = 0; i < NB; i++) order[i] = i;
+    for (int i = 0; i < NB; i++)
+        for (int j = i + 1; j < NB; j++)
+            if (winded_bone_id(BONES[order[j]]) < winded_bone_id(BONES[order[i]])) { int t = order[i]; order[i] = order[j]; order[j] = t; }
+    for (int i = 0; i < NB; i++) {
+        ids[i] = winded_bone_id(BONES[order[i]]);
+        for (int c = 0; c < 3; c++) rest[3 * i + c] = WORLD[order[i]][c];
+    }
+    CHECK(winded_bone_id("leftUpperArm") == winded_bone_id("LeftUpperArm"), "case-insensitive bone names");
+    CHECK(winded_bone_id("Tail") == -1, "unknown bone");
+    CHECK(strcmp(winded_arkit_name(17), "jawOpen") == 0, "ARKit order");
+
+    winded_character *ch = NULL;
+    /* argument checking: each bad option is refused with a message naming it */
+    o.age_years = 5;
+    CHECK(winded_character_create(&o, NB, ids, rest, WINDED_POSE_WORLD, NULL, &ch, err, sizeof err) == WINDED_ERR_ARGUMENT && strstr(err, "age"), "age: %s", err);
+    CHECK(ch == NULL, "no handle on failure");
+    winded_options_init(&o);
+    o.mass_kg = NAN;
+    CHECK(winded_character_create(&o, NB, ids, rest, WINDED_POSE_WORLD, NULL, &ch, err, sizeof err) == WINDED_ERR_ARGUMENT && strstr(err, "mass"), "mass NaN: %s", err);
+    winded_options_init(&o);
+    o.expressiveness[2] = 9;
+    CHECK(winded_character_create(&o, NB, ids, rest, WINDED_POSE_WORLD, NULL, &ch, err, sizeof err) == WINDED_ERR_ARGUMENT && strstr(err, "expressiveness[2]"), "expressiveness: %s", err);
+    winded_options_init(&o);
+    CHECK(winded_character_create(&o, 0, ids, rest, WINDED_POSE_WORLD, NULL, &ch, err, sizeof err) == WINDED_ERR_ARGUMENT && strstr(err, "n_bones"), "n_bones: %s", err);
+    CHECK(winded_character_create(&o, 99, ids, rest, WINDED_POSE_WORLD, NULL, &ch, err, sizeof err) == WINDED_ERR_ARGUMENT, "n_bones 99");
+    CHECK(winded_character_create(&o, 5, ids, rest, WINDED_POSE_WORLD, NULL, &ch, err, sizeof err) == WINDED_ERR_ARGUMENT && strstr(err, "needs the bones"), "missing bones: %s", err);
+    CHECK(winded_character_create(NULL, NB, ids, rest, WINDED_POSE_WORLD, NULL, &ch, err, sizeof err) == WINDED_ERR_ARGUMENT, "NULL options");
+    CHECK(winded_character_create(&o, NB, ids, rest, 7, NULL, &ch, err, sizeof err) == WINDED_ERR_ARGUMENT && strstr(err, "mode"), "mode: %s", err);
+    int bad_ids[NB];
+    memcpy(bad_ids, ids, sizeof ids);
+    bad_ids[3] = bad_ids[2];
+    CHECK(winded_character_create(&o, NB, bad_ids, rest, WINDED_POSE_WORLD, NULL, &ch, err, sizeof err) == WINDED_ERR_ARGUMENT && strstr(err, "increasing"), "ids: %s", err);
+
+    int rc = winded_character_create(&o, NB, ids, rest, WINDED_POSE_WORLD, NULL, &ch, err, sizeof err);
+    CHECK(rc == WINDED_OK && ch, "create: %s", err);
+    if (!ch) return 1;
+    winded_frame f;
+    double pos[NB * 3];
+    CHECK(winded_character_idle(ch, 0.0, &f) == WINDED_ERR_STATE && strstr(winded_character_error(ch), "idle"), "idle first");
+    double peak = 0, peak_hr = 0;
+    int fired = 0;
+    for (int k = 0; k < 60 * 120; k++) { /* two minutes at 60 fps */
+        double t = k / 60.0;
+        pose(t, pos);
+        rc = winded_character_push_world(ch, pos, NULL, t, -1, &f);
+        if (rc) { CHECK(0, "push %d: %s", k, winded_character_error(ch)); break; }
+        peak = fmax(peak, f.power_w_per_kg);
+        peak_hr = fmax(peak_hr, f.hr_bpm);
+        fired |= f.fired;
+        for (int i = 0; i < WINDED_N_ARKIT; i++) CHECK(f.arkit[i] >= 0 && f.arkit[i] <= 1, "arkit range");
+    }
+    CHECK(peak > 1.0, "walking in place has mechanical power, got %g W/kg", peak);
+    CHECK(peak_hr > 70, "the heart rate rises, got %g", peak_hr);
+    /* bad frames: refused, state unchanged */
+    double t_last = f.t_s;
+    CHECK(winded_character_push_world(ch, pos, NULL, t_last, -1, &f) == WINDED_ERR_INPUT && strstr(winded_character_error(ch), "does not follow"), "repeated time");
+    pos[5] = NAN;
+    CHECK(winded_character_push_world(ch, pos, NULL, t_last + 0.1, -1, &f) == WINDED_ERR_INPUT && strstr(winded_character_error(ch), "not finite"), "NaN pose: %s", winded_character_error(ch));
+    pos[5] = INFINITY;
+    CHECK(winded_character_push_world(ch, pos, NULL, t_last + 0.1, -1, &f) == WINDED_ERR_INPUT, "inf pose");
+    CHECK(winded_character_push_world(ch, pos, NULL, NAN, -1, &f) == WINDED_ERR_INPUT, "NaN time");
+    CHECK(winded_character_push_local(ch, pos, pos, NULL, NULL, t_last + 0.1, -1, &f) == WINDED_ERR_STATE, "wrong mode");
+    CHECK(winded_character_push_world(ch, NULL, NULL, t_last + 0.1, -1, &f) == WINDED_ERR_ARGUMENT, "NULL positions");
+    double e_bad[4] = {1, 1, -1, 1}, e_ok[4] = {2, 2, 2, 2};
+    CHECK(winded_character_set_expressiveness(ch, e_bad) == WINDED_ERR_ARGUMENT && strstr(winded_character_error(ch), "expressiveness[2]"), "set expressiveness");
+    CHECK(winded_character_set_expressiveness(ch, e_ok) == WINDED_OK, "set expressiveness ok");
+    CHECK(winded_character_set_measured_hr(ch, 1e9) == WINDED_ERR_ARGUMENT, "measured HR range");
+    CHECK(winded_character_set_nhr_target(ch, 0.5, -1) == WINDED_ERR_ARGUMENT, "tau range");
+    /* a measured HR drives the physiology */
+    CHECK(winded_character_set_measured_hr(ch, 170) == WINDED_OK, "measured HR");
+    CHECK(winded_character_idle(ch, t_last + 30, &f) == WINDED_OK && f.at_rest, "idle");
+    CHECK(fabs(f.hr_bpm - 170) < 1e-9, "measured HR replaces the model: %g", f.hr_bpm);
+    winded_info info;
+    CHECK(winded_character_info(ch, &info) == WINDED_OK && info.gaps == 1 && info.n_segments == 14, "info");
+    winded_character_destroy(ch);
+
+    /* face model loader: truncated / corrupt buffers are refused */
+    unsigned char buf[200] = "WDFACE";
+    winded_face_model *m = NULL;
+    CHECK(winded_face_model_load(buf, 10, &m, err, sizeof err) == WINDED_ERR_FORMAT && strstr(err, "header"), "short model: %s", err);
+    CHECK(winded_face_model_load(buf, sizeof buf, &m, err, sizeof err) == WINDED_ERR_FORMAT, "bad model");
+    CHECK(m == NULL, "no model");
+    /* mapping */
+    int src[2] = {0, 4}, tgt[2] = {0, 1};
+    double w[2] = {1.0, 0.5};
+    winded_mapping *map = NULL;
+    CHECK(winded_mapping_create(2, src, tgt, w, 1, 1.0, &map, err, sizeof err) == WINDED_ERR_ARGUMENT && strstr(err, "target"), "mapping target");
+    CHECK(winded_mapping_create(2, src, tgt, w, 2, 100.0, &map, err, sizeof err) == WINDED_OK, "mapping");
+    double mo[2];
+    f.components[0] = 0.5;
+    f.components[3] = 0.4;
+    winded_mapping_apply(map, &f, mo, 2);
+    CHECK(fabs(mo[0] - 50) < 1e-12 && fabs(mo[1] - 20) < 1e-12, "mapping values %g %g", mo[0], mo[1]);
+    winded_mapping_destroy(map);
+
+    /* crowd: members with different seeds fire events at different times */
+    winded_options os[2];
+    winded_options_init(&os[0]);
+    winded_options_init(&os[1]);
+    os[1].seed = 5;
+    winded_crowd *crowd = NULL;
+    os[1].age_years = 500;
+    CHECK(winded_crowd_create(2, os, NB, ids, rest, WINDED_POSE_WORLD, &crowd, err, sizeof err) == WINDED_ERR_ARGUMENT && strstr(err, "member 1"), "crowd member error: %s", err);
+    os[1].age_years = 30;
+    CHECK(winded_crowd_create(2, os, NB, ids, rest, WINDED_POSE_WORLD, &crowd, err, sizeof err) == WINDED_OK, "crowd: %s", err);
+    double cp[2 * NB * 3];
+    winded_frame cf[2];
+    for (int k = 0; k < 120; k++) {
+        pose(k / 60.0, cp);
+        pose(k / 60.0, cp + NB * 3);
+        CHECK(winded_crowd_push_world(crowd, cp, NULL, k / 60.0, cf) == WINDED_OK, "crowd push");
+    }
+    CHECK(cf[0].power_w > 0 && fabs(cf[0].power_w - cf[1].power_w) < 1e-12 && fabs(cf[0].nhr - cf[1].nhr) < 1e-15, "crowd members move alike");
+    winded_crowd_destroy(crowd);
+    if (failures) fprintf(stderr, "%d failure(s)\n", failures);
+    else printf("libwinded API tests passed\n");
+    return failures != 0;
+}
