@@ -157,6 +157,30 @@ WINDED_API int winded_crowd_push_world(winded_crowd *crowd, const double *pos, c
                                        winded_frame *out);
 WINDED_API winded_character *winded_crowd_member(winded_crowd *crowd, int i);
 
+/* The stages alone, for hosts that compute effort themselves and for the conformance tests.
+ * Face (winded.expression.StreamingExpression): per frame the mechanics (power W, power by
+ * region W: head, trunk, arms, legs; work over the last second J) and physiology (NHR 0..1,
+ * respiration breaths/min, EPOC ml/kg) -> components, events, breathing cycle, ARKit in `out`
+ * (its physiology fields are left as given).  dt_s: time since the previous frame (0-60 s). */
+typedef struct winded_face winded_face;
+WINDED_API int winded_face_create(const winded_options *opts, double body_mass_kg, double displaced_mass_kg,
+                                  double dt_nominal_s, const winded_face_model *model, winded_face **out, char *err,
+                                  size_t err_len);
+WINDED_API void winded_face_destroy(winded_face *face);
+WINDED_API const char *winded_face_error(const winded_face *face);
+WINDED_API int winded_face_push(winded_face *face, double power_w, const double power_w_by_region[4], double work_j,
+                                double nhr, double respiration_rate_bpm, double epoc_ml_kg, double dt_s,
+                                winded_frame *out);
+/* Heart (winded.physiology.step and frame): advance by dt_s (> 0) under power held over the
+ * step (W/kg); nhr_observed NaN = the model, else a measured NHR (steer_gain NaN) or a target
+ * pulled by steer_gain (0..1).  Fills the physiology fields of `out`. */
+typedef struct winded_heart winded_heart;
+WINDED_API int winded_heart_create(const winded_options *opts, winded_heart **out, char *err, size_t err_len);
+WINDED_API void winded_heart_destroy(winded_heart *heart);
+WINDED_API const char *winded_heart_error(const winded_heart *heart);
+WINDED_API int winded_heart_step(winded_heart *heart, double power_w_per_kg, double dt_s, double nhr_observed,
+                                 double steer_gain, winded_frame *out);
+
 /* Learned face model: the flat format written by winded.native.write_face_model
  * (docs/runtime.md, "Face model format"); the bytes are copied. */
 WINDED_API int winded_face_model_load(const void *data, size_t size, winded_face_model **out, char *err,

@@ -528,3 +528,101 @@ int winded_crowd_push_world(winded_crowd *c, const double *pos, const double *ro
     }
     return WINDED_OK;
 }
+
+/* ================================================================ the stages alone */
+struct winded_face {
+    wd_expression expr;
+    char err[WINDED_ERROR_LEN];
+};
+
+int winded_face_create(const winded_options *opts, double body_mass_kg, double displaced_mass_kg,
+                       double dt_nominal_s, const winded_face_model *model, winded_face **out, char *err,
+                       size_t err_len)
+{
+    if (!out) return wd_set_error(err, err_len, "out must not be NULL"), WINDED_ERR_ARGUMENT;
+    *out = NULL;
+    if (!opts) return wd_set_error(err, err_len, "opts must not be NULL"), WINDED_ERR_ARGUMENT;
+    int rc = check_options(opts, err, err_len);
+    if (rc) return rc;
+    if (!(opts->training_level >= 0 && opts->training_level <= 10)) return wd_set_error(err, err_len, "training level must be 0-10, got %g", opts->training_level), WINDED_ERR_ARGUMENT;
+    if (!(body_mass_kg >= 1 && body_mass_kg <= 1000)) return wd_set_error(err, err_len, "body mass must be 1-1000 kg, got %g", body_mass_kg), WINDED_ERR_ARGUMENT;
+    if (!(displaced_mass_kg >= 1 && displaced_mass_kg <= 2000)) return wd_set_error(err, err_len, "displaced mass must be 1-2000 kg, got %g", displaced_mass_kg), WINDED_ERR_ARGUMENT;
+    if (displaced_mass_kg < body_mass_kg * (1 - 1e-6)) return wd_set_error(err, err_len, "displaced mass (%g kg) must be at least the body mass (%g kg): it is the body plus its loads", displaced_mass_kg, body_mass_kg), WINDED_ERR_ARGUMENT;
+    if (!(dt_nominal_s >= 1e-4 && dt_nominal_s <= 10)) return wd_set_error(err, err_len, "dt_nominal_s must be 0.0001-10 s, got %g", dt_nominal_s), WINDED_ERR_ARGUMENT;
+    winded_face *f = calloc(1, sizeof *f);
+    if (!f) return wd_set_error(err, err_len, "out of memory"), WINDED_ERR_ARGUMENT;
+    wd_expression_init(&f->expr, opts, body_mass_kg, displaced_mass_kg, dt_nominal_s, model);
+    *out = f;
+    return WINDED_OK;
+}
+
+void winded_face_destroy(winded_face *f) { free(f); }
+const char *winded_face_error(const winded_face *f) { return f ? f->err : "NULL handle"; }
+
+int winded_face_push(winded_face *f, double power_w, const double regions[4], double work_j, double nhr, double rr,
+                     double epoc, double dt_s, winded_frame *out)
+{
+    if (!f) return WINDED_ERR_ARGUMENT;
+    if (!regions || !out) { wd_set_error(f->err, sizeof f->err, "power_w_by_region and out must not be NULL"); return WINDED_ERR_ARGUMENT; }
+    double v[9] = {power_w, regions[0], regions[1], regions[2], regions[3], work_j, nhr, rr, epoc};
+    static const char *names[9] = {"power_w", "power_w_by_region[0]", "power_w_by_region[1]", "power_w_by_region[2]",
+                                   "power_w_by_region[3]", "work_j", "nhr", "respiration_rate_bpm", "epoc_ml_kg"};
+    for (int i = 0; i < 9; i++)
+        if (!isfinite(v[i])) { wd_set_error(f->err, sizeof f->err, "live frame %s is not finite (%g); expected a finite number", names[i], v[i]); return WINDED_ERR_INPUT; }
+    if (!(dt_s >= 0 && dt_s <= 60)) { wd_set_error(f->err, sizeof f->err, "dt_s must be 0-60 s, got %g", dt_s); return WINDED_ERR_INPUT; }
+    wd_expr_frame ef;
+    wd_expression_push(&f->expr, power_w, regions, work_j, nhr, rr, epoc, dt_s, &ef);
+    out->t_s = f->expr.time_s;
+    memcpy(out->components, ef.comps, sizeof ef.comps);
+    out->breath_puff = ef.puff;
+    out->gulp = ef.gulp;
+    out->breath_cycle = ef.breath;
+    out->fired = ef.fired;
+    wd_to_arkit(ef.comps, ef.puff, ef.gulp, ef.breath, out->arkit);
+    return WINDED_OK;
+}
+
+struct winded_heart {
+    wd_heart_params p;
+    wd_heart_state s;
+    char err[WINDED_ERROR_LEN];
+};
+
+int winded_heart_create(const winded_options *opts, winded_heart **out, char *err, size_t err_len)
+{
+    if (!out) return wd_set_error(err, err_len, "out must not be NULL"), WINDED_ERR_ARGUMENT;
+    *out = NULL;
+    if (!opts) return wd_set_error(err, err_len, "opts must not be NULL"), WINDED_ERR_ARGUMENT;
+    winded_heart *h = calloc(1, sizeof *h);
+    if (!h) return wd_set_error(err, err_len, "out of memory"), WINDED_ERR_ARGUMENT;
+    int rc = wd_heart_params_init(&h->p, opts, err, err_len);
+    if (rc) { free(h); return rc; }
+    wd_heart_state_init(&h->s);
+    *out = h;
+    return WINDED_OK;
+}
+
+void winded_heart_destroy(winded_heart *h) { free(h); }
+const char *winded_heart_error(const winded_heart *h) { return h ? h->err : "NULL handle"; }
+
+int winded_heart_step(winded_heart *h, double power, double dt_s, double observed, double gain, winded_frame *out)
+{
+    if (!h) return WINDED_ERR_ARGUMENT;
+    if (!out) { wd_set_error(h->err, sizeof h->err, "out must not be NULL"); return WINDED_ERR_ARGUMENT; }
+    if (!(dt_s > 0 && dt_s <= 1e6)) { wd_set_error(h->err, sizeof h->err, "dt_s must be > 0 s (and at most 1e6), got %g", dt_s); return WINDED_ERR_INPUT; }
+    if (!(power >= 0 && isfinite(power))) { wd_set_error(h->err, sizeof h->err, "power_w_per_kg must be finite and >= 0, got %g", power); return WINDED_ERR_INPUT; }
+    if (isinf(observed) || (!isnan(gain) && !(gain >= 0 && gain <= 1))) { wd_set_error(h->err, sizeof h->err, "nhr_observed must be finite or NaN and steer_gain 0..1 or NaN"); return WINDED_ERR_INPUT; }
+    wd_heart_step(&h->s, power, dt_s, &h->p, observed, gain);
+    wd_phys_frame pf;
+    wd_phys_frame_of(&h->s, &h->p, &pf);
+    out->t_s = h->s.time_s;
+    out->nhr = pf.nhr;
+    out->hr_bpm = pf.hr_bpm;
+    out->vo2_ml_kg_min = pf.vo2;
+    out->respiration_rate_bpm = pf.resp_bpm;
+    out->fatigue = pf.fatigue;
+    out->epoc_ml_kg = pf.epoc;
+    out->energy_kcal = pf.energy;
+    out->power_w_per_kg = power;
+    return WINDED_OK;
+}

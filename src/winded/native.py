@@ -100,6 +100,18 @@ _SIGNATURES = {
                                              ctypes.POINTER(_P), ctypes.c_char_p, ctypes.c_size_t]),
     "winded_mapping_destroy": (None, [_P]),
     "winded_mapping_apply": (ctypes.c_int, [_P, ctypes.POINTER(Frame), _D, ctypes.c_int]),
+    "winded_face_create": (ctypes.c_int, [ctypes.POINTER(Options), ctypes.c_double, ctypes.c_double, ctypes.c_double,
+                                          _P, ctypes.POINTER(_P), ctypes.c_char_p, ctypes.c_size_t]),
+    "winded_face_destroy": (None, [_P]),
+    "winded_face_error": (ctypes.c_char_p, [_P]),
+    "winded_face_push": (ctypes.c_int, [_P, ctypes.c_double, _D, ctypes.c_double, ctypes.c_double, ctypes.c_double,
+                                        ctypes.c_double, ctypes.c_double, ctypes.POINTER(Frame)]),
+    "winded_heart_create": (ctypes.c_int, [ctypes.POINTER(Options), ctypes.POINTER(_P), ctypes.c_char_p,
+                                           ctypes.c_size_t]),
+    "winded_heart_destroy": (None, [_P]),
+    "winded_heart_error": (ctypes.c_char_p, [_P]),
+    "winded_heart_step": (ctypes.c_int, [_P, ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_double,
+                                         ctypes.POINTER(Frame)]),
 }
 
 _LIB = None
@@ -130,6 +142,13 @@ def load(path: Path | None = None):
     if path is None:
         _LIB = lib
     return lib
+
+
+def use(path) -> object:
+    """Load the library at `path` and make it the one `require()` returns (tests, bench)."""
+    global _LIB
+    _LIB = load(path)
+    return _LIB
 
 
 def require():
@@ -388,3 +407,65 @@ class NativePipeline:
         if getattr(self, "handle", None):
             self._lib.winded_character_destroy(self.handle)
             self.handle = None
+
+
+class _Handle:
+    """An owned library handle: created by `create(..., &h, err, n)`, freed by `destroy`."""
+
+    _destroy = ""
+    _error = ""
+
+    def _create(self, fn, *args):
+        self._lib = require()
+        err = ctypes.create_string_buffer(256)
+        h = _P()
+        rc = getattr(self._lib, fn)(*args, ctypes.byref(h), err, 256)
+        if rc:
+            raise ParameterError(f"native runtime: {err.value.decode()}")
+        self.handle = h
+        self.frame = Frame()
+
+    def _check(self, rc):
+        if rc:
+            raise InputError(getattr(self._lib, self._error)(self.handle).decode())
+
+    def __del__(self):
+        if getattr(self, "handle", None):
+            getattr(self._lib, self._destroy)(self.handle)
+            self.handle = None
+
+
+class NativeFace(_Handle):
+    """`StreamingExpression` on libwinded: push(mechanics values, physiology values, dt_s) -> Frame."""
+
+    _destroy, _error = "winded_face_destroy", "winded_face_error"
+
+    def __init__(self, character, *, body_mass_kg: float, displaced_mass_kg: float, dt_nominal_s: float = 1 / 60,
+                 face_model: NativeFaceModel | None = None):
+        self._opts = options_for(character)
+        self.face_model = face_model
+        self._create("winded_face_create", ctypes.byref(self._opts), float(body_mass_kg), float(displaced_mass_kg),
+                     float(dt_nominal_s), face_model.handle if face_model else None)
+        self._regions = np.zeros(4)
+
+    def push(self, power_w, regions, work_j, nhr, rr, epoc, dt_s) -> Frame:
+        self._regions[:] = regions
+        self._check(self._lib.winded_face_push(self.handle, float(power_w), _dptr(self._regions), float(work_j),
+                                               float(nhr), float(rr), float(epoc), float(dt_s),
+                                               ctypes.byref(self.frame)))
+        return self.frame
+
+
+class NativeHeart(_Handle):
+    """The physiology step on libwinded: step(power W/kg, dt_s, nhr_observed, steer_gain) -> Frame."""
+
+    _destroy, _error = "winded_heart_destroy", "winded_heart_error"
+
+    def __init__(self, character):
+        self._opts = options_for(character)
+        self._create("winded_heart_create", ctypes.byref(self._opts))
+
+    def step(self, power_w_per_kg, dt_s, nhr_observed=math.nan, steer_gain=math.nan) -> Frame:
+        self._check(self._lib.winded_heart_step(self.handle, float(power_w_per_kg), float(dt_s), float(nhr_observed),
+                                                float(steer_gain), ctypes.byref(self.frame)))
+        return self.frame

@@ -1,0 +1,38 @@
+"""Build libwinded (runtime/) for the tests: one CMake build per session into a temporary
+directory keyed by the sources' hash (so an edited source is never tested against a stale
+build), whatever was built in runtime/build."""
+from __future__ import annotations
+
+import functools
+import hashlib
+import tempfile
+from pathlib import Path
+
+from winded import native
+
+
+def source_hash() -> str:
+    h = hashlib.sha256()
+    for p in sorted(native.RUNTIME_DIR.rglob("*")):
+        if p.is_file() and "build" not in p.relative_to(native.RUNTIME_DIR).parts[:1]:
+            h.update(str(p.relative_to(native.RUNTIME_DIR)).encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def build_dir(kind: str = "release") -> Path:
+    return Path(tempfile.gettempdir()) / f"winded-runtime-{kind}-{source_hash()}"
+
+
+@functools.lru_cache(maxsize=None)
+def built(kind: str = "release", extra: tuple = ()) -> Path:
+    """The build directory of a configured and built runtime (CMake), built once per session."""
+    d = build_dir(kind)
+    native.build(d, build_type="Debug" if kind != "release" else "Release", extra=extra)
+    return d
+
+
+@functools.lru_cache(maxsize=None)
+def library():
+    """The ctypes library of the session's build, installed as winded.native's library."""
+    return native.use(built() / native.LIB_NAME)
