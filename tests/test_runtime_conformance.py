@@ -152,15 +152,16 @@ def test_measured_and_steered_heart_rate_through_the_pipeline(monkeypatch):
     assert abs(hr_seen[300] - 165.0) < 1e-9  # the measured rate replaced the model's
 
 
-def _session(fps, loops=90):
+def _session(fps, loops=90, rest_s=30.0, jacks=True):
     """A real chained session: a run looped 90 times, a rest, jumping jacks (mechanics and
     physiology per frame, as `winded animate` computes them)."""
     from winded.physiology import simulate
     from winded.pipeline import ClipSpec, prepare, session_mechanics
 
     ch = Character(person=Person(training_level=2), seed=17)
-    clips = [ClipSpec(path=MOCAP / "cmu_iclone" / "002_03.bvh", loop=loops, rest_after_s=30.0),
-             ClipSpec(path=MOCAP / "cmu_mb" / "13_29.bvh", loop=1)]
+    clips = [ClipSpec(path=MOCAP / "cmu_iclone" / "002_03.bvh", loop=loops, rest_after_s=rest_s)]
+    if jacks:
+        clips.append(ClipSpec(path=MOCAP / "cmu_mb" / "13_29.bvh", loop=1))
     mech, _ = session_mechanics(prepare(clips), ch, fps=fps)
     return ch, mech, simulate(mech.power_w_per_kg, mech.time_s, ch.person)
 
@@ -191,9 +192,9 @@ def _face_run(ch, mech, phys, *, engine=None, native_model=None, dt=None, cut=No
     return worst, fired_py, fired_nat
 
 
-@pytest.mark.parametrize("fps, loops, events", [(30.0, 90, 6), (120.0, 3, 0)])
+@pytest.mark.parametrize("fps, loops, events", [(30.0, 90, 6), (120.0, 10, 0)])
 def test_face_stage_over_a_long_session_same_values_and_event_times(fps, loops, events):
-    ch, mech, phys = _session(fps, loops)
+    ch, mech, phys = _session(fps, loops) if events else _session(fps, loops, rest_s=2.0, jacks=False)
     worst, fired_py, fired_nat = _face_run(ch, mech, phys, dt=1 / fps)
     assert worst <= TOL
     if events:  # the 4-minute session: puffs and gulps both fire
