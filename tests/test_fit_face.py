@@ -17,7 +17,7 @@ from winded.cli import main
 from winded.character import Character
 from winded.expression import express
 from winded.expression.learned import fit_face, load_face_model
-from winded.expression.sessions import build_dataset, load_session, write_face_csv
+from winded.capture import build_dataset, load_session, write_face_csv
 from winded.physiology import Person, simulate
 from winded.pipeline import ClipSpec, prepare, session_mechanics
 

@@ -38,6 +38,10 @@ Filter cut-off convention: `cutoff_hz` is the -3 dB point of the *whole* filter.
 so it is designed at cutoff_hz / 0.802 (Robertson & Dowling 2003, J Electromyogr Kinesiol
 13:569, correction for n passes of an order-N Butterworth: C = (2^(1/n) - 1)^(1/(2N)); n = 2,
 N = 2 gives 0.802; also in Winter 2009, Biomechanics and Motor Control of Human Movement).
+
+Size: one module because the offline `compute_mechanics` and the causal `StreamingMechanics`
+must share the energy, power and work code line for line (the live result is compared with the
+offline one on the same clip); splitting them would split that shared core from its two users.
 """
 from __future__ import annotations
 

@@ -26,7 +26,7 @@ def register(app: typer.Typer) -> None:
         char: Character = None,
     ):
         """Run the built-in workout (stand, walk, run, sprint, recover) and write every output."""
-        from winded.cli.animate import run_session
+        from winded.cli.common import run_session
         from winded.cli.common import workout_specs
         from winded.pipeline import HeartInputs, ReadOptions
 

@@ -48,7 +48,7 @@ def register(app: typer.Typer) -> None:
         from winded.cli.common import progress_sink
         from winded.errors import ParameterError
         from winded.expression.learned import DEFAULT_C_GRID, DEFAULT_GAMMA_GRID, fit_face
-        from winded.expression.sessions import build_dataset, load_session
+        from winded.capture import build_dataset, load_session
 
         if not 2 <= folds <= 50:
             raise ParameterError(f"--folds must be between 2 and 50, got {folds}")

@@ -84,7 +84,7 @@ def register(app: typer.Typer) -> None:
     ):
         """Segment energies, mechanical power (W, W/kg) and work of a clip, per frame, as CSV."""
         from winded.body import Loads, build_body
-        from winded.cli.animate import _bone_map, _skip, _unit
+        from winded.cli.common import bone_map_option, skip_option, unit_option
         from winded.errors import InputError, ParameterError, check_range
         from winded.export.curves import write_csv
         from winded.humanoid import map_humanoid
@@ -110,7 +110,7 @@ def register(app: typer.Typer) -> None:
             raise ParameterError(f"--trunk must be whole or split, got {trunk!r}")
         check_range("--cutoff-hz", cutoff_hz, 0.5, 50, unit="Hz")
         check_range("--window-s", window_s, 0.05, 600, unit="s")
-        bmap = _bone_map(bone_map)
+        bmap = bone_map_option(bone_map)
 
         if demo:
             from winded.motion.synth import workout
@@ -122,7 +122,7 @@ def register(app: typer.Typer) -> None:
 
             if not clip.is_file():
                 raise InputError(f"{clip}: no such clip file")
-            motion = load_bvh(clip, unit=_unit(unit), fps=fps, skip_frames=_skip(skip_frames))
+            motion = load_bvh(clip, unit=unit_option(unit), fps=fps, skip_frames=skip_option(skip_frames))
             if height is not None:
                 standing = motion.info.get("standing_height_m")
                 if not standing:

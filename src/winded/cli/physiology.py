@@ -84,7 +84,7 @@ def register(app: typer.Typer) -> None:
         """Heart rate, VO2, breathing, energy, EPOC and fatigue of a clip, per frame, as CSV."""
         import numpy as np
 
-        from winded.cli.animate import _unit
+        from winded.cli.common import unit_option
         from winded.errors import InputError, ParameterError, check_range
         from winded.export.curves import write_csv
         from winded.pipeline import ClipSpec, ReadOptions, prepare, session_mechanics
@@ -102,7 +102,7 @@ def register(app: typer.Typer) -> None:
         check_range("--hr-offset", hr_offset, -86400, 86400, unit="s")
         keys = None
         if nhr_key:
-            from winded.cli.animate import parse_nhr_keys
+            from winded.cli.common import parse_nhr_keys
 
             keys = np.asarray(parse_nhr_keys(nhr_key, None), dtype=float)
         if hr_recording is not None and keys is not None:
@@ -115,7 +115,7 @@ def register(app: typer.Typer) -> None:
             spec = ClipSpec(motion=workout(fps=30.0 if fps is None else fps), loop=loop, rest_after_s=rest_after)
         else:
             spec = ClipSpec(path=clip, loop=loop, rest_after_s=rest_after)
-        prepared = prepare([spec], read=ReadOptions(unit=_unit(unit), fps=fps if not demo else None))
+        prepared = prepare([spec], read=ReadOptions(unit=unit_option(unit), fps=fps if not demo else None))
         mech, _ = session_mechanics(prepared, char)
         steer = Steer.keyframes(keys[:, 0], keys[:, 1]) if keys is not None else None
         phys = simulate(mech.power_w_per_kg, mech.time_s, char.person, model=char.heart_model, steer=steer,

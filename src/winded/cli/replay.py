@@ -27,7 +27,7 @@ def register(app: typer.Typer) -> None:
         quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
     ):
         """Stream a BVH clip (or the built-in workout) as VMC bones, for testing a VMC chain."""
-        from winded.cli.animate import _bone_map, _skip, _unit
+        from winded.cli.common import bone_map_option, skip_option, unit_option
         from winded.errors import InputError, ParameterError
         from winded.humanoid import map_humanoid
         from winded.live.replay import parse_udp_url, replay, vmc_clip
@@ -44,8 +44,8 @@ def register(app: typer.Typer) -> None:
 
             if not clip.is_file():
                 raise InputError(f"{clip}: no such clip file")
-            motion = load_bvh(clip, unit=_unit(unit), fps=bvh_fps, skip_frames=_skip(skip_frames))
-        hmap = map_humanoid(motion.skeleton, bone_map=_bone_map(bone_map), source=str(clip or motion.source))
+            motion = load_bvh(clip, unit=unit_option(unit), fps=bvh_fps, skip_frames=skip_option(skip_frames))
+        hmap = map_humanoid(motion.skeleton, bone_map=bone_map_option(bone_map), source=str(clip or motion.source))
         vclip = vmc_clip(motion, hmap)
         stop = threading.Event()
         old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}

@@ -30,7 +30,7 @@ def _write_json(session, path, **_):
 
 def _write_glb(session, path, *, head=None, **_):
     from winded.export.gltf import write_glb
-    from winded.export.heads import procedural_head
+    from winded.export.heads.procedural import procedural_head
     write_glb(path, head if head is not None else procedural_head(), list(session.arkit_names),
               session.time_s, session.arkit_weights)
 

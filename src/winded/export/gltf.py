@@ -28,7 +28,7 @@ def glb_bytes(head, arkit_names, time_s, weights, *, name: str = "winded", morph
     """The .glb file as bytes; see `write_glb`."""
     import pygltflib as g
     from winded import __version__
-    from winded.export.heads import vertex_normals
+    from winded.export.heads.types import vertex_normals
     from winded.retarget import canonical_arkit_name
 
     t = np.asarray(time_s, dtype=np.float64)
@@ -137,7 +137,7 @@ def write_glb(path, head, arkit_names, time_s, weights, *, name: str = "winded",
 
 def read_glb_weights(path):
     """(target names, keyframe times (F,) s, weights (F, K)) of the first weights animation of a .glb."""
-    from winded.export.heads import _accessor, _gltf_blob, read_gltf
+    from winded.export.heads.gltf import _accessor, _gltf_blob, read_gltf
 
     path = Path(path)
     gltf = read_gltf(path)

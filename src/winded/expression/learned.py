@@ -205,8 +205,8 @@ def fit_face(data, *, C_grid=DEFAULT_C_GRID, gamma_grid=DEFAULT_GAMMA_GRID, epsi
              progress=None) -> FaceModel:
     """Train the four SVRs.
 
-    data : FaceDataset, or session folders (paths / `sessions.CaptureSession`) read with
-           `sessions.build_dataset`
+    data : FaceDataset (from capture-session folders: `winded.capture.build_dataset`, which sits
+           above the pipeline and so outside the expression stage)
     C_grid, gamma_grid : values searched (GridSearchCV, scoring RMSE)
     epsilon : SVR epsilon-tube half width, in normalized weight (0.02 = 2 % of full scale)
     n_splits : GroupKFold folds (at most the number of participants; >= 2 participants needed)
@@ -221,9 +221,8 @@ def fit_face(data, *, C_grid=DEFAULT_C_GRID, gamma_grid=DEFAULT_GAMMA_GRID, epsi
     from sklearn.svm import SVR
 
     if not isinstance(data, FaceDataset):
-        from winded.expression.sessions import build_dataset
-
-        data = build_dataset(data)
+        raise ParameterError(f"fit_face takes a FaceDataset, got {type(data).__name__}; "
+                             "build one from capture-session folders with winded.capture.build_dataset")
     C_grid = [float(c) for c in C_grid]
     gamma_grid = [float(g) for g in gamma_grid]
     if not C_grid or not gamma_grid or min(C_grid) <= 0 or min(gamma_grid) <= 0:

@@ -21,6 +21,10 @@ difference.  Sender time removes network jitter.  A gap is an interval over `gap
 two *received* frames (so frames superseded while this machine was busy are no gap); when
 no frame arrives for `gap_s`, the loop emits idle frames at `idle_hz` in which the body
 recovers at rest, and the next frame resumes without a jump (see winded.live.engine).
+
+Size: one module because `LiveServer` is one event loop whose receive, timing, gap, output and
+summary paths share its counters and clocks; the per-protocol codecs already live in `vmc` and
+`ws`, and the per-frame computation in `engine`.
 """
 from __future__ import annotations
 

@@ -20,6 +20,10 @@ Conventions (docs/motion.md):
 - World Y is up (the BVH convention); a rig that is Z-up inside (the RL_BoneRoot rigs of
   Character Creator) carries its -90 degree X rotation in the root channels and comes out
   Y-up from forward kinematics.
+
+Size: one module because the hierarchy parser, the motion-block reader and their error
+diagnosis share the header's byte offsets and line numbering (every error names its line), and
+`load_bvh`'s unit, frame-rate and T-pose decisions are the reader's own contract.
 """
 from __future__ import annotations
 

@@ -1,5 +1,9 @@
 """Capture sessions: the folder format for training the learned engine (docs/capture_sessions.md).
 
+This module sits above the pipeline (it runs the real motion, mechanics and physiology stages on
+each session to build the training features), so it lives beside `pipeline`, not inside the
+expression stage, which imports nothing above itself.
+
 One folder per session:
 
     session_dir/
