@@ -49,11 +49,14 @@ def test_outputs_agree(animated):
         np.testing.assert_allclose(np.interp(times, csv_t.time_s, col), weights[:, k], atol=1e-4, err_msg=name)
     take = read_livelink_csv(out / "winded.livelink.csv")
     assert take.names == tuple(ARKIT_NAMES) and not take.missing
-    # one row per frame; timecodes carry frames of the take's rate, so compare row by row
-    assert take.weights.shape == (len(csv_t.time_s), 52)
-    np.testing.assert_allclose(take.time_s, csv_t.time_s - csv_t.time_s[0], atol=1.5 / take.fps)
+    # rows at the app's 60 fps whatever the clip's rate: the curves at those whole frames
+    assert take.fps == 60
+    np.testing.assert_allclose(np.diff(take.time_s), 1 / 60, atol=1e-9)
+    assert take.time_s[-1] == pytest.approx(csv_t.time_s[-1] - csv_t.time_s[0], abs=1 / 60)
+    t_rel = csv_t.time_s - csv_t.time_s[0]
     for j, name in enumerate(ARKIT_NAMES):
-        np.testing.assert_allclose(take.weights[:, j], csv_t.columns[f"arkit_{name}"], atol=1e-4, err_msg=name)
+        np.testing.assert_allclose(take.weights[:, j], np.interp(take.time_s, t_rel, csv_t.columns[f"arkit_{name}"]),
+                                   atol=1e-4, err_msg=name)
     # the face moves: something other than zero in the effort shapes
     assert np.max(csv_t.columns["mouth_stretch"]) > 0.0
     assert (out / "winded.png").stat().st_size > 10_000

@@ -126,5 +126,6 @@ def test_export_command_writes_live_link_from_curves(tmp_path, rng):
     take = read_livelink_csv(out)
     assert take.fps == 60
     np.testing.assert_allclose(take.time_s, t, atol=1e-9)
-    np.testing.assert_allclose(take.weights[:, take.names.index("jawOpen")], cols["arkit_jawOpen"], atol=5e-7)
-    np.testing.assert_allclose(take.weights[:, take.names.index("browDownLeft")], cols["arkit_browDownLeft"], atol=5e-7)
+    # the JSON's rounded times put the 60 fps grid a hair off the samples: interpolation adds < 1e-6
+    np.testing.assert_allclose(take.weights[:, take.names.index("jawOpen")], cols["arkit_jawOpen"], atol=2e-6)
+    np.testing.assert_allclose(take.weights[:, take.names.index("browDownLeft")], cols["arkit_browDownLeft"], atol=2e-6)

@@ -78,7 +78,7 @@ def per_clip(values, n, name, default):
 
 
 def run_session(clip_specs, character, *, output: Path, formats, fps, head_path, heart, read,
-                method, cutoff_hz, plot, quiet, stem="winded", mapping_path=None):
+                method, cutoff_hz, plot, quiet, stem="winded", mapping_path=None, livelink_fps=60):
     """Shared by `animate` and `demo`: run, write, summarize."""
     from winded.cli.common import print_summary, progress_sink
     from winded.export import EXPORTERS, write_all
@@ -86,6 +86,9 @@ def run_session(clip_specs, character, *, output: Path, formats, fps, head_path,
     from winded.pipeline import animate
 
     out_dir, fmts, single = parse_output(output, formats)
+    if livelink_fps not in (30, 60):  # checked before the long work (winded.export.livelink.CSV_FPS)
+        from winded.errors import ParameterError
+        raise ParameterError(f"--livelink-fps must be 30 or 60, got {livelink_fps}")
     head = None
     if head_path is not None:
         from winded.export.heads import load_head
@@ -99,11 +102,11 @@ def run_session(clip_specs, character, *, output: Path, formats, fps, head_path,
                           cutoff_hz=cutoff_hz, mapping=mapping, progress=progress)
         progress("writing", 0.0)
         if single is not None:
-            EXPORTERS[fmts[0]].write(session, single, head=head)
+            EXPORTERS[fmts[0]].write(session, single, head=head, livelink_fps=livelink_fps)
             written = [single]
         else:  # all files or none: staged beside the folder, moved in when every one is written
             with atomic_folder(out_dir) as stage:
-                staged = write_all(session, stage, fmts, stem=stem, head=head)
+                staged = write_all(session, stage, fmts, stem=stem, head=head, livelink_fps=livelink_fps)
             written = [out_dir / p.name for p in staged]
         if plot is not None:
             EXPORTERS["plot"].write(session, plot)
@@ -125,6 +128,7 @@ def register(app: typer.Typer) -> None:
         fps: Annotated[Optional[float], typer.Option("--fps", help="Output frame rate, Hz (default: the first clip's).", rich_help_panel=OUT)] = None,
         head: Annotated[Optional[Path], typer.Option("--head", help="Your head: a GLB/glTF with ARKit morph targets, or a folder of OBJ shapes (ICT FaceKit layout).", rich_help_panel=OUT)] = None,
         plot: Annotated[Optional[Path], typer.Option("--plot", help="Also write a PNG plot here.", rich_help_panel=OUT)] = None,
+        livelink_fps: Annotated[int, typer.Option("--livelink-fps", help="Frame rate of the Live Link Face CSV: 60 (the app's default) or 30, whatever the session's rate.", rich_help_panel=OUT)] = 60,
         mapping: Annotated[Optional[Path], typer.Option("--mapping", help="JSON mapping of components/events to your rig's shape names (VRM expressions, studio names); adds rig_<name> curves to the CSV/JSON.", rich_help_panel=OUT)] = None,
         unit: Annotated[Optional[str], typer.Option("--unit", help="BVH length unit: cmu, cm, m, inch, mm or metres per unit (default: detected).", rich_help_panel=R)] = None,
         bvh_fps: Annotated[Optional[float], typer.Option("--bvh-fps", help="Override the BVH header's frame rate.", rich_help_panel=R)] = None,
@@ -156,7 +160,7 @@ def register(app: typer.Typer) -> None:
                             fit_recording=heart_fit_recording)
         run_session(specs, char, output=output, formats=formats, fps=fps, head_path=head, heart=heart,
                     read=read, method=method, cutoff_hz=cutoff_hz, plot=plot, quiet=quiet,
-                    mapping_path=mapping)
+                    mapping_path=mapping, livelink_fps=livelink_fps)
 
 
 def _unit(unit):

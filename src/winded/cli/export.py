@@ -63,18 +63,13 @@ def register(app: typer.Typer) -> None:
 
     @export.command("livelink")
     def livelink_cmd(curves: Curves, output: Output,
-                     fps: Annotated[Optional[float], typer.Option("--fps", help="Timecode frame rate, Hz (default: the curves').")] = None,
+                     fps: Annotated[int, typer.Option("--fps", help="Frame rate of the take: 60 (the app's default) or 30; the curves are resampled to it.")] = 60,
                      start: Annotated[float, typer.Option("--start", help="Timecode of the first row, s.")] = 0.0):
         """A Live Link Face CSV (Unreal's LiveLinkFace importer, Blender add-ons)."""
-        import numpy as np
-
         from winded.export.livelink import write_livelink_csv
 
         table = _read(curves)
         names, w = _arkit(table, curves)
-        if fps is None:
-            dt = float(np.median(np.diff(table.time_s))) if table.frame_count > 1 else 1 / 60
-            fps = round(1.0 / dt, 3)
         write_livelink_csv(output, table.time_s, w, fps=fps, names=names, start_s=start)
         _done(output, "Live Link Face CSV")
 

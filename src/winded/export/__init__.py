@@ -35,9 +35,10 @@ def _write_glb(session, path, *, head=None, **_):
               session.time_s, session.arkit_weights)
 
 
-def _write_livelink(session, path, **_):
+def _write_livelink(session, path, *, livelink_fps=60, **_):
     from winded.export.livelink import write_livelink_csv
-    write_livelink_csv(path, session.time_s, session.arkit_weights, fps=1.0 / session.dt_s)
+    # the app's rate whatever the session's (Unreal's importer knows only 30 and 60 fps)
+    write_livelink_csv(path, session.time_s, session.arkit_weights, fps=livelink_fps)
 
 
 def _write_blender(session, path, **_):
@@ -61,13 +62,15 @@ EXPORTERS: dict[str, Exporter] = {
 }
 
 
-def write_all(session, out_dir: str | Path, formats=None, *, stem: str = "winded", head=None) -> list[Path]:
-    """Write the chosen formats (default: all) into `out_dir`; returns the paths written."""
+def write_all(session, out_dir: str | Path, formats=None, *, stem: str = "winded", head=None,
+              livelink_fps: int = 60) -> list[Path]:
+    """Write the chosen formats (default: all) into `out_dir`; returns the paths written.
+    livelink_fps: the Live Link Face CSV's rate, 60 or 30."""
     out_dir = Path(out_dir)
     written = []
     for name in formats or EXPORTERS:
         exp = EXPORTERS[name]
         path = out_dir / f"{stem}{exp.suffix}"
-        exp.write(session, path, head=head)
+        exp.write(session, path, head=head, livelink_fps=livelink_fps)
         written.append(path)
     return written

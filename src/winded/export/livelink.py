@@ -7,15 +7,19 @@ Layout (DESIGN.md section 5)::
     LeftEyeYaw,LeftEyePitch,LeftEyeRoll,RightEyeYaw,RightEyePitch,RightEyeRoll
     00:00:00:00.000,61,0.000000,...
 
-* Columns after BlendShapeCount follow Unreal's ``EARFaceBlendShape`` enum order (indices 0-60,
-  AugmentedReality module): the 52 ARKit shapes in PascalCase, then the head and eye rotations.
-  winded has no head or eye tracking, so those nine are written as 0.
+* Columns after BlendShapeCount are the app's (CSV_COLUMNS): the 52 ARKit shapes in PascalCase
+  in Unreal's ``EARFaceBlendShape`` order except ``JawRight,JawLeft`` and ``MouthRight,MouthLeft``
+  (the app's CSV swaps those two pairs against its packets), then the head and eye rotations.
+  Offline, the head and eye rotations are written as 0.
+* Rows at exactly 60 (or 30) fps, the app's rates, whatever the session's rate: Unreal's
+  importer infers 30 or 60 from the timecodes, and a 120 fps take would be misread.
 * ``Timecode`` is ``HH:MM:SS:FF.fff``: FF is the frame inside the second at the take's frame
-  rate and ``.fff`` the sub-frame fraction, so any time is exact to 1/1000 of a frame.
+  rate and ``.fff`` the sub-frame fraction (000 for winded's rows: every row is a whole frame).
 * ``BlendShapeCount`` is 61 (52 shapes + 9 rotations), as the app writes it.
 * Weights 0..1 with 6 decimals.
 
-Readers parse by header name (any ARKit spelling), never by position.  Written by hand on
+winded's reader parses by header name (any ARKit spelling); the app's order also serves readers
+that go by position (Blender add-ons).  Written by hand on
 numpy: the layout is a fixed CSV and no library writes it.
 """
 from __future__ import annotations
@@ -32,9 +36,12 @@ from winded.export.atomic import atomic_write_text
 BLEND_SHAPE_COUNT = 61
 ROTATION_NAMES = ("HeadYaw", "HeadPitch", "HeadRoll", "LeftEyeYaw", "LeftEyePitch", "LeftEyeRoll",
                   "RightEyeYaw", "RightEyePitch", "RightEyeRoll")
-# Unreal Engine AugmentedReality module, enum EARFaceBlendShape (0..51), the column order of
-# the Live Link Face app's CSV takes.
-LIVELINK_ORDER = (
+# The app's 61 values in Unreal's EARFaceBlendShape enum order (AugmentedReality module,
+# ARTypes.h; indices 0-60): the order of the app's UDP packets, which Unreal's remote listener
+# reads index by index (AppleARKitLiveLinkSource.cpp, FAppleARKitLiveLinkRemoteListener::Tick),
+# and of PyPI's pylivelinkface (FaceBlendShape).  The one table both the packet code
+# (winded.live.livelink) and the CSV writer below use.
+LIVELINK_NAMES = (
     "EyeBlinkLeft", "EyeLookDownLeft", "EyeLookInLeft", "EyeLookOutLeft", "EyeLookUpLeft",
     "EyeSquintLeft", "EyeWideLeft", "EyeBlinkRight", "EyeLookDownRight", "EyeLookInRight",
     "EyeLookOutRight", "EyeLookUpRight", "EyeSquintRight", "EyeWideRight", "JawForward", "JawLeft",
@@ -45,7 +52,29 @@ LIVELINK_ORDER = (
     "MouthLowerDownRight", "MouthUpperUpLeft", "MouthUpperUpRight", "BrowDownLeft", "BrowDownRight",
     "BrowInnerUp", "BrowOuterUpLeft", "BrowOuterUpRight", "CheekPuff", "CheekSquintLeft",
     "CheekSquintRight", "NoseSneerLeft", "NoseSneerRight", "TongueOut",
-)
+) + ROTATION_NAMES
+# The app's CSV takes differ from its packets in two places: "...,JawForward,JawRight,JawLeft,
+# JawOpen,...,MouthPucker,MouthRight,MouthLeft,..." (the header of real Live Link Face takes, as
+# the Blender importers that read them by position hard-code it, e.g. nmfisher's
+# blender_livelinkface LIVE_LINK_FACE_HEADER).  Readers by position need exactly that order.
+_CSV_SWAPS = (("JawLeft", "JawRight"), ("MouthLeft", "MouthRight"))
+
+
+def _csv_columns() -> tuple:
+    cols = list(LIVELINK_NAMES)
+    for a, b in _CSV_SWAPS:
+        i, j = cols.index(a), cols.index(b)
+        cols[i], cols[j] = cols[j], cols[i]
+    return tuple(cols)
+
+
+CSV_COLUMNS = _csv_columns()
+"""The 61 value columns of the app's CSV, after Timecode and BlendShapeCount."""
+LIVELINK_ORDER = CSV_COLUMNS[:52]
+"""The 52 blend-shape columns of the app's CSV (PascalCase ARKit names)."""
+CSV_FPS = (30, 60)
+"""The app records at 30 or 60 fps, and Unreal's LiveLinkFaceImporter infers one of these two
+from the timecodes (InferFrameRate: 60 when any frame field exceeds 30, else 30)."""
 _TIMECODE = re.compile(r"^(\d{2,}):(\d{2}):(\d{2}):(\d+)(?:\.(\d+))?$")
 
 
@@ -102,18 +131,54 @@ def parse_timecode(code: str, fps: float) -> float:
     return hh * 3600 + mm * 60 + ss + (ff + frac) / fps
 
 
-def write_livelink_csv(path, time_s, arkit_weights, fps: float, *, names=None, start_s: float = 0.0) -> None:
-    """Write a Live Link Face CSV take, atomically.
+def arkit_columns(order) -> np.ndarray:
+    """Index into winded.retarget.ARKIT_NAMES of each of the first 52 names of `order`
+    (LIVELINK_NAMES or CSV_COLUMNS): `weights[:, arkit_columns(order)]` reorders (F, 52) curves."""
+    from winded.retarget import ARKIT_NAMES
 
-    time_s : (F,) s, increasing; row timecodes are ``start_s + time_s - time_s[0]``.
+    where = {n: k for k, n in enumerate(ARKIT_NAMES)}
+    return np.array([where[_camel(p)] for p in order[:52]])
+
+
+def resample_to_fps(time_s, values, fps: float, *, start_s: float = 0.0):
+    """Curves at any (even irregular) times -> (t (N,), values (N, K)) on the grid start_s + k/fps
+    spanning time_s, by linear interpolation (every column at once)."""
+    t = np.asarray(time_s, dtype=np.float64)
+    v = np.asarray(values, dtype=np.float64)
+    if t.size == 0:
+        return np.zeros(0), v.reshape(0, v.shape[1] if v.ndim == 2 else 0)
+    n = int(np.floor((t[-1] - t[0]) * fps + 1e-6)) + 1
+    k = np.arange(n)
+    t_rel = k / fps
+    src = t - t[0]
+    i1 = np.clip(np.searchsorted(src, t_rel, side="left"), 1, max(t.size - 1, 1))
+    if t.size == 1:
+        return start_s + t_rel, np.repeat(v, n, axis=0)
+    i0 = i1 - 1
+    span = src[i1] - src[i0]
+    a = np.clip((t_rel - src[i0]) / span, 0.0, 1.0)[:, None]
+    return start_s + t_rel, v[i0] * (1.0 - a) + v[i1] * a
+
+
+def write_livelink_csv(path, time_s, arkit_weights, fps: float = 60, *, names=None, start_s: float = 0.0,
+                       rotations=None) -> None:
+    """Write a Live Link Face CSV take as the app does, atomically.
+
+    time_s : (F,) s, strictly increasing, any rate (even irregular): the curves are resampled
+        (linear interpolation) onto frames of exactly 1/fps s from the first time, so each row's
+        timecode is a whole frame (``FF.000``) that a 30/60 fps reader maps back exactly.
     arkit_weights : (F, K) 0..1 (clipped), columns named by `names` (any ARKit spelling;
         default winded.retarget.ARKIT_NAMES, K = 52).  Shapes not given are written as 0.
-    fps : timecode frame rate, Hz (the FF field counts frames of 1/fps s), 1..1000.
+    fps : 60 (the app's default) or 30.
+    start_s : the first row's timecode, s (>= 0).
+    rotations : optional (F, 9) head and eye yaw/pitch/roll (ROTATION_NAMES order, radians as
+        the app writes them); default 0.
     """
     from winded.retarget import ARKIT_NAMES, canonical_arkit_name
 
-    if not (np.isfinite(fps) and 1 <= fps <= 1000):
-        raise ParameterError(f"Live Link fps must be between 1 and 1000 Hz, got {fps!r}")
+    if fps not in CSV_FPS:
+        raise ParameterError(f"Live Link fps must be 30 or 60 (the app's rates, the only ones Unreal's "
+                             f"LiveLinkFaceImporter infers), got {fps!r}")
     if not (np.isfinite(start_s) and start_s >= 0):
         raise ParameterError(f"Live Link start_s must be >= 0 s, got {start_s!r}")
     t = np.asarray(time_s, dtype=np.float64)
@@ -125,22 +190,25 @@ def write_livelink_csv(path, time_s, arkit_weights, fps: float, *, names=None, s
         raise ParameterError("Live Link time_s must be strictly increasing")
     if np.isnan(w).any():
         raise ParameterError("Live Link weights contain NaN; expected numbers in 0..1")
+    rot = np.zeros((t.size, len(ROTATION_NAMES))) if rotations is None else np.asarray(rotations, dtype=np.float64)
+    if rot.shape != (t.size, len(ROTATION_NAMES)) or not np.isfinite(rot).all():
+        raise ParameterError(f"Live Link rotations must be finite, (frames, 9) = ({t.size}, 9), got {rot.shape}")
     column_of = {}
     for k, n in enumerate(names):
         c = canonical_arkit_name(n)
         if c is None:
             raise ParameterError(f"Live Link: {n!r} is not an ARKit blend-shape name")
         column_of[c] = k
-    out = np.zeros((t.size, len(LIVELINK_ORDER)))
-    for j, pascal in enumerate(LIVELINK_ORDER):
+    shapes = np.zeros((t.size, 52))
+    for j, pascal in enumerate(CSV_COLUMNS[:52]):
         k = column_of.get(_camel(pascal))
         if k is not None:
-            out[:, j] = w[:, k]
-    out = np.clip(out, 0.0, 1.0)
-    rel = (t - t[0] if t.size else t) + start_s
-    codes = format_timecode(rel, fps)
-    values = np.concatenate([out, np.zeros((t.size, len(ROTATION_NAMES)))], axis=1)
-    header = ",".join(("Timecode", "BlendShapeCount") + LIVELINK_ORDER + ROTATION_NAMES)
+            shapes[:, j] = w[:, k]
+    # the rotations follow the shapes in both orders (CSV_COLUMNS[52:] == ROTATION_NAMES)
+    t_out, values = resample_to_fps(t, np.concatenate([np.clip(shapes, 0.0, 1.0), rot], axis=1), fps,
+                                    start_s=start_s)
+    codes = format_timecode(t_out, fps)
+    header = ",".join(("Timecode", "BlendShapeCount") + CSV_COLUMNS)
     row = "%s," + str(BLEND_SHAPE_COUNT) + "," + ",".join(["%.6f"] * values.shape[1])  # one %-format per row
     rows = [row % (c, *r) for c, r in zip(codes.tolist(), values.tolist())]
     atomic_write_text(path, header + "\n" + "".join(r + "\n" for r in rows))
