@@ -279,10 +279,11 @@ def test_exports_read_back(server, tmp_path):
             k = names.index("mouthStretchLeft")
             np.testing.assert_allclose(w[:, k], np.interp(times, session.time_s, session.arkit_weights[:, arkit.index("mouthStretchLeft")]), atol=1e-4)
         elif fmt == "livelink":
-            take = read_livelink_csv(path)
-            assert take.weights.shape == (len(session.time_s), 52)
+            take = read_livelink_csv(path)  # at the app's 60 fps, whatever the session's rate
+            assert take.fps == 60 and take.time_s[-1] == pytest.approx(session.time_s[-1] - session.time_s[0], abs=1 / 60)
             k = list(take.names).index("jawOpen")
-            np.testing.assert_allclose(take.weights[:, k], session.arkit_weights[:, arkit.index("jawOpen")], atol=2e-3)
+            ref = np.interp(take.time_s, session.time_s - session.time_s[0], session.arkit_weights[:, arkit.index("jawOpen")])
+            np.testing.assert_allclose(take.weights[:, k], ref, atol=2e-3)
         else:
             assert "bpy" in data.decode()
 
