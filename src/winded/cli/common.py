@@ -135,13 +135,16 @@ def per_clip(values, n, name, default):
 
 
 def run_session(clip_specs, character, *, output: Path, formats, fps, head_path, heart, read,
-                method, cutoff_hz, plot, quiet, stem="winded", mapping_path=None):
+                method, cutoff_hz, plot, quiet, stem="winded", mapping_path=None, livelink_fps=60):
     """Shared by `animate` and `demo`: run, write, summarize."""
     from winded.export import EXPORTERS, write_all
     from winded.export.atomic import atomic_folder
     from winded.pipeline import animate
 
     out_dir, fmts, single = parse_output(output, formats)
+    if livelink_fps not in (30, 60):  # checked before the long work (winded.export.livelink.CSV_FPS)
+        from winded.errors import ParameterError
+        raise ParameterError(f"--livelink-fps must be 30 or 60, got {livelink_fps}")
     head = None
     if head_path is not None:
         from winded.export.heads import load_head
@@ -155,11 +158,11 @@ def run_session(clip_specs, character, *, output: Path, formats, fps, head_path,
                           cutoff_hz=cutoff_hz, mapping=mapping, progress=progress)
         progress("writing", 0.0)
         if single is not None:
-            EXPORTERS[fmts[0]].write(session, single, head=head)
+            EXPORTERS[fmts[0]].write(session, single, head=head, livelink_fps=livelink_fps)
             written = [single]
         else:  # all files or none: staged beside the folder, moved in when every one is written
             with atomic_folder(out_dir) as stage:
-                staged = write_all(session, stage, fmts, stem=stem, head=head)
+                staged = write_all(session, stage, fmts, stem=stem, head=head, livelink_fps=livelink_fps)
             written = [out_dir / p.name for p in staged]
         if plot is not None:
             EXPORTERS["plot"].write(session, plot)
@@ -167,6 +170,9 @@ def run_session(clip_specs, character, *, output: Path, formats, fps, head_path,
     if not quiet:
         print_summary(session.summary(), written)
     return session
+
+
+
 
 
 def unit_option(unit):
