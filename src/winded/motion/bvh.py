@@ -3,9 +3,10 @@
 Written by hand because no well-kept library reads BVH both correctly and fast: `bvhio`
 (the PyPI peer) builds Python objects per joint per frame (0.5 s to parse the largest shared
 clip, 6 s for its hierarchy; bench/mechanics.py), and the `bvh` package is pure Python too.
-Here the header (a few hundred lines) is read line by line and the motion block by numpy's C
-text reader in one call; only when that fails, or the shape is not Frames x channels, are
-the rows re-read with vectorized token counts per line to name the offending line.
+Here the header (a few hundred lines) is read line by line and the motion block by a vectorized
+bulk number reader (`winded.motion.numtext`, float()'s values in a few numpy passes); only when
+that fails, or the shape is not Frames x channels, are the rows re-read with vectorized token
+counts per line to name the offending line.
 
 Conventions (docs/motion.md):
 - Rotation channels are applied in the order listed, intrinsically: "Zrotation Yrotation
@@ -23,7 +24,6 @@ Conventions (docs/motion.md):
 """
 from __future__ import annotations
 
-import io
 import math
 import re
 import warnings
@@ -34,6 +34,7 @@ import numpy as np
 
 from winded.errors import InputError, ParameterError
 from winded.motion.fk import forward_kinematics_joint_major
+from winded.motion.numtext import read_rows
 from winded.motion.types import Motion, Skeleton
 from winded.motion.units import detect_unit, parse_unit
 
@@ -302,26 +303,20 @@ def _read_motion(data: bytes, pos: int, h: _Header, path: str):
         raise InputError(f"{path}:{ft_line}: Frame Time: {ft_txt!r}; expected seconds per frame between "
                          "1e-05 and 10 (e.g. 0.0083333 for 120 fps)")
     n_ch = sum(len(c) for c in h.channels)
-    block = data[pos:]
     first_line = ft_line + 1
 
-    values = None
-    try:
-        # numpy's C text reader: ~2x faster than np.fromstring and checks that every row has
-        # the same number of columns.  Anything unexpected is re-diagnosed below, line by line.
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # "empty input" warnings: handled by the shape check
-            values = np.loadtxt(io.BytesIO(block), dtype=np.float64, comments=None, ndmin=2)
-    except ValueError:
-        values = None
-    if values is None or values.shape != (n_frames, n_ch):
+    # one vectorized pass over the whole block (motion/numtext.py): float()'s values, None when
+    # anything is unexpected, which is then re-diagnosed below, line by line
+    values = read_rows(data, pos, n_frames, n_ch)
+    if values is None:
+        block = data[pos:]
         _diagnose_rows(block, n_frames, n_ch, first_line, frames_line, path)
         raise InputError(f"{path}:{first_line}: motion rows could not be read as {n_frames} x {n_ch} numbers; "
                          "expected one row of numbers per frame")  # not reached: _diagnose_rows raises
     finite = np.isfinite(values)
     if not finite.all():
         r, c = np.argwhere(~finite)[0]
-        counts, _ = _token_lines(block)
+        counts, _ = _token_lines(data[pos:])
         row_lines = np.flatnonzero(counts)
         raise InputError(f"{path}:{first_line + row_lines[r]}: value {float(values[r, c])!r} in frame {r + 1} "
                          f"({_channel_label(h, int(c))}); expected finite numbers")
