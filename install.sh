@@ -6,6 +6,14 @@ set -euo pipefail
 cd "$(dirname "$0")"
 test_deps=0
 [ "${1:-}" = "--test" ] && test_deps=1
+# the native runtime's checks (tests/test_runtime_safety.py): clang with its sanitizer and
+# libFuzzer runtimes, valgrind (Debian packages)
+if [ "$test_deps" = 1 ] && { ! command -v clang >/dev/null 2>&1 || ! command -v valgrind >/dev/null 2>&1 \
+    || ! ls /usr/lib/llvm-*/lib/clang/*/lib/linux/libclang_rt.fuzzer-*.a >/dev/null 2>&1; }; then
+  echo "install: clang, compiler-rt and valgrind (Debian) for the native runtime's sanitizer, fuzz and memcheck tests" >&2
+  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq clang libclang-rt-dev valgrind cmake >/dev/null) \
+    || { echo "install: could not install clang/valgrind" >&2; exit 1; }
+fi
 if [ "$test_deps" = 1 ] && ! command -v chromium >/dev/null 2>&1; then
   echo "install: chromium (Debian) for the browser tests" >&2
   (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
@@ -24,4 +32,13 @@ if [ "$test_deps" = 1 ]; then
   .venv-bpy/bin/python -m pip install --quiet --disable-pip-version-check "bpy==5.0.1"
 else
   python3 -m pip install --quiet --disable-pip-version-check -e .
+fi
+# libwinded, the live pipeline as a C library (runtime/, docs/runtime.md): built when a C
+# compiler and CMake are there; winded live uses it then (--runtime), and works without it
+if command -v cmake >/dev/null 2>&1 && { command -v cc >/dev/null 2>&1 || command -v gcc >/dev/null 2>&1 || command -v clang >/dev/null 2>&1; }; then
+  echo "install: native runtime (runtime/ -> runtime/build/libwinded.so)" >&2
+  cmake -S runtime -B runtime/build -DCMAKE_BUILD_TYPE=Release >/dev/null
+  cmake --build runtime/build -j2 >/dev/null
+else
+  echo "install: no C compiler or CMake: the native runtime (libwinded) is not built; winded runs on Python alone" >&2
 fi

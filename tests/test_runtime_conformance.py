@@ -68,6 +68,9 @@ def _compare(py, nat, where):
     for e in ("breath_puff", "gulp"):
         assert abs(py.events.get(e, 0.0) - nat.events[e]) <= TOL, f"{where}: event {e}"
     assert py.at_rest == nat.at_rest and abs(py.t_s - nat.t_s) <= 1e-9, where
+    assert (py.joints_m is None) == (nat.joints_m is None), where
+    if py.joints_m is not None:
+        assert float(np.max(np.abs(py.joints_m - nat.joints_m))) <= TOL, f"{where}: joints"
 
 
 CASES = {

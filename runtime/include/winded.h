@@ -90,7 +90,9 @@ typedef struct winded_info {
     int n_bones, n_segments;
     double stature_estimate_m, scale, body_mass_kg, displaced_mass_kg;
     long frames, gaps, rejected_frames;
-    size_t bytes; /* memory of the handle */
+    int in_gap;       /* idle() moved the clock on since the last frame */
+    double t_last_s;  /* time of the last frame or idle step (NaN before the first) */
+    size_t bytes;     /* memory of the handle */
 } winded_info;
 
 typedef struct winded_character winded_character;
@@ -138,6 +140,8 @@ WINDED_API int winded_character_push_world(winded_character *ch, const double *p
                                            int gap, winded_frame *out);
 /* No frame: advance to t_s at rest (the body recovers); the host calls it while the stream is silent. */
 WINDED_API int winded_character_idle(winded_character *ch, double t_s, winded_frame *out);
+/* World positions (n_bones x 3, m, after the height rescale) of the last pushed pose. */
+WINDED_API int winded_character_joints(const winded_character *ch, double *out, int n_out);
 /* Run-time changes, between frames. */
 WINDED_API int winded_character_set_expressiveness(winded_character *ch, const double expressiveness[4]);
 /* A measured heart rate (e.g. a wearable), bpm: replaces the model's NHR from the next step on

@@ -70,7 +70,7 @@ struct winded_character {
     winded_options opts;
     int n, mode;
     int bones[WINDED_N_BONES], parents[WINDED_N_BONES], child[WINDED_N_BONES], dir_ok[WINDED_N_BONES];
-    double rest_local[WINDED_N_BONES * 3], rest_dirs[WINDED_N_BONES * 3], last_rot[WINDED_N_BONES * 4];
+    double rest_local[WINDED_N_BONES * 3], last_pos[WINDED_N_BONES * 3], rest_dirs[WINDED_N_BONES * 3], last_rot[WINDED_N_BONES * 4];
     double stature, scale;
     wd_body body;
     wd_mechanics mech;
@@ -220,6 +220,8 @@ int winded_character_info(const winded_character *ch, winded_info *info)
     info->frames = ch->frames;
     info->gaps = ch->gaps;
     info->rejected_frames = ch->mech.rejected;
+    info->in_gap = ch->in_gap;
+    info->t_last_s = ch->have_t ? ch->t_last : NAN;
     info->bytes = sizeof *ch;
     return WINDED_OK;
 }
@@ -333,6 +335,7 @@ static int push_world_scaled(winded_character *ch, const double *pos, const doub
         }
     }
     wd_mech_frame mech;
+    memcpy(ch->last_pos, pos, (size_t)ch->n * 3 * sizeof(double));
     wd_mechanics_push(&ch->mech, pos, rot, t, &mech);
     advance(ch, t, &mech, 0);
     ch->frames++;
@@ -433,6 +436,13 @@ int winded_character_idle(winded_character *ch, double t_s, winded_frame *out)
     if (!ch->in_gap) { ch->in_gap = 1; ch->gaps++; }
     rest_until(ch, t_s);
     if (out) *out = ch->last_out;
+    return WINDED_OK;
+}
+
+int winded_character_joints(const winded_character *ch, double *out, int n_out)
+{
+    if (!ch || !out || n_out < 3 * ch->n) return WINDED_ERR_ARGUMENT;
+    memcpy(out, ch->last_pos, (size_t)ch->n * 3 * sizeof(double));
     return WINDED_OK;
 }
 

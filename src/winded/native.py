@@ -63,7 +63,8 @@ class Info(ctypes.Structure):
     _fields_ = [("n_bones", ctypes.c_int), ("n_segments", ctypes.c_int), ("stature_estimate_m", ctypes.c_double),
                 ("scale", ctypes.c_double), ("body_mass_kg", ctypes.c_double),
                 ("displaced_mass_kg", ctypes.c_double), ("frames", ctypes.c_long), ("gaps", ctypes.c_long),
-                ("rejected_frames", ctypes.c_long), ("bytes", ctypes.c_size_t)]
+                ("rejected_frames", ctypes.c_long), ("in_gap", ctypes.c_int), ("t_last_s", ctypes.c_double),
+                ("bytes", ctypes.c_size_t)]
 
 
 _P = ctypes.c_void_p
@@ -82,6 +83,7 @@ _SIGNATURES = {
                                                    ctypes.POINTER(Frame)]),
     "winded_character_push_world": (ctypes.c_int, [_P, _D, _D, ctypes.c_double, ctypes.c_int, ctypes.POINTER(Frame)]),
     "winded_character_idle": (ctypes.c_int, [_P, ctypes.c_double, ctypes.POINTER(Frame)]),
+    "winded_character_joints": (ctypes.c_int, [_P, _D, ctypes.c_int]),
     "winded_character_set_expressiveness": (ctypes.c_int, [_P, _D]),
     "winded_character_set_measured_hr": (ctypes.c_int, [_P, ctypes.c_double]),
     "winded_character_set_nhr_target": (ctypes.c_int, [_P, ctypes.c_double, ctypes.c_double]),
@@ -303,7 +305,11 @@ class NativePipeline:
         self.handle = h
         self._frame = Frame()
         self._late_bones_told = False
-        self.t_last_s = None
+        from winded.live.vmc import present_parents
+
+        self.parents = present_parents(self.bones)
+        i = self.info()
+        self.stature_estimate_m, self.scale = i["stature_estimate_m"], i["scale"]
 
     @classmethod
     def from_first_frame(cls, character, frame, *, gap_s: float = 0.5, on_notice=None):
@@ -323,6 +329,20 @@ class NativePipeline:
             msg = self._lib.winded_character_error(self.handle).decode()
             raise InputError(f"live frame: {msg}")
 
+    @property
+    def t_last_s(self) -> float | None:
+        t = self.info()["t_last_s"]
+        return None if math.isnan(t) else t
+
+    @property
+    def in_gap(self) -> bool:
+        return bool(self.info()["in_gap"])
+
+    def _joints(self) -> np.ndarray:
+        out = np.zeros((len(self.bones), 3))
+        self._lib.winded_character_joints(self.handle, _dptr(out), out.size)
+        return out
+
     def _live(self, with_joints=None):
         from winded.live.engine import LiveFrame
 
@@ -338,6 +358,13 @@ class NativePipeline:
             raise InputError(f"live frame: mode {frame.kind!r} after a stream that started in mode {self.mode!r}; "
                              f"expected one mode per session")
         idx = self._idx
+        if not self._late_bones_told and int(np.count_nonzero(frame.present)) > len(idx):
+            from winded.live.vmc import UNITY_BONES, UNITY_INDEX
+
+            late = [b for b in UNITY_BONES if frame.present[UNITY_INDEX[b]] and b not in self.bones]
+            self._late_bones_told = True
+            self.on_notice(f"bone(s) {', '.join(late[:10])} appeared after the stream started and are ignored "
+                           f"(the skeleton is fixed by the first frame; restart winded live to use them)")
         g = -1 if gap is None else int(bool(gap))
         if self.mode == "local":
             lp = np.array(frame.local_positions_m[idx], dtype=float)
@@ -352,14 +379,12 @@ class NativePipeline:
                                                        None if rr is None else _dptr(rr), float(t_s), g,
                                                        ctypes.byref(self._frame))
             self._check(rc)
-            self.t_last_s = float(t_s)
-            return self._live()
+            return self._live(with_joints=self._joints())
         pos = np.ascontiguousarray(frame.local_positions_m[idx], dtype=float)
         rot = np.ascontiguousarray(frame.local_rotations_xyzw[idx], dtype=float)
         self._check(self._lib.winded_character_push_world(self.handle, _dptr(pos), _dptr(rot), float(t_s), g,
                                                           ctypes.byref(self._frame)))
-        self.t_last_s = float(t_s)
-        return self._live(with_joints=pos)
+        return self._live(with_joints=self._joints())
 
     def push_world(self, positions_m, rotations_xyzw, t_s: float, *, gap: bool | None = None):
         pos = np.ascontiguousarray(positions_m, dtype=float)
@@ -367,8 +392,7 @@ class NativePipeline:
         g = -1 if gap is None else int(bool(gap))
         self._check(self._lib.winded_character_push_world(self.handle, _dptr(pos), None if rot is None else _dptr(rot),
                                                           float(t_s), g, ctypes.byref(self._frame)))
-        self.t_last_s = float(t_s)
-        return self._live(with_joints=pos)
+        return self._live(with_joints=self._joints())
 
     def idle(self, t_s: float):
         self._check(self._lib.winded_character_idle(self.handle, float(t_s), ctypes.byref(self._frame)))

@@ -38,6 +38,7 @@ def register(app: typer.Typer) -> None:
         duration: Annotated[Optional[float], typer.Option("--duration", help="Stop after this many seconds (default: run until Ctrl-C).", rich_help_panel=NET)] = None,
         summary_json: Annotated[Optional[Path], typer.Option("--summary-json", help="Also write the final summary as JSON here.", rich_help_panel=NET)] = None,
         allow_origin: Annotated[Optional[List[str]], typer.Option("--allow-origin", help="Web page origin allowed to open the ws:// servers, repeatable, e.g. http://studio.local:8080 (or * for any). Pages on this machine are always allowed; programs (no Origin header) too.", rich_help_panel=NET)] = None,
+        runtime: Annotated[str, typer.Option("--runtime", help="Pipeline implementation: native (libwinded, the C library in runtime/, same results), python (the reference), or auto: native when it is built.", rich_help_panel=NET)] = "auto",
         quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Only the final summary.")] = False,
         char: Character = None,
     ):
@@ -58,7 +59,8 @@ def register(app: typer.Typer) -> None:
                 sys.stderr.write(f"winded live: {text}\n")
                 sys.stderr.flush()
 
-        server = LiveServer(char, cfg, on_notice=notice)
+        factory = _engine_factory(runtime, char, cfg, notice)
+        server = LiveServer(char, cfg, on_notice=notice, engine_factory=factory)
         server.start()
         stop = threading.Event()
 
@@ -72,7 +74,8 @@ def register(app: typer.Typer) -> None:
             timer.daemon = True
             timer.start()
         outs = ", ".join(cfg.outputs)
-        notice(f"listening on {server.input_kind}://{server.input_address[0]}:{server.input_address[1]}, sending to {outs}; Ctrl-C stops")
+        notice(f"listening on {server.input_kind}://{server.input_address[0]}:{server.input_address[1]}, sending to {outs}; "
+               f"{'native' if factory else 'python'} pipeline; Ctrl-C stops")
         try:
             server.run(stop)
         finally:
@@ -85,3 +88,20 @@ def register(app: typer.Typer) -> None:
         sys.stderr.write(format_summary(s) + "\n")
         if summary_json is not None:
             atomic_write_text(summary_json, json.dumps(s, indent=2) + "\n")
+
+
+def _engine_factory(runtime: str, char, cfg, notice):
+    """None (the server's Python StreamingPipeline) or a factory of winded.native pipelines."""
+    from winded.errors import ParameterError
+
+    if runtime not in ("auto", "native", "python"):
+        raise ParameterError(f"--runtime must be auto, native or python, got {runtime!r}")
+    if runtime == "python":
+        return None
+    from winded import native
+
+    if native.load() is None:
+        if runtime == "native":
+            native.require()  # says how to build it
+        return None
+    return lambda frame: native.NativePipeline.from_first_frame(char, frame, gap_s=cfg.gap_s, on_notice=notice)
