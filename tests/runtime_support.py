@@ -25,10 +25,12 @@ def build_dir(kind: str = "release") -> Path:
 
 
 @functools.lru_cache(maxsize=None)
-def built(kind: str = "release", extra: tuple = ()) -> Path:
-    """The build directory of a configured and built runtime (CMake), built once per session."""
+def built(kind: str = "release", extra: tuple = (), targets: tuple = ()) -> Path:
+    """The build directory of a configured and built runtime (CMake), built once per session
+    (only `targets` when given)."""
     d = build_dir(kind)
-    native.build(d, build_type="Debug" if kind != "release" else "Release", extra=extra)
+    native.build(d, build_type="Release" if kind == "release" else "RelWithDebInfo" if kind == "fuzz" else "Debug",
+                 extra=extra, targets=targets)
     return d
 
 

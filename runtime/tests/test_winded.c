@@ -2,6 +2,7 @@
  * run-time changes).  Numerical conformance with the Python reference is
  * tests/test_runtime_conformance.py. */
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -37,8 +38,10 @@ static void pose(double t, double *pos)
     }
 }
 
-int main(void)
+int main(int argc, char **argv)
 {
+    /* "short": fewer frames, for valgrind (which runs them ~50x slower) */
+    int short_run = argc > 1 && strcmp(argv[1], "short") == 0;
     char err[WINDED_ERROR_LEN];
     winded_options o;
     winded_options_init(&o);
@@ -86,7 +89,7 @@ int main(void)
     CHECK(winded_character_idle(ch, 0.0, &f) == WINDED_ERR_STATE && strstr(winded_character_error(ch), "idle"), "idle first");
     double peak = 0, peak_hr = 0;
     int fired = 0;
-    for (int k = 0; k < 60 * 120; k++) { /* two minutes at 60 fps */
+    for (int k = 0; k < (short_run ? 60 * 20 : 60 * 120); k++) { /* two minutes at 60 fps */
         double t = k / 60.0;
         pose(t, pos);
         rc = winded_character_push_world(ch, pos, NULL, t, -1, &f);
@@ -97,7 +100,7 @@ int main(void)
         for (int i = 0; i < WINDED_N_ARKIT; i++) CHECK(f.arkit[i] >= 0 && f.arkit[i] <= 1, "arkit range");
     }
     CHECK(peak > 1.0, "walking in place has mechanical power, got %g W/kg", peak);
-    CHECK(peak_hr > 70, "the heart rate rises, got %g", peak_hr);
+    CHECK(short_run || peak_hr > 75, "the heart rate rises, got %g", peak_hr);
     /* bad frames: refused, state unchanged */
     double t_last = f.t_s;
     CHECK(winded_character_push_world(ch, pos, NULL, t_last, -1, &f) == WINDED_ERR_INPUT && strstr(winded_character_error(ch), "does not follow"), "repeated time");
@@ -159,6 +162,31 @@ int main(void)
     }
     CHECK(cf[0].power_w > 0 && fabs(cf[0].power_w - cf[1].power_w) < 1e-12 && fabs(cf[0].nhr - cf[1].nhr) < 1e-15, "crowd members move alike");
     winded_crowd_destroy(crowd);
+
+    /* stress: random poses with NaN, infinities, huge values and random times never crash and
+     * always return a code (run under ASan/UBSan and valgrind by tests/test_runtime_safety.py) */
+    uint64_t s = 12345;
+#define RND() (s = s * 6364136223846793005ULL + 1442695040888963407ULL, (double)(s >> 11) / 9007199254740992.0)
+    winded_options_init(&o);
+    CHECK(winded_character_create(&o, NB, ids, rest, WINDED_POSE_LOCAL, NULL, &ch, err, sizeof err) == WINDED_OK, "local: %s", err);
+    double lr[NB * 4], t = 0;
+    int ok = 0;
+    for (int k = 0; k < (short_run ? 600 : 3000); k++) {
+        for (int i = 0; i < NB * 3; i++) pos[i] = rest[i] + (RND() - 0.5) * (k % 50 == 0 ? 1e6 : 0.1);
+        for (int i = 0; i < NB * 4; i++) lr[i] = RND() - 0.5;
+        if (k % 97 == 0) lr[4 * (k % NB)] = NAN;         /* a bone not sent: hold */
+        if (k % 89 == 0) pos[3 * (k % NB) + 1] = INFINITY;
+        t += RND() < 0.05 ? -0.01 : (RND() < 0.02 ? 5.0 : RND() / 30);
+        rc = winded_character_push_local(ch, k % 3 ? pos : NULL, lr, NULL, NULL, t, k % 7 == 0 ? 1 : -1, &f);
+        CHECK(rc == WINDED_OK || rc == WINDED_ERR_INPUT, "stress rc %d", rc);
+        if (rc == WINDED_OK) {
+            ok++;
+            for (int i = 0; i < 4; i++) CHECK(isfinite(f.components[i]), "finite output");
+        }
+        if (k % 500 == 0) winded_character_idle(ch, t + 0.5, &f);
+    }
+    CHECK(ok > (short_run ? 200 : 1000), "most stress frames are usable: %d", ok);
+    winded_character_destroy(ch);
     if (failures) fprintf(stderr, "%d failure(s)\n", failures);
     else printf("libwinded API tests passed\n");
     return failures != 0;

@@ -161,14 +161,15 @@ def require():
     return lib
 
 
-def build(build_dir: Path | None = None, *, build_type: str = "Release", extra=()) -> Path:
-    """Configure and build runtime/ with CMake into build_dir; returns the library's path.
+def build(build_dir: Path | None = None, *, build_type: str = "Release", extra=(), targets=()) -> Path:
+    """Configure and build runtime/ with CMake into build_dir (all targets, or `targets`);
+    returns the library's path.
     Raises RuntimeError with the compiler's last lines when the build fails."""
     if not shutil.which("cmake"):
         raise RuntimeError("cmake not found")
     d = Path(build_dir or DEFAULT_BUILD_DIR)
     for cmd in (["cmake", "-S", str(RUNTIME_DIR), "-B", str(d), f"-DCMAKE_BUILD_TYPE={build_type}", *extra],
-                ["cmake", "--build", str(d), "-j2"]):
+                ["cmake", "--build", str(d), "-j2", *(["--target", *targets] if targets else [])]):
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode:
             raise RuntimeError(f"{' '.join(cmd)} failed:\n{(r.stdout + r.stderr)[-3000:]}")
@@ -493,3 +494,56 @@ class NativeHeart(_Handle):
         self._check(self._lib.winded_heart_step(self.handle, float(power_w_per_kg), float(dt_s), float(nhr_observed),
                                                 float(steer_gain), ctypes.byref(self.frame)))
         return self.frame
+
+
+def write_poses(motion, path) -> int:
+    """The humanoid bones of a Motion as the text poses the C example reads
+    (runtime/examples/bvh_character.c): `winded-poses 1 B F FPS`, the B Unity bone names,
+    then per frame B world positions (x y z, m) and B world rotations (x y z w).  Returns B."""
+    from winded.export.atomic import atomic_write_text
+    from winded.humanoid import map_humanoid
+    from winded.live.vmc import UNITY_BONES, canonical_to_unity
+
+    by = {canonical_to_unity(c): j for c, j in map_humanoid(motion.skeleton, source=motion.source).index.items()}
+    names = [b for b in UNITY_BONES if b in by]
+    joints = np.array([by[b] for b in names])
+    pos = motion.positions_m[:, joints].reshape(motion.n_frames, -1)
+    rot = motion.rotations_xyzw[:, joints].reshape(motion.n_frames, -1)
+    rows = np.concatenate([pos, rot], axis=1)
+    lines = [f"winded-poses 1 {len(names)} {motion.n_frames} {1.0 / motion.dt_s:.17g}", " ".join(names)]
+    lines += [" ".join(f"{v:.17g}" for v in row) for row in rows]
+    atomic_write_text(path, "\n".join(lines) + "\n")
+    return len(names)
+
+
+def main(argv=None) -> int:
+    """python3 -m winded.native poses CLIP.bvh -o OUT.poses | face-model MODEL.json -o OUT.wdface | build"""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python3 -m winded.native", description=main.__doc__)
+    ap.add_argument("what", choices=("poses", "face-model", "build"))
+    ap.add_argument("src", nargs="?")
+    ap.add_argument("-o", "--out")
+    a = ap.parse_args(argv)
+    try:
+        if a.what == "build":
+            print(build())
+            return 0
+        if not a.src or not a.out:
+            ap.error(f"{a.what} needs SRC and -o OUT")
+        if a.what == "poses":
+            from winded.motion import load_bvh
+
+            write_poses(load_bvh(a.src), a.out)
+        else:
+            write_face_model(a.src, a.out)
+    except (InputError, ParameterError) as e:
+        import sys
+
+        sys.stderr.write(f"winded.native: {e}\n")
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
