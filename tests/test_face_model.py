@@ -99,6 +99,17 @@ def _corrupt(d, how):
         d["models"]["brows"]["kernel"] = "poly"
     elif how == "nonnumeric":
         d["models"]["brows"]["intercept"] = "zero"
+    # issue #12: accepted before, each one nonsense in the face
+    elif how == "inf_scaling":
+        d["feature_scaling"]["scale"] = [1.0, float("inf"), 1.0, 1.0]  # written as Infinity
+    elif how == "string_gamma":
+        d["models"]["brows"]["gamma"] = "0.5"
+    elif how == "bool_sv":
+        d["models"]["brows"]["support_vectors"][0] = [True, False, True, False]
+    elif how == "huge_coef":
+        d["models"]["brows"]["dual_coef"][0] = 1e308
+    elif how == "huge_int":
+        d["models"]["brows"]["intercept"] = "__HUGE__"  # replaced by 5001 digits in the file text
     return d
 
 
@@ -106,18 +117,22 @@ def _corrupt(d, how):
     ("format", "not a winded face model"), ("version", "format version 99"), ("features", "features"),
     ("components", "one entry per component"), ("sv_shape", "support_vectors"), ("coef_count", "dual coefficients"),
     ("gamma", "gamma must be > 0"), ("scaling", "scale > 0"), ("kernel", "kernel 'rbf'"),
-    ("nonnumeric", "non-numeric"),
+    ("nonnumeric", "is not a number"), ("inf_scaling", "feature_scaling.scale: inf is out of range"),
+    ("string_gamma", 'models.brows.gamma: "0.5" is not a number'), ("bool_sv", "support_vectors: bool is not a number"),
+    ("huge_coef", "dual_coef: 1e+308 is out of range"), ("huge_int", "integer of 5001 digits"),
 ])
 def test_malformed_or_mismatched_model_files_get_a_clear_error(tmp_path, how, expected):
     path = tmp_path / f"{how}.json"
-    path.write_text(json.dumps(_corrupt(small_model().to_dict(), how)))
+    path.write_text(json.dumps(_corrupt(small_model().to_dict(), how)).replace('"__HUGE__"', "9" * 5001))
     with pytest.raises(InputError) as e:
         load_face_model(path)
     msg = str(e.value)
     assert str(path) in msg and expected in msg and "\n" not in msg
 
 
-@pytest.mark.parametrize("content, expected", [("{truncated", "not valid JSON"), ("[]", "expected a JSON object")])
+@pytest.mark.parametrize("content, expected", [("{truncated", "not valid JSON"), ("[]", "expected a JSON object"),
+                                               ("[" * 100_000 + "]" * 100_000, "nested too deep"),
+                                               ("[" * 100 + "]" * 100, "nested more than 64 levels")])
 def test_non_model_files(tmp_path, content, expected):
     path = tmp_path / "m.json"
     path.write_text(content)

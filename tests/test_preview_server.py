@@ -152,7 +152,7 @@ def test_height_rescales_the_body(server):
 
 
 BAD_BODIES = [
-    (b"{not json", 400, "malformed JSON"),
+    (b"{not json", 400, "not valid JSON"),
     (b"\xff\xfe{}", 400, "UTF-8"),
     (b"[1, 2]", 400, "JSON object"),
     (json.dumps({"age": 30, "colour": "blue"}).encode(), 400, "unknown field(s) colour"),

@@ -25,8 +25,6 @@ they showed per component over all their sessions, paper 3.3.2).
 from __future__ import annotations
 
 import csv
-import json
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -69,19 +67,18 @@ class CaptureSession:
 
 
 def _read_table(path: Path) -> dict:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as e:
-        raise InputError(f"{path}: cannot read ({e.strerror})") from None
-    try:
-        data = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{path}: not valid TOML ({e}); expected participant fields") from None
-    except json.JSONDecodeError as e:
-        raise InputError(f"{path}:{e.lineno}: not valid JSON ({e.msg}); expected participant fields") from None
+    from winded.textfile import parse_json, parse_toml, read_text_file
+
+    text = read_text_file(path, what="participant fields")
+    parse = parse_toml if path.suffix == ".toml" else parse_json
+    data = parse(text, where=str(path), what="participant fields")
     if not isinstance(data, dict):
         raise InputError(f"{path}: expected a table of participant fields")
-    return {k.replace("-", "_"): v for k, v in data.items()}
+    from winded.character import normalize_keys
+    try:
+        return normalize_keys(data, str(path))
+    except ParameterError as e:
+        raise InputError(str(e)) from None
 
 
 def read_face_csv(path: Path, *, offset_s: float = 0.0):

@@ -4,7 +4,7 @@ character files; the command line overrides file values."""
 from __future__ import annotations
 
 import json
-import tomllib
+import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -14,6 +14,7 @@ from winded.physiology.person import Person
 
 HEART_MODELS = ("improved", "paper")
 EXPRESSIVENESS_RANGE = (0, 5)  # 1 = as predicted; 5x is already a caricature
+SEED_MAX = 2**31 - 1  # numpy seeds take any size; this bound keeps seeds portable (int32)
 
 
 @dataclass(frozen=True)
@@ -36,8 +37,8 @@ class Character:
             check_range(f"expressiveness of {name}", v, *EXPRESSIVENESS_RANGE)
         if self.heart_model not in HEART_MODELS:
             raise ParameterError(f"heart model must be one of {', '.join(HEART_MODELS)}, got {self.heart_model!r}")
-        if not isinstance(self.seed, int) or self.seed < 0:
-            raise ParameterError(f"seed must be a non-negative integer, got {self.seed!r}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or not 0 <= self.seed <= SEED_MAX:
+            raise ParameterError(f"seed must be an integer from 0 to {SEED_MAX}, got {self.seed!r}")
 
     # flat view: the keys of character files and of the preview's requests
     def to_flat(self) -> dict:
@@ -54,17 +55,16 @@ class Character:
 
     @classmethod
     def from_flat(cls, values: dict, *, base: "Character | None" = None, source: str = "character") -> "Character":
-        """Build from flat keys (see `FLAT_KEYS`); unknown keys are refused; None means 'keep base'."""
+        """Build from flat keys (see `FLAT_KEYS`); unknown keys and wrong types are refused (every
+        message names `source` and the field); None means 'keep base'."""
         base = base or cls()
-        unknown = sorted(set(values) - set(FLAT_KEYS))
-        if unknown:
-            raise ParameterError(f"{source}: unknown field(s) {', '.join(unknown)}; expected some of {', '.join(FLAT_KEYS)}")
+        check_flat_types(values, source)
         flat = base.to_flat()
         flat.update({k: v for k, v in values.items() if v is not None})
         try:
             height = flat["height"]
             person = Person(
-                age_years=float(flat["age"]), sex=str(flat["sex"]),
+                age_years=float(flat["age"]), sex=flat["sex"],
                 height_m=float(height) if height is not None else base.person.height_m,
                 mass_kg=float(flat["mass"]), training_level=float(flat["training_level"]),
                 hr_rest_bpm=_opt_float(flat["hr_rest"]), hr_max_bpm=_opt_float(flat["hr_max"]),
@@ -72,15 +72,10 @@ class Character:
             )
             loads = Loads(float(flat["load_left"]), float(flat["load_right"]), float(flat["load_back"]))
             expr = tuple(float(x) for x in flat["expressiveness"])
-            seed = flat["seed"]
-            if isinstance(seed, float) and seed.is_integer():
-                seed = int(seed)
             return cls(person=person, loads=loads, expressiveness=expr,
-                       heart_model=str(flat["heart_model"]), engine=str(flat["engine"]),
-                       seed=seed, height_given=height is not None)
+                       heart_model=flat["heart_model"], engine=flat["engine"],
+                       seed=int(flat["seed"]), height_given=height is not None)
         except (TypeError, ValueError) as e:
-            if isinstance(e, ParameterError):
-                raise ParameterError(f"{source}: {e}") from None
             raise ParameterError(f"{source}: {e}") from None
 
     def with_height(self, height_m: float) -> "Character":
@@ -95,24 +90,68 @@ def _opt_float(v):
     return None if v is None else float(v)
 
 
+# field types of character files and preview requests (ranges: Character, Person, Loads)
+NUMBER_FIELDS = ("age", "mass", "training_level", "load_left", "load_right", "load_back")
+OPTIONAL_NUMBER_FIELDS = ("height", "hr_rest", "hr_max", "vo2max")
+STRING_FIELDS = ("sex", "heart_model", "engine")
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _show(v) -> str:
+    text = json.dumps(v) if isinstance(v, (str, bool, type(None))) or _is_number(v) else repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def check_flat_types(values: dict, source: str) -> None:
+    """Refuse unknown fields and values of the wrong type (a string age, a boolean seed, a
+    string of digits for expressiveness): ParameterError 'SOURCE: field F must be ...'."""
+    unknown = sorted(set(values) - set(FLAT_KEYS), key=str)
+    if unknown:
+        raise ParameterError(f"{source}: unknown field(s) {', '.join(map(str, unknown))}; "
+                             f"expected some of {', '.join(FLAT_KEYS)}")
+    for k, v in values.items():
+        if k in NUMBER_FIELDS and not _is_number(v) and v is not None:
+            raise ParameterError(f"{source}: {k} must be a number, got {_show(v)}")
+        if k in OPTIONAL_NUMBER_FIELDS and v is not None and not _is_number(v):
+            raise ParameterError(f"{source}: {k} must be a number or null, got {_show(v)}")
+        if k in STRING_FIELDS and v is not None and not isinstance(v, str):
+            raise ParameterError(f"{source}: {k} must be a string, got {_show(v)}")
+    e = values.get("expressiveness")
+    if e is not None and not (isinstance(e, (list, tuple)) and len(e) == 4 and all(_is_number(x) for x in e)):
+        raise ParameterError(f"{source}: expressiveness must be a list of 4 numbers (mouth stretch, "
+                             f"mouth open, eye squint, brows), got {_show(e)}")
+    s = values.get("seed")
+    if s is not None and not (isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= SEED_MAX
+                              or isinstance(s, float) and s.is_integer() and 0 <= s <= SEED_MAX):
+        raise ParameterError(f"{source}: seed must be an integer from 0 to {SEED_MAX}, got {_show(s)}")
+
+
+def normalize_keys(values: dict, source: str) -> dict:
+    """Keys with '-' read as '_' (TOML style 'training-level'); both spellings of one field
+    in one file are refused rather than letting the last win."""
+    out = {}
+    for k, v in values.items():
+        key = str(k).replace("-", "_")
+        if key in out:
+            raise ParameterError(f"{source}: field {key!r} given twice (as {key!r} and {key.replace('_', '-')!r}); "
+                                 "keep one")
+        out[key] = v
+    return out
+
+
 def load_character(path: str | Path, *, base: Character | None = None) -> Character:
     """Read a character file (.toml or .json) of flat keys; errors name the file."""
-    path = Path(path)
-    if path.suffix.lower() == ".toml":
-        try:
-            values = tomllib.loads(path.read_text(encoding="utf-8"))
-        except OSError as e:
-            raise InputError(f"{path}: cannot read character file ({e.strerror})") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-            raise InputError(f"{path}: not a valid TOML character file: {e}") from None
-    else:
-        from winded.textfile import read_json_file
+    from winded.textfile import read_json_file, read_toml_file
 
-        values = read_json_file(path, what="character file (JSON object of character fields)")
+    path = Path(path)
+    what = "character file (a table of character fields)"
+    values = read_toml_file(path, what=what) if path.suffix.lower() == ".toml" else read_json_file(path, what=what)
     if not isinstance(values, dict):
         raise InputError(f"{path}: expected a table of character fields at the top level")
-    values = {k.replace("-", "_"): v for k, v in values.items()}
-    return Character.from_flat(values, base=base, source=str(path))
+    return Character.from_flat(normalize_keys(values, str(path)), base=base, source=str(path))
 
 
 def save_character(character: Character, path: str | Path) -> None:

@@ -28,12 +28,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from winded.errors import InputError, ParameterError
+from winded.textfile import json_numbers
 
 FEATURES = ("work_j", "power_w", "nhr", "epoc_ml_kg")
 COMPONENTS = ("mouth_stretch", "mouth_open", "eye_squint", "brows")
 COMPONENT_SCALE = (1.0, 1.0, 1.0, 2.0)  # full scale of each normalized target (brows is -1..1)
 FORMAT = "winded-face-model"
 FORMAT_VERSION = 1
+# largest magnitude a face model's numbers may have: features are standardized (|x| of a few
+# units) and dual coefficients are bounded by C, whose grid stops at 1e6 (the paper's) or 1e5
+# (fit_face's); 1e9 leaves room and keeps the kernel sums far from overflow
+MAX_ABS = 1e9
 
 DEFAULT_C_GRID = tuple(10.0 ** k for k in range(-1, 6))       # 1e-1 .. 1e5 (paper: 1e3 .. 1e6)
 DEFAULT_GAMMA_GRID = tuple(10.0 ** k for k in range(-5, 2))   # 1e-5 .. 1e1 (paper: 1e-5 .. 1e-2)
@@ -132,12 +137,11 @@ class FaceModel:
         if d.get("components") != list(COMPONENTS):
             raise bad(f"components {d.get('components')!r} do not match; expected {list(COMPONENTS)}")
         fs = d.get("feature_scaling")
-        try:
-            mean = np.asarray(fs["mean"], dtype=float)
-            scale = np.asarray(fs["scale"], dtype=float)
-        except (TypeError, KeyError, ValueError):
-            raise bad("feature_scaling must hold 'mean' and 'scale' lists of numbers") from None
-        if mean.shape != (4,) or scale.shape != (4,) or not np.all(np.isfinite(mean)) or not np.all(scale > 0):
+        if not (isinstance(fs, dict) and "mean" in fs and "scale" in fs):
+            raise bad("feature_scaling must hold 'mean' and 'scale' lists of numbers")
+        mean = json_numbers(fs["mean"], f"{source}: feature_scaling.mean", max_abs=MAX_ABS)
+        scale = json_numbers(fs["scale"], f"{source}: feature_scaling.scale", max_abs=MAX_ABS)
+        if mean.shape != (4,) or scale.shape != (4,) or not np.all(scale > 0):
             raise bad("feature_scaling.mean and .scale must be 4 finite numbers each, scale > 0")
         models = d.get("models")
         if not isinstance(models, dict) or sorted(models) != sorted(COMPONENTS):
@@ -148,12 +152,17 @@ class FaceModel:
             where = f"models.{c}"
             if not isinstance(m, dict) or m.get("kernel") != "rbf":
                 raise bad(f"{where}: expected an object with kernel 'rbf'")
-            try:
-                sv = np.asarray(m["support_vectors"], dtype=float)
-                a = np.asarray(m["dual_coef"], dtype=float)
-                gamma, C, eps, b = (float(m[k]) for k in ("gamma", "C", "epsilon", "intercept"))
-            except (KeyError, TypeError, ValueError) as e:
-                raise bad(f"{where}: missing or non-numeric field ({e})") from None
+            missing = [k for k in ("support_vectors", "dual_coef", "gamma", "C", "epsilon", "intercept") if k not in m]
+            if missing:
+                raise bad(f"{where}: missing field(s) {', '.join(missing)}")
+            sv = json_numbers(m["support_vectors"], f"{source}: {where}.support_vectors", max_abs=MAX_ABS)
+            a = json_numbers(m["dual_coef"], f"{source}: {where}.dual_coef", max_abs=MAX_ABS)
+            scalars = []
+            for k in ("gamma", "C", "epsilon", "intercept"):
+                if isinstance(m[k], list):
+                    raise bad(f"{where}.{k} must be a number, got a list")
+                scalars.append(float(json_numbers(m[k], f"{source}: {where}.{k}", max_abs=MAX_ABS)))
+            gamma, C, eps, b = scalars
             if sv.ndim != 2 or (sv.size and sv.shape[1] != 4):
                 raise bad(f"{where}.support_vectors must be a list of 4-number rows, got shape {sv.shape}")
             sv = sv.reshape(-1, 4)

@@ -27,7 +27,6 @@ request was valid; a newer one simply won).
 from __future__ import annotations
 
 import json
-import math
 import mimetypes
 import sys
 import threading
@@ -37,19 +36,15 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from urllib.parse import parse_qs, unquote, urlsplit
 
-from winded.character import FLAT_KEYS, Character
+from winded.character import SEED_MAX, Character, check_flat_types, normalize_keys
 from winded.errors import WindedError
+from winded.textfile import parse_json
 from winded.preview.model import EXPORT_FORMATS, PreviewModel, Result
 from winded.preview.recompute import Recomputer
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 MAX_BODY_BYTES = 64 * 1024
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
-
-# Field types of POST /api/character (ranges are checked by Character/Person/Loads themselves).
-_NUMBER_FIELDS = ("age", "mass", "training_level", "load_left", "load_right", "load_back")
-_OPTIONAL_NUMBER_FIELDS = ("height", "hr_rest", "hr_max", "vo2max")
-_STRING_FIELDS = ("sex", "heart_model")
 
 # Ranges for the page's controls (the validation ranges are those of winded.character & co;
 # the sliders span the useful part and the number boxes take the whole range).
@@ -62,7 +57,7 @@ FIELDS = {
     "load_left": {"min": 0, "max": 200, "step": 0.5, "slider_max": 40, "unit": "kg"},
     "load_right": {"min": 0, "max": 200, "step": 0.5, "slider_max": 40, "unit": "kg"},
     "load_back": {"min": 0, "max": 200, "step": 0.5, "slider_max": 60, "unit": "kg"},
-    "seed": {"min": 0, "max": 2**31 - 1, "step": 1},
+    "seed": {"min": 0, "max": SEED_MAX, "step": 1},
     "sex": {"choices": ["unspecified", "female", "male"]},
     "heart_model": {"choices": ["improved", "paper"]},
 }
@@ -76,41 +71,23 @@ class RequestError(Exception):
         self.status = status
 
 
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
 def parse_character_request(body: bytes, current: Character) -> Character:
     """Validate a POST /api/character body against the current character; raise RequestError."""
     try:
-        values = json.loads(body.decode("utf-8"))
+        text = body.decode("utf-8")
     except UnicodeDecodeError:
         raise RequestError(400, "request body is not UTF-8 text; expected a JSON object of character fields") from None
-    except json.JSONDecodeError as e:
-        raise RequestError(400, f"malformed JSON at line {e.lineno} column {e.colno}: {e.msg}; "
-                                "expected a JSON object of character fields") from None
+    try:
+        values = parse_json(text, where="request body", what="a JSON object of character fields")
+    except WindedError as e:
+        raise RequestError(400, str(e)) from None
     if not isinstance(values, dict):
         raise RequestError(400, f"expected a JSON object of character fields, got {type(values).__name__}")
-    values = {str(k).replace("-", "_"): v for k, v in values.items()}
-    unknown = sorted(set(values) - set(FLAT_KEYS))
-    if unknown:
-        raise RequestError(400, f"unknown field(s) {', '.join(unknown)}; expected some of {', '.join(FLAT_KEYS)}")
-    for k, v in values.items():
-        if k in _NUMBER_FIELDS and not _is_number(v):
-            raise RequestError(400, f"{k} must be a number, got {json.dumps(v)}")
-        if k in _OPTIONAL_NUMBER_FIELDS and v is not None and not _is_number(v):
-            raise RequestError(400, f"{k} must be a number or null, got {json.dumps(v)}")
-        if k in _STRING_FIELDS and not isinstance(v, str):
-            raise RequestError(400, f"{k} must be a string, got {json.dumps(v)}")
-    if "expressiveness" in values:
-        e = values["expressiveness"]
-        if not (isinstance(e, list) and len(e) == 4 and all(_is_number(x) for x in e)):
-            raise RequestError(400, "expressiveness must be a list of 4 numbers (mouth stretch, mouth open, "
-                                    f"eye squint, brows), got {json.dumps(e)}")
-    if "seed" in values:
-        s = values["seed"]
-        if not (isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= FIELDS["seed"]["max"]):
-            raise RequestError(400, f"seed must be an integer from 0 to {FIELDS['seed']['max']}, got {json.dumps(s)}")
+    try:
+        values = normalize_keys(values, "character")
+        check_flat_types(values, "character")
+    except WindedError as e:
+        raise RequestError(400, str(e)) from None
     if "engine" in values and values["engine"] != current.engine:
         raise RequestError(400, f"engine is set on the command line (now {current.engine!r}); "
                                 "restart the preview with --engine to change it")
