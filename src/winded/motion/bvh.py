@@ -45,7 +45,9 @@ from winded.motion.units import detect_unit, parse_unit
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CHANNEL_LOOKUP = {c.lower(): c for c in _CHANNELS}
 _BRACES = re.compile(r"([{}])")
-_MOTION_RE = re.compile(rb"^[ \t]*MOTION[ \t]*\r?$", re.M)
+# the MOTION line, any case, any blanks around it (Blender and 3ds Max write "MOTION", some
+# hand-made and converted files "Motion")
+_MOTION_RE = re.compile(rb"^[ \t]*MOTION[ \t]*\r?$", re.M | re.I)
 
 
 class _Header:
@@ -68,7 +70,9 @@ def _num(tok: str) -> float:
 def _header_pieces(text: str):
     """(line number, statement) pairs; braces are statements of their own wherever they stand
     ("JOINT Knee {", "{ OFFSET 0 1 0 }" are both seen in the wild)."""
-    for lineno, raw in enumerate(text.splitlines(), start=1):
+    # split on "\n" only (not str.splitlines, which also breaks at \x0b, \x0c, \x1c-\x1e, \x85,
+    # U+2028): line numbers must agree with the motion block's, counted in "\n" bytes
+    for lineno, raw in enumerate(text.split("\n"), start=1):
         if "{" in raw or "}" in raw:
             for piece in _BRACES.split(raw):
                 piece = piece.strip()
@@ -88,16 +92,17 @@ def _parse_hierarchy(text: str, path: str) -> _Header:
     seen_hierarchy = False
     end_counts: dict[int, int] = {}
     for lineno, line in _header_pieces(text):
-        word, _, rest = line.partition(" ")
-        rest = rest.strip()
+        # keyword and the rest, split at any run of whitespace: "ROOT\tHips", "End   Site"
+        word, *more = line.split(None, 1)
+        rest = more[0].strip() if more else ""
         if not seen_hierarchy:
-            if line.upper() != "HIERARCHY":
+            if word.upper() != "HIERARCHY" or rest:
                 raise InputError(f"{path}:{lineno}: file starts with {line[:40]!r}; expected 'HIERARCHY' "
                                  "(is this a BVH file?)")
             seen_hierarchy = True
             continue
         kw = word.upper()
-        if kw in ("ROOT", "JOINT") or (kw == "END" and rest.upper().startswith("SITE")):
+        if kw in ("ROOT", "JOINT") or (kw == "END" and rest.upper() == "SITE"):
             if pending is not None:
                 raise InputError(f"{path}:{lineno}: {word} before the '{{' of the joint declared on "
                                  f"line {h.decl_line[pending]}; expected '{{'")
@@ -218,7 +223,7 @@ def _header_value(data: bytes, pos: int, key: str, path: str) -> tuple[str, int,
         pos = end + 1
     lineno = _line_of(data, pos)
     k, sep, v = line.partition(":")
-    if not sep or k.strip().lower() != key.lower():
+    if not sep or " ".join(k.split()).lower() != key.lower():  # "Frame\tTime:", "frame time:"
         what = repr(line[:40]) if line else "end of file"
         raise InputError(f"{path}:{lineno}: {what}; expected '{key}: <value>'")
     return v.strip(), lineno, min(end + 1, n)
@@ -513,6 +518,10 @@ def parse_bvh(path) -> BvhData:
         data = p.read_bytes()
     except OSError as e:
         raise InputError(f"{spath}: cannot read ({e.strerror or e}); expected a readable BVH file") from None
+    if b"\r" in data and data.count(b"\r") != data.count(b"\r\n"):
+        # CR-only line ends (classic Mac OS, some exporters), alone or mixed with others: one
+        # "\n" per line end, so every line number below stays that of the file's own lines
+        data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     m = _MOTION_RE.search(data)
     if m is None:
         last = data.count(b"\n") + 1

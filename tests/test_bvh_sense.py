@@ -1,0 +1,138 @@
+"""BVH files as exporters write them: any whitespace, CR-only line ends, lower-case keywords,
+with errors still naming the right line (docs/motion.md, "What the reader accepts")."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from test_bvh import SMALL
+from winded.errors import InputError
+from winded.motion import load_bvh
+from winded.motion.bvh import parse_bvh
+
+# The classic example.bvh layout of the Biovision specification and of the tutorials that copy
+# it: tab-indented, tab after every keyword, tab-separated numbers and motion rows.
+EXAMPLE_TABS = (
+    "HIERARCHY\n"
+    "ROOT\tHips\n"
+    "{\n"
+    "\tOFFSET\t0.00\t0.00\t0.00\n"
+    "\tCHANNELS\t6\tXposition\tYposition\tZposition\tZrotation\tXrotation\tYrotation\n"
+    "\tJOINT\tChest\n"
+    "\t{\n"
+    "\t\tOFFSET\t 0.00\t 5.21\t 0.00\n"
+    "\t\tCHANNELS\t3\tZrotation\tXrotation\tYrotation\n"
+    "\t\tEnd\tSite\n"
+    "\t\t{\n"
+    "\t\t\tOFFSET\t 0.00\t 3.87\t 0.00\n"
+    "\t\t}\n"
+    "\t}\n"
+    "\tJOINT\tLeftHip\n"
+    "\t{\n"
+    "\t\tOFFSET\t 3.91\t 0.00\t 0.00\n"
+    "\t\tCHANNELS\t3\tZrotation\tXrotation\tYrotation\n"
+    "\t\tEnd Site\n"
+    "\t\t{\n"
+    "\t\t\tOFFSET\t0.00\t-8.2\t0.00\n"
+    "\t\t}\n"
+    "\t}\n"
+    "}\n"
+    "MOTION\n"
+    "Frames:\t2\n"
+    "Frame Time:\t0.033333\n"
+    "8.03\t35.01\t88.36\t-3.41\t14.78\t-164.35\t13.09\t40.30\t-24.60\t7.88\t43.80\t0.00\n"
+    "7.81\t35.10\t86.47\t-3.78\t12.94\t-166.97\t12.64\t42.57\t-22.34\t7.67\t43.61\t0.00\n"
+)
+# the same file written with single spaces, the form the reader always accepted
+EXAMPLE_SPACES = "\n".join(" ".join(line.split()) for line in EXAMPLE_TABS.split("\n"))
+
+
+def _write(tmp_path: Path, text: str, name: str = "clip.bvh", newline: str = "\n") -> Path:
+    p = tmp_path / name
+    p.write_bytes(text.replace("\n", newline).encode())
+    return p
+
+
+def _same_as(a, b):
+    assert a.skeleton.names == b.skeleton.names
+    assert np.array_equal(a.skeleton.parents, b.skeleton.parents)
+    assert np.array_equal(a.values, b.values)
+    assert np.array_equal(a.skeleton.offsets_m, b.skeleton.offsets_m)
+    assert a.frame_time_s == b.frame_time_s
+
+
+def test_spec_example_with_tabs_reads_like_spaces(tmp_path):
+    tabs = parse_bvh(_write(tmp_path, EXAMPLE_TABS, "tabs.bvh"))
+    spaces = parse_bvh(_write(tmp_path, EXAMPLE_SPACES, "spaces.bvh"))
+    _same_as(tabs, spaces)
+    assert tabs.skeleton.names == ("Hips", "Chest", "Chest_End", "LeftHip", "LeftHip_End")
+    assert tabs.values.shape == (2, 12)
+    assert tabs.values[1, 2] == 86.47
+
+
+@pytest.mark.parametrize("newline", ["\r", "\r\n", "\n"])
+def test_line_ends(tmp_path, newline):
+    ref = parse_bvh(_write(tmp_path, SMALL, "ref.bvh"))
+    got = parse_bvh(_write(tmp_path, SMALL, "cr.bvh", newline=newline))
+    _same_as(got, ref)
+
+
+def test_mixed_cr_and_lf_line_ends(tmp_path):
+    lines = SMALL.split("\n")
+    text = "".join(line + ("\r" if i % 3 == 0 else "\r\n" if i % 3 == 1 else "\n") for i, line in enumerate(lines))
+    p = tmp_path / "mixed.bvh"
+    p.write_bytes(text.encode())
+    _same_as(parse_bvh(p), parse_bvh(_write(tmp_path, SMALL, "ref.bvh")))
+
+
+def test_lower_case_and_mixed_case_keywords(tmp_path):
+    text = (SMALL.replace("HIERARCHY", "hierarchy").replace("ROOT", "root").replace("JOINT", "Joint")
+            .replace("OFFSET", "offset").replace("CHANNELS", "channels").replace("End Site", "end site")
+            .replace("MOTION", "Motion").replace("Frames:", "frames:").replace("Frame Time:", "frame\ttime:")
+            .replace("Xrotation", "xrotation").replace("Yposition", "YPOSITION"))
+    assert "HIERARCHY" not in text and "MOTION" not in text
+    _same_as(parse_bvh(_write(tmp_path, text)), parse_bvh(_write(tmp_path, SMALL, "ref.bvh")))
+
+
+def test_other_whitespace_runs(tmp_path):
+    # several blanks, tabs and spaces mixed, trailing blanks, a form feed inside a line
+    text = (SMALL.replace("ROOT Hips", "ROOT \t  Hips  ").replace("OFFSET 0 10 0", "OFFSET\t \t0\t10 \x0c 0")
+            .replace("End Site", "End \t Site"))
+    _same_as(parse_bvh(_write(tmp_path, text)), parse_bvh(_write(tmp_path, SMALL, "ref.bvh")))
+
+
+def _line_of(text: str, needle: str) -> int:
+    return text.split("\n").index(needle) + 1
+
+
+@pytest.mark.parametrize("newline", ["\r", "\n", "\r\n"])
+@pytest.mark.parametrize("case", ["offset", "channels", "row", "end_site_word"])
+def test_errors_name_the_right_line_in_tab_and_cr_files(tmp_path, newline, case):
+    if case == "offset":
+        bad, needle, what = EXAMPLE_TABS.replace("\t\tOFFSET\t 3.91\t 0.00\t 0.00", "\t\tOFFSET\t 3.91\t 0.00"), \
+            "\t\tOFFSET\t 3.91\t 0.00", "OFFSET"
+    elif case == "channels":
+        bad, needle, what = EXAMPLE_TABS.replace("\t\tCHANNELS\t3\tZrotation\tXrotation\tYrotation\n\t\tEnd\tSite",
+                                                 "\t\tCHANNELS\t3\tZrotation\tXrotation\n\t\tEnd\tSite"), \
+            "\t\tCHANNELS\t3\tZrotation\tXrotation", "declares 3 channels"
+    elif case == "row":
+        row = "7.81\t35.10\t86.47\t-3.78\t12.94\t-166.97\t12.64\t42.57\t-22.34\t7.67\t43.61\t0.00"
+        bad, needle, what = EXAMPLE_TABS.replace(row, row.replace("86.47", "8x6")), row.replace("86.47", "8x6"), \
+            "non-numeric"
+    else:  # "End Sites" is not "End Site"
+        bad, needle, what = EXAMPLE_TABS.replace("\t\tEnd\tSite", "\t\tEnd\tSites"), "\t\tEnd\tSites", "unexpected"
+    p = _write(tmp_path, bad, newline=newline)
+    with pytest.raises(InputError) as e:
+        parse_bvh(p)
+    msg = str(e.value)
+    assert msg.startswith(f"{p}:{_line_of(bad, needle)}:"), msg
+    assert what in msg and "\n" not in msg
+
+
+def test_load_bvh_of_tab_file_is_the_space_file(tmp_path):
+    a = load_bvh(_write(tmp_path, EXAMPLE_TABS, "a.bvh"), unit="cm")
+    b = load_bvh(_write(tmp_path, EXAMPLE_SPACES, "b.bvh"), unit="cm")
+    assert np.array_equal(a.positions_m, b.positions_m)
+    assert a.dt_s == b.dt_s == 0.033333
