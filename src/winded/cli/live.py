@@ -27,8 +27,10 @@ def register(app: typer.Typer) -> None:
     @app.command("live")
     @o.with_character
     def live_cmd(
-        inp: Annotated[str, typer.Option("--in", help="Pose input: vmc://HOST:PORT (VMC bones over UDP) or ws://HOST:PORT (JSON over WebSocket). Binds to HOST (loopback by default).", rich_help_panel=NET)] = "vmc://127.0.0.1:39539",
-        out: Annotated[Optional[List[str]], typer.Option("--out", help="Output, repeatable: vmc://HOST:PORT (VMC blend shapes), osc://HOST:PORT (/avatar/parameters), ws://HOST:PORT (JSON feed server). Default vmc://127.0.0.1:39540.", rich_help_panel=NET)] = None,
+        inp: Annotated[Optional[List[str]], typer.Option("--in", help="Pose input: vmc://HOST:PORT (VMC bones over UDP) or ws://HOST:PORT (JSON over WebSocket); default vmc://127.0.0.1:39539. Also, beside it: livelink://HOST:PORT, a performer's Live Link Face stream, relayed to the livelink:// outputs. Binds to HOST (loopback by default).", rich_help_panel=NET)] = None,
+        out: Annotated[Optional[List[str]], typer.Option("--out", help="Output, repeatable: vmc://HOST:PORT (VMC blend shapes), osc://HOST:PORT (/avatar/parameters), ws://HOST:PORT (JSON feed server), livelink://HOST[:PORT] (Live Link Face packets for Unreal, port 11111 by default). Default vmc://127.0.0.1:39540.", rich_help_panel=NET)] = None,
+        subject: Annotated[str, typer.Option("--subject", help="Live Link subject name of the livelink:// output (the name to pick in Unreal).", rich_help_panel=NET)] = "winded",
+        device_id: Annotated[Optional[str], typer.Option("--device-id", help="Live Link device id of the livelink:// output (default: a UUID stable for this machine).", rich_help_panel=NET)] = None,
         record: Annotated[Optional[Path], typer.Option("--record", help="Also write every output frame to this CSV file (written when the session stops).", rich_help_panel=NET)] = None,
         param_names: Annotated[Optional[str], typer.Option("--param-names", help="OSC parameter names, KEY=NAME comma list; keys mouth_stretch, mouth_open, eye_squint, brows, nhr, hr (defaults WindedMouthStretch ... WindedHR).", rich_help_panel=NET)] = None,
         blend_names: Annotated[str, typer.Option("--blend-names", help="VMC blend-shape names: pascal (Perfect Sync clip names, JawOpen) or arkit (jawOpen).", rich_help_panel=NET)] = "pascal",
@@ -48,7 +50,15 @@ def register(app: typer.Typer) -> None:
 
         if duration is not None:
             check_range("--duration", duration, 0.01, 1e7, unit="s")
-        cfg = LiveConfig(input_url=inp, outputs=tuple(out) if out else ("vmc://127.0.0.1:39540",),
+        from winded.errors import ParameterError
+
+        faces = [u for u in inp or () if u.lower().startswith("livelink://")]
+        poses = [u for u in inp or () if not u.lower().startswith("livelink://")]
+        if len(faces) > 1 or len(poses) > 1:
+            raise ParameterError("--in: give one pose input (vmc:// or ws://) and at most one livelink:// face input")
+        cfg = LiveConfig(input_url=poses[0] if poses else "vmc://127.0.0.1:39539",
+                         face_input_url=faces[0] if faces else None, subject=subject, device_id=device_id,
+                         outputs=tuple(out) if out else ("vmc://127.0.0.1:39540",),
                          record_path=record, param_names=parse_param_names(param_names),
                          blend_names=blend_names, gap_s=gap, clock=clock,
                          forward_bones=forward_bones, allow_origins=tuple(allow_origin or ()))

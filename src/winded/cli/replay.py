@@ -7,16 +7,22 @@ import signal
 import sys
 import threading
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, List, Optional
 
 import typer
+
+from winded.character import Character
+from winded.cli import options as o
 
 
 def register(app: typer.Typer) -> None:
     @app.command("replay")
+    @o.with_character
     def replay_cmd(
         clip: Annotated[Optional[Path], typer.Argument(help="BVH clip to stream.")] = None,
-        out: Annotated[str, typer.Option("--out", help="Destination vmc://HOST:PORT (a VMC receiver, or `winded live --in`).")] = "vmc://127.0.0.1:39539",
+        out: Annotated[Optional[List[str]], typer.Option("--out", help="Destination, repeatable: vmc://HOST:PORT (the clip's bones: a VMC receiver, or `winded live --in`), livelink://HOST[:PORT] (the clip's effort face as Live Link Face packets, computed as `winded animate` does, port 11111 by default). Default vmc://127.0.0.1:39539.")] = None,
+        subject: Annotated[str, typer.Option("--subject", help="Live Link subject name of the livelink:// output.")] = "winded",
+        device_id: Annotated[Optional[str], typer.Option("--device-id", help="Live Link device id (default: a UUID stable for this machine).")] = None,
         loop: Annotated[int, typer.Option("--loop", help="Times to play the clip (the clip time keeps counting).")] = 1,
         speed: Annotated[float, typer.Option("--speed", help="Playback speed factor (1 = the clip's frame rate); /VMC/Ext/T stays clip time.")] = 1.0,
         demo: Annotated[bool, typer.Option("--demo", help="Stream the built-in workout instead of a file.")] = False,
@@ -25,14 +31,31 @@ def register(app: typer.Typer) -> None:
         skip_frames: Annotated[Optional[str], typer.Option("--skip-frames", help="Frames to drop at the start, or 'auto' (default: detect a T-pose), as in `winded animate`.")] = "auto",
         bone_map: Annotated[Optional[Path], typer.Option("--bone-map", help="JSON {canonical bone: name in the file}.")] = None,
         quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
+        char: Character = None,
     ):
-        """Stream a BVH clip (or the built-in workout) as VMC bones, for testing a VMC chain."""
+        """Stream a BVH clip (or the built-in workout) as VMC bones and/or its face as Live Link Face packets."""
+        import numpy as np
+
         from winded.cli.animate import _bone_map, _skip, _unit
         from winded.errors import InputError, ParameterError
         from winded.humanoid import map_humanoid
         from winded.live.replay import parse_udp_url, replay, vmc_clip
+        from winded.live.server import parse_livelink_url
 
-        _, host, port = parse_udp_url(out, schemes=("vmc",), what="--out")
+        host = port = None
+        face_dests = []
+        for url in out or ["vmc://127.0.0.1:39539"]:
+            if url.lower().startswith("livelink://"):
+                face_dests.append(parse_livelink_url(url, "--out"))
+            elif host is not None:
+                raise ParameterError("--out: at most one vmc:// destination")
+            else:
+                _, host, port = parse_udp_url(url, schemes=("vmc", "livelink"), what="--out")
+        encoder = None
+        if face_dests:
+            from winded.live.livelink import LiveLinkEncoder
+
+            encoder = LiveLinkEncoder(subject, device_id)  # bad names refused before the work
         if demo == (clip is not None):
             raise ParameterError("give either a BVH clip or --demo")
         if demo:
@@ -47,13 +70,28 @@ def register(app: typer.Typer) -> None:
             motion = load_bvh(clip, unit=_unit(unit), fps=bvh_fps, skip_frames=_skip(skip_frames))
         hmap = map_humanoid(motion.skeleton, bone_map=_bone_map(bone_map), source=str(clip or motion.source))
         vclip = vmc_clip(motion, hmap)
+        face = None
+        if face_dests:
+            from winded.live.replay import FaceTrack, clip_head_angles
+            from winded.pipeline import ClipSpec, animate
+
+            if not quiet:
+                sys.stderr.write(f"winded replay: computing the face of {vclip.source} ...\n")
+            session = animate([ClipSpec(motion=motion, loop=loop)], char)
+            # the session's weights at the clip's frame times, over every loop
+            t = np.arange(vclip.n_frames * loop) * vclip.dt_s
+            arkit = np.stack([np.interp(t, session.time_s - session.time_s[0], session.arkit_weights[:, j])
+                              for j in range(session.arkit_weights.shape[1])], axis=1)
+            face = FaceTrack(arkit, clip_head_angles(motion, hmap), encoder, tuple(face_dests))
         stop = threading.Event()
         old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
         if not quiet:
             sys.stderr.write(f"winded replay: {vclip.source}: {vclip.n_frames} frames at {1 / vclip.dt_s:.1f} fps, "
-                             f"{len(vclip.bone_names)} bones, x{loop} at speed {speed:g} -> vmc://{host}:{port}\n")
+                             f"{len(vclip.bone_names)} bones, x{loop} at speed {speed:g} -> "
+                             + ", ".join(([f"vmc://{host}:{port}"] if host else [])
+                                         + [f"livelink://{h}:{p} (subject {subject!r})" for h, p in face_dests]) + "\n")
         try:
-            stats = replay(vclip, host, port, loop=loop, speed=speed, stop=stop)
+            stats = replay(vclip, host, port, loop=loop, speed=speed, stop=stop, face=face)
         finally:
             for s, h in old.items():
                 signal.signal(s, h)

@@ -105,6 +105,10 @@ class LiveFrame:
     at_rest: bool = False
     epoc_ml_kg: float = float("nan")
     joints_m: np.ndarray | None = None
+    head_ypr: tuple | None = None
+    """The head's (yaw, pitch, roll), radians, relative to the upper body, as the Live Link Face
+    app reports them (winded.live.livelink.head_angles); None when the stream has no head and
+    torso bone, or in idle frames (the pose holds)."""
 
     def to_json(self, t_echo: float | None = None) -> dict:
         from winded.expression import COMPONENTS
@@ -248,6 +252,14 @@ class StreamingPipeline:
         self._rest_dirs = None
         if mode == "world":
             self._init_world_dirs(pos0)
+        from winded.live.livelink import body_basis, head_bones
+
+        self._head = head_bones(self.bones)
+        self.want_head = False
+        """Compute LiveFrame.head_ypr (set by the server when a livelink:// output needs it)."""
+        legs = ("LeftUpperLeg", "RightUpperLeg")
+        self._body_basis = (body_basis(pos0[self.bones.index(legs[0])], pos0[self.bones.index(legs[1])])
+                            if all(b in self.bones for b in legs) else None)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -364,6 +376,11 @@ class StreamingPipeline:
         mech = self.mechanics.push(positions_m, rotations_xyzw, t)
         out = self._advance(t, mech, at_rest=False)
         out.joints_m = positions_m  # the feed's skeleton view (docs/live.md, "The JSON feed")
+        if self.want_head and self._head is not None:
+            from winded.live.livelink import head_angles
+
+            h, t = self._head
+            out.head_ypr = tuple(head_angles(rotations_xyzw[h], rotations_xyzw[t], self._body_basis).tolist())
         self.frames += 1
         return out
 

@@ -122,17 +122,54 @@ class ReplayStats:
     duration_s: float = 0.0
 
 
-def replay(clip: VmcClip, host: str, port: int, *, loop: int = 1, speed: float = 1.0,
-           stop=None, on_frame=None) -> ReplayStats:
+def clip_head_angles(motion: Motion, humanoid) -> np.ndarray | None:
+    """(F, 3) the head's yaw, pitch, roll (radians, as the Live Link Face app reports them) of
+    each frame of `motion`, relative to the upper body and the rest pose; None without a head
+    or trunk bone.  The same functions as the live engine's (winded.live.livelink)."""
+    from winded.live.livelink import body_basis, head_angles
+    from winded.motion.fk import forward_kinematics
+
+    idx = humanoid.index
+    torso = next((idx[b] for b in ("upperChest", "chest", "spine") if b in idx), None)
+    if "head" not in idx or torso is None:
+        return None
+    basis = None
+    if "leftUpperLeg" in idx and "rightUpperLeg" in idx:
+        sk = motion.skeleton
+        ident = np.zeros((1, len(sk.names), 4))
+        ident[..., 3] = 1.0
+        rest, _ = forward_kinematics(sk.parents, sk.offsets_m[None], ident)
+        basis = body_basis(rest[0, idx["leftUpperLeg"]], rest[0, idx["rightUpperLeg"]])
+    rot = motion.rotations_xyzw
+    return head_angles(rot[:, idx["head"]], rot[:, torso], basis)
+
+
+@dataclass(frozen=True)
+class FaceTrack:
+    """What `winded replay --out livelink://` sends per frame: the session's ARKit weights
+    (N, 52) at the clip's frame times over every loop, and the head angles (F, 3) of one loop
+    (or None)."""
+
+    arkit: np.ndarray
+    head_ypr: np.ndarray | None
+    encoder: object
+    dests: tuple
+
+
+def replay(clip: VmcClip, host: str | None, port: int | None, *, loop: int = 1, speed: float = 1.0,
+           stop=None, on_frame=None, face: FaceTrack | None = None) -> ReplayStats:
     """Send `clip` to host:port as VMC bundles, `loop` times, at `speed` x its frame rate.
 
+    host None: no VMC bones (only `face`).
+    face : also send one Live Link Face packet per frame to face.dests (the same deadlines).
     stop : a threading.Event (or anything with is_set()) that ends playback early.
     on_frame(k, t_s) : called after each frame is sent (tests, progress)."""
     if not isinstance(loop, int) or loop < 1:
         raise ParameterError(f"--loop must be an integer >= 1, got {loop!r}")
     check_range("--speed", speed, 0.01, 100)
     enc = BoneEncoder(clip.bone_names)
-    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    first = host if host is not None else (face.dests[0][0] if face is not None and face.dests else "")
+    family = socket.AF_INET6 if ":" in first else socket.AF_INET  # one socket: one address family
     sock = socket.socket(family, socket.SOCK_DGRAM)
     root_p = np.zeros(3)
     root_q = np.array([0.0, 0.0, 0.0, 1.0])
@@ -146,17 +183,26 @@ def replay(clip: VmcClip, host: str, port: int, *, loop: int = 1, speed: float =
                 if stop is not None and stop.is_set():
                     return stats
                 t_clip = (li * clip.n_frames + f) * clip.dt_s
-                data = enc.encode(root_p, root_q, clip.local_positions_m[f], clip.local_rotations_xyzw[f], t_clip)
+                data = None if host is None else enc.encode(root_p, root_q, clip.local_positions_m[f],
+                                                            clip.local_rotations_xyzw[f], t_clip)
+                face_data = None
+                if face is not None:
+                    w = face.arkit[min(k, len(face.arkit) - 1)]
+                    face_data = face.encoder.encode(w, t_clip, None if face.head_ypr is None else face.head_ypr[f])
                 deadline = t0 + k * period
                 now = time.perf_counter()
                 if deadline > now:
                     time.sleep(deadline - now)  # Linux wakes within ~0.1 ms; no busy wait (2 shared cores)
                 if time.perf_counter() - deadline > period:
                     stats.late_frames += 1
-                try:
-                    sock.sendto(data, (host, port))
-                except OSError:
-                    pass  # nobody listening (ICMP port unreachable): keep the clock going
+                for payload, dests in ((data, ((host, port),)), (face_data, face.dests if face else ())):
+                    if payload is None:
+                        continue
+                    for dest in dests:
+                        try:
+                            sock.sendto(payload, dest)
+                        except OSError:
+                            pass  # nobody listening (ICMP port unreachable): keep the clock going
                 stats.frames_sent += 1
                 k += 1
                 if on_frame is not None:

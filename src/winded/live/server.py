@@ -69,6 +69,19 @@ def parse_param_names(text: str | None) -> dict[str, str]:
     return names
 
 
+def parse_livelink_url(url: str, what: str) -> tuple[str, int]:
+    """'livelink://HOST[:PORT]' -> (host, port); the port defaults to 11111 (the app's)."""
+    from winded.live.livelink import DEFAULT_PORT
+
+    if not url.lower().startswith("livelink://"):
+        raise ParameterError(f"{what} {url!r}: expected livelink://HOST:PORT")
+    rest = url.split("://", 1)[1].rstrip("/")
+    if rest and ("]:" not in rest if rest.startswith("[") else ":" not in rest):
+        url = f"livelink://{rest}:{DEFAULT_PORT}"
+    _, host, port = parse_udp_url(url, schemes=("livelink",), what=what)
+    return host, port
+
+
 def parse_ws_url(url: str, what: str) -> tuple[str, int]:
     if not url.lower().startswith("ws://"):
         raise ParameterError(f"{what} {url!r}: expected ws://HOST:PORT")
@@ -92,6 +105,13 @@ class LiveConfig:
     forward_bones: bool = False
     """Relay every well-formed incoming VMC packet (bones, root, time) to the vmc:// outputs, so
     one receiver port gets the performer's body and winded's face."""
+    face_input_url: str | None = None
+    """livelink://HOST:PORT: a performer's Live Link Face stream, relayed unchanged to the
+    livelink:// outputs beside winded's own subject (docs/live.md)."""
+    subject: str = "winded"
+    """Live Link subject name of winded's packets."""
+    device_id: str | None = None
+    """Live Link device id (default: a UUID stable for this machine)."""
     allow_origins: tuple[str, ...] = ()
     """Browser origins (scheme://host[:port], or "*") allowed on the ws:// servers besides pages
     on this machine (winded.live.ws.origin_allowed)."""
@@ -164,6 +184,10 @@ class LiveServer:
         self._queue: queue.Queue | None = None
         self.vmc_dests: list[tuple[str, int]] = []
         self.osc_dests: list[tuple[str, int]] = []
+        self.livelink_dests: list[tuple] = []
+        self._livelink = None
+        self.face_input = None
+        self._last_head = None
         self.recorder = None
         self.parser = None
         self.input_kind = ""
@@ -205,8 +229,16 @@ class LiveServer:
         for url in cfg.outputs:  # every URL checked before anything binds
             if url.lower().startswith("ws://"):
                 parse_ws_url(url, "--out")
+            elif url.lower().startswith("livelink://"):
+                parse_livelink_url(url, "--out")
             else:
-                parse_udp_url(url, what="--out", schemes=("vmc", "osc", "ws"))
+                parse_udp_url(url, what="--out", schemes=("vmc", "osc", "ws", "livelink"))
+        if any(u.lower().startswith("livelink://") for u in cfg.outputs):
+            from winded.live.livelink import LiveLinkEncoder
+
+            self._livelink = LiveLinkEncoder(cfg.subject, cfg.device_id)
+        if cfg.face_input_url is not None:
+            parse_livelink_url(cfg.face_input_url, "--in")
         in_scheme = cfg.input_url.split("://", 1)[0].lower() if "://" in cfg.input_url else ""
         if in_scheme == "ws":
             parse_ws_url(cfg.input_url, "--in")
@@ -221,9 +253,18 @@ class LiveServer:
                 if scheme == "ws":
                     host, port = parse_ws_url(url, "--out")
                     self._ws_feeds.append(self._ws_server(host, port))
+                elif scheme == "livelink":
+                    self.livelink_dests.append(self._resolve(*parse_livelink_url(url, "--out")))
                 else:
                     scheme, host, port = parse_udp_url(url, what="--out", schemes=("vmc", "osc", "ws"))
                     (self.vmc_dests if scheme == "vmc" else self.osc_dests).append(self._resolve(host, port))
+            if cfg.face_input_url is not None:
+                from winded.live.livelink import FaceInput
+
+                host, port = parse_livelink_url(cfg.face_input_url, "--in")
+                self.face_input = FaceInput(host, port, relay=self._relay_face if self.livelink_dests else None,
+                                            on_notice=self._face_notice)
+                self.face_input.start()
             if cfg.record_path is not None:
                 from winded.expression import COMPONENTS
                 from winded.live.recorder import CsvRecorder
@@ -239,6 +280,18 @@ class LiveServer:
 
         self._t_start = time.perf_counter()
         self.rss_start = self.rss_peak = read_rss_bytes()
+
+    def _relay_face(self, data: bytes) -> None:  # the face input's thread
+        send = self._udp_out.sendto
+        for d in self.livelink_dests:
+            self._send(send, data, d)
+
+    def _face_notice(self, text: str) -> None:
+        self.on_notice(text)
+        if self._livelink is not None and text.startswith("livelink input: subject ") \
+                and f"subject {self.config.subject!r}" in text:
+            self.on_notice(f"livelink input: the phone's subject is winded's own ({self.config.subject!r}); "
+                           f"Unreal would mix the two streams: give winded another --subject")
 
     def _resolve(self, host: str, port: int) -> tuple:
         try:
@@ -431,6 +484,8 @@ class LiveServer:
 
                 self.engine = StreamingPipeline.from_first_frame(self.character, frame, gap_s=self.config.gap_s,
                                                                  on_notice=self.on_notice)
+            if self.livelink_dests:
+                self.engine.want_head = True
         return self.engine
 
     def _process(self, frame) -> None:
@@ -499,6 +554,12 @@ class LiveServer:
         if self.vmc_dests:
             data = self._blend.encode(out.arkit, t_echo)
             for d in self.vmc_dests:
+                self._send(send, data, d)
+        if self.livelink_dests:
+            if out.head_ypr is not None:
+                self._last_head = out.head_ypr  # idle frames: the pose holds
+            data = self._livelink.encode(out.arkit, out.t_s, self._last_head)
+            for d in self.livelink_dests:
                 self._send(send, data, d)
         if self.osc_dests:
             c = out.components
@@ -577,6 +638,9 @@ class LiveServer:
             "rss_peak_mb": self.rss_peak / 2**20,
             "recorded_rows": self.recorder.rows if self.recorder is not None else 0,
             "ws_origins_refused": sum(srv.origins_refused for srv in self._ws_servers.values()),
+            **({"livelink_in": {"packets": self.face_input.packets, "malformed": self.face_input.malformed,
+                                "relayed": self.face_input.relayed, "subjects": dict(self.face_input.subjects)}}
+               if self.face_input is not None else {}),
         }
 
     def close(self, *, keep_recording: bool = True) -> None:
@@ -587,6 +651,8 @@ class LiveServer:
             self._kernel_drops_final = kernel_drops(self._udp_in)
         for srv in self._ws_servers.values():
             srv.stop()
+        if self.face_input is not None:
+            self.face_input.stop()
         for s in (self._udp_in, self._udp_out, getattr(self, "_udp_out6", None)):
             if s is not None:
                 s.close()
@@ -620,6 +686,10 @@ def format_summary(s: dict) -> str:
         lines.append("malformed: " + "; ".join(f"{k} x{v}" for k, v in sorted(s["malformed_reasons"].items(), key=lambda kv: -kv[1])[:6]))
     if s["recorded_rows"]:
         lines.append(f"recorded {s['recorded_rows']} rows")
+    if "livelink_in" in s:
+        f = s["livelink_in"]
+        lines.append(f"livelink input: {f['packets']} packets, {f['malformed']} malformed, {f['relayed']} relayed; "
+                     f"subjects {', '.join(sorted(f['subjects'])) or '(none)'}")
     if s.get("ws_origins_refused"):
         lines.append(f"refused {s['ws_origins_refused']} WebSocket connection(s) from other web sites (--allow-origin)")
     return "\n".join(lines)
