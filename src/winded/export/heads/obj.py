@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from winded.errors import InputError
-from winded.export.heads.types import _MOUTH_IN, _PUPIL, _SCLERA, _SKIN, _TEETH, Head, _unit_scale, match_arkit_names, vertex_normals
+from winded.export.heads.types import (MAX_HEAD_FILE_BYTES, _MOUTH_IN, _PUPIL, _SCLERA, _SKIN, _TEETH, Head, _unit_scale,
+                                       check_head_arrays, check_head_file, match_arkit_names, vertex_normals)
 
 # ---------------------------------------------------------------- OBJ folders (ICT FaceKit layout)
 
@@ -41,13 +42,21 @@ def _obj_stem(path: Path) -> str:
 
 
 def _read_text(path: Path) -> str:
+    """The text of an OBJ or .obj.gz shape file: a regular file of sane size (a FIFO would
+    block, /dev/zero fill the memory), and at most MAX_HEAD_FILE_BYTES once decompressed."""
+    import zlib
+    check_head_file(path)
     try:
         if path.name.lower().endswith(".gz"):
-            with gzip.open(path, "rt", encoding="utf-8", errors="replace") as f:
-                return f.read()
-        return path.read_text(encoding="utf-8", errors="replace")
-    except (OSError, EOFError) as e:
+            with gzip.open(path, "rb") as f:
+                data = f.read(MAX_HEAD_FILE_BYTES + 1)
+            if len(data) > MAX_HEAD_FILE_BYTES:
+                raise InputError(f"{path}: decompresses to more than {MAX_HEAD_FILE_BYTES >> 20} MiB; expected an OBJ shape")
+        else:
+            data = path.read_bytes()
+    except (OSError, EOFError, zlib.error) as e:  # gzip.BadGzipFile is an OSError
         raise InputError(f"{path}: cannot read: {getattr(e, 'strerror', None) or e}") from None
+    return data.decode("utf-8", errors="replace")
 
 
 def read_obj_vertices(path: Path) -> np.ndarray:
@@ -58,7 +67,9 @@ def read_obj_vertices(path: Path) -> np.ndarray:
         raise InputError(f"{path}: no 'v' vertex lines; expected an OBJ mesh")
     try:
         vals = np.array(" ".join(ln[2:] for ln in lines).split(), dtype=np.float64)
-        return vals.reshape(len(lines), -1)[:, :3] if vals.size % len(lines) == 0 else _slow_vertices(path, lines)
+        if vals.size % len(lines) == 0 and vals.size // len(lines) >= 3:
+            return vals.reshape(len(lines), -1)[:, :3]
+        return _slow_vertices(path, lines)
     except ValueError:
         return _slow_vertices(path, lines)
 
@@ -97,7 +108,7 @@ def read_obj(path: Path):
         marks = np.flatnonzero(tokens == "f")
         counts = np.diff(np.concatenate([[-1], marks])) - 1
         idx = tokens[tokens != "f"].astype(np.int64)
-    except ValueError:
+    except (ValueError, OverflowError):
         return _read_obj_lines(path, text)
     if not len(v_lines):
         raise InputError(f"{path}: no 'v' vertex lines; expected an OBJ mesh")
@@ -153,10 +164,9 @@ def _read_obj_lines(path: Path, text: str):
         raise InputError(f"{path}: no 'v' vertex lines; expected an OBJ mesh")
     if not tris:
         raise InputError(f"{path}: no 'f' face lines; the neutral mesh needs faces")
-    t = np.array(tris, dtype=np.int64)
-    if t.min() < 0 or t.max() >= len(verts):
+    if min(min(t) for t in tris) < 0 or max(max(t) for t in tris) >= len(verts):
         raise InputError(f"{path}: a face refers to a vertex outside 1..{len(verts)}")
-    return np.array(verts), t, np.array(mats, dtype=object)
+    return np.array(verts), np.array(tris, dtype=np.int64), np.array(mats, dtype=object)
 
 
 
@@ -198,6 +208,11 @@ def _load_obj_folder(folder: Path, *, scale=None, drop_overlays=True) -> Head:
                              f"{neutral.name} (shapes must share the neutral's vertex order)")
         delta = v - pos
         targets[canon] = targets[canon] + delta if canon in targets else delta
+    check_head_arrays(neutral, pos, tris, {})
+    for canon, d in targets.items():
+        if not np.all(np.isfinite(d)):
+            bad = sorted(stems[k].name for k in matches if matches[k] == canon)
+            raise InputError(f"{folder / bad[0]}: vertex positions contain NaN or infinity")
     s = _unit_scale(pos, scale)
     dropped = []
     if drop_overlays:

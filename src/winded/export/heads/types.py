@@ -141,3 +141,44 @@ def _unit_scale(positions: np.ndarray, scale) -> float:
     extent = float(np.max(np.ptp(positions, axis=0)))
     return 0.01 if extent > 3.0 else 1.0
 
+
+
+# the largest head file read: the ICT FaceKit neutral is 2.6 MB of OBJ text (shared data), a
+# GLB of 26,719 vertices with all 52 ARKit targets ~17 MB; 256 MiB is ten times a dense
+# production head and still far below the memory of the machines winded runs on
+MAX_HEAD_FILE_BYTES = 256 << 20
+
+
+def check_head_file(path, *, max_bytes: int = MAX_HEAD_FILE_BYTES) -> int:
+    """The size of `path` if it is a regular file of at most `max_bytes`, else InputError (a FIFO
+    would block the reader for ever, /dev/zero would fill the memory)."""
+    import os
+    import stat
+
+    from winded.errors import InputError
+    try:
+        st = os.stat(path)
+    except OSError as e:
+        raise InputError(f"{path}: cannot read: {e.strerror or e}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(f"{path}: not a regular file; expected a head file")
+    if st.st_size > max_bytes:
+        raise InputError(f"{path}: {st.st_size} bytes; a head file of at most {max_bytes >> 20} MiB is expected")
+    return st.st_size
+
+
+def check_head_arrays(source, positions, indices, targets: dict, normals=None) -> None:
+    """Refuse a head that would turn into nonsense or a crash further on: non-finite
+    positions, normals or target deltas, triangles referring to missing vertices."""
+    from winded.errors import InputError
+
+    if not np.all(np.isfinite(positions)):
+        raise InputError(f"{source}: vertex positions contain NaN or infinity")
+    if normals is not None and not np.all(np.isfinite(normals)):
+        raise InputError(f"{source}: vertex normals contain NaN or infinity")
+    if len(indices) and (indices.min() < 0 or indices.max() >= len(positions)):
+        raise InputError(f"{source}: a triangle refers to vertex {int(indices.max()) if indices.max() >= len(positions) else int(indices.min())}; "
+                         f"the mesh has vertices 0..{len(positions) - 1}")
+    for name, d in targets.items():
+        if not np.all(np.isfinite(d)):
+            raise InputError(f"{source}: morph target {name!r} contains NaN or infinity")
