@@ -214,9 +214,9 @@ def _lerp(a: _Point, b: _Point, t: float, label: str = "") -> _Point:
 
 
 def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
+    from winded.dsp import quat_to_matrix
 
-    return Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape(q.shape[:-1] + (3, 3))
+    return quat_to_matrix(q)
 
 
 def _index_of(humanoid_map) -> dict:
@@ -479,9 +479,9 @@ def build_body(motion, humanoid_map, *, mass_kg: float, sex: str = "unspecified"
                 off[s] = rot0[att_arr[s]].T @ (rot0[p.attach] @ p.v)
             else:
                 off[s] = p.v
-    from scipy.spatial.transform import Rotation
+    from winded.dsp import matrix_to_quat
 
-    frame_q = Rotation.from_matrix(np.asarray(frames)).as_quat()
+    frame_q = matrix_to_quat(np.asarray(frames))
     total = mass_kg + loads.total_kg
     info = {
         "de_leva_table": sex if sex != "unspecified" else "mean of female and male",

@@ -23,10 +23,11 @@ ANALYSIS_RATE_HZ, so sum(power dt) is the total variation of the smooth energies
 clip's frame rate (docs/mechanics.md measures 30/60/120 fps within 1 %).
 
 Offline (`compute_mechanics`): glitch frames repaired, zero-phase Butterworth
-(`scipy.signal.sosfiltfilt`), the filtered tracks interpolated by cubic splines
-(`scipy.interpolate.CubicSpline`) onto >= 120 Hz and differentiated exactly there, the power
-averaged back over each frame's interval.  Live (`StreamingMechanics`): the same Butterworth
-run causally (`scipy.signal.sosfilt` with state) on an internal 120 Hz clock (irregular frame
+(`winded.dsp.sosfiltfilt`, scipy's sosfiltfilt without its 0.6-1 s import), the filtered tracks
+interpolated by not-a-knot cubic splines (`winded.dsp.cubic_spline_upsampled`, scipy's
+CubicSpline) onto >= 120 Hz and differentiated exactly there, the power averaged back over each
+frame's interval.  Live (`StreamingMechanics`): the same Butterworth run causally
+(`winded.dsp.sosfilt` with state) on an internal 120 Hz clock (irregular frame
 times are linearly resampled onto it), backward differences.  Both call `_energies`, `_power`
 and the trailing-window work rule, so they differ only in filtering and differentiation.
 Written on numpy/scipy by hand: no maintained library computes Winter's segmental energies
@@ -45,7 +46,8 @@ from collections import deque
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy import interpolate, signal
+
+from winded import dsp
 
 from winded.body import G_M_S2, REGIONS, BodyModel, segment_state
 from winded.errors import InputError, ParameterError, check_range
@@ -366,12 +368,10 @@ def _repair_glitches(com: np.ndarray, q: np.ndarray):
     is the sample itself, so even a 15 m/s hand at 30 fps (0.5 m per frame) stays within the
     threshold away from its turning points, where it is slow.  Returns (com, q, repaired
     frame indices)."""
-    from scipy.ndimage import median_filter
-
     F = com.shape[0]
     if F < 5:
         return com, q, []
-    med = median_filter(com, size=(5, 1, 1), mode="nearest")
+    med = dsp.running_median(com, 5)
     # the two end frames are judged against the straight-line extrapolation of their neighbours
     med[0] = 2 * com[1] - com[2]
     med[-1] = 2 * com[-2] - com[-3]
@@ -394,7 +394,7 @@ def _design(cutoff_hz: float, fs_hz: float, two_pass: bool):
     if fc >= 0.45 * fs_hz:
         raise ParameterError(f"cut-off {cutoff_hz} Hz is too high for {fs_hz:.4g} frames/s; it must stay below "
                              f"{0.45 * fs_hz * (TWO_PASS_CORRECTION if two_pass else 1):.3g} Hz (use --cutoff-hz)")
-    return signal.butter(FILTER_ORDER, fc, btype="low", fs=fs_hz, output="sos")
+    return dsp.butter_lowpass_sos(FILTER_ORDER, fc, fs_hz)
 
 
 def _check_params(method, cutoff_hz, window_s):
@@ -429,8 +429,8 @@ def compute_mechanics(motion, body: BodyModel, *, method: str = "segments", cuto
     # odd (point-symmetric) extension over 3 cut-off periods, so the filter has settled on the
     # clip's own trend by its first frame (scipy's default of 9 samples leaves a ~1 % transient)
     padlen = min(max(3 * (2 * len(sos) + 1), int(np.ceil(3.0 * fs / cutoff_hz))), F - 1)
-    com_f = signal.sosfiltfilt(sos, com, axis=0, padlen=padlen)
-    q_f = signal.sosfiltfilt(sos, rot, axis=0, padlen=padlen)
+    com_f = dsp.sosfiltfilt(sos, com, padlen)
+    q_f = dsp.sosfiltfilt(sos, rot, padlen)
     time_s = np.arange(F) * dt
     # Analysis grid: the filtered tracks are interpolated by cubic splines onto >= ANALYSIS_RATE_HZ
     # (an integer multiple of the frame rate), differentiated exactly there, and the power is
@@ -438,10 +438,8 @@ def compute_mechanics(motion, body: BodyModel, *, method: str = "segments", cuto
     # clip's frame rate (docs/mechanics.md: 30/60/120 fps).
     up = max(1, int(np.ceil(ANALYSIS_RATE_HZ / fs - 1e-9)))
     tf = np.arange((F - 1) * up + 1) * (dt / up)
-    cs_c = interpolate.CubicSpline(time_s, com_f, axis=0)
-    cs_q = interpolate.CubicSpline(time_s, q_f, axis=0)
-    com_u, vel_u = cs_c(tf), cs_c(tf, 1)
-    q_u, qd_u = cs_q(tf), cs_q(tf, 1)
+    com_u, vel_u = dsp.cubic_spline_upsampled(com_f, dt, up)
+    q_u, qd_u = dsp.cubic_spline_upsampled(q_f, dt, up)
     n2 = np.einsum("...c,...c->...", q_u, q_u)[..., None]
     # body-frame angular velocity of a (not exactly unit) quaternion track: 2 conj(q) qdot / |q|^2
     omega_u = 2.0 * quat_multiply(_quat_conj(q_u), qd_u)[..., :3] / n2
@@ -451,7 +449,7 @@ def compute_mechanics(motion, body: BodyModel, *, method: str = "segments", cuto
     power = _frame_average(tf, p_u, time_s, dt)
     by_region = {r: _frame_average(tf, v, time_s, dt) for r, v in reg_u.items()}
     pe, ket, ker = pe_u[::up], ket_u[::up], ker_u[::up]
-    info = {"cutoff_hz": float(cutoff_hz), "filter": f"Butterworth order {FILTER_ORDER}, zero-phase (sosfiltfilt)",
+    info = {"cutoff_hz": float(cutoff_hz), "filter": f"Butterworth order {FILTER_ORDER}, zero-phase (forward-backward)",
             "differentiation": f"cubic spline, analysed at {fs * up:.4g} Hz", "analysis_upsampling": up,
             "repaired_frames": repaired, "fps": fs, "source": motion.source, "trunk": body.trunk,
             "sex_table": body.info.get("de_leva_table")}
@@ -485,7 +483,7 @@ class StreamingMechanics:
         self.max_gap_s = float(max_gap_s)
         self.sos = _design(cutoff_hz, float(rate_hz), two_pass=False)
         self.rejected_frames = 0  # glitch frames dropped since construction
-        self._zi0 = signal.sosfilt_zi(self.sos)  # (sections, 2)
+        self._zi0 = dsp.sosfilt_zi(self.sos)  # (sections, 2)
         self.reset()
 
     def reset(self) -> None:
@@ -550,7 +548,7 @@ class StreamingMechanics:
         ticks = self._tick + self.dt * np.arange(1, n + 1)
         a = ((ticks - self._last_t) / (t - self._last_t))[:, None]
         xs = (1 - a) * self._last_x[None] + a * x[None]
-        ys, self._zi = signal.sosfilt(self.sos, xs, axis=0, zi=self._zi)
+        ys, self._zi = dsp.sosfilt(self.sos, xs, self._zi)
         for k in range(n):  # n is 1-2 per frame at usual rates
             self._hist.append(self._unpack(ys[k]))
             if len(self._hist) > 3:
@@ -570,7 +568,7 @@ class StreamingMechanics:
         ticks = t0 - self.dt * np.arange(n, -1, -1)               # ..., t0
         xs = x0[None] + (ticks - t0)[:, None] * slope[None]
         zi = self._zi0[:, :, None] * xs[0][None, None, :]
-        ys, self._zi = signal.sosfilt(self.sos, xs, axis=0, zi=zi)
+        ys, self._zi = dsp.sosfilt(self.sos, xs, zi)
         for y in ys[-3:]:
             self._hist.append(self._unpack(y))
             self._step(float(t0), record=False)  # the previous-tick energies; no power or work

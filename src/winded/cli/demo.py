@@ -10,7 +10,6 @@ from typing import Annotated, Optional
 
 import typer
 
-from winded.character import Character
 from winded.cli import options as o
 
 

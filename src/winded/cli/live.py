@@ -17,7 +17,6 @@ from typing import Annotated, List, Optional
 
 import typer
 
-from winded.character import Character
 from winded.cli import options as o
 
 NET = "Network"

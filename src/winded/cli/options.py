@@ -10,8 +10,6 @@ from typing import Annotated, Optional
 
 import typer
 
-from winded.character import Character, load_character
-
 P = "Character"  # help panel
 
 CharacterFile = Annotated[Optional[Path], typer.Option("--character", help="Character file (TOML or JSON) with the same keys as these options.", rich_help_panel=P)]
@@ -51,6 +49,8 @@ def build_character(*, character: Path | None = None, age=None, sex=None, height
                     training_level=None, hr_rest=None, hr_max=None, vo2max=None, expressiveness=None,
                     load_left=None, load_right=None, load_back=None, heart_model=None, engine=None,
                     seed=None) -> Character:
+    from winded.character import Character, load_character  # numpy and the stages: not for --help
+
     base = load_character(character) if character is not None else Character()
     values = dict(age=age, sex=sex, height=height, mass=mass, training_level=training_level,
                   hr_rest=hr_rest, hr_max=hr_max, vo2max=vo2max,
@@ -77,10 +77,13 @@ def with_character(func=None, *, exclude: tuple[str, ...] = ()):
     import inspect
 
     def decorate(f):
-        sig = inspect.signature(f, eval_str=True)
+        sig = inspect.signature(f)
         if "char" not in sig.parameters:
             raise TypeError(f"{f.__name__} needs a 'char' parameter to receive the character")
-        own = [p for p in sig.parameters.values() if p.name != "char"]
+        # the command's own annotations, evaluated where it was written; `char`'s is not (the
+        # command modules do not import winded.character before the command runs)
+        own = [p.replace(annotation=eval(p.annotation, f.__globals__)) if isinstance(p.annotation, str) else p
+               for p in sig.parameters.values() if p.name != "char"]
         names = [n for n in CHARACTER_OPTIONS if n not in exclude]
         extra = [inspect.Parameter(n, inspect.Parameter.KEYWORD_ONLY, default=None, annotation=CHARACTER_OPTIONS[n])
                  for n in names]

@@ -15,7 +15,6 @@ from typing import Annotated, List, Optional
 
 import typer
 
-from winded.character import Character
 from winded.cli import options as o
 
 H = "Heart"

@@ -97,12 +97,12 @@ def _sparse_outliers(X, h: int, la: int, *, n_sigma: float, min_jump: float):
     median, so where that range is <= min_jump it is never an outlier; smooth effort tracks
     have such ranges on about 99.9 % of the frames.  Elsewhere the median and MAD are the same
     selections as `_window_median`.  Returns (median, valid where the mask is set; mask)."""
-    from scipy.ndimage import maximum_filter1d, minimum_filter1d
+    from winded.dsp import running_max, running_min
 
     F = len(X)
     size = 2 * h + 1
-    hi = maximum_filter1d(X, size, axis=0, mode="nearest", origin=h - la)
-    lo = minimum_filter1d(X, size, axis=0, mode="nearest", origin=h - la)
+    hi = running_max(X, size, origin=h - la)
+    lo = running_min(X, size, origin=h - la)
     med = X.copy()
     mask = np.zeros(X.shape, dtype=bool)
     cf, cc = np.nonzero((hi - lo) > min_jump)

@@ -53,8 +53,8 @@ workout at 30 fps costs ~0.2 s of CPU to build (docs/mechanics.md).
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import minimum_filter1d
 
+from winded.dsp import running_min
 from winded.errors import ParameterError, check_range
 from winded.motion.types import Motion, Skeleton
 
@@ -465,7 +465,7 @@ def _animate(v: np.ndarray, t: np.ndarray, fps: float, H: float, seed: int, sour
         reach_flat = np.where(lg["flat"], np.minimum(reach_flat, lg["reach"]), reach_flat)
     slack = reach_flat - wave
     win = max(int(round(1.5 * fps / max(float(stride_hz.min()), 0.3))), 1)
-    slack = minimum_filter1d(slack, win, mode="nearest")
+    slack = running_min(slack, win)
     slack = np.where(np.isfinite(slack), slack, root_y - wave)
     y_walk = np.minimum(_smooth(slack, fps * 0.5 / _BLEND_S) + wave, y_top)
     root_y = g * root_y + (1 - g) * y_walk               # walk (g = 0) -> run (g = 1)
