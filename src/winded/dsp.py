@@ -300,3 +300,41 @@ def matrix_to_quat(m: np.ndarray) -> np.ndarray:
     q[rt, 3] = 1 + decision[rt, 3]
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     return q.reshape(shape + (4,))
+
+
+# --------------------------------------------------------------------------- order statistics
+# np.median and np.percentile import numpy.ma on their first call (0.1-0.4 s on this machine,
+# more than reading a clip): these are the same computations without it.
+def median(a, axis=None):
+    """np.median(a, axis): the middle sample, or the mean of the two middle ones; NaN if any."""
+    a = np.asarray(a, dtype=np.float64)
+    if axis is None:
+        a, axis = a.ravel(), 0
+    a = np.moveaxis(a, axis, -1)
+    n = a.shape[-1]
+    if n == 0:
+        raise ValueError("median of an empty array")
+    k = n // 2
+    part = np.partition(a, [k - 1, k] if n % 2 == 0 else [k], axis=-1)
+    out = part[..., k] if n % 2 else (part[..., k - 1] + part[..., k]) / 2.0
+    out = np.where(np.isnan(a).any(axis=-1), np.nan, out)
+    return float(out) if out.ndim == 0 else out
+
+
+def percentile(a, q: float) -> float:
+    """np.percentile(a, q) of all samples, numpy's default "linear" method (same index and
+    interpolation arithmetic)."""
+    a = np.sort(np.asarray(a, dtype=np.float64).ravel())
+    n = a.size
+    if n == 0:
+        raise ValueError("percentile of an empty array")
+    if np.isnan(a[-1]):
+        return float("nan")
+    quantile = np.true_divide(q, 100)
+    virtual = (n - 1) * quantile  # numpy's "linear" virtual index
+    lo = int(np.clip(np.floor(virtual), 0, n - 1))
+    hi = min(lo + 1, n - 1)
+    t = virtual - np.floor(virtual)
+    below, above = a[lo], a[hi]
+    diff = above - below
+    return float(above - diff * (1 - t) if t >= 0.5 else below + diff * t)

@@ -37,6 +37,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from winded import dsp  # np.median / np.percentile import numpy.ma (0.1-0.4 s)
 from winded.errors import InputError
 from winded.motion.types import Skeleton
 
@@ -454,27 +455,27 @@ def estimate_standing_height(positions_m: np.ndarray, skeleton: Skeleton,
             humanoid_map = None
     if humanoid_map is None:
         y = P[..., 1]
-        return float(np.percentile(y.max(axis=1) - y.min(axis=1), 95)), "extent"
+        return float(dsp.percentile(y.max(axis=1) - y.min(axis=1), 95)), "extent"
     ix = humanoid_map.index
 
     def length(a: str, b: str) -> float:
-        return float(np.median(np.linalg.norm(P[:, ix[a]] - P[:, ix[b]], axis=1)))
+        return float(dsp.median(np.linalg.norm(P[:, ix[a]] - P[:, ix[b]], axis=1)))
 
     legs = 0.5 * (length("leftUpperLeg", "leftLowerLeg") + length("leftLowerLeg", "leftFoot")
                   + length("rightUpperLeg", "rightLowerLeg") + length("rightLowerLeg", "rightFoot"))
     mid_hip = 0.5 * (P[:, ix["leftUpperLeg"]] + P[:, ix["rightUpperLeg"]])
-    hip_to_head = float(np.percentile(np.linalg.norm(P[:, ix["head"]] - mid_hip, axis=1), 95))
+    hip_to_head = float(dsp.percentile(np.linalg.norm(P[:, ix["head"]] - mid_hip, axis=1), 95))
     lows, feet = [], []
     for side in SIDES:
         f = ix[f"{side}Foot"]
         lows.append(P[:, _subtree(skeleton, f), 1].min(axis=1))
         feet.append(P[:, f, 1])
     lower = lows[0] <= lows[1]
-    ankle = float(np.median(np.where(lower, feet[0] - lows[0], feet[1] - lows[1])))
+    ankle = float(dsp.median(np.where(lower, feet[0] - lows[0], feet[1] - lows[1])))
     base = ankle + legs + hip_to_head
     head = ix["head"]
     ends = [c for c in skeleton.children(head) if skeleton.is_end_site[c]
             or normalize_name(skeleton.names[c]).core in ("headtop", "headend", "headnub", "top", "end", "nub")]
     if len(ends) == 1:
-        return base + float(np.median(np.linalg.norm(P[:, ends[0]] - P[:, head], axis=1))), "bones"
+        return base + float(dsp.median(np.linalg.norm(P[:, ends[0]] - P[:, head], axis=1))), "bones"
     return base / (1.0 - HEAD_TO_VERTEX_FRACTION), "bones"

@@ -144,7 +144,7 @@ class Mechanics:
             return np.stack([np.interp(t, src, flat[:, k]) for k in range(flat.shape[1])], axis=1).reshape((t.size,) + a.shape[1:])
 
         d = np.diff(t)
-        dt = float(np.median(d)) if d.size and np.median(d) > 0 else self.dt_s
+        dt = float(dsp.median(d)) if d.size and dsp.median(d) > 0 else self.dt_s
         return replace(self, time_s=t, dt_s=dt, potential_j=interp(self.potential_j),
                        kinetic_translational_j=interp(self.kinetic_translational_j),
                        kinetic_rotational_j=interp(self.kinetic_rotational_j),
@@ -160,7 +160,7 @@ class Mechanics:
         if t.size > 1 and not np.all(np.diff(t) > 0):
             raise ParameterError("retimed: time_s must be strictly increasing")
         d = np.diff(t)
-        dt = float(np.median(d)) if d.size else self.dt_s
+        dt = float(dsp.median(d)) if d.size else self.dt_s
         return replace(self, dt_s=dt)._with_power(self.power_w, self.power_w_by_region, time_s=t)
 
     def at_rest(self) -> "Mechanics":
@@ -216,7 +216,7 @@ class Mechanics:
         power = cat("power_w")
         by_region = {k: np.concatenate([p.power_w_by_region[k] for p in parts]) for k in first.power_w_by_region}
         d = np.diff(t)
-        dt = float(np.median(d)) if d.size else first.dt_s
+        dt = float(dsp.median(d)) if d.size else first.dt_s
         out = replace(first, dt_s=dt, potential_j=cat("potential_j"),
                       kinetic_translational_j=cat("kinetic_translational_j"),
                       kinetic_rotational_j=cat("kinetic_rotational_j"),

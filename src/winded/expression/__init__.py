@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from winded import dsp  # np.median / np.percentile import numpy.ma (0.1-0.4 s)
 from winded.errors import InputError, ParameterError, check_range
 from winded.expression.events import EVENTS, EventGenerator, EventParams, event_rates_per_s
 from winded.expression.filters import StreamingHampel, hampel, rate_limit
@@ -252,7 +253,7 @@ def _dt_array(time_s: np.ndarray, nominal: float | None) -> np.ndarray:
     if np.any(d <= 0):
         i = int(np.flatnonzero(d <= 0)[0])
         raise InputError(f"time_s must increase; frame {i + 1} is at {time_s[i + 1]} s after {time_s[i]} s")
-    first = nominal if nominal else (float(np.median(d)) if F > 1 else 1 / 60)
+    first = nominal if nominal else (float(dsp.median(d)) if F > 1 else 1 / 60)
     return np.concatenate(([first], d))
 
 
@@ -357,7 +358,7 @@ def _express_members(mechs, physs, chars, *, engine, seeds, params, event_params
     dt = _dt_array(t, nominal[0])
     core = _Core(chars, engine=engine, seeds=seeds, body_mass_kg=[m.body_mass_kg for m in mechs],
                  displaced_mass_kg=[m.displaced_mass_kg for m in mechs], params=params, event_params=event_params,
-                 filter_params=filter_params, causal=causal, dt_nominal_s=float(np.median(dt)), label=label)
+                 filter_params=filter_params, causal=causal, dt_nominal_s=float(dsp.median(dt)), label=label)
     N = len(chars)
     cols = []
     for j, m in enumerate(mechs):

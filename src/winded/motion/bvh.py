@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from winded import dsp  # np.median / np.percentile import numpy.ma (0.1-0.4 s)
 from winded.errors import InputError, ParameterError
 from winded.motion.fk import forward_kinematics_joint_major
 from winded.motion.numtext import read_rows
@@ -431,7 +432,7 @@ def _local_transforms(h: _Header, values: np.ndarray):
             ch = cols_major[[pos_cols[a] for a in axes]]  # (n, F)
             off = offsets[j, axes]
             k = int(np.argmax(np.abs(off)))
-            med = float(np.median(ch[k]))
+            med = float(dsp.median(ch[k]))
             absolute = abs(off[k]) < 1e-9 or abs(med - off[k]) < abs(med)
             if absolute:
                 trans[j, axes] = ch
@@ -679,7 +680,7 @@ def detect_tpose_frames(positions_m: np.ndarray, skeleton: Skeleton, humanoid_ma
         return 0
     rel = positions_m - positions_m[:, :1]
     jump = np.linalg.norm(np.diff(rel, axis=0), axis=2).max(axis=1)  # (F-1,)
-    median = float(np.median(jump))
+    median = float(dsp.median(jump))
     cut = 0
     for k in range(TPOSE_MAX_FRAMES):
         if jump[k] > TPOSE_JUMP_M and jump[k] > TPOSE_JUMP_RATIO * median:

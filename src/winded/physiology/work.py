@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from winded import dsp  # np.median / np.percentile import numpy.ma (0.1-0.4 s)
 VO2_PER_MET = 3.5
 """ml O2/kg/min per MET (ACSM)."""
 J_PER_ML_O2 = 20.92
@@ -187,7 +188,7 @@ def infer_sport(rec) -> str:
         return "cycling"
     if rec.speed_m_s is not None:
         v = rec.speed_m_s[np.isfinite(rec.speed_m_s)]
-        return "cycling" if v.size and np.percentile(v, 90) > 6.5 else "running"
+        return "cycling" if v.size and dsp.percentile(v, 90) > 6.5 else "running"
     return ""
 
 

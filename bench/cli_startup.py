@@ -1,0 +1,162 @@
+"""Start-up cost of the `winded` command, side by side in one run (issues 19 and 11).
+
+    python bench/cli_startup.py [--clip CLIP.bvh] [--repeat 7] [--callgrind]
+
+Rows:
+- `python -c pass` (bare interpreter, with this machine's site packages) against
+  `winded --help` (as `python -m winded --help`): goal <= 4x;
+- `winded animate CLIP --format csv` in a new process (cold: interpreter, imports, work) against
+  the same call in a process that has already run it once (warm: `winded.cli.main([...])`
+  again): goal <= 1.5x, on a ~9 s clip (default 006_10, 9.3 s at 60 fps);
+then `-X importtime`'s top entries of the cold animate (what start-up is spent on).
+
+Times are the best of --repeat runs, in CPU seconds (user + system of the child, or of this
+process for the warm call) and wall-clock seconds: on a shared machine the wall clock mostly
+measures the other processes; goals are judged on CPU time.  --callgrind also counts
+instructions (valgrind), which do not depend on the machine's load (slow: a few minutes).
+Never exits non-zero for a missed goal: it prints MET / NOT MET with the conditions.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from conditions import callgrind_instructions, load_line, machine_line, verdict  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+MOCAP = REPO.parent / "shared" / "data" / "mocap"
+GOAL_HELP = 4.0
+GOAL_ANIMATE = 1.5
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(REPO / "src") + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
+def child_times(argv: list[str], repeat: int) -> tuple[float, float]:
+    """Best (CPU s, wall s) of `repeat` runs of a child process."""
+    best_cpu = best_wall = float("inf")
+    for _ in range(repeat):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        r = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_env())
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if r.returncode != 0:
+            raise SystemExit(f"{' '.join(argv)} failed: {r.stderr.decode()[-400:]}")
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        best_cpu, best_wall = min(best_cpu, cpu), min(best_wall, wall)
+    return best_cpu, best_wall
+
+
+def warm_times(args: list[str], repeat: int) -> tuple[float, float]:
+    """Best (CPU s, wall s) of `winded.cli.main(args)` in this process, after one call to warm up."""
+    sys.path.insert(0, str(REPO / "src"))
+    from winded.cli import main
+
+    def call():
+        try:
+            main(args)
+        except SystemExit as e:
+            if e.code:
+                raise
+    call()
+    best_cpu = best_wall = float("inf")
+    devnull = open(os.devnull, "w")
+    for _ in range(repeat):
+        old = sys.stderr
+        sys.stderr = devnull
+        try:
+            c0, t0 = time.process_time(), time.perf_counter()
+            call()
+            cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+        finally:
+            sys.stderr = old
+        best_cpu, best_wall = min(best_cpu, cpu), min(best_wall, wall)
+    return best_cpu, best_wall
+
+
+def importtime_top(argv: list[str], n: int = 12) -> list[tuple[int, int, str]]:
+    r = subprocess.run([sys.executable, "-X", "importtime", *argv], stdout=subprocess.DEVNULL,
+                       stderr=subprocess.PIPE, text=True, env=_env())
+    rows = []
+    for line in r.stderr.splitlines():
+        if line.startswith("import time:") and "|" in line:
+            parts = line[len("import time:"):].split("|")
+            try:
+                rows.append((int(parts[0]), int(parts[1]), parts[2].rstrip()))
+            except ValueError:
+                continue
+    top_level = [row for row in rows if not row[2].startswith("  ")]
+    return sorted(top_level, key=lambda r: -r[1])[:n]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--clip", type=Path, default=MOCAP / "cmu_iclone" / "006_10.bvh")
+    ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--callgrind", action="store_true", help="also count instructions under valgrind (minutes)")
+    args = ap.parse_args(argv)
+    print(machine_line())
+    out = Path(tempfile.mkdtemp(prefix="winded-startup-"))
+    py = sys.executable
+    anim = ["animate", str(args.clip), "--format", "csv", "-o", str(out / "cold")]
+    anim_warm = ["animate", str(args.clip), "--format", "csv", "-o", str(out / "warm")]
+
+    bare = child_times([py, "-c", "pass"], args.repeat)
+    helps = child_times([py, "-m", "winded", "--help"], args.repeat)
+    version = child_times([py, "-m", "winded", "--version"], args.repeat)
+    cold = child_times([py, "-m", "winded", *anim], max(3, args.repeat // 2))
+    warm = warm_times(anim_warm, max(3, args.repeat // 2))
+
+    print(f"clip: {args.clip} ({args.clip.stat().st_size / 1e6:.2f} MB)")
+    print(f"{'command':44s} {'CPU s':>7s} {'wall s':>7s}")
+    for name, (c, w) in [("python -c pass", bare), ("winded --help", helps), ("winded --version", version),
+                         ("winded animate CLIP --format csv (cold)", cold),
+                         ("  the same call in a warm process", warm)]:
+        print(f"{name:44s} {c:7.3f} {w:7.3f}")
+    r_help, r_anim = helps[0] / bare[0], cold[0] / warm[0]
+    print(f"winded --help / python -c pass: {r_help:.2f}x CPU ({helps[1] / bare[1]:.2f}x wall); goal <= {GOAL_HELP:g}x: "
+          f"{verdict(r_help <= GOAL_HELP)}")
+    print(f"winded --help: {helps[0]:.3f} s CPU; goal (issue 11) < 0.3 s on an idle machine: {verdict(helps[0] < 0.3)}")
+    print(f"animate cold / warm: {r_anim:.2f}x CPU ({cold[1] / warm[1]:.2f}x wall); goal <= {GOAL_ANIMATE:g}x: "
+          f"{verdict(r_anim <= GOAL_ANIMATE)}")
+
+    if args.callgrind:
+        env = _env()
+        ir_bare = callgrind_instructions("pass", env=env)
+        ir_help = callgrind_instructions(
+            "import sys; sys.argv=['winded','--help']\nfrom winded.cli import main\ntry: main()\nexcept SystemExit: pass",
+            env=env)
+        cold_code = f"from winded.cli import main\ntry: main({anim!r})\nexcept SystemExit: pass"
+        warm1 = f"from winded.cli import main\ntry: main({anim_warm!r})\nexcept SystemExit: pass"
+        ir_cold = callgrind_instructions(cold_code, env=env)
+        ir_w1 = callgrind_instructions(warm1, env=env)
+        ir_w2 = callgrind_instructions(warm1 + f"\ntry: main({anim_warm!r})\nexcept SystemExit: pass", env=env)
+        if None in (ir_bare, ir_help, ir_cold, ir_w1, ir_w2):
+            print("instructions: valgrind unavailable or failed")
+        else:
+            print(f"instructions (callgrind): python -c pass {ir_bare / 1e6:.0f} M, winded --help {ir_help / 1e6:.0f} M "
+                  f"({ir_help / ir_bare:.2f}x); animate cold {ir_cold / 1e6:.0f} M, warm call {(ir_w2 - ir_w1) / 1e6:.0f} M "
+                  f"({ir_cold / (ir_w2 - ir_w1):.2f}x)")
+    else:
+        print("instructions (callgrind): not counted (--callgrind, a few minutes)")
+
+    print("-X importtime of the cold animate, top-level imports by cumulative time (us):")
+    for self_us, cum_us, name in importtime_top(["-m", "winded", *anim]):
+        print(f"  {cum_us:9d} {self_us:9d}  {name.strip()}")
+    print(load_line())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,60 @@
+"""What every bench prints beside its figures: the machine (cores, CPU model), the load average
+before and after, MET / NOT MET per goal (a bench never exits non-zero because a noisy machine
+missed a goal), and instruction counts under valgrind's callgrind where a ratio is claimed:
+instructions do not depend on the other processes of a shared machine, CPU time does.
+
+    from conditions import machine_line, load_line, verdict, callgrind_instructions
+"""
+from __future__ import annotations
+
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+_LOAD0 = os.getloadavg()
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine_line() -> str:
+    return (f"machine: {os.cpu_count()} cores, {cpu_model()}; Python {platform.python_version()}, "
+            f"{platform.system()} {platform.release()}")
+
+
+def load_line() -> str:
+    now = os.getloadavg()
+    return (f"load average (1/5/15 min): {_LOAD0[0]:.2f}/{_LOAD0[1]:.2f}/{_LOAD0[2]:.2f} at start, "
+            f"{now[0]:.2f}/{now[1]:.2f}/{now[2]:.2f} at end, on {os.cpu_count()} cores")
+
+
+def verdict(ok: bool) -> str:
+    return "MET" if ok else "NOT MET"
+
+
+def callgrind_instructions(code: str, *, env: dict | None = None, timeout_s: float = 1800) -> int | None:
+    """Instructions executed by `python -c code` under callgrind (Ir), or None when valgrind is
+    missing or fails.  Subtract the count of a run that only does the imports to get the work's."""
+    if shutil.which("valgrind") is None:
+        return None
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "callgrind.out"
+        r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable, "-c", code],
+                           capture_output=True, text=True, timeout=timeout_s, env=env)
+        if r.returncode != 0 or not out.exists():
+            return None
+        for line in out.read_text().splitlines():
+            if line.startswith("summary:") or line.startswith("totals:"):
+                return int(line.split()[1])
+    return None
