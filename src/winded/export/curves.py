@@ -30,7 +30,8 @@ ARKit weight columns are named ``arkit_`` + the canonical camelCase ARKit name
 Live Link, Blender).
 
 Written by hand on numpy (no pandas dependency): the formats are small and fixed; numbers are
-formatted with one %-operation per CSV row or per JSON column, and parsed by numpy in one go.
+formatted by a vectorized %.9g (`winded.export.numfmt`, byte for byte Python's) and parsed by
+numpy in one go.
 """
 from __future__ import annotations
 
@@ -49,7 +50,6 @@ from winded.export.atomic import atomic_write_text
 FORMAT_NAME = "winded-curves"
 FORMAT_VERSION = 1
 ARKIT_PREFIX = "arkit_"
-_NUMBER_FORMAT = "%.9g"
 _BAD_NAME = re.compile(r"[,\[\]\n\r\"#]")
 _HEADER_CELL = re.compile(r"^\s*([^\[\]]+?)\s*\[([^\[\]]*)\]\s*$")
 
@@ -151,12 +151,12 @@ def arkit_columns(table: CurveTable) -> tuple[list[str], np.ndarray]:
     return names, table.matrix([chosen[n] for n in names])
 
 
-def _format_rows(m: np.ndarray) -> list[str]:
-    """(F, K) float -> F comma-joined rows, 9 significant digits, 'nan' for missing.
+def _format_rows(m: np.ndarray) -> str:
+    """(F, K) float -> F comma-joined rows, each ending in a newline: '%.9g' of every value
+    ('nan' for missing), vectorized (export/numfmt.py; byte for byte Python's %.9g)."""
+    from winded.export.numfmt import format_g9
 
-    One %-format per row: about twice as fast as formatting value by value (np.char.mod)."""
-    row = ",".join([_NUMBER_FORMAT] * m.shape[1])
-    return [row % tuple(r) for r in m.tolist()]
+    return format_g9(m, b",", b"\n").decode("ascii")
 
 
 def _full_meta(table: CurveTable) -> dict:
@@ -175,8 +175,7 @@ def csv_text(table: CurveTable) -> str:
     out.write(",".join(["time_s [s]"] + [f"{n} [{table.units[n]}]" for n in names]) + "\n")
     if table.frame_count:
         m = np.column_stack([table.time_s, table.matrix(names)]) if names else table.time_s[:, None]
-        out.write("\n".join(_format_rows(m)))
-        out.write("\n")
+        out.write(_format_rows(m))
     return out.getvalue()
 
 
@@ -256,14 +255,15 @@ def read_csv(path) -> CurveTable:
 
 # ---------------------------------------------------------------- JSON
 
-_NOT_FINITE = re.compile(r"-?inf|nan")
 
 
 def _json_array(v: np.ndarray) -> str:
+    """'%.9g' numbers (null for missing) as a JSON array, vectorized (export/numfmt.py)."""
+    from winded.export.numfmt import format_g9
+
     if v.size == 0:
         return "[]"
-    text = (",".join([_NUMBER_FORMAT] * v.size)) % tuple(v.tolist())
-    return "[" + (_NOT_FINITE.sub("null", text) if not np.all(np.isfinite(v)) else text) + "]"
+    return "[" + format_g9(np.asarray(v, dtype=np.float64)[None, :], b",", b"]", null=True).decode("ascii")
 
 
 def json_text(table: CurveTable) -> str:

@@ -1,0 +1,48 @@
+"""The vectorized %.9g formatter of the curve writers: byte for byte Python's "%.9g"."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from winded.export.numfmt import format_g9
+
+
+def _python(m: np.ndarray, sep: str = ",", end: str = "\n") -> bytes:
+    row = sep.join(["%.9g"] * m.shape[1])
+    return "".join(row % tuple(r) + end for r in m.tolist()).encode()
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_every_magnitude_byte_for_byte(seed):
+    rng = np.random.default_rng(seed)
+    F, K = 4000, 50
+    with np.errstate(over="ignore"):  # some overflow to inf: formatted too
+        m = rng.standard_normal((F, K)) * 10.0 ** rng.integers(-320, 309, (F, K)).astype(float)
+    m[:F // 2] = rng.standard_normal((F // 2, K)) * 10.0 ** rng.integers(-7, 11, (F // 2, K))
+    m[::7, ::3] = np.round(rng.random((len(range(0, F, 7)), len(range(0, K, 3)))), rng.integers(0, 9))
+    assert format_g9(m) == _python(m)
+
+
+def test_edges_byte_for_byte():
+    vals = [0.0, -0.0, np.nan, -np.nan, np.inf, -np.inf, 5e-324, -5e-324, 2.2250738585072014e-308, 1.7976931348623157e308,
+            1, 10, 100, 1e8, 1e9, 99999999.95, 999999999.5, 999999999.4, 9.9999999995, 0.5, 0.25, 123456789.5,
+            0.0001, 0.00001, 9.99999999e-5, 1.00000000e-4, 1e-5, 1e16, 1.5, -1.5, 2.5, 0.1, 0.3, 1 / 3]
+    m = np.array(vals, dtype=float)[None, :]
+    assert format_g9(m) == _python(m)
+    # ties of the 10th digit exactly representable in binary
+    ties = (np.arange(1, 20001) * 2 + 1) / 2 * 2.0 ** -np.arange(0, 20000) % 1e3 + 1e8
+    t = ties[None, :]
+    assert format_g9(t) == _python(t)
+
+
+def test_json_null_and_separators():
+    m = np.array([[1.5, np.nan, -np.inf, np.inf, -0.0, 3]])
+    assert format_g9(m, b",", b"]", null=True) == b"1.5,null,null,null,-0,3]"
+    assert format_g9(np.zeros((2, 3)), b"\t", b"\n") == b"0\t0\t0\n0\t0\t0\n"
+    assert format_g9(np.zeros((0, 3))) == b""
+
+
+def test_long_tables_cross_blocks():
+    rng = np.random.default_rng(7)
+    m = rng.random((3000, 97)) * 50  # 291,000 values: several blocks
+    assert format_g9(m) == _python(m)
