@@ -205,3 +205,37 @@ def test_cli_writes_all_members_or_none(tmp_path, capsys, monkeypatch):
     assert code in (0, None), err
     assert len(list(out.glob("character_*"))) == 8 and (out / "crowd.csv").exists() and (out / "notes.txt").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["crowd"]
+
+
+def test_cli_parquet_holds_every_member_as_its_csv(tmp_path, capsys):
+    """--format csv,parquet: one curves.parquet with a member column equal to each member's CSV
+    (9 significant digits there, float32 in Parquet), and a fraction of the CSV files' size."""
+    from winded.export.parquet import read_parquet
+
+    out = tmp_path / "crowd"
+    code, err = run(["crowd", str(RUN), "--loop", "10", "--fps", "30", "--count", "3", "--vary", "training_level=0:10",
+                     "--format", "csv,parquet", "-o", str(out)], capsys)
+    assert code in (0, None), err
+    assert sorted(p.name for p in out.iterdir()) == ["character_000.csv", "character_001.csv", "character_002.csv",
+                                                      "crowd.csv", "curves.parquet"]
+    members = read_parquet(out / "curves.parquet")
+    assert len(members) == 3
+    for i, t in enumerate(members):
+        csv_table = read_csv(out / f"character_{i:03d}.csv")
+        assert t.names == csv_table.names and t.units == csv_table.units
+        assert t.meta["crowd_index"] == i == csv_table.meta["crowd_index"]
+        np.testing.assert_allclose(t.matrix(), csv_table.matrix(), rtol=1.2e-7, atol=1e-30)
+        np.testing.assert_allclose(t.time_s, csv_table.time_s, rtol=5e-9)
+    assert members[0].columns["nhr"].max() != members[2].columns["nhr"].max()  # not one member thrice
+    csv_bytes = sum((out / f"character_{i:03d}.csv").stat().st_size for i in range(3))
+    assert (out / "curves.parquet").stat().st_size < csv_bytes / 4
+
+
+def test_cli_says_when_every_member_is_the_same_person(tmp_path, capsys):
+    code, err = run(["crowd", str(RUN), "--loop", "3", "--fps", "30", "--count", "2", "-o", str(tmp_path / "a")], capsys)
+    assert code in (0, None), err
+    assert "every member has the same body and person" in " ".join(err.split())
+    code, err = run(["crowd", str(RUN), "--loop", "3", "--fps", "30", "--count", "2", "--vary", "age=20:60",
+                     "-o", str(tmp_path / "b")], capsys)
+    assert code in (0, None), err
+    assert "same body and person" not in " ".join(err.split())

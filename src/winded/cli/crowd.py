@@ -1,7 +1,9 @@
 """`winded crowd [CLIP.bvh ...] --count N --vary FIELD=LO:HI ... -o DIR`: a crowd doing one session.
 
-Every member gets the chosen formats as DIR/character_000.<suffix> ..., and DIR/crowd.csv
-holds one row per member (its parameters and summary figures).  All options are checked
+Every member gets the chosen formats as DIR/character_000.<suffix> ..., except `parquet`: the
+curves of all members in one file, DIR/curves.parquet, with a `member` column
+(winded.export.parquet).  DIR/crowd.csv holds one row per member (its parameters and summary
+figures).  All options are checked
 before any work starts, so a bad option writes nothing.
 """
 from __future__ import annotations
@@ -90,7 +92,7 @@ def register(app: typer.Typer) -> None:
         sex_mix: Annotated[Optional[str], typer.Option("--sex-mix", help="Shares of each sex, e.g. female=0.5,male=0.5 (default: the base's sex for all).", rich_help_panel=C)] = None,
         offset_max: Annotated[float, typer.Option("--offset-max", help="Start offsets drawn from [0, S] s into the session (0: all in lock-step).", rich_help_panel=C)] = 0.0,
         crowd_seed: Annotated[int, typer.Option("--crowd-seed", help="Seed of the crowd's draws (same seed, same crowd).", rich_help_panel=C)] = 0,
-        formats: Annotated[Optional[str], typer.Option("--format", help="Comma list of: csv,json,glb,livelink,blender,plot (default csv,json).", rich_help_panel=OUT)] = "csv,json",
+        formats: Annotated[Optional[str], typer.Option("--format", help="Comma list of: csv,json,glb,livelink,blender,plot per member, parquet for all members in one file (default csv,json).", rich_help_panel=OUT)] = "csv,json",
         loop: Annotated[Optional[List[int]], typer.Option("--loop", help="Times to play each clip (once for all, or once per clip).", rich_help_panel=R)] = None,
         rest: Annotated[Optional[List[float]], typer.Option("--rest", help="Seconds of rest after each clip (once for all, or once per clip).", rich_help_panel=R)] = None,
         fps: Annotated[Optional[float], typer.Option("--fps", help="Output frame rate, Hz (default: the first clip's; 30 for the workout).", rich_help_panel=OUT)] = None,
@@ -107,9 +109,12 @@ def register(app: typer.Typer) -> None:
 
         # every check before any work, so a bad option writes nothing
         fmts = [f.strip() for f in (formats or "csv,json").split(",") if f.strip()]
-        bad = [f for f in fmts if f not in EXPORTERS]
+        bad = [f for f in fmts if f not in EXPORTERS and f != "parquet"]
         if bad or not fmts:
-            raise ParameterError(f"--format: unknown format(s) {', '.join(bad) or '(none)'}; expected some of {', '.join(EXPORTERS)}")
+            raise ParameterError(f"--format: unknown format(s) {', '.join(bad) or '(none)'}; expected some of "
+                                 f"{', '.join(EXPORTERS)}, parquet")
+        parquet = "parquet" in fmts
+        fmts = [f for f in fmts if f != "parquet"]
         if output.exists() and not output.is_dir():
             raise InputError(f"{output}: exists and is not a folder; -o needs a folder")
         spec = CrowdSpec(count=count, ranges=parse_vary(vary), sex_mix=parse_sex_mix(sex_mix), seed=crowd_seed,
@@ -131,8 +136,15 @@ def register(app: typer.Typer) -> None:
             staged = []
             with atomic_folder(output) as stage:  # every file of the crowd, or none
                 for i, session in enumerate(crowd):
-                    progress(f"writing character {i + 1}/{len(crowd)}", i / len(crowd))
-                    staged += write_all(session, stage, fmts, stem=f"character_{i:03d}", head=head_model)
+                    if fmts:
+                        progress(f"writing character {i + 1}/{len(crowd)}", i / len(crowd))
+                        staged += write_all(session, stage, fmts, stem=f"character_{i:03d}", head=head_model)
+                if parquet:
+                    from winded.export.parquet import write_parquet
+
+                    progress("writing curves.parquet", 1.0)
+                    write_parquet(stage / "curves.parquet", [s.table() for s in crowd])
+                    staged.append(stage / "curves.parquet")
                 write_crowd_csv(stage / "crowd.csv", rows)
             written = [output / p.name for p in staged]
         if not quiet:
@@ -143,4 +155,8 @@ def register(app: typer.Typer) -> None:
                          f"{crowd[0].duration_s:.1f} s each; peak NHR {peak.min():.2f}-{peak.max():.2f} "
                          f"(mean {peak.mean():.2f}); {sum(r['puffs'] for r in rows)} puffs, "
                          f"{sum(r['gulps'] for r in rows)} gulps")
-            stderr.print(f"wrote {len(written)} character files and {output / 'crowd.csv'}")
+            if not spec.ranges and not spec.sex_mix:
+                stderr.print(f"every member has the same body and person as the base character (only the event "
+                             f"seeds{' and start offsets' if offset_max > 0 else ''} differ); --vary FIELD=LO:HI "
+                             "and --sex-mix draw different ones")
+            stderr.print(f"wrote {len(written)} files and {output / 'crowd.csv'}")
