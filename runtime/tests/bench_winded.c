@@ -1,1 +1,68 @@
-int main(void){return 0;}
+#define _POSIX_C_SOURCE 199309L
+/* bench_winded POSES FRAMES N...: per-frame cost of libwinded on a clip's world poses (the
+ * text poses of runtime/examples/bvh_character.c), one character, then crowds of N members
+ * (each member starts at its own offset in the clip).  Prints one JSON object per line;
+ * bench/runtime.py runs it (and under callgrind for instruction counts). */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "winded.h"
+
+static double now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+int main(int argc, char **argv)
+{
+    int n, frames, ids[WINDED_N_BONES];
+    double fps;
+    char name[64], err[WINDED_ERROR_LEN];
+    FILE *f = argc > 2 ? fopen(argv[1], "r") : NULL;
+    if (!f || fscanf(f, "winded-poses 1 %d %d %lf", &n, &frames, &fps) != 3 || n < 1 || n > WINDED_N_BONES) return 2;
+    for (int i = 0; i < n; i++) if (fscanf(f, "%63s", name) != 1 || (ids[i] = winded_bone_id(name)) < 0) return 2;
+    double *pos = malloc(sizeof(double) * 3 * n * frames), *rot = malloc(sizeof(double) * 4 * n * frames);
+    for (int k = 0; k < frames; k++)
+        for (int i = 0; i < 7 * n; i++)
+            if (fscanf(f, "%lf", i < 3 * n ? &pos[3 * n * k + i] : &rot[4 * n * k + i - 3 * n]) != 1) return 2;
+    fclose(f);
+    long steps = atol(argv[2]);
+    winded_options o;
+    winded_options_init(&o);
+    for (int a = 3; a < argc; a++) {
+        int N = atoi(argv[a]);
+        winded_options *opts = malloc(sizeof *opts * N);
+        for (int i = 0; i < N; i++) { opts[i] = o; opts[i].seed = (uint64_t)i; }
+        winded_crowd *c = NULL;
+        if (winded_crowd_create(N, opts, n, ids, pos, WINDED_POSE_WORLD, &c, err, sizeof err)) { fprintf(stderr, "%s\n", err); return 2; }
+        double *P = malloc(sizeof(double) * 3 * n * N), *R = malloc(sizeof(double) * 4 * n * N);
+        winded_frame *out = malloc(sizeof *out * N);
+        long member_frames = steps / N > 5 ? steps / N : 5, warm = 3; /* the first frames set up the filter */
+        double t0 = 0, t_work = 0;
+        for (long k = 0; k < member_frames + warm; k++) {
+            for (int i = 0; i < N; i++) { /* each member at its own point of the looped clip */
+                int fk = (int)((k + i * 7) % frames);
+                memcpy(P + 3 * n * i, pos + 3 * n * fk, sizeof(double) * 3 * n);
+                memcpy(R + 4 * n * i, rot + 4 * n * fk, sizeof(double) * 4 * n);
+            }
+            t0 = now();
+            if (winded_crowd_push_world(c, P, R, k / fps, out)) { fprintf(stderr, "%s\n", winded_crowd_error(c)); return 2; }
+            if (k >= warm) t_work += now() - t0;
+        }
+        winded_info info;
+        winded_character_info(winded_crowd_member(c, 0), &info);
+        printf("{\"members\": %d, \"frames_per_member\": %ld, \"seconds\": %.6f, \"us_per_character_frame\": %.4f, "
+               "\"character_frames_per_s\": %.1f, \"bytes_per_character\": %zu, \"last_hr_bpm\": %.4f}\n",
+               N, member_frames, t_work, 1e6 * t_work / ((double)member_frames * N),
+               (double)member_frames * N / t_work, info.bytes, out[N - 1].hr_bpm);
+        fflush(stdout);
+        winded_crowd_destroy(c);
+        free(P); free(R); free(out); free(opts);
+    }
+    free(pos); free(rot);
+    return 0;
+}
