@@ -144,6 +144,10 @@ WINDED_API int winded_character_idle(winded_character *ch, double t_s, winded_fr
 WINDED_API int winded_character_joints(const winded_character *ch, double *out, int n_out);
 /* Run-time changes, between frames. */
 WINDED_API int winded_character_set_expressiveness(winded_character *ch, const double expressiveness[4]);
+/* Loads picked up or dropped (kg): the body's load segments are rebuilt, the mechanics filter
+ * restarts at the next frame (that frame's power is 0, as after a gap, without the rest);
+ * physiology and face carry on, the face with the new displaced mass. */
+WINDED_API int winded_character_set_loads(winded_character *ch, double left_kg, double right_kg, double back_kg);
 /* A measured heart rate (e.g. a wearable), bpm: replaces the model's NHR from the next step on
  * (VO2, breathing, EPOC and fatigue follow from it); NaN = back to the model. */
 WINDED_API int winded_character_set_measured_hr(winded_character *ch, double hr_bpm);

@@ -72,6 +72,7 @@ struct winded_character {
     int bones[WINDED_N_BONES], parents[WINDED_N_BONES], child[WINDED_N_BONES], dir_ok[WINDED_N_BONES];
     double rest_local[WINDED_N_BONES * 3], last_pos[WINDED_N_BONES * 3], rest_dirs[WINDED_N_BONES * 3], last_rot[WINDED_N_BONES * 4];
     double stature, scale;
+    double pos0[WINDED_N_BONES * 3]; /* rest pose in the world, rescaled: the body is built on it */
     wd_body body;
     wd_mechanics mech;
     wd_heart_params hp;
@@ -182,6 +183,7 @@ static int init_character(winded_character *ch, const winded_options *opts, int 
     ch->scale = 1.0;
     if (opts->height_given && ch->stature > 0.3) ch->scale = opts->height_m / ch->stature;
     for (int i = 0; i < 3 * n_bones; i++) pos0[i] *= ch->scale;
+    memcpy(ch->pos0, pos0, sizeof ch->pos0);
     double loads[3] = {opts->load_left_kg, opts->load_right_kg, opts->load_back_kg};
     rc = wd_body_build(&ch->body, n_bones, bones, ch->parents, pos0, opts->sex, opts->mass_kg, loads, err, errn);
     if (rc) return rc;
@@ -457,6 +459,34 @@ int winded_character_set_expressiveness(winded_character *ch, const double e[4])
         }
     memcpy(ch->opts.expressiveness, e, 4 * sizeof(double));
     memcpy(ch->expr.expr, e, 4 * sizeof(double));
+    return WINDED_OK;
+}
+
+int winded_character_set_loads(winded_character *ch, double left_kg, double right_kg, double back_kg)
+{
+    if (!ch) return WINDED_ERR_ARGUMENT;
+    double loads[3] = {left_kg, right_kg, back_kg};
+    static const char *names[3] = {"left-hand load", "right-hand load", "back load"};
+    for (int i = 0; i < 3; i++)
+        if (!(loads[i] >= 0 && loads[i] <= 200)) {
+            wd_set_error(ch->err, sizeof ch->err, "%s must be 0-200 kg, got %g", names[i], loads[i]);
+            return WINDED_ERR_ARGUMENT;
+        }
+    wd_body body;
+    char err[WINDED_ERROR_LEN];
+    int rc = wd_body_build(&body, ch->n, ch->bones, ch->parents, ch->pos0, ch->opts.sex, ch->opts.mass_kg, loads, err,
+                           sizeof err);
+    if (rc) { wd_set_error(ch->err, sizeof ch->err, "%s", err); return rc; }
+    /* the segments change: the mechanics restart at the next frame (as after a gap, without the
+     * rest), the physiology and the face carry on with the new displaced mass */
+    long rejected = ch->mech.rejected;
+    ch->body = body;
+    wd_mechanics_init(&ch->mech, &ch->body, 6.0, 1.0, 120.0, MAX_BRIDGE_S);
+    ch->mech.rejected = rejected;
+    ch->opts.load_left_kg = left_kg;
+    ch->opts.load_right_kg = right_kg;
+    ch->opts.load_back_kg = back_kg;
+    if (ch->have_expr) ch->expr.displaced_mass = fmax(ch->body.total_mass, ch->body.body_mass);
     return WINDED_OK;
 }
 

@@ -101,6 +101,17 @@ int main(int argc, char **argv)
     }
     CHECK(peak > 1.0, "walking in place has mechanical power, got %g W/kg", peak);
     CHECK(short_run || peak_hr > 75, "the heart rate rises, got %g", peak_hr);
+    /* loads picked up between frames: more displaced mass, more power for the same motion */
+    double before = 0, after = 0;
+    for (int k = 0; k < 120; k++) { pose(f.t_s + 1 / 60.0, pos); winded_character_push_world(ch, pos, NULL, f.t_s + 1 / 60.0, -1, &f); before += f.power_w; }
+    CHECK(winded_character_set_loads(ch, 0, -1, 0) == WINDED_ERR_ARGUMENT && strstr(winded_character_error(ch), "right-hand load"), "bad load");
+    CHECK(winded_character_set_loads(ch, 5, 5, 20) == WINDED_OK, "set loads: %s", winded_character_error(ch));
+    winded_info li;
+    winded_character_info(ch, &li);
+    CHECK(li.n_segments == 17 && fabs(li.displaced_mass_kg - (o.mass_kg + 30)) < 1e-12, "loads in the body: %d segments", li.n_segments);
+    for (int k = 0; k < 120; k++) { pose(f.t_s + 1 / 60.0, pos); winded_character_push_world(ch, pos, NULL, f.t_s + 1 / 60.0, -1, &f); after += f.power_w; }
+    CHECK(after > before * 1.1, "carried loads raise the power: %g -> %g", before, after);
+    CHECK(winded_character_set_loads(ch, 0, 0, 0) == WINDED_OK, "drop loads");
     /* bad frames: refused, state unchanged */
     double t_last = f.t_s;
     CHECK(winded_character_push_world(ch, pos, NULL, t_last, -1, &f) == WINDED_ERR_INPUT && strstr(winded_character_error(ch), "does not follow"), "repeated time");

@@ -86,6 +86,7 @@ _SIGNATURES = {
     "winded_character_joints": (ctypes.c_int, [_P, _D, ctypes.c_int]),
     "winded_character_set_expressiveness": (ctypes.c_int, [_P, _D]),
     "winded_character_set_measured_hr": (ctypes.c_int, [_P, ctypes.c_double]),
+    "winded_character_set_loads": (ctypes.c_int, [_P, ctypes.c_double, ctypes.c_double, ctypes.c_double]),
     "winded_character_set_nhr_target": (ctypes.c_int, [_P, ctypes.c_double, ctypes.c_double]),
     "winded_crowd_create": (ctypes.c_int, [ctypes.c_int, ctypes.POINTER(Options), ctypes.c_int, _I, _D, ctypes.c_int,
                                            ctypes.POINTER(_P), ctypes.c_char_p, ctypes.c_size_t]),
@@ -405,6 +406,10 @@ class NativePipeline:
     def set_nhr_target(self, nhr: float | None, tau_s: float = 5.0) -> None:
         self._check(self._lib.winded_character_set_nhr_target(self.handle, math.nan if nhr is None else float(nhr),
                                                               float(tau_s)))
+
+    def set_loads(self, left_kg: float = 0.0, right_kg: float = 0.0, back_kg: float = 0.0) -> None:
+        """Loads picked up or dropped between frames (the mechanics restart; docs/runtime.md)."""
+        self._check(self._lib.winded_character_set_loads(self.handle, float(left_kg), float(right_kg), float(back_kg)))
 
     def set_expressiveness(self, values) -> None:
         e = np.ascontiguousarray(values, dtype=float)
