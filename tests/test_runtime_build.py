@@ -80,3 +80,60 @@ def test_bad_options_and_inputs_get_one_message_naming_the_field():
         native.NativeHeart(Character()).step(1.0, 0.0)
     with pytest.raises(winded.errors.InputError, match="power_w_by_region.2. is not finite"):
         native.NativeFace(Character(), body_mass_kg=70, displaced_mass_kg=70).push(100.0, [0, 0, np.nan, 0], 0, 0, 13, 0, 0.01)
+
+
+def test_winded_live_runs_on_the_native_pipeline_and_refuses_a_missing_one(tmp_path):
+    """`winded live --runtime native`: a VMC stream through a real UDP socket is stepped by
+    libwinded (the engine is a NativePipeline); asking for native without the library, or for
+    an unknown runtime, is one line, exit 2."""
+    import os
+    import socket
+    import threading
+    import time
+
+    from live_support import free_udp_port
+    from winded.character import Character
+    from winded.cli.live import _engine_factory
+    from winded.live.replay import vmc_clip
+    from winded.live.server import LiveConfig, LiveServer
+    from winded.live.vmc import BoneEncoder
+    from winded.motion import load_bvh
+
+    library()
+    env = dict(os.environ, WINDED_NATIVE_LIB=str(tmp_path / "missing.so"))
+    r = subprocess.run(["python3", "-m", "winded", "live", "--runtime", "native", "--duration", "1"], env=env,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "not built" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    r = subprocess.run(["python3", "-m", "winded", "live", "--runtime", "rust", "--duration", "1"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "--runtime must be auto, native or python" in r.stderr, r.stderr
+
+    clip = vmc_clip(load_bvh(MOCAP / "cmu_iclone" / "002_03.bvh"))
+    in_port = free_udp_port()
+    cfg = LiveConfig(input_url=f"vmc://127.0.0.1:{in_port}", outputs=())
+    ch = Character()
+    server = LiveServer(ch, cfg, engine_factory=_engine_factory("native", ch, cfg, lambda t: None))
+    server.start()
+    stop = threading.Event()
+    th = threading.Thread(target=server.run, args=(stop,), daemon=True)
+    th.start()
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    enc = BoneEncoder(clip.bone_names)
+    try:
+        for f in range(clip.n_frames):
+            tx.sendto(enc.encode(np.zeros(3), np.array([0, 0, 0, 1.0]), clip.local_positions_m[f],
+                                 clip.local_rotations_xyzw[f], f * clip.dt_s), ("127.0.0.1", in_port))
+            time.sleep(1 / 60)
+        deadline = time.monotonic() + 60
+        while server.summary()["frames_out"] < 20 and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        stop.set()
+        th.join(10)
+        server.close()
+        tx.close()
+    assert type(server.engine).__name__ == "NativePipeline" and server.summary()["frames_out"] >= 20
+    # every frame out was stepped by the library; the clip moved the body there
+    info = server.engine.info()
+    assert info["frames"] >= server.summary()["frames_out"] - 1 and info["n_segments"] == 14
+    assert server.engine.t_last_s is not None and server.engine._frame.power_w_per_kg > 0.5
