@@ -403,12 +403,10 @@ static void filter_sample(wd_mechanics *m, const double *x, double *y)
 static void hist_push(wd_mechanics *m, const double *y)
 {
     int S = m->body->n_seg;
-    if (m->n_hist == 3) {
-        memmove(m->hist_c[0], m->hist_c[1], 2 * sizeof m->hist_c[0]);
-        memmove(m->hist_q[0], m->hist_q[1], 2 * sizeof m->hist_q[0]);
-        m->n_hist = 2;
-    }
-    int h = m->n_hist++;
+    int h;
+    if (m->n_hist < 2) h = m->n_hist++;
+    else h = 1 - m->hist_new; /* overwrite the older of the two */
+    m->hist_new = h;
     for (int s = 0; s < S; s++) {
         for (int c = 0; c < 3; c++) m->hist_c[h][s][c] = y[3 * s + c];
         const double *q = y + 3 * S + 4 * s;
@@ -421,8 +419,9 @@ static void step_tick(wd_mechanics *m, double tick, int record)
 {
     if (m->n_hist < 2) return;
     const wd_body *b = m->body;
-    int S = b->n_seg, h1 = m->n_hist - 2, h2 = m->n_hist - 1;
-    double dt = m->dt, e[3][WD_MAX_SEG];
+    int S = b->n_seg, h2 = m->hist_new, h1 = 1 - h2;
+    double dt = m->dt;
+    double (*e)[WD_MAX_SEG] = m->e_buf[1 - m->e_cur], (*prev)[WD_MAX_SEG] = m->e_buf[m->e_cur];
     for (int s = 0; s < S; s++) {
         const double *c1 = m->hist_c[h1][s], *c2 = m->hist_c[h2][s], *q1 = m->hist_q[h1][s], *q2 = m->hist_q[h2][s];
         double v[3], cq[4] = {-q1[0], -q1[1], -q1[2], q1[3]}, r[4], om[3];
@@ -440,9 +439,7 @@ static void step_tick(wd_mechanics *m, double tick, int record)
                          + om[2] * om[2] * b->inertia[s][2]);
     }
     int had = m->have_prev;
-    double prev[3][WD_MAX_SEG];
-    memcpy(prev, m->prev_e, sizeof prev);
-    memcpy(m->prev_e, e, sizeof e);
+    m->e_cur = 1 - m->e_cur; /* this tick's energies become the previous ones */
     m->have_prev = 1;
     if (!had || !record) return;
     double total = 0.0, reg[4] = {0, 0, 0, 0};

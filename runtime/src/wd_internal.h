@@ -123,9 +123,10 @@ typedef struct {
     int have_last, have_zi, have_prev;
     double last_t, tick;
     double last_x[WD_X_MAX], zi[2][WD_X_MAX];
-    int n_hist;
-    double hist_c[3][WD_MAX_SEG][3], hist_q[3][WD_MAX_SEG][4];
-    double prev_e[3][WD_MAX_SEG];
+    int n_hist, hist_new;                                  /* the last two filtered samples, a ring */
+    double hist_c[2][WD_MAX_SEG][3], hist_q[2][WD_MAX_SEG][4];
+    double e_buf[2][3][WD_MAX_SEG];                        /* energies of this and the previous tick */
+    int e_cur;
     double work_t[WD_WORK_CAP], work_v[WD_WORK_CAP];
     int work_head, work_n;
     double work_sum;
