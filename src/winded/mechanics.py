@@ -360,6 +360,68 @@ GLITCH_M = 0.25  # a segment CoM this far from its 5-frame running median is a g
 # live: faster than this a segment jump is a glitch (fastest human segments: a pitcher's hand
 # ~40 m/s is the extreme; sprinting feet and punching hands stay below ~15 m/s)
 MAX_SEGMENT_SPEED_M_S = 40.0
+# live: a pose cut (a loop seam: the clip starting over; a take change) moves the whole body
+# at once.  Its mark is the mass-weighted RMS deviation of the segment centres of mass from
+# their constant-velocity prediction (the second difference, `pose_step_rms`).  Measured on the
+# 14 shared clips at 30, 60 and 120 fps: real motion stays below 0.035 m (one 0.11 m frame: a
+# capture glitch in 001_14, best dropped anyway) and below 21 times its running mean over the
+# last second, 17 or less where it exceeds 0.01 m; the loop seams of the same clips are 0.058 m
+# and more and 13 times the running mean and more.  A cut needs both; below it, a seam adds
+# less than the clip's own peak power (tests/test_seams.py).
+LIVE_CUT_M = 0.04
+LIVE_CUT_RATIO = 10.0
+LIVE_CUT_MEAN_S = 1.0  # time constant of the running mean of the deviation, s
+
+
+# Clip ends: a pose jump in the first or last frames (a converter's lead-in pose, a take cut a
+# frame late) is not motion.  The zero-phase filter's odd extension at the clip's edge doubles
+# such a step and turns it into power: in the calm clip 002_05 a whole-body step of 2 cm in
+# frame 0 gave 5.4 W/kg, 4 cm 20 W/kg, 8 cm 78 W/kg, 15 cm 270 W/kg (the clip's own peak:
+# 5.4 W/kg), repeated at every loop seam.  Measured on the 14 shared clips at their rates and
+# at half of them: the mass-weighted RMS second difference of the segment centres of mass in
+# the first and last 0.05 s is at most 1.63 times the clip's 99th percentile, except at the
+# last frame of 006_10 (2.38 times): a repeat of the frame before it, the body stopping dead
+# in 1/60 s, 18.6 W/kg at every seam against 14.6 W/kg inside the clip, which this repair is
+# for.  A false alarm would only replace a few end frames by their extrapolation.
+END_CUT_RATIO = 2.0
+END_CUT_MIN_M = 0.01   # below this the step is noise whatever the clip (1 cm: < 0.5 W/kg)
+END_CUT_S = 0.05       # how far into each end a cut is looked for (at least 3 frames)
+
+
+def pose_step_rms(com: np.ndarray, mass_kg: np.ndarray) -> np.ndarray:
+    """Mass-weighted RMS over segments of the second difference of the segment centres of mass,
+    m [shape=(F-2,)]; entry i is centred on frame i + 1.  A pose jump of d metres (every
+    segment moved) shows as d on both frames beside it; smooth motion as a dt^2."""
+    d2 = com[2:] - 2.0 * com[1:-1] + com[:-2]
+    w = mass_kg / mass_kg.sum()
+    return np.sqrt(np.einsum("fsc,fsc,s->f", d2, d2, w))
+
+
+def _repair_ends(com: np.ndarray, q: np.ndarray, mass_kg: np.ndarray, fps: float):
+    """Leading (trailing) frames before (after) a pose jump near a clip end are replaced by the
+    linear extrapolation of the first (last) two frames of the motion itself.  Returns
+    (com, q, replaced frame indices)."""
+    F = com.shape[0]
+    n = max(3, int(round(END_CUT_S * fps)))
+    if F < 4 * n:
+        return com, q, []
+    r = pose_step_rms(com, mass_kg)
+    thr = max(END_CUT_MIN_M, END_CUT_RATIO * float(np.percentile(r, 99)))
+    lit = np.flatnonzero(r[:n] > thr)
+    head = int(lit[-1]) + 1 if lit.size else 0            # frames [0, head) go
+    lit = np.flatnonzero(r[-n:] > thr)
+    tail = F - (r.size - n + int(lit[0]) + 2) if lit.size else 0  # frames [F - tail, F) go
+    if not head and not tail:
+        return com, q, []
+    com, q = com.copy(), q.copy()
+    for arr in (com, q):
+        if head:
+            arr[:head] = arr[head] + (np.arange(head) - head)[:, None, None] * (arr[head + 1] - arr[head])
+        if tail:
+            last = F - tail - 1
+            arr[last + 1:] = arr[last] + np.arange(1, tail + 1)[:, None, None] * (arr[last] - arr[last - 1])
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return com, q, list(range(head)) + list(range(F - tail, F))
 
 
 def _repair_glitches(com: np.ndarray, q: np.ndarray):
@@ -429,7 +491,9 @@ def compute_mechanics(motion, body: BodyModel, *, method: str = "segments", cuto
     fs = 1.0 / dt
     sos = _design(cutoff_hz, fs, two_pass=True)
     com, rot = segment_state(body, motion.positions_m, motion.rotations_xyzw)
-    com, rot, repaired = _repair_glitches(com, _continuous_quats(rot))
+    com, rot, ends = _repair_ends(com, _continuous_quats(rot), body.mass_kg, fs)
+    com, rot, repaired = _repair_glitches(com, rot)
+    repaired = sorted(set(ends) | set(repaired))
     # odd (point-symmetric) extension over 3 cut-off periods, so the filter has settled on the
     # clip's own trend by its first frame (scipy's default of 9 samples leaves a ~1 % transient)
     padlen = min(max(3 * (2 * len(sos) + 1), int(np.ceil(3.0 * fs / cutoff_hz))), F - 1)
@@ -457,7 +521,7 @@ def compute_mechanics(motion, body: BodyModel, *, method: str = "segments", cuto
     pe, ket, ker = pe_u[::up], ket_u[::up], ker_u[::up]
     info = {"cutoff_hz": float(cutoff_hz), "filter": f"Butterworth order {FILTER_ORDER}, zero-phase (sosfiltfilt)",
             "differentiation": f"cubic spline, analysed at {fs * up:.4g} Hz", "analysis_upsampling": up,
-            "repaired_frames": repaired, "fps": fs, "source": motion.source, "trunk": body.trunk,
+            "repaired_frames": repaired, "end_frames_replaced": ends, "fps": fs, "source": motion.source, "trunk": body.trunk,
             "sex_table": body.info.get("de_leva_table")}
     return Mechanics(time_s=time_s, dt_s=dt, segment_names=body.segment_names, potential_j=pe,
                      kinetic_translational_j=ket, kinetic_rotational_j=ker, power_w=power,
@@ -489,6 +553,7 @@ class StreamingMechanics:
         self.max_gap_s = float(max_gap_s)
         self.sos = _design(cutoff_hz, float(rate_hz), two_pass=False)
         self.rejected_frames = 0  # glitch frames dropped since construction
+        self._mass_w = body.mass_kg / body.mass_kg.sum()
         self._zi0 = signal.sosfilt_zi(self.sos)  # (sections, 2)
         self.reset()
 
@@ -503,6 +568,8 @@ class StreamingMechanics:
         self._work_sum = 0.0
         self._frame = MechanicsFrame(0.0, 0.0, 0.0, {r: 0.0 for r in REGIONS}, 0.0)
         self._glitches = 0       # consecutive dropped glitch frames
+        self._last_v = None      # segment CoM velocities between the last two accepted frames (S*3,)
+        self._dev_mean = None    # running mean of the deviation from the predicted pose, m
 
     def _pack(self, positions_m, rotations_xyzw):
         pos = np.asarray(positions_m, dtype=float)
@@ -534,8 +601,14 @@ class StreamingMechanics:
         # a segment jumping faster than any human limb (a glitch frame) is dropped; three in a
         # row are taken as a real jump (a teleported character) and restart the filter
         S3 = self.body.n_segments * 3
-        jump = np.max(np.linalg.norm((x[:S3] - self._last_x[:S3]).reshape(-1, 3), axis=1))
-        if jump > GLITCH_M + MAX_SEGMENT_SPEED_M_S * (t - self._last_t):
+        step = x[:S3] - self._last_x[:S3]
+        jump = np.max(np.linalg.norm(step.reshape(-1, 3), axis=1))
+        cut = False
+        if self._last_v is not None:  # a pose cut (LIVE_CUT_M): the whole body off its course
+            dev = (step - self._last_v * (t - self._last_t)).reshape(-1, 3)
+            dev_m = float(np.sqrt(np.einsum("sc,sc,s->", dev, dev, self._mass_w)))
+            cut = dev_m > LIVE_CUT_M and dev_m > LIVE_CUT_RATIO * self._dev_mean
+        if cut or jump > GLITCH_M + MAX_SEGMENT_SPEED_M_S * (t - self._last_t):
             self._glitches += 1
             self.rejected_frames += 1
             if self._glitches < 3:
@@ -544,6 +617,10 @@ class StreamingMechanics:
             self._last_t, self._last_x, self._tick = t, x, t
             return self._frame
         self._glitches = 0
+        if self._last_v is not None:
+            a = min(1.0, (t - self._last_t) / LIVE_CUT_MEAN_S)
+            self._dev_mean = dev_m if self._dev_mean is None else (1 - a) * self._dev_mean + a * dev_m
+        self._last_v = step / (t - self._last_t)
         if self._zi is None:
             self._preroll(x, t)
         # ticks of the internal clock in (last tick, t]
