@@ -136,3 +136,127 @@ def test_load_bvh_of_tab_file_is_the_space_file(tmp_path):
     b = load_bvh(_write(tmp_path, EXAMPLE_SPACES, "b.bvh"), unit="cm")
     assert np.array_equal(a.positions_m, b.positions_m)
     assert a.dt_s == b.dt_s == 0.033333
+
+
+# ---------------------------------------------------------------------------------------
+# warnings: files accepted that no human body or header-correct capture would give
+
+import re  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import warnings  # noqa: E402
+
+from conftest import ALL_CLIPS, MOCAP  # noqa: E402
+from winded.errors import WindedWarning  # noqa: E402
+
+
+def rewrite(src: Path, dst: Path, *, frame_time: float | None = None, scale: float = 1.0,
+            offset_scale: dict | None = None, add=None) -> Path:
+    """A shared clip written again with another Frame Time, lengths scaled by `scale` (OFFSETs
+    and position channels), single joints' OFFSETs scaled (`offset_scale` {joint: factor}) or
+    `add(values, bvh)` applied to the rows."""
+    bvh = parse_bvh(src)
+    text = src.read_bytes().decode()
+    head = text[:re.search(r"^\s*MOTION\s*$", text, re.M).start()]
+    values = bvh.values.copy()
+    col = 0
+    for chans in bvh.channels:
+        for c in chans:
+            if c.endswith("position"):
+                values[:, col] *= scale
+            col += 1
+    if add is not None:
+        add(values, bvh)
+    lines = head.split("\n")
+    current = None
+    for i, line in enumerate(lines):
+        words = line.split()
+        if words[:1] and words[0] in ("ROOT", "JOINT"):
+            current = " ".join(words[1:])
+        elif words[:1] == ["End"]:
+            current = None
+        elif words[:1] == ["OFFSET"]:
+            f = scale * ((offset_scale or {}).get(current, 1.0) if current else 1.0)
+            lines[i] = "OFFSET " + " ".join(repr(float(v) * f) for v in words[1:4])
+    ft = bvh.frame_time_s if frame_time is None else frame_time
+    rows = "\n".join(" ".join(repr(float(v)) for v in row) for row in values)
+    dst.write_text("\n".join(lines) + f"MOTION\nFrames: {values.shape[0]}\nFrame Time: {ft}\n{rows}\n")
+    return dst
+
+
+def _warnings_of(path, **kw):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", WindedWarning)
+        m = load_bvh(path, skip_frames="auto", **kw)
+    lines = [str(w.message) for w in caught if issubclass(w.category, WindedWarning)]
+    assert lines == m.info.get("warnings", []), (lines, m.info.get("warnings"))
+    return m, lines
+
+
+@pytest.mark.parametrize("path", ALL_CLIPS, ids=lambda p: p.stem)
+def test_no_warning_on_any_shared_clip(path):
+    m, lines = _warnings_of(path)
+    assert lines == [] and "warnings" not in m.info
+
+
+def test_rewrite_helper_is_faithful(tmp_path):
+    src = MOCAP / "cmu_max" / "131_01.bvh"
+    a, b = load_bvh(src), load_bvh(rewrite(src, tmp_path / "same.bvh"))
+    np.testing.assert_allclose(b.positions_m, a.positions_m, atol=1e-9)
+
+
+def test_feet_below_the_floor(tmp_path):
+    src = MOCAP / "cmu_max" / "131_01.bvh"   # absolute root position channels, cmu units
+    drop = 1.4 / 0.056444                     # 1.4 m in cmu units
+
+    def lower(values, bvh):
+        values[:, 1] -= drop                  # the root's Yposition column
+
+    m, lines = _warnings_of(rewrite(src, tmp_path / "low.bvh", add=lower))
+    assert len(lines) == 1 and "below the floor" in lines[0] and str(tmp_path / "low.bvh") in lines[0]
+    got = float(re.search(r"is ([\d.]+) m below", lines[0]).group(1))
+    assert abs(got - (1.4 - 0.0)) < 0.05 + 0.02  # the clip's own lowest joint sits at -0.01 .. +0.05 m
+
+
+@pytest.mark.parametrize("scale, unit, what", [(0.56, None, "2.5"), (0.56, "cm", "0.99"), (1.41, "cm", "2.5")])
+def test_stature_outside_adults(tmp_path, scale, unit, what):
+    src = MOCAP / "cmu_iclone" / "002_03.bvh"  # 177.3 cm
+    m, lines = _warnings_of(rewrite(src, tmp_path / "s.bvh", scale=scale), unit=unit)
+    assert any("tall" in line and f"stands {what}" in line for line in lines), lines
+    assert all("--unit" in line for line in lines if "tall" in line)
+
+
+def test_a_thigh_twice_as_long(tmp_path):
+    src = MOCAP / "cmu_mb" / "13_29.bvh"
+    m, lines = _warnings_of(rewrite(src, tmp_path / "t.bvh", offset_scale={"LeftLeg": 2.0}))
+    assert any("left thigh" in line and "times the" in line for line in lines), lines
+    assert any("left thigh is" in line and "right" in line and "within 30 %" in line for line in lines), lines
+    assert not any("right thigh is" in line and "times" in line for line in lines)
+
+
+def test_warnings_reach_stderr_once_each_and_the_metadata(tmp_path):
+    from winded.export.curves import read_csv
+
+    src = MOCAP / "cmu_max" / "131_01.bvh"
+    low = rewrite(src, tmp_path / "low.bvh", add=lambda v, b: v.__setitem__((slice(None), 1), v[:, 1] - 25))
+    out = tmp_path / "mech.csv"
+    r = subprocess.run([sys.executable, "-m", "winded", "mechanics", str(low), "-o", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    lines = [line for line in r.stderr.splitlines() if line.startswith("winded: warning:")]
+    assert len(lines) == 1 and "below the floor" in lines[0], r.stderr
+    assert "Traceback" not in r.stderr and "warnings.warn" not in r.stderr
+    assert read_csv(out).meta["warnings"] == [lines[0][len("winded: warning: "):]]
+
+
+def test_session_metadata_carries_the_clip_warnings(tmp_path):
+    from winded.character import Character
+    from winded.pipeline import ClipSpec, animate
+
+    src = MOCAP / "cmu_max" / "131_01.bvh"
+    low = rewrite(src, tmp_path / "low.bvh", add=lambda v, b: v.__setitem__((slice(None), 1), v[:, 1] - 25))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", WindedWarning)
+        session = animate([ClipSpec(path=low), ClipSpec(path=src)], Character())
+    meta = session.table().meta
+    assert len(meta["warnings"]) == 1 and "below the floor" in meta["warnings"][0]

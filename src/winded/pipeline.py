@@ -315,6 +315,9 @@ def animate(clips: Sequence[ClipSpec] | Prepared, character: Character, *, fps: 
     weights = to_arkit(expr.components, expr.events, breath_cycle=expr.breath_cycle)
     progress("done", 1.0)
     info = {"method": method, "cutoff_hz": cutoff_hz}
+    warned = [w for pc in prepared.clips for w in pc.motion.info.get("warnings", [])]
+    if warned:  # the readers' warnings (winded.errors.warn), into the CSV/JSON metadata
+        info["warnings"] = warned
     if heart.recording_path is not None:
         info["hr_recording"] = str(heart.recording_path)
     return Session(time_s=mech.time_s, mechanics=mech, physiology=phys, expression=expr,

@@ -70,8 +70,21 @@ def error_exit(message: str, code: int = 2) -> None:
     raise SystemExit(code)
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings as one line each (no source line): winded's own as 'winded: warning: ...'."""
+    from winded.errors import WindedWarning
+
+    if issubclass(category, WindedWarning):
+        sys.stderr.write(f"winded: warning: {message}\n")
+    else:
+        sys.stderr.write(f"winded: warning: {category.__name__}: {message}\n")
+
+
 def main(argv: list[str] | None = None) -> None:
+    import warnings
+
     _register_all()
+    warnings.showwarning = _show_warning
     try:
         app(args=argv, standalone_mode=True)
     except WindedError as e:

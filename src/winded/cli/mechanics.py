@@ -42,6 +42,7 @@ def mechanics_table(mech, motion, body):
         "unit": motion.info.get("unit"), "standing_height_m": motion.info.get("standing_height_m"),
         "skipped_frames": motion.info.get("skipped_frames"),
         "repaired_frames": mech.info.get("repaired_frames", []),
+        "warnings": list(motion.info.get("warnings", [])),
     }
     return CurveTable(time_s=mech.time_s, columns=cols, units=units, meta=meta)
 

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import math
 import re
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -616,8 +615,21 @@ def load_bvh(path, *, unit=None, fps=None, skip_frames=None) -> Motion:
         "n_channels": int(values.shape[1]),
         "frames_in_file": int(values.shape[0]),
     }
+    _sense(pos, float(dt_s), hmap, height_m, spath, info)
     return Motion(skeleton=skeleton, positions_m=pos, rotations_xyzw=wrot, dt_s=float(dt_s),
                   source=spath, info=info)
+
+
+def _sense(pos, dt_s, hmap, height_m, spath, info) -> None:
+    """Warnings (winded.errors.warn: one stderr line each, and info["warnings"]) for a skeleton
+    or a frame time that the motion contradicts (winded.motion.sense)."""
+    from winded.errors import warn
+    from winded.motion.sense import skeleton_warnings
+
+    index = hmap.index if hmap is not None else {}
+    note = f" (unit {info['unit']}, {info['unit_source']})"
+    for line in skeleton_warnings(pos, index, height_m, spath, unit_note=note):
+        warn(line, info)
 
 
 def _check_fps(fps) -> float:
