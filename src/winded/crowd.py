@@ -231,13 +231,15 @@ def _body_key(c: Character):
 
 def animate_crowd(clips, characters: Sequence[Character], *, fps: float | None = None,
                   offsets_s=None, read=None, method: str = "segments", cutoff_hz: float = 6.0,
-                  progress=None) -> Crowd:
+                  progress=None, first_index: int = 0) -> Crowd:
     """Run the pipeline for every character over one chained session of clips.
 
     clips : sequence of `winded.pipeline.ClipSpec` or a `Prepared` (read once for all)
     characters : N Characters (e.g. `sample_characters`)
     fps : session frame rate, Hz (default: the first clip's)
     offsets_s : (N,) s >= 0, each member's start offset into the session (default 0)
+    first_index : the first member's index in a larger crowd cut into parts (`winded.batch`),
+        recorded as each member's `crowd_index`
     Returns a `Crowd`; member i equals `winded.pipeline.animate(clips, characters[i])` when its
     offset is 0 (tests/test_crowd.py)."""
     from winded.expression import express_many
@@ -298,7 +300,7 @@ def animate_crowd(clips, characters: Sequence[Character], *, fps: float | None =
                            {k: np.stack([e.events[k] for e in part]) for k in part[0].events},
                            breath_cycle=np.stack([e.breath_cycle for e in part]))
         for i, expr, w in zip(range(b, b + len(part)), part, weights):
-            info = {"method": method, "cutoff_hz": cutoff_hz, "crowd_index": i,
+            info = {"method": method, "cutoff_hz": cutoff_hz, "crowd_index": first_index + i,
                     "offset_s": float(shifts[i] * dt_s)}
             sessions.append(Session(time_s=time_s, mechanics=mechs[i], physiology=phys[i], expression=expr,
                                     arkit_names=tuple(ARKIT_NAMES), arkit_weights=w, character=characters[i],

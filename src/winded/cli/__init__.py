@@ -15,7 +15,7 @@ import typer
 from winded.errors import WindedError
 
 COMMAND_MODULES = ("demo", "animate", "mechanics", "physiology", "fit_heart", "fit_face",
-                   "export", "preview", "live", "replay", "crowd")
+                   "export", "preview", "live", "replay", "crowd", "batch")
 
 app = typer.Typer(
     name="winded",

@@ -203,3 +203,50 @@ def bone_map_option(path):
         return None
     from winded.humanoid import load_bone_map
     return load_bone_map(path)
+
+
+def parse_vary(items: list[str] | None) -> dict:
+    """['training_level=0:10', 'age=40', ...] -> {field: (lo, hi)}; one clear error per bad item."""
+    from winded.crowd import VARY_FIELDS
+    from winded.errors import ParameterError
+
+    out = {}
+    for item in items or []:
+        key, sep, rng = item.partition("=")
+        key = key.strip().replace("-", "_")
+        if not sep or not key or not rng.strip():
+            raise ParameterError(f"--vary must look like FIELD=LO:HI (e.g. training_level=0:10), got {item!r}")
+        if key not in VARY_FIELDS:
+            raise ParameterError(f"--vary {item!r}: unknown field {key!r}; expected one of {', '.join(VARY_FIELDS)}")
+        if key in out:
+            raise ParameterError(f"--vary {key} given twice")
+        parts = rng.split(":")
+        try:
+            values = [float(p) for p in parts]
+        except ValueError:
+            raise ParameterError(f"--vary {item!r}: expected numbers LO:HI (or one number), got {rng!r}") from None
+        if len(values) not in (1, 2):
+            raise ParameterError(f"--vary {item!r}: expected LO:HI (or one number), got {len(values)} numbers")
+        lo, hi = values[0], values[-1]
+        if lo > hi:
+            raise ParameterError(f"--vary {item!r}: the low end {lo:g} is above the high end {hi:g}")
+        out[key] = (lo, hi)
+    return out
+
+
+def parse_sex_mix(text: str | None) -> dict:
+    """'female=0.5,male=0.5' (or 'female,male' for equal shares) -> {sex: weight}."""
+    from winded.errors import ParameterError
+
+    if not text:
+        return {}
+    out = {}
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        sex, sep, w = part.partition("=")
+        try:
+            out[sex.strip()] = float(w) if sep else 1.0
+        except ValueError:
+            raise ParameterError(f"--sex-mix must look like female=0.5,male=0.5, got {text!r}") from None
+    return out

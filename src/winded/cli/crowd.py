@@ -19,53 +19,6 @@ R = "Reading motion"
 OUT = "Output"
 
 
-def parse_vary(items: list[str] | None) -> dict:
-    """['training_level=0:10', 'age=40', ...] -> {field: (lo, hi)}; one clear error per bad item."""
-    from winded.crowd import VARY_FIELDS
-    from winded.errors import ParameterError
-
-    out = {}
-    for item in items or []:
-        key, sep, rng = item.partition("=")
-        key = key.strip().replace("-", "_")
-        if not sep or not key or not rng.strip():
-            raise ParameterError(f"--vary must look like FIELD=LO:HI (e.g. training_level=0:10), got {item!r}")
-        if key not in VARY_FIELDS:
-            raise ParameterError(f"--vary {item!r}: unknown field {key!r}; expected one of {', '.join(VARY_FIELDS)}")
-        if key in out:
-            raise ParameterError(f"--vary {key} given twice")
-        parts = rng.split(":")
-        try:
-            values = [float(p) for p in parts]
-        except ValueError:
-            raise ParameterError(f"--vary {item!r}: expected numbers LO:HI (or one number), got {rng!r}") from None
-        if len(values) not in (1, 2):
-            raise ParameterError(f"--vary {item!r}: expected LO:HI (or one number), got {len(values)} numbers")
-        lo, hi = values[0], values[-1]
-        if lo > hi:
-            raise ParameterError(f"--vary {item!r}: the low end {lo:g} is above the high end {hi:g}")
-        out[key] = (lo, hi)
-    return out
-
-
-def parse_sex_mix(text: str | None) -> dict:
-    """'female=0.5,male=0.5' (or 'female,male' for equal shares) -> {sex: weight}."""
-    from winded.errors import ParameterError
-
-    if not text:
-        return {}
-    out = {}
-    for part in (p.strip() for p in text.split(",")):
-        if not part:
-            continue
-        sex, sep, w = part.partition("=")
-        try:
-            out[sex.strip()] = float(w) if sep else 1.0
-        except ValueError:
-            raise ParameterError(f"--sex-mix must look like female=0.5,male=0.5, got {text!r}") from None
-    return out
-
-
 def write_crowd_csv(path: Path, rows: list[dict]) -> None:
     import csv
     import io
@@ -96,11 +49,13 @@ def register(app: typer.Typer) -> None:
         rest: Annotated[Optional[List[float]], typer.Option("--rest", help="Seconds of rest after each clip (once for all, or once per clip).", rich_help_panel=R)] = None,
         fps: Annotated[Optional[float], typer.Option("--fps", help="Output frame rate, Hz (default: the first clip's; 30 for the workout).", rich_help_panel=OUT)] = None,
         head: Annotated[Optional[Path], typer.Option("--head", help="Head for glb output (GLB/glTF or OBJ folder).", rich_help_panel=OUT)] = None,
+        scheduler: Annotated[Optional[str], typer.Option("--scheduler", help="Split the crowd across a running Dask cluster (tcp://HOST:8786 or a scheduler JSON file); results equal a local run.", rich_help_panel=C)] = None,
+        workers: Annotated[Optional[int], typer.Option("--workers", help="Split the crowd across N local worker processes (a local Dask cluster).", rich_help_panel=C)] = None,
         quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress or summary.")] = False,
         char: Character = None,
     ):
         """Animate a crowd: N characters drawn around the base character doing one session."""
-        from winded.cli.common import clip_specs, progress_sink, stderr, workout_specs
+        from winded.cli.common import clip_specs, parse_sex_mix, parse_vary, progress_sink, stderr, workout_specs
         from winded.crowd import CrowdSpec, animate_crowd, sample_characters, sample_offsets
         from winded.errors import InputError, ParameterError
         from winded.export import EXPORTERS, write_all
@@ -126,6 +81,19 @@ def register(app: typer.Typer) -> None:
         if head is not None:
             from winded.export.heads import load_head
             head_model = load_head(head)
+        if scheduler or workers:  # members cut into tasks on a Dask cluster; each computed as locally
+            from winded.batch import run_crowd_on_cluster
+
+            with progress_sink(not quiet) as progress:
+                with atomic_folder(output) as stage:
+                    rows = run_crowd_on_cluster(specs, characters, offsets, stage=stage, formats=fmts, fps=fps,
+                                                head_path=head, scheduler=scheduler, n_workers=workers,
+                                                progress=progress)
+                    write_crowd_csv(stage / "crowd.csv", rows)
+            if not quiet:
+                stderr.print(f"crowd of {len(rows)} computed on the cluster; wrote {len(rows) * len(fmts)} character "
+                             f"files and {output / 'crowd.csv'}")
+            return
         with progress_sink(not quiet) as progress:
             crowd = animate_crowd(specs, characters, fps=fps, offsets_s=offsets, progress=progress)
             rows = crowd.summary_rows()
