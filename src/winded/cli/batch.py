@@ -12,7 +12,6 @@ from typing import Annotated, List, Optional
 
 import typer
 
-from winded.character import Character
 from winded.cli import options as o
 
 B = "Batch"
