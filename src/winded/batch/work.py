@@ -1,72 +1,25 @@
-"""Batches: a motion library x a cast of characters, one result per (clip, character), run on Dask.
-
-Public surface:
-- `find_clips(paths) -> list[BatchClip]`: BVH files, folders searched recursively, or manifest
-  CSVs (`clip,loop,rest_s,name`; paths relative to the manifest).
-- `read_cast(path, base) -> list[BatchCharacter]` (CSV rows or TOML `[[character]]` tables of
-  character fields, or `file = ...` naming a character file); `crowd_cast(base, spec)`.
-- `plan_batch(clips, cast, out, config, force=False) -> BatchPlan`: every item with its input
-  hash; the items whose outputs exist with the same hash are done already (restartable).
-- `run_batch(plan, *, scheduler=None, n_workers=None, progress=None) -> list[dict]`: runs the
-  items left on a Dask cluster (a local one sized to the machine by default, or an existing
-  scheduler's address) and returns one index row per item; `write_index(out, rows)` writes
-  `index.parquet` and `index.csv`.
-- `run_crowd_on_cluster(...)`: `winded crowd --scheduler`: a crowd split across workers.
-
-How the work is cut (docs/batch.md): one task is one clip with up to `CHARACTERS_PER_TASK`
-characters; the task reads and maps the clip once per worker process (`_prepared`, a small
-cache) and runs its characters through `winded.crowd.animate_crowd` (mechanics once per distinct
-body, physiology and expression vectorized over the characters), so each item equals its own
-`winded.pipeline.animate` run (tests/test_batch.py).  Workers write their items' files
-themselves (a shared file system, as on a render farm) and send back only the index rows.
-
-Restart: each item's files are written atomically, then a marker `<clip>.item.json` holding the
-input hash and the index row; an item counts as done only when its marker has the same hash and
-every file it names exists, so a worker killed half-way leaves the item to be redone.
-
-Why Dask: it is the scheduler studios already run (dask.distributed), retries the tasks of a
-worker that died, and its local cluster needs no setup; winded adds only the cutting of tasks.
-"""
+"""Batch work: items and their input hashes (`plan_batch`), the task run on a worker (`run_task`),
+the cluster (`run_on_cluster`, `run_batch`), the index (`write_index`) and crowds split across a
+cluster (`run_crowd_on_cluster`).  See `winded.batch`."""
 from __future__ import annotations
 
 import csv
 import hashlib
 import json
 import os
-import re
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
-from winded.character import FLAT_KEYS, Character, load_character, normalize_keys
+from winded.batch.inputs import BatchCharacter, BatchClip
 from winded.errors import InputError, ParameterError, WindedError
 
 CHARACTERS_PER_TASK = 8
 """Characters per task: enough that a task's seconds of pipeline work dwarf Dask's ~1 ms per
 task of scheduling, few enough that a 2-worker machine stays busy on a small cast."""
-CLIP_SUFFIXES = (".bvh",)
-MANIFEST_COLUMNS = ("clip", "loop", "rest_s", "name")
 MARKER_SUFFIX = ".item.json"
 INDEX_FORMAT = "winded-batch-index 1"
-
-
-@dataclass(frozen=True)
-class BatchClip:
-    """One clip of the library: a BVH file, looped, then rest; `name` is its output stem."""
-
-    path: Path
-    loop: int = 1
-    rest_s: float = 0.0
-    name: str = ""
-
-
-@dataclass(frozen=True)
-class BatchCharacter:
-    """One member of the cast: `name` is its output folder."""
-
-    name: str
-    character: Character
 
 
 @dataclass(frozen=True)
@@ -96,191 +49,6 @@ class BatchPlan:
     config: BatchConfig
     todo: list = field(default_factory=list)   # BatchItem
     done: list = field(default_factory=list)   # index rows of items already done (same hash)
-
-
-# ---------------------------------------------------------------- inputs
-
-_SAFE = re.compile(r"[^A-Za-z0-9._-]+")
-
-
-def _safe_name(text: str) -> str:
-    name = _SAFE.sub("_", text).strip("._") or "item"
-    return name[:120]
-
-
-def _unique(names: list[str]) -> list[str]:
-    seen: dict = {}
-    out = []
-    for n in names:
-        k = n.lower()
-        seen[k] = seen.get(k, 0) + 1
-        out.append(n if seen[k] == 1 else f"{n}_{seen[k]}")
-    return out
-
-
-def _int_field(text: str, where: str, what: str, lo: int, hi: int) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise InputError(f"{where}: {what} must be a whole number, got {text!r}") from None
-    if not lo <= v <= hi:
-        raise InputError(f"{where}: {what} must be from {lo} to {hi}, got {v}")
-    return v
-
-
-def _float_field(text: str, where: str, what: str, lo: float, hi: float) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise InputError(f"{where}: {what} must be a number, got {text!r}") from None
-    if not lo <= v <= hi:  # also refuses NaN
-        raise InputError(f"{where}: {what} must be from {lo:g} to {hi:g}, got {text!r}")
-    return v
-
-
-def read_manifest(path: Path) -> list[BatchClip]:
-    """A CSV with a header naming `clip` and optionally `loop`, `rest_s`, `name`; relative clip
-    paths are taken from the manifest's folder."""
-    from winded.textfile import read_text_file
-
-    path = Path(path)
-    text = read_text_file(path, what="batch manifest (CSV: clip,loop,rest_s,name)")
-    rows = list(csv.reader(text.splitlines()))
-    if not rows or "clip" not in [c.strip() for c in rows[0]]:
-        raise InputError(f"{path}:1: expected a header naming the column 'clip' (and optionally loop, rest_s, name)")
-    header = [c.strip() for c in rows[0]]
-    unknown = [c for c in header if c not in MANIFEST_COLUMNS]
-    if unknown:
-        raise InputError(f"{path}:1: unknown column(s) {', '.join(unknown)}; expected some of {', '.join(MANIFEST_COLUMNS)}")
-    clips = []
-    for lineno, row in enumerate(rows[1:], 2):
-        if not row or not any(c.strip() for c in row) or row[0].lstrip().startswith("#"):
-            continue
-        if len(row) != len(header):
-            raise InputError(f"{path}:{lineno}: {len(row)} fields, expected {len(header)} ({','.join(header)})")
-        rec = dict(zip(header, (c.strip() for c in row)))
-        where = f"{path}:{lineno}"
-        clip_path = Path(rec["clip"])
-        if not clip_path.is_absolute():
-            clip_path = path.parent / clip_path
-        if not clip_path.is_file():
-            raise InputError(f"{where}: clip {rec['clip']!r} not found (looked at {clip_path})")
-        loop = _int_field(rec.get("loop") or "1", where, "loop", 1, 10000)
-        rest = _float_field(rec.get("rest_s") or "0", where, "rest_s", 0.0, 24 * 3600.0)
-        clips.append(BatchClip(clip_path, loop, rest, rec.get("name") or ""))
-    if not clips:
-        raise InputError(f"{path}: no clips listed")
-    return clips
-
-
-def find_clips(paths: Sequence[Path], *, loop: int = 1, rest_s: float = 0.0) -> list[BatchClip]:
-    """Clips from files, folders (searched recursively for .bvh) and manifest CSVs; output names
-    are the file stems (folder-relative paths joined by '_' when stems repeat), made unique."""
-    clips: list[BatchClip] = []
-    for p in map(Path, paths):
-        if p.is_dir():
-            found = sorted(q for q in p.rglob("*") if q.suffix.lower() in CLIP_SUFFIXES and q.is_file())
-            if not found:
-                raise InputError(f"{p}: no {'/'.join(CLIP_SUFFIXES)} clips in this folder or below")
-            clips += [BatchClip(q, loop, rest_s, "_".join(q.relative_to(p).with_suffix("").parts)) for q in found]
-        elif p.suffix.lower() == ".csv":
-            clips += read_manifest(p)
-        elif p.is_file():
-            if p.suffix.lower() not in CLIP_SUFFIXES:
-                raise InputError(f"{p}: not a clip ({'/'.join(CLIP_SUFFIXES)}) or a manifest (.csv)")
-            clips.append(BatchClip(p, loop, rest_s, ""))
-        else:
-            raise InputError(f"{p}: no such clip, folder or manifest")
-    if not clips:
-        raise ParameterError("a batch needs at least one clip")
-    names = _unique([_safe_name(c.name or c.path.stem) for c in clips])
-    return [replace(c, name=n) for c, n in zip(clips, names)]
-
-
-def _cast_member(values: dict, base: Character, where: str, index: int, folder: Path) -> BatchCharacter:
-    values = normalize_keys(values, where)
-    name = values.pop("name", None)
-    file = values.pop("file", None)
-    if name is not None and not isinstance(name, str):
-        raise InputError(f"{where}: name must be text, got {name!r}")
-    char_base = base
-    if file is not None:
-        if not isinstance(file, str) or not file:
-            raise InputError(f"{where}: file must name a character file, got {file!r}")
-        fp = Path(file)
-        char_base = load_character(fp if fp.is_absolute() else folder / fp, base=base)
-        name = name or fp.stem
-    character = Character.from_flat(values, base=char_base, source=where)
-    return BatchCharacter(_safe_name(name or f"character_{index:03d}"), character)
-
-
-def _csv_value(key: str, text: str, where: str):
-    text = text.strip()
-    if text == "":
-        return None
-    if key in ("name", "file", "sex", "heart_model", "engine"):
-        return text
-    if key == "expressiveness":
-        parts = re.split(r"[;\s]+", text)
-        try:
-            return [float(x) for x in parts] if len(parts) == 4 else float(text)
-        except ValueError:
-            raise InputError(f"{where}: expressiveness must be 4 numbers separated by ';', got {text!r}") from None
-    try:
-        v = float(text)
-    except ValueError:
-        raise InputError(f"{where}: {key} must be a number, got {text!r}") from None
-    return int(v) if key == "seed" and v.is_integer() else v
-
-
-def read_cast(path: Path, base: Character) -> list[BatchCharacter]:
-    """The cast: a CSV (header of character fields, plus optional `name` and `file`) or a TOML
-    file of `[[character]]` tables with the same keys.  Names are made unique."""
-    from winded.textfile import read_text_file, read_toml_file
-
-    path = Path(path)
-    allowed = set(FLAT_KEYS) | {"name", "file"}
-    members = []
-    if path.suffix.lower() == ".toml":
-        doc = read_toml_file(path, what="cast (TOML: [[character]] tables of character fields)")
-        tables = doc.get("character") if isinstance(doc, dict) else None
-        if not isinstance(tables, list) or not tables or not all(isinstance(t, dict) for t in tables):
-            raise InputError(f"{path}: expected one or more [[character]] tables of character fields")
-        for i, t in enumerate(tables):
-            members.append(_cast_member(dict(t), base, f"{path}: character {i + 1}", i, path.parent))
-    elif path.suffix.lower() == ".csv":
-        text = read_text_file(path, what="cast (CSV: a header of character fields)")
-        rows = list(csv.reader(text.splitlines()))
-        if not rows:
-            raise InputError(f"{path}: empty; expected a header of character fields (name, age, sex, mass, ...)")
-        header = [c.strip().replace("-", "_") for c in rows[0]]
-        unknown = [c for c in header if c not in allowed]
-        if unknown:
-            raise InputError(f"{path}:1: unknown column(s) {', '.join(unknown)}; expected some of {', '.join(sorted(allowed))}")
-        for lineno, row in enumerate(rows[1:], 2):
-            if not row or not any(c.strip() for c in row) or row[0].lstrip().startswith("#"):
-                continue
-            where = f"{path}:{lineno}"
-            if len(row) != len(header):
-                raise InputError(f"{where}: {len(row)} fields, expected {len(header)} ({','.join(header)})")
-            values = {k: _csv_value(k, v, where) for k, v in zip(header, row)}
-            if isinstance(values.get("expressiveness"), float):
-                values["expressiveness"] = [values["expressiveness"]] * 4
-            members.append(_cast_member({k: v for k, v in values.items() if v is not None}, base, where,
-                                        len(members), path.parent))
-    else:
-        raise InputError(f"{path}: a cast is a .csv or .toml file")
-    if not members:
-        raise InputError(f"{path}: no characters listed")
-    names = _unique([m.name for m in members])
-    return [replace(m, name=n) for m, n in zip(members, names)]
-
-
-def crowd_cast(base: Character, spec) -> list[BatchCharacter]:
-    """A cast drawn as `winded crowd` draws its members (`winded.crowd.CrowdSpec`)."""
-    from winded.crowd import sample_characters
-
-    return [BatchCharacter(f"character_{i:03d}", c) for i, c in enumerate(sample_characters(base, spec))]
 
 
 # ---------------------------------------------------------------- plan
