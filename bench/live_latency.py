@@ -11,6 +11,11 @@
    still answer a normal stream.
 3. Where the time goes: the stages of one frame, in process.
 
+With --livelink the live process also sends Live Link Face packets (`--out livelink://`) to a
+second receiver: the packet of each frame follows that frame's blend bundle (one `_emit`), so
+the k-th packet pairs with the k-th bundle; reported: bone send -> packet receipt, and the time
+the packet arrives after its bundle; in process, the head angles and the packet encoding.
+
     python bench/live_latency.py [--seconds 10] [--fps 120] [--flood-seconds 10] [--rate 20000]
 
 (run from anywhere; it imports tests/live_support.py by inserting tests/ into sys.path)
@@ -42,12 +47,25 @@ class Receiver(UdpReceiver):
 
     def __init__(self):
         self.arrivals: dict[bytes, float] = {}
+        self.order: list[tuple[bytes, float]] = []
         self.count = 0
         super().__init__(rcvbuf_bytes=1 << 20)
 
     def on_packet(self, data, t_s):
         self.count += 1
         self.arrivals.setdefault(data[-4:], t_s)
+        self.order.append((data[-4:], t_s))
+
+
+class PacketTimes(UdpReceiver):
+    """Live Link Face packets: arrival times in order."""
+
+    def __init__(self):
+        self.times: list[float] = []
+        super().__init__(rcvbuf_bytes=1 << 20)
+
+    def on_packet(self, data, t_s):
+        self.times.append(t_s)
 
 
 def main() -> None:
@@ -61,6 +79,7 @@ def main() -> None:
                     help="run the live process under `nice -n N` (negative needs privileges): shows how much "
                          "of the tail latency is the machine's other load")
     ap.add_argument("--skip-flood", action="store_true")
+    ap.add_argument("--livelink", action="store_true", help="also send Live Link Face packets (--out livelink://)")
     args = ap.parse_args()
 
     from winded.humanoid import map_humanoid
@@ -80,11 +99,13 @@ def main() -> None:
     keys = [p[-4:] for p in packets]  # /VMC/Ext/T float32 bytes: unique per frame
 
     rx = Receiver()
+    llrx = PacketTimes() if args.livelink else None
     port = free_udp_port()
     summary_path = Path(tempfile.mkdtemp()) / "summary.json"
     prefix = ["nice", "-n", str(args.nice)] if args.nice else []
     live = subprocess.Popen(prefix + [sys.executable, "-m", "winded", "live", "--in", f"vmc://127.0.0.1:{port}",
-                                      "--out", f"vmc://127.0.0.1:{rx.port}", "--summary-json", str(summary_path)],
+                                      "--out", f"vmc://127.0.0.1:{rx.port}", "--summary-json", str(summary_path)]
+                            + (["--out", f"livelink://127.0.0.1:{llrx.port}"] if llrx else []),
                             stderr=subprocess.PIPE, text=True)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
@@ -115,6 +136,20 @@ def main() -> None:
               f"p99 {np.percentile(lat, 99):.2f} ms   max {lat.max():.2f} ms   unanswered {lost}")
         print(f"  goal: median < 2 ms {'OK' if np.median(lat) < 2 else 'MISSED'}, "
               f"p99 < 10 ms {'OK' if np.percentile(lat, 99) < 10 else 'MISSED'}")
+        if llrx is not None:
+            sent_of = dict(sent_at)
+            if len(llrx.times) != len(rx.order):
+                print(f"  livelink: {len(llrx.times)} packets for {len(rx.order)} blend bundles: not paired")
+            else:
+                pairs = [(sent_of[key], t_vmc, t_ll) for (key, t_vmc), t_ll in zip(rx.order, llrx.times)
+                         if key in sent_of]
+                ll = np.array([(t_ll - s) * 1e3 for s, _, t_ll in pairs])
+                after = np.array([(t_ll - t_vmc) * 1e3 for _, t_vmc, t_ll in pairs])
+                print(f"latency, bone bundle sent -> Live Link Face packet received ({len(ll)} frames): median "
+                      f"{np.median(ll):.2f} ms   p90 {np.percentile(ll, 90):.2f} ms   p99 {np.percentile(ll, 99):.2f} ms"
+                      f"   max {ll.max():.2f} ms")
+                print(f"  the packet after its blend bundle: median {np.median(after) * 1e3:.0f} us, "
+                      f"p99 {np.percentile(after, 99) * 1e3:.0f} us")
 
         # ---------------------------------------------------------------- flood
         if args.skip_flood:
@@ -160,6 +195,8 @@ def main() -> None:
         kill_if_running(live)
         tx.close()
         rx.close()
+        if llrx is not None:
+            llrx.close()
     print("\nlive's own summary (SIGINT):")
     print("  " + err.strip().replace("\n", "\n  "))
     s = json.loads(summary_path.read_text())
@@ -198,6 +235,15 @@ def main() -> None:
     print(f"\nper frame, in process: parse {parse_us:.0f} us, forward kinematics {fk_us:.0f} us, "
           f"whole pipeline push (FK, mechanics, physiology, expression, ARKit) {push_us:.0f} us, "
           f"blend encode {enc_us:.0f} us")
+    from winded.live.livelink import LiveLinkEncoder, head_angles
+
+    h, t = eng._head
+    head_us = per_call_us(lambda i: head_angles(rot[h], rot[t], eng._body_basis), 2000)
+    llenc = LiveLinkEncoder()
+    ll_us = per_call_us(lambda i: llenc.encode(np.full(52, 0.5), 1.0 + i / 60, (0.1, 0.2, 0.3)), 2000)
+    print(f"Live Link Face output, in process: head angles {head_us:.0f} us, packet encode {ll_us:.0f} us")
+    import os
+    print(f"load average {os.getloadavg()[0]:.1f} (1 min), {os.cpu_count()} cores")
 
 
 if __name__ == "__main__":

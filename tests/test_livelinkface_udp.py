@@ -113,9 +113,14 @@ def test_head_angles_match_scipy_and_the_app_signs(rng):
     np.testing.assert_allclose(got, angles, atol=1e-9)
     # a body facing -z (its left at -x): the same head motion in its own axes
     basis = body_basis([-0.1, 1.0, 0.0], [0.1, 1.0, 0.0])
-    b = Rotation.from_matrix(basis)
+    b = Rotation.from_quat(basis)
+    np.testing.assert_allclose(b.apply([[1, 0, 0], [0, 0, 1]]), [[-1, 0, 0], [0, 0, -1]], atol=1e-12)
     got = head_angles((torso * b * rel * b.inv()).as_quat(), torso.as_quat(), basis)
     np.testing.assert_allclose(got, angles, atol=1e-9)
+    # one frame (the live path, plain floats) gives what the array path gives
+    for k in range(5):
+        np.testing.assert_allclose(head_angles((torso[k] * b * rel[k] * b.inv()).as_quat(), torso[k].as_quat(), basis),
+                                   angles[k], atol=1e-9)
     # signs on a body facing +z, left +x: turn left, nod up, tilt right
     ident = [0, 0, 0, 1.0]
     forward_after = lambda q: Rotation.from_quat(q).apply([0, 0, 1.0])  # noqa: E731

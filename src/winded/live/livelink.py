@@ -185,46 +185,51 @@ def head_bones(bones) -> tuple[int, int] | None:
 
 
 def body_basis(left_m, right_m) -> np.ndarray:
-    """(3, 3) columns: the world directions of the body's left, up (+y) and forward, from rest
-    positions of a left and a right joint (hips or shoulders); forward = left x up."""
+    """(4,) x, y, z, w: the rotation taking the body's axes (x left, y up, z forward) to the
+    world, from rest positions of a left and a right joint (hips or shoulders); forward = left x up."""
+    from scipy.spatial.transform import Rotation
+
     lat = np.asarray(left_m, dtype=np.float64) - np.asarray(right_m, dtype=np.float64)
     lat[1] = 0.0
     n = float(np.linalg.norm(lat))
     lat = np.array([1.0, 0.0, 0.0]) if n < 1e-6 else lat / n
     up = np.array([0.0, 1.0, 0.0])
-    return np.stack([lat, up, np.cross(lat, up)], axis=1)
+    return Rotation.from_matrix(np.stack([lat, up, np.cross(lat, up)], axis=1)).as_quat()
 
 
-def head_angles(head_xyzw: np.ndarray, torso_xyzw: np.ndarray, basis=None) -> np.ndarray:
+def _qmul(a, b):
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
+
+
+def head_angles(head_xyzw, torso_xyzw, basis_xyzw=None) -> np.ndarray:
     """World rotations (..., 4) of the head and of the upper body, both from the rest pose ->
     (..., 3) yaw, pitch, roll, radians, signed as the app reports them (yaw > 0 turn to the own
     left, pitch > 0 nod up, roll > 0 tilt to the own right).
 
-    basis : body_basis() of the rest pose (default: facing +z, left +x, as VRM/Unity avatars).
+    basis_xyzw : body_basis() of the rest pose (default: facing +z, left +x, as VRM/Unity avatars).
     The head relative to the torso, in body axes (x left, y up, z forward), is
     R = Ry(yaw) Rx(-pitch) Rz(roll) (about up, then the lateral axis, then forward: Unreal's
-    FRotator order), read off the rotation matrix."""
+    FRotator order), read off the rotation matrix of q = b* t* h b.  Element-wise arithmetic,
+    so one frame (plain floats: ~10 us, the live path) and (F, 4) arrays run the same lines."""
     h = np.asarray(head_xyzw, dtype=np.float64)
     t = np.asarray(torso_xyzw, dtype=np.float64)
-    # q = conj(t) * h
-    tx, ty, tz, tw = -t[..., 0], -t[..., 1], -t[..., 2], t[..., 3]
-    hx, hy, hz, hw = h[..., 0], h[..., 1], h[..., 2], h[..., 3]
-    x = tw * hx + tx * hw + ty * hz - tz * hy
-    y = tw * hy - tx * hz + ty * hw + tz * hx
-    z = tw * hz + tx * hy - ty * hx + tz * hw
-    w = tw * hw - tx * hx - ty * hy - tz * hz
-    norm = np.sqrt(x * x + y * y + z * z + w * w)
-    x, y, z, w = x / norm, y / norm, z / norm, w / norm
-    r = np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-                  np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-                  np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
-    if basis is not None:
-        b = np.asarray(basis, dtype=np.float64)
-        r = b.T @ r @ b
-    yaw = np.arctan2(r[..., 0, 2], r[..., 2, 2])
-    about_x = np.arcsin(np.clip(-r[..., 1, 2], -1.0, 1.0))
-    roll = np.arctan2(r[..., 1, 0], r[..., 1, 1])
-    return np.stack([yaw, -about_x, roll], axis=-1)
+    one = h.ndim == 1
+    hq = h.tolist() if one else tuple(np.moveaxis(h, -1, 0))
+    tq = t.tolist() if one else tuple(np.moveaxis(t, -1, 0))
+    x, y, z, w = _qmul((-tq[0], -tq[1], -tq[2], tq[3]), hq)
+    if basis_xyzw is not None:
+        bx, by, bz, bw = (float(v) for v in basis_xyzw)
+        x, y, z, w = _qmul(_qmul((-bx, -by, -bz, bw), (x, y, z, w)), (bx, by, bz, bw))
+    norm2 = x * x + y * y + z * z + w * w
+    r02, r22 = 2 * (x * z + w * y) / norm2, 1 - 2 * (x * x + y * y) / norm2
+    r12 = 2 * (y * z - w * x) / norm2
+    r10, r11 = 2 * (x * y + w * z) / norm2, 1 - 2 * (x * x + z * z) / norm2
+    if one:
+        return np.array([math.atan2(r02, r22), -math.asin(min(1.0, max(-1.0, -r12))), math.atan2(r10, r11)])
+    return np.stack([np.arctan2(r02, r22), -np.arcsin(np.clip(-r12, -1.0, 1.0)), np.arctan2(r10, r11)], axis=-1)
 
 
 # ------------------------------------------------------------------------- face input

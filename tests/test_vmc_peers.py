@@ -1,0 +1,130 @@
+"""VMC against an independent implementation (issue 23): PyPI's vmcp (with its osc4py3 backend)
+sends a clip's bones, which drive `winded live`; vmcp's receiver reads winded's
+/VMC/Ext/Blend/Val + Apply output and the bones relayed by --forward-bones.  Real UDP sockets on
+loopback; conditions waited for with generous deadlines, no rate asserted."""
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+from pythonosc.osc_bundle import OscBundle
+
+from conftest import MOCAP
+from live_support import HOST, UdpReceiver, free_udp_port
+from winded.retarget import ARKIT_NAMES
+
+CLIP = MOCAP / "cmu_iclone" / "007_04.bvh"  # CMU walk, 60 fps
+
+
+def _f32(x):
+    return float(np.float32(x))
+
+
+def test_vmcp_bones_drive_winded_live_and_vmcp_reads_its_face_and_relayed_bones():
+    from vmcp.events import (BlendShapeApplyEvent, BlendShapeEvent, BoneTransformEvent, RelativeTimeEvent,
+                             RootTransformEvent)
+    from vmcp.facades import on_receive
+    from vmcp.osc import OSC
+    from vmcp.osc.backend.osc4py3 import as_comthreads as backend
+    from vmcp.osc.typing import Message
+    from vmcp.protocol import bone_transform, root_transform
+    from vmcp.protocol import time as vmc_time
+    from vmcp.typing import Bone, CoordinateVector, Quaternion
+
+    from winded.character import Character
+    from winded.humanoid import map_humanoid
+    from winded.live.replay import vmc_clip
+    from winded.live.server import LiveConfig, LiveServer
+    from winded.live.vmc import unity_to_winded_positions, unity_to_winded_quaternions
+    from winded.motion.bvh import load_bvh
+
+    motion = load_bvh(CLIP, skip_frames="auto")
+    clip = vmc_clip(motion, map_humanoid(motion.skeleton))
+    # Unity's left-handed space (the x mirror is its own inverse)
+    pos_u = unity_to_winded_positions(clip.local_positions_m)
+    rot_u = unity_to_winded_quaternions(clip.local_rotations_xyzw)
+    n_frames = 90
+
+    raw = []
+    ref = UdpReceiver(lambda data, t: raw.append(data))  # the same output, read with python-osc
+    events = []
+    lock = threading.Lock()
+
+    def got(ev):
+        with lock:
+            events.append(ev)
+
+    in_port, vmcp_port = free_udp_port(), free_udp_port()
+    server = LiveServer(Character(), LiveConfig(input_url=f"vmc://{HOST}:{in_port}", forward_bones=True,
+                                                outputs=(f"vmc://{HOST}:{vmcp_port}", f"vmc://{HOST}:{ref.port}")))
+    osc = OSC(backend)
+    stop = threading.Event()
+    th = threading.Thread(target=server.run, args=(stop,), daemon=True)
+    sent_bones = []
+    try:
+        with osc.open():
+            rx = osc.create_receiver(HOST, vmcp_port, "winded_out").open()
+            for kind in (BlendShapeEvent, BlendShapeApplyEvent, BoneTransformEvent, RelativeTimeEvent, RootTransformEvent):
+                on_receive(rx, kind, got)
+            tx = osc.create_sender(HOST, in_port, "performer").open()
+            server.start()
+            th.start()
+            for f in range(n_frames):
+                msgs = [Message(*root_transform(CoordinateVector(0.0, 0.0, 0.0), Quaternion.identity()))]
+                for b, name in enumerate(clip.bone_names):
+                    p, q = pos_u[f, b], rot_u[f, b]
+                    msgs.append(Message(*bone_transform(Bone(name), CoordinateVector(*map(float, p)),
+                                                        Quaternion(*map(float, q)))))
+                    sent_bones.append((name, *map(_f32, p), *map(_f32, q)))
+                msgs.append(Message(*vmc_time(f * clip.dt_s)))
+                tx.send(tuple(msgs))
+                end = time.monotonic() + clip.dt_s
+                while time.monotonic() < end:
+                    osc.run()
+                    time.sleep(0.002)
+            deadline = time.monotonic() + 90
+            while time.monotonic() < deadline:
+                osc.run()
+                with lock:
+                    applies = sum(isinstance(e, BlendShapeApplyEvent) for e in events)
+                    bones = sum(isinstance(e, BoneTransformEvent) for e in events)
+                if bones >= len(sent_bones) and server.frames_out >= 10 and applies >= server.frames_out \
+                        and len(raw) >= server.frames_out:
+                    break
+                time.sleep(0.01)
+    finally:
+        stop.set()
+        th.join(10)
+        server.close()
+        ref.close()
+    s = server.summary()
+    # vmcp's bone bundles drive winded: every packet well formed, every bone known, frames processed
+    assert s["malformed"] == 0 and s["unknown_bones"] == [] and s["frames_out"] >= 10
+    # --forward-bones: vmcp reads back exactly the bones it sent (float32), in order
+    relayed = [(e.joint.value, e.position.x, e.position.y, e.position.z,
+                e.rotation.x, e.rotation.y, e.rotation.z, e.rotation.w)
+               for e in events if isinstance(e, BoneTransformEvent)]
+    assert relayed == sent_bones
+    # the face: per frame 52 /VMC/Ext/Blend/Val then one Apply, as python-osc reads the same bundles
+    frames, cur = [], {}
+    for e in events:
+        if isinstance(e, BlendShapeEvent):
+            cur[e.key] = e.value
+        elif isinstance(e, BlendShapeApplyEvent):
+            frames.append(cur)
+            cur = {}
+    expected = []
+    for data in raw:
+        if b"/VMC/Ext/Blend/Apply" in data:
+            expected.append({m.params[0]: m.params[1] for m in OscBundle(data) if m.address == "/VMC/Ext/Blend/Val"})
+    assert len(frames) == len(expected) == s["frames_out"] + s["idle_frames_out"]
+    pascal = {n[0].upper() + n[1:] for n in ARKIT_NAMES}
+    for fr, ex in zip(frames, expected):
+        assert set(fr) == pascal
+        assert fr == ex
+        assert all(0.0 <= v <= 1.0 for v in fr.values())
+    # /VMC/Ext/T: winded echoes the time vmcp sent with the pose each face came from
+    times = [e.delta for e in events if isinstance(e, RelativeTimeEvent)]
+    sent_times = {_f32(f * clip.dt_s) for f in range(n_frames)}
+    assert times and set(times) <= sent_times
