@@ -82,7 +82,11 @@ def register(app: typer.Typer) -> None:
             timer.daemon = True
             timer.start()
         outs = ", ".join(cfg.outputs)
-        notice(f"listening on {server.input_kind}://{server.input_address[0]}:{server.input_address[1]}, sending to {outs}; Ctrl-C stops")
+        face_in = ""
+        if server.face_input is not None:
+            face_in = f" and livelink://{server.face_input.address[0]}:{server.face_input.address[1]}"
+        notice(f"listening on {server.input_kind}://{server.input_address[0]}:{server.input_address[1]}{face_in}, "
+               f"sending to {outs}; Ctrl-C stops")
         try:
             server.run(stop)
         finally:
