@@ -187,7 +187,13 @@ def test_live_sends_one_live_link_packet_per_output_frame_with_the_vmc_face_and_
             tx.sendto(enc.encode(np.zeros(3), np.array([0, 0, 0, 1.0]), clip.local_positions_m[f],
                                  clip.local_rotations_xyzw[f], f * clip.dt_s), (HOST, in_port))
             time.sleep(clip.dt_s)
-        assert _wait(lambda: len(ll.packets) >= server.frames_out > 0 and len(vmc.packets) >= server.frames_out)
+        assert _wait(lambda: server.frames_out >= 10)
+        stop.set()
+        th.join(10)
+        server.close()
+        # everything winded sent (idle frames included) is read before the receivers close
+        n = server.frames_out + server.idle_frames_out
+        assert _wait(lambda: len(ll.packets) >= n and len(vmc.packets) >= n)
     finally:
         stop.set()
         th.join(10)
@@ -196,7 +202,6 @@ def test_live_sends_one_live_link_packet_per_output_frame_with_the_vmc_face_and_
         ll.close()
         vmc.close()
     s = server.summary()
-    n = s["frames_out"] + s["idle_frames_out"]
     assert len(ll.packets) == len(vmc.packets) == n  # one packet per output frame
     assert n >= 10
     for data, bundle in zip(ll.packets, vmc.packets):

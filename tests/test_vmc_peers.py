@@ -84,13 +84,25 @@ def test_vmcp_bones_drive_winded_live_and_vmcp_reads_its_face_and_relayed_bones(
                     osc.run()
                     time.sleep(0.002)
             deadline = time.monotonic() + 90
+            while time.monotonic() < deadline and server.frames_out < 10:
+                osc.run()
+                time.sleep(0.01)
+            # stop winded, then read everything it sent (idle frames included) on both receivers
+            stop.set()
+            th.join(10)
+            server.close()
+
+            def counts():
+                with lock:
+                    return (sum(isinstance(e, BlendShapeApplyEvent) for e in events),
+                            sum(isinstance(e, BoneTransformEvent) for e in events))
+
+            n_out = server.frames_out + server.idle_frames_out
+            deadline = time.monotonic() + 90
             while time.monotonic() < deadline:
                 osc.run()
-                with lock:
-                    applies = sum(isinstance(e, BlendShapeApplyEvent) for e in events)
-                    bones = sum(isinstance(e, BoneTransformEvent) for e in events)
-                if bones >= len(sent_bones) and server.frames_out >= 10 and applies >= server.frames_out \
-                        and len(raw) >= server.frames_out:
+                applies, bones = counts()
+                if applies >= n_out and bones >= len(sent_bones) and sum(b"/VMC/Ext/Blend/Apply" in d for d in raw) >= n_out:
                     break
                 time.sleep(0.01)
     finally:
