@@ -69,6 +69,9 @@ def register(app: typer.Typer) -> None:
                 sys.stderr.flush()
 
         factory = _engine_factory(runtime, char, cfg, notice)
+        if factory is not None and any(u.lower().startswith("livelink://") for u in cfg.outputs):
+            notice("the native pipeline does not give the pose's rotations: the livelink:// head yaw, pitch and roll "
+                   "are 0 (--runtime python computes them)")
         server = LiveServer(char, cfg, on_notice=notice, engine_factory=factory)
         server.start()
         stop = threading.Event()
@@ -83,8 +86,11 @@ def register(app: typer.Typer) -> None:
             timer.daemon = True
             timer.start()
         outs = ", ".join(cfg.outputs)
-        notice(f"listening on {server.input_kind}://{server.input_address[0]}:{server.input_address[1]}, sending to {outs}; "
-               f"{'native' if factory else 'python'} pipeline; Ctrl-C stops")
+        face_in = ""
+        if server.face_input is not None:
+            face_in = f" and livelink://{server.face_input.address[0]}:{server.face_input.address[1]}"
+        notice(f"listening on {server.input_kind}://{server.input_address[0]}:{server.input_address[1]}{face_in}, "
+               f"sending to {outs}; {'native' if factory else 'python'} pipeline; Ctrl-C stops")
         try:
             server.run(stop)
         finally:
