@@ -260,3 +260,44 @@ def test_session_metadata_carries_the_clip_warnings(tmp_path):
         session = animate([ClipSpec(path=low), ClipSpec(path=src)], Character())
     meta = session.table().meta
     assert len(meta["warnings"]) == 1 and "below the floor" in meta["warnings"][0]
+
+
+def _suggested_fps(line: str) -> float:
+    return float(re.search(r"suggests about (\d+)\)", line).group(1))
+
+
+@pytest.mark.parametrize("name, true_fps, frame_time, evidence", [
+    ("cmu_mb/13_29", 120, 0.04, "flight phases"),      # the issue's case: 0.04 s for 120 fps data
+    ("cmu_mb/13_29", 120, 1 / 60, "flight phases"),
+    ("cmu_mb/13_29", 120, 1 / 240, "flight phases"),   # too short: falls at 4 g
+    ("cmu_iclone/001_01", 60, 0.04, "flight phases"),
+    ("cmu_iclone/002_03", 60, 1 / 30, "gait"),         # a run labelled 30 fps
+    ("cmu_iclone/002_01", 60, 0.04, "gait"),           # a walk labelled 25 fps
+    ("cmu_iclone/007_12", 60, 1 / 120, "gait"),        # a brisk walk labelled 120 fps
+    ("cmu_iclone/007_04", 60, 1 / 30, "gait"),
+])
+def test_wrong_header_frame_time_is_warned_with_the_evidence_and_the_fix(tmp_path, name, true_fps, frame_time,
+                                                                          evidence):
+    path = rewrite(MOCAP / f"{name}.bvh", tmp_path / "relabelled.bvh", frame_time=frame_time)
+    m, lines = _warnings_of(path)
+    assert len(lines) == 1, lines
+    line = lines[0]
+    assert line.startswith(f"{path}: the header's Frame Time {frame_time:.6g} s") and evidence in line, line
+    # flights give the rate within 10 % on the shared clips, the gait within 35 %
+    assert abs(_suggested_fps(line) / true_fps - 1) < (0.15 if evidence == "flight phases" else 0.4), line
+    # the fix it names silences it
+    m, lines = _warnings_of(path, fps=true_fps)
+    assert lines == [], lines
+
+
+def test_fps_override_that_the_motion_contradicts_is_named_as_such():
+    m, lines = _warnings_of(MOCAP / "cmu_mb" / "13_29.bvh", fps=25)
+    assert len(lines) == 1 and "the frame time of --fps" in lines[0]
+
+
+def test_motion_that_shows_no_clock_is_not_judged(tmp_path):
+    """Punching, bending and dribbling in place have neither flights nor a gait: any frame time
+    is accepted in silence (nothing in the motion says otherwise)."""
+    for name in ("002_05", "002_06", "006_10"):
+        path = rewrite(MOCAP / "cmu_iclone" / f"{name}.bvh", tmp_path / f"{name}.bvh", frame_time=0.04)
+        assert _warnings_of(path)[1] == []

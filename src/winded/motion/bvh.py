@@ -624,11 +624,13 @@ def _sense(pos, dt_s, hmap, height_m, spath, info) -> None:
     """Warnings (winded.errors.warn: one stderr line each, and info["warnings"]) for a skeleton
     or a frame time that the motion contradicts (winded.motion.sense)."""
     from winded.errors import warn
-    from winded.motion.sense import skeleton_warnings
+    from winded.motion.sense import frame_time_warnings, skeleton_warnings
 
     index = hmap.index if hmap is not None else {}
     note = f" (unit {info['unit']}, {info['unit_source']})"
-    for line in skeleton_warnings(pos, index, height_m, spath, unit_note=note):
+    stated = "the header's Frame Time" if info["fps_source"] == "header" else "the frame time of --fps"
+    for line in (skeleton_warnings(pos, index, height_m, spath, unit_note=note)
+                 + frame_time_warnings(pos, dt_s, index, spath, stated=stated)):
         warn(line, info)
 
 
