@@ -237,8 +237,11 @@ def main() -> None:
           f"blend encode {enc_us:.0f} us")
     from winded.live.livelink import LiveLinkEncoder, head_angles
 
+    from winded.live.livelink import body_basis
+
     h, t = eng._head
-    head_us = per_call_us(lambda i: head_angles(rot[h], rot[t], eng._body_basis), 2000)
+    basis = body_basis(*eng._rest_legs)
+    head_us = per_call_us(lambda i: head_angles(rot[h], rot[t], basis), 2000)
     llenc = LiveLinkEncoder()
     ll_us = per_call_us(lambda i: llenc.encode(np.full(52, 0.5), 1.0 + i / 60, (0.1, 0.2, 0.3)), 2000)
     print(f"Live Link Face output, in process: head angles {head_us:.0f} us, packet encode {ll_us:.0f} us")

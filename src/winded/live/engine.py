@@ -252,14 +252,15 @@ class StreamingPipeline:
         self._rest_dirs = None
         if mode == "world":
             self._init_world_dirs(pos0)
-        from winded.live.livelink import body_basis, head_bones
+        from winded.live.livelink import head_bones
 
         self._head = head_bones(self.bones)
         self.want_head = False
         """Compute LiveFrame.head_ypr (set by the server when a livelink:// output needs it)."""
         legs = ("LeftUpperLeg", "RightUpperLeg")
-        self._body_basis = (body_basis(pos0[self.bones.index(legs[0])], pos0[self.bones.index(legs[1])])
-                            if all(b in self.bones for b in legs) else None)
+        self._rest_legs = (pos0[self.bones.index(legs[0])].copy(), pos0[self.bones.index(legs[1])].copy()) \
+            if all(b in self.bones for b in legs) else None
+        self._body_basis = None  # from the rest legs, when first needed
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -377,8 +378,10 @@ class StreamingPipeline:
         out = self._advance(t, mech, at_rest=False)
         out.joints_m = positions_m  # the feed's skeleton view (docs/live.md, "The JSON feed")
         if self.want_head and self._head is not None:
-            from winded.live.livelink import head_angles
+            from winded.live.livelink import body_basis, head_angles
 
+            if self._body_basis is None and self._rest_legs is not None:
+                self._body_basis = body_basis(*self._rest_legs)
             h, t = self._head
             out.head_ypr = tuple(head_angles(rotations_xyzw[h], rotations_xyzw[t], self._body_basis).tolist())
         self.frames += 1

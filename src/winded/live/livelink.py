@@ -187,14 +187,14 @@ def head_bones(bones) -> tuple[int, int] | None:
 def body_basis(left_m, right_m) -> np.ndarray:
     """(4,) x, y, z, w: the rotation taking the body's axes (x left, y up, z forward) to the
     world, from rest positions of a left and a right joint (hips or shoulders); forward = left x up."""
-    from scipy.spatial.transform import Rotation
+    from winded.dsp import matrix_to_quat
 
     lat = np.asarray(left_m, dtype=np.float64) - np.asarray(right_m, dtype=np.float64)
     lat[1] = 0.0
     n = float(np.linalg.norm(lat))
     lat = np.array([1.0, 0.0, 0.0]) if n < 1e-6 else lat / n
     up = np.array([0.0, 1.0, 0.0])
-    return Rotation.from_matrix(np.stack([lat, up, np.cross(lat, up)], axis=1)).as_quat()
+    return matrix_to_quat(np.stack([lat, up, np.cross(lat, up)], axis=1))
 
 
 def _qmul(a, b):
