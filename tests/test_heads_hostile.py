@@ -202,3 +202,13 @@ def test_bad_neutral_meshes(tmp_path, neutral, words):
 
 def test_the_real_ict_folder_still_loads():
     assert len(load_head(ICT_HEAD).targets) >= 20  # the shared folder holds 23 ARKit shapes
+
+
+def test_an_f_token_inside_a_face_line(tmp_path):
+    # found by bench/fuzz.py: 'f 1 2 3 f 2 3 4' on one line broke the vectorized face reader
+    f = tmp_path / "f"
+    f.mkdir()
+    (f / "neutral.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3 f 2 3 4\nf 1 2 3\n")
+    (f / "jawOpen.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\n")
+    with pytest.raises(InputError, match=r"neutral\.obj:5: face 'f 1 2 3 f 2 3 4'; expected 'f i j k \.\.\.'"):
+        load_head(f)

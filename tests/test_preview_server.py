@@ -395,3 +395,63 @@ def test_cli_bad_options():
         assert proc.returncode == 2, proc.stderr
         assert proc.stderr.startswith("winded: error:") and words in proc.stderr
         assert "Traceback" not in proc.stderr
+
+
+# issue #12: Content-Length '5_0' was read as 50 (int() takes underscores) and a body shorter
+# than its length gave a 500 after 30 s; now 400 / 408, and the server keeps serving
+def _raw(srv, data: bytes, *, half_close: bool):
+    import socket
+    with socket.create_connection(("127.0.0.1", srv.port), timeout=120) as s:
+        s.sendall(data)
+        if half_close:
+            s.shutdown(socket.SHUT_WR)
+        reply = b""
+        while chunk := s.recv(65536):
+            reply += chunk
+    return int(reply.split(b" ", 2)[1]), reply
+
+
+def _post_head(srv, length: str) -> bytes:
+    return (f"POST /api/character HTTP/1.1\r\nHost: 127.0.0.1:{srv.port}\r\nContent-Type: application/json\r\n"
+            f"Content-Length: {length}\r\n\r\n").encode()
+
+
+@pytest.mark.parametrize("length", ["5_0", "+50", " 50x", "-1", "٥٠", "1e3"])
+def test_content_length_must_be_digits(server, length):
+    status, reply = _raw(server, _post_head(server, length) + b'{"age": 40}' + b" " * 39, half_close=True)
+    assert status == 400 and b"bad Content-Length" in reply, reply
+    alive(server)
+
+
+def test_two_different_content_lengths_are_refused(server):
+    data = _post_head(server, "11").replace(b"\r\n\r\n", b"\r\nContent-Length: 12\r\n\r\n") + b'{"age": 40}'
+    status, reply = _raw(server, data, half_close=True)
+    assert status == 400 and b"different Content-Length" in reply, reply
+
+
+def test_short_body_closed_early_is_400(server):
+    status, reply = _raw(server, _post_head(server, "50") + b'{"age": 40}', half_close=True)
+    assert status == 400 and b"Content-Length announced 50" in reply, reply
+    alive(server)
+
+
+def test_short_body_left_waiting_is_408(server):
+    handler = server.httpd.RequestHandlerClass
+    saved = handler.timeout
+    handler.timeout = 1.0  # the read timeout of new connections (30 s in service)
+    try:
+        status, reply = _raw(server, _post_head(server, "50") + b'{"age": 40}', half_close=False)
+    finally:
+        handler.timeout = saved
+    assert status == 408 and b"less than the 50 bytes" in reply, reply
+    alive(server)
+
+
+@pytest.mark.parametrize("body, words", [
+    (b'{"seed": ' + b"9" * 5000 + b"}", b"integer of 5000 digits"),
+    (b"[" * 30_000 + b"]" * 30_000, b"nested too deep"),  # under the 64 KiB body limit
+    (b'{"training-level": 3, "training_level": 4}', b"given twice"),
+])
+def test_hostile_json_bodies_are_400(server, body, words):
+    status, headers, data = request(server, "POST", "/api/character", body, headers={"Content-Type": "application/json"})
+    assert status == 400 and words in data, data

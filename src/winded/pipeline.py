@@ -286,15 +286,15 @@ def animate(clips: Sequence[ClipSpec] | Prepared, character: Character, *, fps: 
     from winded.physiology import simulate
     from winded.retarget import ARKIT_NAMES, to_arkit
 
+    recording = None
+    if heart.recording_path is not None:  # read (and refused) before the long work
+        from winded.physiology import load_hr_recording
+
+        recording = load_hr_recording(heart.recording_path)
     prepared = clips if isinstance(clips, Prepared) else prepare(clips, read=read, progress=progress)
     mech, placements = session_mechanics(prepared, character, fps=fps, method=method,
                                          cutoff_hz=cutoff_hz, progress=progress)
     progress("physiology", 0.0)
-    recording = None
-    if heart.recording_path is not None:
-        from winded.physiology import load_hr_recording
-
-        recording = load_hr_recording(heart.recording_path)
     steer = None
     if heart.nhr_keyframes:
         from winded.physiology import Steer

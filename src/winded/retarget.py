@@ -31,6 +31,7 @@ import re
 import numpy as np
 
 from winded.errors import InputError, ParameterError
+from winded.textfile import CSV_NAME_FORBIDDEN
 
 ARKIT_NAMES = (
     "eyeBlinkLeft", "eyeLookDownLeft", "eyeLookInLeft", "eyeLookOutLeft", "eyeLookUpLeft", "eyeSquintLeft", "eyeWideLeft",
@@ -244,7 +245,10 @@ def validate_mapping(data, *, source: str = "mapping") -> dict:
                 raise InputError(f"{source}: {key}[{i}]: expected [target name, weight], got {item!r}")
             if not isinstance(t, str) or not t.strip():
                 raise InputError(f"{source}: {key}[{i}]: target name must be a non-empty string, got {t!r}")
-            if not isinstance(w, (int, float)) or isinstance(w, bool) or not np.isfinite(w) or abs(w) > 10:
+            if CSV_NAME_FORBIDDEN.search(t.strip()):
+                raise InputError(f"{source}: {key}[{i}]: target name {t[:60]!r} must not contain , [ ] # \" or line "
+                                 "breaks (it becomes the curve column rig_<name>)")
+            if not isinstance(w, (int, float)) or isinstance(w, bool) or not -10 <= w <= 10:  # NaN fails too
                 raise InputError(f"{source}: {key}[{i}] ({t}): weight must be a number in [-10, 10], got {w!r}")
             pairs.append((t.strip(), float(w)))
         out[key] = pairs

@@ -11,6 +11,7 @@ recurse: 100,000 '[' raise RecursionError) are refused as malformed input, not t
 from __future__ import annotations
 
 import json
+import re
 import tomllib
 from pathlib import Path
 
@@ -39,6 +40,11 @@ def read_json_file(path, *, what: str, format: str | None = None):
         raise InputError(f"{path}: field 'format' is {got!r}; expected {format!r} ({what})")
     return doc
 
+
+# characters a curve name or unit must not hold: winded-curves CSV headers are 'name [unit]',
+# comma-separated, with '#' comment lines (winded.export.curves); mappings' target names become
+# curve names, so they are checked with the same rule when the mapping is read
+CSV_NAME_FORBIDDEN = re.compile(r"[,\[\]\n\r\"#]")
 
 # winded's own documents nest 5 levels at most (face model: models -> component -> support
 # vectors -> row -> number); 64 leaves room for user metadata and stays far from the stack

@@ -43,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from winded.textfile import CSV_NAME_FORBIDDEN as _BAD_NAME  # shared with mappings' target names
 from winded.errors import InputError, ParameterError
 from winded.export.atomic import atomic_write_text
 
@@ -50,7 +51,6 @@ FORMAT_NAME = "winded-curves"
 FORMAT_VERSION = 1
 ARKIT_PREFIX = "arkit_"
 _NUMBER_FORMAT = "%.9g"
-_BAD_NAME = re.compile(r"[,\[\]\n\r\"#]")
 _HEADER_CELL = re.compile(r"^\s*([^\[\]]+?)\s*\[([^\[\]]*)\]\s*$")
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import datetime as _dt
 import re
+import struct
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,11 +63,45 @@ def load_hr_recording(path) -> HRRecording:
     return readers[suffix](path)
 
 
+# A recording is one session: the longest ultra-endurance events recorded on one device run
+# about two days (Spartathlon cut-off 36 h); 48 h also bounds every per-second grid built from
+# a recording (172,800 samples).  A stray timestamp (a row at t = 1e9 s, a FIT record months
+# away) is refused with the gap that gives it away, not turned into gigabytes of grid.
+MAX_SPAN_S = 48 * 3600.0
+# Physiological bounds of the work inputs: world-class track sprinters reach a maximal power of
+# about 1,600 W on a cycle ergometer (Dorel et al. 2005, Int J Sports Med 26:739, 1,600 +- 117 W);
+# 3,000 W leaves a wide margin.  Speed: road descents are clocked at up to ~130 km/h (36 m/s).
+POWER_W_RANGE = (0.0, 3000.0)
+SPEED_M_S_RANGE = (0.0, 40.0)
+
+
+def _check_span(path, t):
+    span = float(t[-1] - t[0]) if np.all(np.isfinite(t[[0, -1]])) else float("inf")
+    if span > MAX_SPAN_S:
+        gaps = np.diff(t)
+        k = int(np.argmax(np.where(np.isfinite(gaps), gaps, np.inf)))
+        raise InputError(f"{path}: the samples span {span:.4g} s, more than {MAX_SPAN_S / 3600:.0f} h: the largest gap, "
+                         f"{gaps[k]:.4g} s, lies between sample {k + 1} (t = {t[k]:.6g} s) and sample {k + 2} "
+                         f"(t = {t[k + 1]:.6g} s); expected one session (a stray timestamp?)")
+
+
+def _check_bounds(path, t, values, label, unit, rng):
+    if values is None:
+        return
+    bad = np.flatnonzero(np.isfinite(values) & ((values < rng[0]) | (values > rng[1])))
+    if bad.size:
+        k = int(bad[0])
+        raise InputError(f"{path}: {label} {values[k]:.6g} {unit} at t = {t[k]:.6g} s ({bad.size} sample(s) out of range); "
+                         f"expected {rng[0]:g}..{rng[1]:g} {unit}")
+
+
 def _finish(path, times, hr, power, speed, *, sport="", altitude=None, distance=None, cadence=None, athlete=None,
             start="", temperature=None):
     t = np.asarray(times, dtype=float)
     if t.size < 2:
         raise InputError(f"{path}: fewer than 2 samples with a time; expected a recording of heart rate over time")
+    if not np.all(np.isfinite(t)):
+        raise InputError(f"{path}: a sample time is not finite; expected times in seconds")
     order = np.argsort(t, kind="stable")
     t = t[order]
     keep = np.r_[True, np.diff(t) > 0]  # duplicate timestamps: keep the first
@@ -79,11 +114,15 @@ def _finish(path, times, hr, power, speed, *, sport="", altitude=None, distance=
         a = np.asarray(a, dtype=float)[idx]
         return a if np.isfinite(a).any() else None
 
+    _check_span(path, t)
     hr = np.asarray(hr, dtype=float)[idx]
     hr = np.where((hr > 0) & (hr < 260), hr, np.nan)  # 0 = strap lost contact
     if not np.isfinite(hr).any():
         raise InputError(f"{path}: no heart-rate values; expected a heart_rate field")
-    return HRRecording(time_s=t - t[0], hr_bpm=hr, power_w=col(power), speed_m_s=col(speed), source=str(path),
+    power, speed = col(power), col(speed)
+    _check_bounds(path, t - t[0], power, "power", "W", POWER_W_RANGE)
+    _check_bounds(path, t - t[0], speed, "speed", "m/s", SPEED_M_S_RANGE)
+    return HRRecording(time_s=t - t[0], hr_bpm=hr, power_w=power, speed_m_s=speed, source=str(path),
                        sport=sport, altitude_m=col(altitude), distance_m=col(distance), cadence_rpm=col(cadence),
                        temperature_c=col(temperature), athlete=athlete or {},
                        start_utc=start)
@@ -96,8 +135,9 @@ def _read_fit(path: Path) -> HRRecording:
     try:
         ff = fitparse.FitFile(str(path))
         messages = list(ff.get_messages(["record", "session", "sport", "user_profile"]))
-    except (fitparse.FitParseError, EOFError, OSError, ValueError, KeyError) as e:
-        raise InputError(f"{path}: not a readable FIT file ({e})") from None
+    except (fitparse.FitParseError, EOFError, OSError, ValueError, KeyError, TypeError, IndexError, struct.error) as e:
+        # fitparse raises TypeError/IndexError/struct.error on corrupted field definitions
+        raise InputError(f"{path}: not a readable FIT file ({type(e).__name__}: {str(e)[:120]})") from None
     times, hr, power, speed, alt, dist, dist_dev, cad, temp = [], [], [], [], [], [], [], [], []
     sport, athlete = "", {}
     nan = float("nan")

@@ -246,7 +246,10 @@ def _make_handler(app: PreviewServer):
                     raise RequestError(405, f"{method} not allowed on {url.path}")
                 route(url)
             except RequestError as e:
-                self._error(e.status, str(e))
+                try:
+                    self._error(e.status, str(e))
+                except OSError:  # the client is gone: nobody to answer
+                    pass
             except (BrokenPipeError, ConnectionResetError):
                 pass
             except Exception as e:  # never let one request take the server down
@@ -347,16 +350,25 @@ def _make_handler(app: PreviewServer):
             ctype = (self.headers.get("Content-Type") or "").split(";")[0].strip().lower()
             if ctype != "application/json":
                 raise RequestError(415, f"Content-Type must be application/json, got {ctype or 'none'!r}")
-            length = self.headers.get("Content-Length")
+            lengths = self.headers.get_all("Content-Length") or []
+            if len(set(lengths)) > 1:
+                raise RequestError(400, f"{len(lengths)} different Content-Length headers; expected one")
+            length = lengths[0].strip() if lengths else None
             if length is None:
                 raise RequestError(411, "Content-Length required")
-            try:
-                n = int(length)
-            except ValueError:
-                raise RequestError(400, f"bad Content-Length {length!r}") from None
-            if n < 0 or n > MAX_BODY_BYTES:
+            # digits only (RFC 9110 8.6): int() would also take '5_0', ' +50', '٥٠'
+            if not (length.isascii() and length.isdigit() and len(length) <= 12):
+                raise RequestError(400, f"bad Content-Length {length[:40]!r}; expected a number of bytes")
+            n = int(length)
+            if n > MAX_BODY_BYTES:
                 raise RequestError(413, f"request body of {n} bytes; at most {MAX_BODY_BYTES} allowed")
-            body = self.rfile.read(n)
+            try:
+                body = self.rfile.read(n)
+            except TimeoutError:  # the client sent fewer bytes than announced and waits
+                raise RequestError(408, f"request body: got less than the {n} bytes of Content-Length "
+                                        f"within {self.timeout} s") from None
+            if len(body) < n:  # the client closed its side early
+                raise RequestError(400, f"request body of {len(body)} bytes; Content-Length announced {n}")
             with app._lock:
                 current = app.current.character
             character = parse_character_request(body, current)

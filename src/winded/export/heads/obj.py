@@ -106,6 +106,8 @@ def read_obj(path: Path):
         tokens = np.array(" f ".join(lines[i][2:] for i in f_pos).split() + ["f"])
         tokens = np.char.partition(tokens, "/")[:, 0]  # 'v/vt/vn' -> 'v'
         marks = np.flatnonzero(tokens == "f")
+        if len(marks) != len(f_pos):  # an 'f' token inside a face line: let the line reader name it
+            return _read_obj_lines(path, text)
         counts = np.diff(np.concatenate([[-1], marks])) - 1
         idx = tokens[tokens != "f"].astype(np.int64)
     except (ValueError, OverflowError):
