@@ -129,6 +129,7 @@ SEP = b"\n#--next-file--\n"  # cases of multi-file targets: the files joined by 
 class Target:
     name = ""
     trace = True
+    seeds_cache: list = []
 
     def setup(self):
         return None
@@ -629,9 +630,10 @@ def fuzz_target(name: str, n: int, *, seed: int = 0, timeout_s: float = 10.0, sa
     target = TARGETS[name]
     rng = random.Random(f"{seed}:{name}")
     corpus = list(target.seeds())
+    target.seeds_cache = list(corpus)
     runner = _Runner(name, timeout_s)
     row = {"target": name, "cases": 0, CLEAN: 0, ACCEPTED: 0, TRACEBACK: 0, HANG: 0, "peak_rss_mb": 0.0,
-           "corpus": len(corpus), "failures": []}
+           "corpus": len(corpus), "failures": [], "seed_outcomes": []}
     t0 = time.monotonic()
     try:
         for i in range(n):
@@ -639,6 +641,8 @@ def fuzz_target(name: str, n: int, *, seed: int = 0, timeout_s: float = 10.0, sa
             outcome, detail, new_lines, rss_kb = runner.run(data, i % TRACE_EVERY == 0)
             row["cases"] += 1
             row[outcome] += 1
+            if i < len(target.seeds_cache):
+                row["seed_outcomes"].append(outcome)
             row["peak_rss_mb"] = max(row["peak_rss_mb"], rss_kb / 1024)
             if new_lines and outcome != HANG and len(corpus) < 2000:
                 corpus.append(data)
