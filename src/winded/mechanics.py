@@ -23,10 +23,11 @@ ANALYSIS_RATE_HZ, so sum(power dt) is the total variation of the smooth energies
 clip's frame rate (docs/mechanics.md measures 30/60/120 fps within 1 %).
 
 Offline (`compute_mechanics`): glitch frames repaired, zero-phase Butterworth
-(`scipy.signal.sosfiltfilt`), the filtered tracks interpolated by cubic splines
-(`scipy.interpolate.CubicSpline`) onto >= 120 Hz and differentiated exactly there, the power
-averaged back over each frame's interval.  Live (`StreamingMechanics`): the same Butterworth
-run causally (`scipy.signal.sosfilt` with state) on an internal 120 Hz clock (irregular frame
+(`winded.dsp.sosfiltfilt`, scipy's sosfiltfilt without its 0.6-1 s import), the filtered tracks
+interpolated by not-a-knot cubic splines (`winded.dsp.cubic_spline_upsampled`, scipy's
+CubicSpline) onto >= 120 Hz and differentiated exactly there, the power averaged back over each
+frame's interval.  Live (`StreamingMechanics`): the same Butterworth run causally
+(`winded.dsp.sosfilt` with state) on an internal 120 Hz clock (irregular frame
 times are linearly resampled onto it), backward differences.  Both call `_energies`, `_power`
 and the trailing-window work rule, so they differ only in filtering and differentiation.
 Written on numpy/scipy by hand: no maintained library computes Winter's segmental energies
@@ -49,7 +50,8 @@ from collections import deque
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy import interpolate, signal
+
+from winded import dsp
 
 from winded.body import G_M_S2, REGIONS, BodyModel, segment_state
 from winded.errors import InputError, ParameterError, check_range
@@ -146,7 +148,7 @@ class Mechanics:
             return np.stack([np.interp(t, src, flat[:, k]) for k in range(flat.shape[1])], axis=1).reshape((t.size,) + a.shape[1:])
 
         d = np.diff(t)
-        dt = float(np.median(d)) if d.size and np.median(d) > 0 else self.dt_s
+        dt = float(dsp.median(d)) if d.size and dsp.median(d) > 0 else self.dt_s
         return replace(self, time_s=t, dt_s=dt, potential_j=interp(self.potential_j),
                        kinetic_translational_j=interp(self.kinetic_translational_j),
                        kinetic_rotational_j=interp(self.kinetic_rotational_j),
@@ -162,7 +164,7 @@ class Mechanics:
         if t.size > 1 and not np.all(np.diff(t) > 0):
             raise ParameterError("retimed: time_s must be strictly increasing")
         d = np.diff(t)
-        dt = float(np.median(d)) if d.size else self.dt_s
+        dt = float(dsp.median(d)) if d.size else self.dt_s
         return replace(self, dt_s=dt)._with_power(self.power_w, self.power_w_by_region, time_s=t)
 
     def at_rest(self) -> "Mechanics":
@@ -218,7 +220,7 @@ class Mechanics:
         power = cat("power_w")
         by_region = {k: np.concatenate([p.power_w_by_region[k] for p in parts]) for k in first.power_w_by_region}
         d = np.diff(t)
-        dt = float(np.median(d)) if d.size else first.dt_s
+        dt = float(dsp.median(d)) if d.size else first.dt_s
         out = replace(first, dt_s=dt, potential_j=cat("potential_j"),
                       kinetic_translational_j=cat("kinetic_translational_j"),
                       kinetic_rotational_j=cat("kinetic_rotational_j"),
@@ -360,6 +362,68 @@ GLITCH_M = 0.25  # a segment CoM this far from its 5-frame running median is a g
 # live: faster than this a segment jump is a glitch (fastest human segments: a pitcher's hand
 # ~40 m/s is the extreme; sprinting feet and punching hands stay below ~15 m/s)
 MAX_SEGMENT_SPEED_M_S = 40.0
+# live: a pose cut (a loop seam: the clip starting over; a take change) moves the whole body
+# at once.  Its mark is the mass-weighted RMS deviation of the segment centres of mass from
+# their constant-velocity prediction (the second difference, `pose_step_rms`).  Measured on the
+# 14 shared clips at 30, 60 and 120 fps: real motion stays below 0.035 m (one 0.11 m frame: a
+# capture glitch in 001_14, best dropped anyway) and below 21 times its running mean over the
+# last second, 17 or less where it exceeds 0.01 m; the loop seams of the same clips are 0.058 m
+# and more and 13 times the running mean and more.  A cut needs both; below it, a seam adds
+# less than the clip's own peak power (tests/test_seams.py).
+LIVE_CUT_M = 0.04
+LIVE_CUT_RATIO = 10.0
+LIVE_CUT_MEAN_S = 1.0  # time constant of the running mean of the deviation, s
+
+
+# Clip ends: a pose jump in the first or last frames (a converter's lead-in pose, a take cut a
+# frame late) is not motion.  The zero-phase filter's odd extension at the clip's edge doubles
+# such a step and turns it into power: in the calm clip 002_05 a whole-body step of 2 cm in
+# frame 0 gave 5.4 W/kg, 4 cm 20 W/kg, 8 cm 78 W/kg, 15 cm 270 W/kg (the clip's own peak:
+# 5.4 W/kg), repeated at every loop seam.  Measured on the 14 shared clips at their rates and
+# at half of them: the mass-weighted RMS second difference of the segment centres of mass in
+# the first and last 0.05 s is at most 1.63 times the clip's 99th percentile, except at the
+# last frame of 006_10 (2.38 times): a repeat of the frame before it, the body stopping dead
+# in 1/60 s, 18.6 W/kg at every seam against 14.6 W/kg inside the clip, which this repair is
+# for.  A false alarm would only replace a few end frames by their extrapolation.
+END_CUT_RATIO = 2.0
+END_CUT_MIN_M = 0.01   # below this the step is noise whatever the clip (1 cm: < 0.5 W/kg)
+END_CUT_S = 0.05       # how far into each end a cut is looked for (at least 3 frames)
+
+
+def pose_step_rms(com: np.ndarray, mass_kg: np.ndarray) -> np.ndarray:
+    """Mass-weighted RMS over segments of the second difference of the segment centres of mass,
+    m [shape=(F-2,)]; entry i is centred on frame i + 1.  A pose jump of d metres (every
+    segment moved) shows as d on both frames beside it; smooth motion as a dt^2."""
+    d2 = com[2:] - 2.0 * com[1:-1] + com[:-2]
+    w = mass_kg / mass_kg.sum()
+    return np.sqrt(np.einsum("fsc,fsc,s->f", d2, d2, w))
+
+
+def _repair_ends(com: np.ndarray, q: np.ndarray, mass_kg: np.ndarray, fps: float):
+    """Leading (trailing) frames before (after) a pose jump near a clip end are replaced by the
+    linear extrapolation of the first (last) two frames of the motion itself.  Returns
+    (com, q, replaced frame indices)."""
+    F = com.shape[0]
+    n = max(3, int(round(END_CUT_S * fps)))
+    if F < 4 * n:
+        return com, q, []
+    r = pose_step_rms(com, mass_kg)
+    thr = max(END_CUT_MIN_M, END_CUT_RATIO * float(np.percentile(r, 99)))
+    lit = np.flatnonzero(r[:n] > thr)
+    head = int(lit[-1]) + 1 if lit.size else 0            # frames [0, head) go
+    lit = np.flatnonzero(r[-n:] > thr)
+    tail = F - (r.size - n + int(lit[0]) + 2) if lit.size else 0  # frames [F - tail, F) go
+    if not head and not tail:
+        return com, q, []
+    com, q = com.copy(), q.copy()
+    for arr in (com, q):
+        if head:
+            arr[:head] = arr[head] + (np.arange(head) - head)[:, None, None] * (arr[head + 1] - arr[head])
+        if tail:
+            last = F - tail - 1
+            arr[last + 1:] = arr[last] + np.arange(1, tail + 1)[:, None, None] * (arr[last] - arr[last - 1])
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return com, q, list(range(head)) + list(range(F - tail, F))
 
 
 def _repair_glitches(com: np.ndarray, q: np.ndarray):
@@ -370,12 +434,10 @@ def _repair_glitches(com: np.ndarray, q: np.ndarray):
     is the sample itself, so even a 15 m/s hand at 30 fps (0.5 m per frame) stays within the
     threshold away from its turning points, where it is slow.  Returns (com, q, repaired
     frame indices)."""
-    from scipy.ndimage import median_filter
-
     F = com.shape[0]
     if F < 5:
         return com, q, []
-    med = median_filter(com, size=(5, 1, 1), mode="nearest")
+    med = dsp.running_median(com, 5)
     # the two end frames are judged against the straight-line extrapolation of their neighbours
     med[0] = 2 * com[1] - com[2]
     med[-1] = 2 * com[-2] - com[-3]
@@ -398,7 +460,7 @@ def _design(cutoff_hz: float, fs_hz: float, two_pass: bool):
     if fc >= 0.45 * fs_hz:
         raise ParameterError(f"cut-off {cutoff_hz} Hz is too high for {fs_hz:.4g} frames/s; it must stay below "
                              f"{0.45 * fs_hz * (TWO_PASS_CORRECTION if two_pass else 1):.3g} Hz (use --cutoff-hz)")
-    return signal.butter(FILTER_ORDER, fc, btype="low", fs=fs_hz, output="sos")
+    return dsp.butter_lowpass_sos(FILTER_ORDER, fc, fs_hz)
 
 
 def _check_params(method, cutoff_hz, window_s):
@@ -429,12 +491,14 @@ def compute_mechanics(motion, body: BodyModel, *, method: str = "segments", cuto
     fs = 1.0 / dt
     sos = _design(cutoff_hz, fs, two_pass=True)
     com, rot = segment_state(body, motion.positions_m, motion.rotations_xyzw)
-    com, rot, repaired = _repair_glitches(com, _continuous_quats(rot))
+    com, rot, ends = _repair_ends(com, _continuous_quats(rot), body.mass_kg, fs)
+    com, rot, repaired = _repair_glitches(com, rot)
+    repaired = sorted(set(ends) | set(repaired))
     # odd (point-symmetric) extension over 3 cut-off periods, so the filter has settled on the
     # clip's own trend by its first frame (scipy's default of 9 samples leaves a ~1 % transient)
     padlen = min(max(3 * (2 * len(sos) + 1), int(np.ceil(3.0 * fs / cutoff_hz))), F - 1)
-    com_f = signal.sosfiltfilt(sos, com, axis=0, padlen=padlen)
-    q_f = signal.sosfiltfilt(sos, rot, axis=0, padlen=padlen)
+    com_f = dsp.sosfiltfilt(sos, com, padlen)
+    q_f = dsp.sosfiltfilt(sos, rot, padlen)
     time_s = np.arange(F) * dt
     # Analysis grid: the filtered tracks are interpolated by cubic splines onto >= ANALYSIS_RATE_HZ
     # (an integer multiple of the frame rate), differentiated exactly there, and the power is
@@ -442,10 +506,8 @@ def compute_mechanics(motion, body: BodyModel, *, method: str = "segments", cuto
     # clip's frame rate (docs/mechanics.md: 30/60/120 fps).
     up = max(1, int(np.ceil(ANALYSIS_RATE_HZ / fs - 1e-9)))
     tf = np.arange((F - 1) * up + 1) * (dt / up)
-    cs_c = interpolate.CubicSpline(time_s, com_f, axis=0)
-    cs_q = interpolate.CubicSpline(time_s, q_f, axis=0)
-    com_u, vel_u = cs_c(tf), cs_c(tf, 1)
-    q_u, qd_u = cs_q(tf), cs_q(tf, 1)
+    com_u, vel_u = dsp.cubic_spline_upsampled(com_f, dt, up)
+    q_u, qd_u = dsp.cubic_spline_upsampled(q_f, dt, up)
     n2 = np.einsum("...c,...c->...", q_u, q_u)[..., None]
     # body-frame angular velocity of a (not exactly unit) quaternion track: 2 conj(q) qdot / |q|^2
     omega_u = 2.0 * quat_multiply(_quat_conj(q_u), qd_u)[..., :3] / n2
@@ -455,9 +517,9 @@ def compute_mechanics(motion, body: BodyModel, *, method: str = "segments", cuto
     power = _frame_average(tf, p_u, time_s, dt)
     by_region = {r: _frame_average(tf, v, time_s, dt) for r, v in reg_u.items()}
     pe, ket, ker = pe_u[::up], ket_u[::up], ker_u[::up]
-    info = {"cutoff_hz": float(cutoff_hz), "filter": f"Butterworth order {FILTER_ORDER}, zero-phase (sosfiltfilt)",
+    info = {"cutoff_hz": float(cutoff_hz), "filter": f"Butterworth order {FILTER_ORDER}, zero-phase (forward-backward)",
             "differentiation": f"cubic spline, analysed at {fs * up:.4g} Hz", "analysis_upsampling": up,
-            "repaired_frames": repaired, "fps": fs, "source": motion.source, "trunk": body.trunk,
+            "repaired_frames": repaired, "end_frames_replaced": ends, "fps": fs, "source": motion.source, "trunk": body.trunk,
             "sex_table": body.info.get("de_leva_table")}
     return Mechanics(time_s=time_s, dt_s=dt, segment_names=body.segment_names, potential_j=pe,
                      kinetic_translational_j=ket, kinetic_rotational_j=ker, power_w=power,
@@ -489,7 +551,8 @@ class StreamingMechanics:
         self.max_gap_s = float(max_gap_s)
         self.sos = _design(cutoff_hz, float(rate_hz), two_pass=False)
         self.rejected_frames = 0  # glitch frames dropped since construction
-        self._zi0 = signal.sosfilt_zi(self.sos)  # (sections, 2)
+        self._mass_w = body.mass_kg / body.mass_kg.sum()
+        self._zi0 = dsp.sosfilt_zi(self.sos)  # (sections, 2)
         self.reset()
 
     def reset(self) -> None:
@@ -503,6 +566,8 @@ class StreamingMechanics:
         self._work_sum = 0.0
         self._frame = MechanicsFrame(0.0, 0.0, 0.0, {r: 0.0 for r in REGIONS}, 0.0)
         self._glitches = 0       # consecutive dropped glitch frames
+        self._last_v = None      # segment CoM velocities between the last two accepted frames (S*3,)
+        self._dev_mean = None    # running mean of the deviation from the predicted pose, m
 
     def _pack(self, positions_m, rotations_xyzw):
         pos = np.asarray(positions_m, dtype=float)
@@ -534,8 +599,14 @@ class StreamingMechanics:
         # a segment jumping faster than any human limb (a glitch frame) is dropped; three in a
         # row are taken as a real jump (a teleported character) and restart the filter
         S3 = self.body.n_segments * 3
-        jump = np.max(np.linalg.norm((x[:S3] - self._last_x[:S3]).reshape(-1, 3), axis=1))
-        if jump > GLITCH_M + MAX_SEGMENT_SPEED_M_S * (t - self._last_t):
+        step = x[:S3] - self._last_x[:S3]
+        jump = np.max(np.linalg.norm(step.reshape(-1, 3), axis=1))
+        cut = False
+        if self._last_v is not None:  # a pose cut (LIVE_CUT_M): the whole body off its course
+            dev = (step - self._last_v * (t - self._last_t)).reshape(-1, 3)
+            dev_m = float(np.sqrt(np.einsum("sc,sc,s->", dev, dev, self._mass_w)))
+            cut = dev_m > LIVE_CUT_M and dev_m > LIVE_CUT_RATIO * self._dev_mean
+        if cut or jump > GLITCH_M + MAX_SEGMENT_SPEED_M_S * (t - self._last_t):
             self._glitches += 1
             self.rejected_frames += 1
             if self._glitches < 3:
@@ -544,6 +615,10 @@ class StreamingMechanics:
             self._last_t, self._last_x, self._tick = t, x, t
             return self._frame
         self._glitches = 0
+        if self._last_v is not None:
+            a = min(1.0, (t - self._last_t) / LIVE_CUT_MEAN_S)
+            self._dev_mean = dev_m if self._dev_mean is None else (1 - a) * self._dev_mean + a * dev_m
+        self._last_v = step / (t - self._last_t)
         if self._zi is None:
             self._preroll(x, t)
         # ticks of the internal clock in (last tick, t]
@@ -554,7 +629,7 @@ class StreamingMechanics:
         ticks = self._tick + self.dt * np.arange(1, n + 1)
         a = ((ticks - self._last_t) / (t - self._last_t))[:, None]
         xs = (1 - a) * self._last_x[None] + a * x[None]
-        ys, self._zi = signal.sosfilt(self.sos, xs, axis=0, zi=self._zi)
+        ys, self._zi = dsp.sosfilt(self.sos, xs, self._zi)
         for k in range(n):  # n is 1-2 per frame at usual rates
             self._hist.append(self._unpack(ys[k]))
             if len(self._hist) > 3:
@@ -574,7 +649,7 @@ class StreamingMechanics:
         ticks = t0 - self.dt * np.arange(n, -1, -1)               # ..., t0
         xs = x0[None] + (ticks - t0)[:, None] * slope[None]
         zi = self._zi0[:, :, None] * xs[0][None, None, :]
-        ys, self._zi = signal.sosfilt(self.sos, xs, axis=0, zi=zi)
+        ys, self._zi = dsp.sosfilt(self.sos, xs, zi)
         for y in ys[-3:]:
             self._hist.append(self._unpack(y))
             self._step(float(t0), record=False)  # the previous-tick energies; no power or work

@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import importlib
 import sys
+from typing import Optional
 
 import typer
 
 from winded.errors import WindedError
 
 COMMAND_MODULES = ("demo", "animate", "mechanics", "physiology", "fit_heart", "fit_face",
-                   "export", "preview", "live", "replay", "crowd")
+                   "export", "preview", "live", "replay", "crowd", "batch")
 
 app = typer.Typer(
     name="winded",
@@ -23,11 +24,24 @@ app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
+    # plain click help: typer's rich help imports rich.markdown & co. (about 0.2 s, more than the
+    # rest of `winded --help`; bench/cli_startup.py)
+    rich_markup_mode=None,
+    context_settings={"help_option_names": ["-h", "--help"]},
 )
 
 
+def _version(value: bool) -> None:
+    if value:
+        from winded import __version__
+
+        sys.stdout.write(f"winded {__version__}\n")
+        raise typer.Exit()
+
+
 @app.callback()
-def _root() -> None:
+def _root(version: Optional[bool] = typer.Option(None, "--version", callback=_version, is_eager=True,
+                                                 help="Print the version and exit.")) -> None:
     """winded: the face of physical effort, from body motion."""
 
 
@@ -56,8 +70,21 @@ def error_exit(message: str, code: int = 2) -> None:
     raise SystemExit(code)
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings as one line each (no source line): winded's own as 'winded: warning: ...'."""
+    from winded.errors import WindedWarning
+
+    if issubclass(category, WindedWarning):
+        sys.stderr.write(f"winded: warning: {message}\n")
+    else:
+        sys.stderr.write(f"winded: warning: {category.__name__}: {message}\n")
+
+
 def main(argv: list[str] | None = None) -> None:
+    import warnings
+
     _register_all()
+    warnings.showwarning = _show_warning
     try:
         app(args=argv, standalone_mode=True)
     except WindedError as e:

@@ -1,7 +1,9 @@
 """`winded crowd [CLIP.bvh ...] --count N --vary FIELD=LO:HI ... -o DIR`: a crowd doing one session.
 
-Every member gets the chosen formats as DIR/character_000.<suffix> ..., and DIR/crowd.csv
-holds one row per member (its parameters and summary figures).  All options are checked
+Every member gets the chosen formats as DIR/character_000.<suffix> ..., except `parquet`: the
+curves of all members in one file, DIR/curves.parquet, with a `member` column
+(winded.export.parquet).  DIR/crowd.csv holds one row per member (its parameters and summary
+figures).  All options are checked
 before any work starts, so a bad option writes nothing.
 """
 from __future__ import annotations
@@ -11,59 +13,11 @@ from typing import Annotated, List, Optional
 
 import typer
 
-from winded.character import Character
 from winded.cli import options as o
 
 C = "Crowd"
 R = "Reading motion"
 OUT = "Output"
-
-
-def parse_vary(items: list[str] | None) -> dict:
-    """['training_level=0:10', 'age=40', ...] -> {field: (lo, hi)}; one clear error per bad item."""
-    from winded.crowd import VARY_FIELDS
-    from winded.errors import ParameterError
-
-    out = {}
-    for item in items or []:
-        key, sep, rng = item.partition("=")
-        key = key.strip().replace("-", "_")
-        if not sep or not key or not rng.strip():
-            raise ParameterError(f"--vary must look like FIELD=LO:HI (e.g. training_level=0:10), got {item!r}")
-        if key not in VARY_FIELDS:
-            raise ParameterError(f"--vary {item!r}: unknown field {key!r}; expected one of {', '.join(VARY_FIELDS)}")
-        if key in out:
-            raise ParameterError(f"--vary {key} given twice")
-        parts = rng.split(":")
-        try:
-            values = [float(p) for p in parts]
-        except ValueError:
-            raise ParameterError(f"--vary {item!r}: expected numbers LO:HI (or one number), got {rng!r}") from None
-        if len(values) not in (1, 2):
-            raise ParameterError(f"--vary {item!r}: expected LO:HI (or one number), got {len(values)} numbers")
-        lo, hi = values[0], values[-1]
-        if lo > hi:
-            raise ParameterError(f"--vary {item!r}: the low end {lo:g} is above the high end {hi:g}")
-        out[key] = (lo, hi)
-    return out
-
-
-def parse_sex_mix(text: str | None) -> dict:
-    """'female=0.5,male=0.5' (or 'female,male' for equal shares) -> {sex: weight}."""
-    from winded.errors import ParameterError
-
-    if not text:
-        return {}
-    out = {}
-    for part in (p.strip() for p in text.split(",")):
-        if not part:
-            continue
-        sex, sep, w = part.partition("=")
-        try:
-            out[sex.strip()] = float(w) if sep else 1.0
-        except ValueError:
-            raise ParameterError(f"--sex-mix must look like female=0.5,male=0.5, got {text!r}") from None
-    return out
 
 
 def write_crowd_csv(path: Path, rows: list[dict]) -> None:
@@ -91,16 +45,18 @@ def register(app: typer.Typer) -> None:
         sex_mix: Annotated[Optional[str], typer.Option("--sex-mix", help="Shares of each sex, e.g. female=0.5,male=0.5 (default: the base's sex for all).", rich_help_panel=C)] = None,
         offset_max: Annotated[float, typer.Option("--offset-max", help="Start offsets drawn from [0, S] s into the session (0: all in lock-step).", rich_help_panel=C)] = 0.0,
         crowd_seed: Annotated[int, typer.Option("--crowd-seed", help="Seed of the crowd's draws (same seed, same crowd).", rich_help_panel=C)] = 0,
-        formats: Annotated[Optional[str], typer.Option("--format", help="Comma list of: csv,json,glb,livelink,blender,plot (default csv,json).", rich_help_panel=OUT)] = "csv,json",
+        formats: Annotated[Optional[str], typer.Option("--format", help="Comma list of: csv,json,glb,livelink,blender,plot per member, parquet for all members in one file (default csv,json).", rich_help_panel=OUT)] = "csv,json",
         loop: Annotated[Optional[List[int]], typer.Option("--loop", help="Times to play each clip (once for all, or once per clip).", rich_help_panel=R)] = None,
         rest: Annotated[Optional[List[float]], typer.Option("--rest", help="Seconds of rest after each clip (once for all, or once per clip).", rich_help_panel=R)] = None,
         fps: Annotated[Optional[float], typer.Option("--fps", help="Output frame rate, Hz (default: the first clip's; 30 for the workout).", rich_help_panel=OUT)] = None,
         head: Annotated[Optional[Path], typer.Option("--head", help="Head for glb output (GLB/glTF or OBJ folder).", rich_help_panel=OUT)] = None,
+        scheduler: Annotated[Optional[str], typer.Option("--scheduler", help="Split the crowd across a running Dask cluster (tcp://HOST:8786 or a scheduler JSON file); results equal a local run.", rich_help_panel=C)] = None,
+        workers: Annotated[Optional[int], typer.Option("--workers", help="Split the crowd across N local worker processes (a local Dask cluster).", rich_help_panel=C)] = None,
         quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress or summary.")] = False,
         char: Character = None,
     ):
         """Animate a crowd: N characters drawn around the base character doing one session."""
-        from winded.cli.common import clip_specs, progress_sink, stderr, workout_specs
+        from winded.cli.common import clip_specs, parse_sex_mix, parse_vary, progress_sink, stderr, workout_specs
         from winded.crowd import CrowdSpec, animate_crowd, sample_characters, sample_offsets
         from winded.errors import InputError, ParameterError
         from winded.export import EXPORTERS, write_all
@@ -108,9 +64,12 @@ def register(app: typer.Typer) -> None:
 
         # every check before any work, so a bad option writes nothing
         fmts = [f.strip() for f in (formats or "csv,json").split(",") if f.strip()]
-        bad = [f for f in fmts if f not in EXPORTERS]
+        bad = [f for f in fmts if f not in EXPORTERS and f != "parquet"]
         if bad or not fmts:
-            raise ParameterError(f"--format: unknown format(s) {', '.join(bad) or '(none)'}; expected some of {', '.join(EXPORTERS)}")
+            raise ParameterError(f"--format: unknown format(s) {', '.join(bad) or '(none)'}; expected some of "
+                                 f"{', '.join(EXPORTERS)}, parquet")
+        parquet = "parquet" in fmts
+        fmts = [f for f in fmts if f != "parquet"]
         if output.exists() and not output.is_dir():
             raise InputError(f"{output}: exists and is not a folder; -o needs a folder")
         spec = CrowdSpec(count=count, ranges=parse_vary(vary), sex_mix=parse_sex_mix(sex_mix), seed=crowd_seed,
@@ -126,14 +85,34 @@ def register(app: typer.Typer) -> None:
         if head is not None:
             from winded.export.heads import load_head
             head_model = load_head(head)
+        if scheduler or workers:  # members cut into tasks on a Dask cluster; each computed as locally
+            from winded.batch import run_crowd_on_cluster
+
+            with progress_sink(not quiet) as progress:
+                with atomic_folder(output) as stage:
+                    rows = run_crowd_on_cluster(specs, characters, offsets, stage=stage, formats=fmts, fps=fps,
+                                                head_path=head, scheduler=scheduler, n_workers=workers,
+                                                progress=progress)
+                    write_crowd_csv(stage / "crowd.csv", rows)
+            if not quiet:
+                stderr.print(f"crowd of {len(rows)} computed on the cluster; wrote {len(rows) * len(fmts)} character "
+                             f"files and {output / 'crowd.csv'}")
+            return
         with progress_sink(not quiet) as progress:
             crowd = animate_crowd(specs, characters, fps=fps, offsets_s=offsets, progress=progress)
             rows = crowd.summary_rows()
             staged = []
             with atomic_folder(output) as stage:  # every file of the crowd, or none
                 for i, session in enumerate(crowd):
-                    progress(f"writing character {i + 1}/{len(crowd)}", i / len(crowd))
-                    staged += write_all(session, stage, fmts, stem=f"character_{i:03d}", head=head_model)
+                    if fmts:
+                        progress(f"writing character {i + 1}/{len(crowd)}", i / len(crowd))
+                        staged += write_all(session, stage, fmts, stem=f"character_{i:03d}", head=head_model)
+                if parquet:
+                    from winded.export.parquet import write_parquet
+
+                    progress("writing curves.parquet", 1.0)
+                    write_parquet(stage / "curves.parquet", [s.table() for s in crowd])
+                    staged.append(stage / "curves.parquet")
                 write_crowd_csv(stage / "crowd.csv", rows)
             written = [output / p.name for p in staged]
         if not quiet:
@@ -144,4 +123,8 @@ def register(app: typer.Typer) -> None:
                          f"{crowd[0].duration_s:.1f} s each; peak NHR {peak.min():.2f}-{peak.max():.2f} "
                          f"(mean {peak.mean():.2f}); {sum(r['puffs'] for r in rows)} puffs, "
                          f"{sum(r['gulps'] for r in rows)} gulps")
-            stderr.print(f"wrote {len(written)} character files and {output / 'crowd.csv'}")
+            if not spec.ranges and not spec.sex_mix:
+                stderr.print(f"every member has the same body and person as the base character (only the event "
+                             f"seeds{' and start offsets' if offset_max > 0 else ''} differ); --vary FIELD=LO:HI "
+                             "and --sex-mix draw different ones")
+            stderr.print(f"wrote {len(written)} files and {output / 'crowd.csv'}")

@@ -30,12 +30,12 @@ from __future__ import annotations
 
 import math
 import re
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from winded import dsp  # np.median / np.percentile import numpy.ma (0.1-0.4 s)
 from winded.errors import InputError, ParameterError
 from winded.motion.fk import forward_kinematics_joint_major
 from winded.motion.numtext import read_rows
@@ -440,7 +440,7 @@ def _local_transforms(h: _Header, values: np.ndarray):
             ch = cols_major[[pos_cols[a] for a in axes]]  # (n, F)
             off = offsets[j, axes]
             k = int(np.argmax(np.abs(off)))
-            med = float(np.median(ch[k]))
+            med = float(dsp.median(ch[k]))
             absolute = abs(off[k]) < 1e-9 or abs(med - off[k]) < abs(med)
             if absolute:
                 trans[j, axes] = ch
@@ -615,8 +615,21 @@ def load_bvh(path, *, unit=None, fps=None, skip_frames=None) -> Motion:
         "n_channels": int(values.shape[1]),
         "frames_in_file": int(values.shape[0]),
     }
+    _sense(pos, float(dt_s), hmap, height_m, spath, info)
     return Motion(skeleton=skeleton, positions_m=pos, rotations_xyzw=wrot, dt_s=float(dt_s),
                   source=spath, info=info)
+
+
+def _sense(pos, dt_s, hmap, height_m, spath, info) -> None:
+    """Warnings (winded.errors.warn: one stderr line each, and info["warnings"]) for a skeleton
+    or a frame time that the motion contradicts (winded.motion.sense)."""
+    from winded.errors import warn
+    from winded.motion.sense import skeleton_warnings
+
+    index = hmap.index if hmap is not None else {}
+    note = f" (unit {info['unit']}, {info['unit_source']})"
+    for line in skeleton_warnings(pos, index, height_m, spath, unit_note=note):
+        warn(line, info)
 
 
 def _check_fps(fps) -> float:
@@ -692,7 +705,7 @@ def detect_tpose_frames(positions_m: np.ndarray, skeleton: Skeleton, humanoid_ma
         return 0
     rel = positions_m - positions_m[:, :1]
     jump = np.linalg.norm(np.diff(rel, axis=0), axis=2).max(axis=1)  # (F-1,)
-    median = float(np.median(jump))
+    median = float(dsp.median(jump))
     cut = 0
     for k in range(TPOSE_MAX_FRAMES):
         if jump[k] > TPOSE_JUMP_M and jump[k] > TPOSE_JUMP_RATIO * median:
