@@ -114,6 +114,8 @@ def test_pipeline_frame_by_frame_equals_python(case, monkeypatch):
         _compare(py.push(f, t), nat.push(f, t), f"{case} frame {k} at {t:.4f} s")
         t += dt * (1.0 + c.get("jitter", 0.0) * rng.uniform(-1, 1))
     assert nat.gaps == py.gaps and nat.gaps >= (1 if "gap" in case else 0)
+    # the loop seams are pose cuts / glitches dropped alike (mechanics.LIVE_CUT_M)
+    assert nat.info()["rejected_frames"] == py.mechanics.rejected_frames
     if "loads" in case:
         assert nat.info()["displaced_mass_kg"] == pytest.approx(py.body.total_mass_kg, abs=1e-12)
     if "height" in case:

@@ -345,6 +345,9 @@ int wd_mechanics_init(wd_mechanics *m, const wd_body *body, double cutoff_hz, do
     m->max_gap_s = max_gap_s;
     m->window_s = window_s;
     m->nx = body->n_seg * 7;
+    double total = 0.0;
+    for (int s = 0; s < body->n_seg; s++) total += body->mass[s];
+    for (int s = 0; s < body->n_seg; s++) m->mass_w[s] = body->mass[s] / total;
     /* scipy.signal.butter(2, fc, fs=rate, output="sos"): analog prototype, prewarp, bilinear */
     double wn = 2.0 * cutoff_hz / rate_hz, fs = 2.0;
     double warped = 2.0 * fs * tan(WD_PI * wn / fs);
@@ -373,6 +376,7 @@ void wd_mechanics_reset(wd_mechanics *m)
     m->work_sum = 0.0;
     memset(&m->frame, 0, sizeof m->frame);
     m->glitches = 0;
+    m->have_last_v = m->have_dev_mean = 0;
 }
 
 static void pack(wd_mechanics *m, const double *pos, const double *rot, double *x)
@@ -508,13 +512,27 @@ void wd_mechanics_push(wd_mechanics *m, const double *pos, const double *rot, do
         return;
     }
     int S = m->body->n_seg;
-    double jump = 0.0;
+    double jump = 0.0, step[WD_MAX_SEG * 3], dt_f = t - m->last_t, dev_m = 0.0;
+    for (int i = 0; i < 3 * S; i++) step[i] = x[i] - m->last_x[i];
     for (int s = 0; s < S; s++) {
-        double d[3] = {x[3 * s] - m->last_x[3 * s], x[3 * s + 1] - m->last_x[3 * s + 1], x[3 * s + 2] - m->last_x[3 * s + 2]};
+        const double *d = step + 3 * s;
         double dd = sqrt((d[0] * d[0] + d[1] * d[1]) + d[2] * d[2]);
         if (dd > jump) jump = dd;
     }
-    if (jump > 0.25 + 40.0 * (t - m->last_t)) { /* GLITCH_M + MAX_SEGMENT_SPEED_M_S dt */
+    int cut = 0;
+    if (m->have_last_v) { /* a pose cut: a loop seam, a take change (mechanics.LIVE_CUT_M, LIVE_CUT_RATIO) */
+        double acc = 0.0;
+        for (int s = 0; s < S; s++)
+            for (int c = 0; c < 3; c++) {
+                double dv = step[3 * s + c] - m->last_v[3 * s + c] * dt_f;
+                acc += dv * dv * m->mass_w[s];
+            }
+        dev_m = sqrt(acc);
+        /* before the running mean exists (the 3rd frame after a restart) the ratio test has
+         * nothing to compare with: the absolute threshold decides */
+        cut = dev_m > 0.04 && (!m->have_dev_mean || dev_m > 10.0 * m->dev_mean);
+    }
+    if (cut || jump > 0.25 + 40.0 * dt_f) { /* GLITCH_M + MAX_SEGMENT_SPEED_M_S dt */
         m->glitches++;
         m->rejected++;
         if (m->glitches < 3) { *out = m->frame; return; }
@@ -526,6 +544,13 @@ void wd_mechanics_push(wd_mechanics *m, const double *pos, const double *rot, do
         return;
     }
     m->glitches = 0;
+    if (m->have_last_v) {
+        double a = fmin(1.0, dt_f / 1.0); /* LIVE_CUT_MEAN_S */
+        m->dev_mean = m->have_dev_mean ? (1 - a) * m->dev_mean + a * dev_m : dev_m;
+        m->have_dev_mean = 1;
+    }
+    for (int i = 0; i < 3 * S; i++) m->last_v[i] = step[i] / dt_f;
+    m->have_last_v = 1;
     if (!m->have_zi) preroll(m, x, t);
     int n = (int)floor((t - m->tick) / m->dt + 1e-9);
     if (n <= 0) {

@@ -133,6 +133,9 @@ typedef struct {
     wd_mech_frame frame;
     int glitches;
     long rejected;
+    /* pose cuts (mechanics.LIVE_CUT_M): the whole body off its constant-velocity course */
+    double mass_w[WD_MAX_SEG], last_v[WD_MAX_SEG * 3], dev_mean;
+    int have_last_v, have_dev_mean;
 } wd_mechanics;
 
 int wd_mechanics_init(wd_mechanics *m, const wd_body *body, double cutoff_hz, double window_s, double rate_hz,
