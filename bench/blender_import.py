@@ -139,4 +139,11 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from conditions import load_line, machine_line
+
+    print(machine_line())
+    try:
+        main()
+    finally:
+        print(load_line())

@@ -19,6 +19,8 @@ largest difference between the two results.
 """
 from __future__ import annotations
 
+import sys
+
 import argparse
 import time
 from pathlib import Path
@@ -142,6 +144,52 @@ def _wall(f):
     return time.perf_counter() - t0
 
 
+WRITE_GOAL_MB_S = 50.0  # issue 19: CSV and JSON curves at >= 50 MB/s of output
+
+
+def writing(crowd):
+    """Writing the crowd's curves, apart from computing them (CPU seconds, MB/s of output): CSV and
+    JSON text as the exporters make it, against the peer of Python's %.9g per row (the formatting
+    before issue 19, the same text); Parquet of all members in one file, against the CSV folder."""
+    import tempfile
+
+    from winded.export.curves import csv_text, json_text
+    from winded.export.parquet import write_parquet
+
+    tables = [s.table() for s in crowd]
+
+    def cpu(f):
+        t0 = time.process_time()
+        out = f()
+        return time.process_time() - t0, out
+
+    t_csv, csv_out = cpu(lambda: [csv_text(t) for t in tables])
+    t_json, json_out = cpu(lambda: [json_text(t) for t in tables])
+
+    def peer_rows(t):
+        m = np.column_stack([t.time_s, t.matrix(t.names)])
+        row = ",".join(["%.9g"] * m.shape[1])
+        return "\n".join(row % tuple(r) for r in m.tolist()) + "\n"
+
+    sample = tables[: max(1, len(tables) // 10)]  # the peer on a tenth of the members (it is slow)
+    t_peer, peer_out = cpu(lambda: [peer_rows(t) for t in sample])
+    same = all(p in c for p, c in zip(peer_out, csv_out))
+    mb_csv = sum(len(x) for x in csv_out) / 1e6
+    mb_json = sum(len(x) for x in json_out) / 1e6
+    mb_peer = sum(len(x) for x in peer_out) / 1e6
+    with tempfile.TemporaryDirectory() as d:
+        t_pq, _ = cpu(lambda: write_parquet(Path(d) / "curves.parquet", tables))
+        mb_pq = (Path(d) / "curves.parquet").stat().st_size / 1e6
+    print(f"  writing {len(tables)} members' curves (CPU s; computing above):")
+    print(f"    CSV text  {mb_csv:8.1f} MB {t_csv:7.2f} s {mb_csv / t_csv:7.1f} MB/s   goal >= {WRITE_GOAL_MB_S:g} MB/s: "
+          f"{'MET' if mb_csv / t_csv >= WRITE_GOAL_MB_S else 'NOT MET'}")
+    print(f"    JSON text {mb_json:8.1f} MB {t_json:7.2f} s {mb_json / t_json:7.1f} MB/s   goal >= {WRITE_GOAL_MB_S:g} MB/s: "
+          f"{'MET' if mb_json / t_json >= WRITE_GOAL_MB_S else 'NOT MET'}")
+    print(f"    peer: Python %.9g per row, {len(sample)} members: {mb_peer:.1f} MB {t_peer:.2f} s {mb_peer / t_peer:.1f} MB/s "
+          f"(vectorized {mb_csv / t_csv / (mb_peer / t_peer):.2f}x; same text: {same})")
+    print(f"    Parquet, one file: {mb_pq:8.1f} MB {t_pq:7.2f} s ({mb_csv / mb_pq:.1f}x smaller than the CSV files)")
+
+
 def whole_crowd(args, size, *, peer: bool):
     """Whole pipeline (mechanics, physiology, expression, retarget) for a crowd vs N animate calls."""
     from winded.crowd import animate_crowd
@@ -157,6 +205,7 @@ def whole_crowd(args, size, *, peer: bool):
           f"{crowd.info['bodies']} distinct bodies:")
     print(f"{'':>2}{'run':<28} {'wall s':>8} {'characters/s':>13}")
     print(f"{'':>2}{'animate_crowd':<28} {wall_crowd:>8.3f} {n / wall_crowd:>13.1f}")
+    writing(crowd)
     if not peer:
         return
     t0 = time.perf_counter()
@@ -169,4 +218,11 @@ def whole_crowd(args, size, *, peer: bool):
 
 
 if __name__ == "__main__":
-    main()
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from conditions import load_line, machine_line
+
+    print(machine_line())
+    try:
+        main()
+    finally:
+        print(load_line())

@@ -6,6 +6,9 @@ evaluation against scikit-learn's `SVR.predict` on the same model (the peer).
 """
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import argparse
 import time
 
@@ -81,4 +84,11 @@ def _phys_frame(phys, i):
 
 
 if __name__ == "__main__":
-    main()
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from conditions import load_line, machine_line
+
+    print(machine_line())
+    try:
+        main()
+    finally:
+        print(load_line())

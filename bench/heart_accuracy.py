@@ -359,7 +359,7 @@ def run_timing(args):
             t0 = time.perf_counter()
             simulate(p, t, person, model=model)
             times.append(time.perf_counter() - t0)
-        print(f"simulate(), 1 min at 60 fps, {model}: median {1000 * np.median(times):.1f} ms, min {1000 * min(times):.1f} ms (goal < 50 ms)")
+        print(f"simulate(), 1 min at 60 fps, {model}: median {1000 * np.median(times):.1f} ms, min {1000 * min(times):.1f} ms (goal < 50 ms: {'MET' if np.median(times) < 0.05 else 'NOT MET'})")
 
 
 def main(argv=None):
@@ -395,4 +395,11 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from conditions import load_line, machine_line
+
+    print(machine_line())
+    try:
+        main()
+    finally:
+        print(load_line())

@@ -113,8 +113,8 @@ def main() -> None:
               f"({len(clip.bone_names)} bones, 52 blend shapes):")
         print(f"  median {np.median(lat):.2f} ms   p90 {np.percentile(lat, 90):.2f} ms   "
               f"p99 {np.percentile(lat, 99):.2f} ms   max {lat.max():.2f} ms   unanswered {lost}")
-        print(f"  goal: median < 2 ms {'OK' if np.median(lat) < 2 else 'MISSED'}, "
-              f"p99 < 10 ms {'OK' if np.percentile(lat, 99) < 10 else 'MISSED'}")
+        print(f"  goal: median < 2 ms {'MET' if np.median(lat) < 2 else 'NOT MET'}, "
+              f"p99 < 10 ms {'MET' if np.percentile(lat, 99) < 10 else 'NOT MET'}")
 
         # ---------------------------------------------------------------- flood
         if args.skip_flood:
@@ -201,4 +201,11 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from conditions import load_line, machine_line
+
+    print(machine_line())
+    try:
+        main()
+    finally:
+        print(load_line())

@@ -18,7 +18,10 @@ a full garbage collection, with the collector on while timing (`--no-gc` to turn
 seconds of this process (`time.process_time`): on a shared machine, wall-clock times of 0.1 s
 runs mostly measure the other processes (`--wall` to see them).  Everything here is
 single-threaded, so CPU time is the time the work takes on an idle machine.
-Goals (issue 2): parsing >= 10x readAsBvh, parsing + kinematics >= 50x readAsHierarchy.
+Goals (issues 2 and 22): parsing >= 10x readAsBvh, parsing + kinematics >= 50x
+readAsHierarchy, in CPU time at load below 1.  --callgrind also counts instructions of both
+sides (valgrind; minutes: bvhio runs ~50x slower under it), which do not depend on the load.
+Prints MET / NOT MET with the machine and load; never exits non-zero for a missed goal.
 """
 from __future__ import annotations
 
@@ -29,6 +32,9 @@ import sys
 import time
 import warnings
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from conditions import callgrind_instructions, load_line, machine_line, verdict  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 MOCAP = REPO.parent / "shared" / "data" / "mocap"
@@ -66,6 +72,7 @@ def main(argv=None) -> int:
     ap.add_argument("--peer-repeat", type=int, default=3, help="runs of each bvhio call (best is kept)")
     ap.add_argument("--wall", action="store_true", help="time wall-clock seconds instead of CPU seconds")
     ap.add_argument("--no-gc", action="store_true", help="garbage collector off while timing")
+    ap.add_argument("--callgrind", action="store_true", help="also count instructions under valgrind (minutes)")
     args = ap.parse_args(argv)
     global CLOCK, GC_WHILE_TIMING
     if args.wall:
@@ -79,7 +86,6 @@ def main(argv=None) -> int:
     n_frames, n_joints = bvh.values.shape[0], bvh.skeleton.n_joints
     print(f"clip: {clip} ({clip.stat().st_size / 1e6:.2f} MB, {n_frames} frames, {n_joints} joints "
           f"incl. End Sites, {bvh.values.shape[1]} channels)")
-    load_before = os.getloadavg()[0]
 
     try:
         with warnings.catch_warnings():
@@ -144,16 +150,34 @@ def main(argv=None) -> int:
         g_s = f"{goal:5.0f}x" if goal else f"{'-':>6s}"
         mark = ""
         if goal and ratio is not None:
-            mark = "  met" if ratio >= goal else "  NOT MET"
+            mark = "  " + verdict(ratio >= goal)
             ok &= ratio >= goal
         print(f"{stage:34s} {w_s} {w_fps}   {peer:22s} {p_s} {p_fps} {r_s} {g_s}{mark}")
-    print(f"load average (1 min) {load_before:.1f} before, {os.getloadavg()[0]:.1f} after, on {os.cpu_count()} CPUs "
-          "(numpy-heavy code suffers more than bvhio's pure Python when the machine is busy)")
+    print(machine_line())
+    print(load_line() + " (numpy-heavy code suffers more than bvhio's pure Python when the machine is busy)")
+    if args.callgrind and bvhio is not None:
+        env = dict(os.environ)
+        env["PYTHONPATH"] = str(REPO / "src") + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+        setup = ("import warnings; warnings.simplefilter('ignore')\nimport bvhio\n"
+                 "from winded.motion.bvh import load_bvh, parse_bvh\n")
+        counts = {name: callgrind_instructions(setup + call, env=env) for name, call in [
+            ("setup", ""), ("parse", f"parse_bvh({str(clip)!r})"), ("load", f"load_bvh({str(clip)!r})"),
+            ("readAsBvh", f"bvhio.readAsBvh({str(clip)!r})"), ("readAsHierarchy", f"bvhio.readAsHierarchy({str(clip)!r})")]}
+        if None in counts.values():
+            print("instructions (callgrind): valgrind unavailable or failed")
+        else:
+            w = {k: v - counts["setup"] for k, v in counts.items()}
+            print(f"instructions (callgrind, imports subtracted): parse_bvh {w['parse'] / 1e6:.0f} M vs readAsBvh "
+                  f"{w['readAsBvh'] / 1e6:.0f} M = {w['readAsBvh'] / w['parse']:.1f}x; load_bvh {w['load'] / 1e6:.0f} M vs "
+                  f"readAsHierarchy {w['readAsHierarchy'] / 1e6:.0f} M = {w['readAsHierarchy'] / w['load']:.1f}x")
+    elif not args.callgrind:
+        print("instructions (callgrind): not counted (--callgrind, several minutes)")
     if mech_note:
         print(f"parsing + kinematics + mechanics: {mech_note}")
     if peer_note:
         print(peer_note)
-    return 0 if ok else 1
+    print(f"goals: {verdict(ok)}")
+    return 0
 
 
 if __name__ == "__main__":

@@ -6,7 +6,17 @@ measured on an installed copy too).
     python bench/preview.py recompute | fps [--seconds 10] | baseline | screenshots --out docs/img
     python bench/preview.py live [--seconds 75] [--screenshot docs/img/preview_live.png]
 """
+import sys
+from pathlib import Path
+
 from winded.preview.bench import main
 
 if __name__ == "__main__":
-    main()
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from conditions import load_line, machine_line
+
+    print(machine_line())
+    try:
+        main()
+    finally:
+        print(load_line())

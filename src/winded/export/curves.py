@@ -266,6 +266,18 @@ def _json_array(v: np.ndarray) -> str:
     return "[" + format_g9(np.asarray(v, dtype=np.float64)[None, :], b",", b"]", null=True).decode("ascii")
 
 
+def _json_arrays(table: CurveTable, names) -> list[str]:
+    """The columns' JSON arrays, formatted in one call (one row per column, each ending in ']')."""
+    from winded.export.numfmt import format_g9
+
+    if not names:
+        return []
+    if table.frame_count == 0:
+        return ["[]"] * len(names)
+    text = format_g9(table.matrix(names).T, b",", b"]", null=True).decode("ascii")
+    return ["[" + part + "]" for part in text.split("]")[:-1]]
+
+
 def json_text(table: CurveTable) -> str:
     names = table.names
     head = {
@@ -276,7 +288,7 @@ def json_text(table: CurveTable) -> str:
     parts = [json.dumps(head, indent=1, allow_nan=False)[:-2]]  # drop the closing "\n}"
     parts.append(',\n "time_s": ' + _json_array(table.time_s))
     parts.append(',\n "columns": {')
-    parts.append(",".join(f'\n  {json.dumps(n)}: {_json_array(table.columns[n])}' for n in names))
+    parts.append(",".join(f'\n  {json.dumps(n)}: {a}' for n, a in zip(names, _json_arrays(table, names))))
     parts.append("\n }\n}\n")
     return "".join(parts)
 

@@ -31,9 +31,19 @@ def _pow10(k: np.ndarray) -> np.ndarray:
     return _P10[k + 330]
 
 
-def _format_block(v: np.ndarray, seps: np.ndarray, null: bool) -> bytes:
-    """Values v (N,) float64 and the byte after each (N,) uint8 -> text (non-finite values as
-    'null' when `null`, else as %g writes them)."""
+def _rows(mask: np.ndarray):
+    """The rows where mask is set: a slice when they are contiguous (the caller sorts the values
+    by their layout, so they are: slices copy much faster than fancy indexes), None if none."""
+    r = np.flatnonzero(mask)
+    if not r.size:
+        return None
+    return slice(int(r[0]), int(r[-1]) + 1) if r[-1] - r[0] + 1 == r.size else r
+
+
+def _format_rows_bytes(v: np.ndarray, seps: np.ndarray, null: bool):
+    """Values v (N,) float64 and the byte after each (N,) uint8 -> (out (N, _W + 2) bytes, keep
+    mask of the bytes to write, slow: values to re-format by Python) (non-finite values as 'null'
+    when `null`, else as %g writes them)."""
     n = v.size
     finite = np.isfinite(v)
     a = np.where(finite, np.abs(v), 1.0)
@@ -72,8 +82,8 @@ def _format_block(v: np.ndarray, seps: np.ndarray, null: bool) -> bytes:
     cut1 = np.zeros(n, dtype=np.int8)
     fixed = (e >= -4) & (e < 9) & ~special
     for ee in range(-4, 9):
-        r = np.flatnonzero(fixed & (e == ee))
-        if not r.size:
+        r = _rows(fixed & (e == ee))
+        if r is None:
             continue
         d, lz = digits[r], last_nz[r]
         if ee == 8:  # ddddddddd
@@ -95,8 +105,8 @@ def _format_block(v: np.ndarray, seps: np.ndarray, null: bool) -> bytes:
             sep_at[r] = 12 + z
             cut0[r] = 4 + z + lz
             cut1[r] = 12 + z
-    r = np.flatnonzero(~fixed & ~special)
-    if r.size:  # d.dddddddde+XX
+    r = _rows(~fixed & ~special)
+    if r is not None:  # d.dddddddde+XX
         d, lz, er = digits[r], last_nz[r], e[r]
         ae = np.abs(er)
         out[r, 1] = d[:, 0]
@@ -115,8 +125,8 @@ def _format_block(v: np.ndarray, seps: np.ndarray, null: bool) -> bytes:
         texts = ((zero, b"0"), (~finite, b"null")) if null else \
             ((zero, b"0"), (np.isnan(v), b"nan"), (np.isinf(v), b"inf"))
         for mask, text in texts:
-            r = np.flatnonzero(mask)
-            if r.size:
+            r = _rows(mask)
+            if r is not None:
                 out[r, 1:1 + len(text)] = np.frombuffer(text, dtype=np.uint8)
                 sep_at[r] = 1 + len(text)
     neg = np.signbit(v) & ~np.isnan(v)
@@ -127,6 +137,41 @@ def _format_block(v: np.ndarray, seps: np.ndarray, null: bool) -> bytes:
     cols = np.arange(_W + 2, dtype=np.int8)[None, :]
     keep = (cols >= start[:, None]) & (cols <= sep_at[:, None])
     keep &= (cols < cut0[:, None]) | (cols >= cut1[:, None])
+    return out, keep, slow
+
+
+def _format_block(v: np.ndarray, seps: np.ndarray, null: bool) -> bytes:
+    """Text of values v (N,) each followed by its separator byte.  Zeros (often most of a face's
+    curves) come from template rows; the other values are formatted in the order of their layout
+    (decimal exponent), so that each layout's rows are one slice; then one gather of rows puts
+    everything in order."""
+    n = v.size
+    is_zero = v == 0
+    nz = np.flatnonzero(~is_zero)  # NaN != 0: formatted with the others
+    with np.errstate(divide="ignore", invalid="ignore"):
+        key = np.floor(np.log10(np.abs(v[nz])))
+    key = np.where(np.isfinite(key), np.clip(key, -6, 9), 10).astype(np.int8)
+    order = nz[np.argsort(key, kind="stable")]
+    # templates: "0" and "-0" before each distinct separator byte
+    sep_values = np.unique(seps)
+    n_t = 2 * sep_values.size
+    t_out = np.zeros((n_t, _W + 2), dtype=np.uint8)
+    t_keep = np.zeros((n_t, _W + 2), dtype=bool)
+    t_out[:, 0], t_out[:, 1] = ord("-"), ord("0")
+    t_out[:, 2] = np.repeat(sep_values, 2)
+    t_keep[:, 1:3] = True
+    t_keep[1::2, 0] = True
+    out_s, keep_s, slow_s = _format_rows_bytes(v[order], seps[order], null)
+    idx = np.empty(n, dtype=np.int64)
+    zi = np.flatnonzero(is_zero)
+    idx[zi] = 2 * np.searchsorted(sep_values, seps[zi]) + np.signbit(v[zi])
+    idx[order] = n_t + np.arange(order.size)
+    row = np.dtype((np.void, _W + 2))
+    all_out = np.concatenate([t_out, out_s]).view(row).ravel()
+    all_keep = np.concatenate([t_keep, keep_s]).view(row).ravel()
+    out = np.take(all_out, idx).view(np.uint8).reshape(n, _W + 2)
+    keep = np.take(all_keep, idx).view(bool).reshape(n, _W + 2)
+    slow = np.concatenate([np.zeros(n_t, dtype=bool), slow_s])[idx]
     text = out[keep].tobytes()
     if slow.any():
         text = _patch_slow(text, v, seps, slow, np.count_nonzero(keep, axis=1))
