@@ -65,6 +65,35 @@ def best_time(fn, repeat: int) -> float:
     return best
 
 
+def breakdown(clip: Path, repeat: int) -> None:
+    """Where parse_bvh + load_bvh's time goes, with the motion block's previous reader
+    (np.loadtxt, numpy's C text reader) beside the bulk reader that replaced it (issue 22)."""
+    import io
+
+    import numpy as np
+
+    from winded.motion import bvh as B
+
+    data = clip.read_bytes()
+    m = B._MOTION_RE.search(data)
+    header = data[:m.start()].decode("utf-8", "replace").lstrip("\ufeff")
+    h = B._parse_hierarchy(header, str(clip))
+    rows_at = data.index(b"\n", data.index(b"Frame Time")) + 1
+    values, _ = B._read_motion(data, m.end() + 1, h, str(clip))
+    parsed = B.parse_bvh(clip)
+    parts = [
+        ("hierarchy (header lines)", lambda: B._parse_hierarchy(header, str(clip))),
+        ("motion block: winded.motion.numtext", lambda: B._read_motion(data, m.end() + 1, h, str(clip))),
+        ("  previous reader: np.loadtxt", lambda: np.loadtxt(io.BytesIO(data[rows_at:]), dtype=np.float64,
+                                                            comments=None, ndmin=2)),
+        ("channels -> local transforms", lambda: B._local_transforms(h, values)),
+        ("forward kinematics (world transforms)", lambda: parsed.world(contiguous=False)),
+    ]
+    print("breakdown (CPU s, best of runs):")
+    for name, fn in parts:
+        print(f"  {name:40s} {best_time(fn, repeat):8.4f}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("clip", nargs="?", type=Path, default=None)
@@ -153,6 +182,7 @@ def main(argv=None) -> int:
             mark = "  " + verdict(ratio >= goal)
             ok &= ratio >= goal
         print(f"{stage:34s} {w_s} {w_fps}   {peer:22s} {p_s} {p_fps} {r_s} {g_s}{mark}")
+    breakdown(clip, args.repeat)
     print(machine_line())
     print(load_line() + " (numpy-heavy code suffers more than bvhio's pure Python when the machine is busy)")
     if args.callgrind and bvhio is not None:
