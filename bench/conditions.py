@@ -58,3 +58,13 @@ def callgrind_instructions(code: str, *, env: dict | None = None, timeout_s: flo
             if line.startswith("summary:") or line.startswith("totals:"):
                 return int(line.split()[1])
     return None
+
+
+def run(main) -> None:
+    """Run a bench's main() between the machine line and the load line; exit 0 whatever the
+    goals (main() prints MET / NOT MET)."""
+    print(machine_line())
+    try:
+        main()
+    finally:
+        print(load_line())

@@ -85,10 +85,6 @@ def _phys_frame(phys, i):
 
 if __name__ == "__main__":
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from conditions import load_line, machine_line
+    from conditions import run
 
-    print(machine_line())
-    try:
-        main()
-    finally:
-        print(load_line())
+    run(main)

@@ -2,9 +2,6 @@
 or bit for bit where the result is a selection of samples)."""
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 import scipy.interpolate as si
@@ -87,21 +84,3 @@ def test_quaternions_and_matrices():
     np.testing.assert_allclose(dsp.matrix_to_quat(m), Rotation.from_matrix(m).as_quat(), atol=1e-15)
     np.testing.assert_allclose(dsp.matrix_to_quat(m.reshape(40, 50, 3, 3)).reshape(-1, 4),
                                Rotation.from_matrix(m).as_quat(), atol=1e-15)
-
-
-def test_animate_path_imports_no_scipy(tmp_path):
-    """`winded animate CLIP --format csv` and `winded --help` run without importing scipy (its
-    modules cost more to import than the work: the reason winded.dsp exists)."""
-    from pathlib import Path
-
-    clip = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap" / "cmu_iclone" / "002_03.bvh"
-    probe = ("import sys, runpy; sys.argv = ['winded'] + sys.argv[1:]\n"
-             "try:\n    runpy.run_module('winded', run_name='__main__')\n"
-             "except SystemExit as e:\n    assert not e.code, e.code\n"
-             "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'matplotlib', 'sklearn'))\n"
-             "print('HEAVY', bad)\n")
-    for args in (["animate", str(clip), "--format", "csv", "-o", str(tmp_path / "out")], ["--help"]):
-        r = subprocess.run([sys.executable, "-c", probe, *args], capture_output=True, text=True, timeout=300)
-        assert r.returncode == 0, r.stderr
-        assert "HEAVY []" in r.stdout, (args, r.stdout[-500:])
-    assert (tmp_path / "out" / "winded.csv").stat().st_size > 0

@@ -11,7 +11,6 @@ from typing import Annotated, List, Optional
 
 import typer
 
-from winded.character import Character
 from winded.cli import options as o
 
 
