@@ -113,9 +113,14 @@ def test_head_angles_match_scipy_and_the_app_signs(rng):
     np.testing.assert_allclose(got, angles, atol=1e-9)
     # a body facing -z (its left at -x): the same head motion in its own axes
     basis = body_basis([-0.1, 1.0, 0.0], [0.1, 1.0, 0.0])
-    b = Rotation.from_matrix(basis)
+    b = Rotation.from_quat(basis)
+    np.testing.assert_allclose(b.apply([[1, 0, 0], [0, 0, 1]]), [[-1, 0, 0], [0, 0, -1]], atol=1e-12)
     got = head_angles((torso * b * rel * b.inv()).as_quat(), torso.as_quat(), basis)
     np.testing.assert_allclose(got, angles, atol=1e-9)
+    # one frame (the live path, plain floats) gives what the array path gives
+    for k in range(5):
+        np.testing.assert_allclose(head_angles((torso[k] * b * rel[k] * b.inv()).as_quat(), torso[k].as_quat(), basis),
+                                   angles[k], atol=1e-9)
     # signs on a body facing +z, left +x: turn left, nod up, tilt right
     ident = [0, 0, 0, 1.0]
     forward_after = lambda q: Rotation.from_quat(q).apply([0, 0, 1.0])  # noqa: E731
@@ -182,7 +187,13 @@ def test_live_sends_one_live_link_packet_per_output_frame_with_the_vmc_face_and_
             tx.sendto(enc.encode(np.zeros(3), np.array([0, 0, 0, 1.0]), clip.local_positions_m[f],
                                  clip.local_rotations_xyzw[f], f * clip.dt_s), (HOST, in_port))
             time.sleep(clip.dt_s)
-        assert _wait(lambda: len(ll.packets) >= server.frames_out > 0 and len(vmc.packets) >= server.frames_out)
+        assert _wait(lambda: server.frames_out >= 10)
+        stop.set()
+        th.join(10)
+        server.close()
+        # everything winded sent (idle frames included) is read before the receivers close
+        n = server.frames_out + server.idle_frames_out
+        assert _wait(lambda: len(ll.packets) >= n and len(vmc.packets) >= n)
     finally:
         stop.set()
         th.join(10)
@@ -191,7 +202,6 @@ def test_live_sends_one_live_link_packet_per_output_frame_with_the_vmc_face_and_
         ll.close()
         vmc.close()
     s = server.summary()
-    n = s["frames_out"] + s["idle_frames_out"]
     assert len(ll.packets) == len(vmc.packets) == n  # one packet per output frame
     assert n >= 10
     for data, bundle in zip(ll.packets, vmc.packets):

@@ -39,6 +39,7 @@ def register(app: typer.Typer) -> None:
         duration: Annotated[Optional[float], typer.Option("--duration", help="Stop after this many seconds (default: run until Ctrl-C).", rich_help_panel=NET)] = None,
         summary_json: Annotated[Optional[Path], typer.Option("--summary-json", help="Also write the final summary as JSON here.", rich_help_panel=NET)] = None,
         allow_origin: Annotated[Optional[List[str]], typer.Option("--allow-origin", help="Web page origin allowed to open the ws:// servers, repeatable, e.g. http://studio.local:8080 (or * for any). Pages on this machine are always allowed; programs (no Origin header) too.", rich_help_panel=NET)] = None,
+        runtime: Annotated[str, typer.Option("--runtime", help="Pipeline implementation: native (libwinded, the C library in runtime/, same results), python (the reference), or auto: native when it is built.", rich_help_panel=NET)] = "auto",
         quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Only the final summary.")] = False,
         char: Character = None,
     ):
@@ -67,7 +68,11 @@ def register(app: typer.Typer) -> None:
                 sys.stderr.write(f"winded live: {text}\n")
                 sys.stderr.flush()
 
-        server = LiveServer(char, cfg, on_notice=notice)
+        factory = _engine_factory(runtime, char, cfg, notice)
+        if factory is not None and any(u.lower().startswith("livelink://") for u in cfg.outputs):
+            notice("the native pipeline does not give the pose's rotations: the livelink:// head yaw, pitch and roll "
+                   "are 0 (--runtime python computes them)")
+        server = LiveServer(char, cfg, on_notice=notice, engine_factory=factory)
         server.start()
         stop = threading.Event()
 
@@ -81,7 +86,11 @@ def register(app: typer.Typer) -> None:
             timer.daemon = True
             timer.start()
         outs = ", ".join(cfg.outputs)
-        notice(f"listening on {server.input_kind}://{server.input_address[0]}:{server.input_address[1]}, sending to {outs}; Ctrl-C stops")
+        face_in = ""
+        if server.face_input is not None:
+            face_in = f" and livelink://{server.face_input.address[0]}:{server.face_input.address[1]}"
+        notice(f"listening on {server.input_kind}://{server.input_address[0]}:{server.input_address[1]}{face_in}, "
+               f"sending to {outs}; {'native' if factory else 'python'} pipeline; Ctrl-C stops")
         try:
             server.run(stop)
         finally:
@@ -94,3 +103,20 @@ def register(app: typer.Typer) -> None:
         sys.stderr.write(format_summary(s) + "\n")
         if summary_json is not None:
             atomic_write_text(summary_json, json.dumps(s, indent=2) + "\n")
+
+
+def _engine_factory(runtime: str, char, cfg, notice):
+    """None (the server's Python StreamingPipeline) or a factory of winded.native pipelines."""
+    from winded.errors import ParameterError
+
+    if runtime not in ("auto", "native", "python"):
+        raise ParameterError(f"--runtime must be auto, native or python, got {runtime!r}")
+    if runtime == "python":
+        return None
+    from winded import native
+
+    if native.load() is None:
+        if runtime == "native":
+            native.require()  # says how to build it
+        return None
+    return lambda frame: native.NativePipeline.from_first_frame(char, frame, gap_s=cfg.gap_s, on_notice=notice)
