@@ -9,14 +9,15 @@ from conftest import MOCAP
 PROBE = ("import sys, runpy; sys.argv = ['winded'] + sys.argv[1:]\n"
          "try:\n    runpy.run_module('winded', run_name='__main__')\n"
          "except SystemExit as e:\n    assert not e.code, e.code\n"
-         "print('IMPORTED', sorted({m.split('.')[0] for m in sys.modules}))\n")
+         "print('IMPORTED', sorted(sys.modules))\n")
 
 
 def _run(*args: str) -> tuple[str, set[str]]:
     r = subprocess.run([sys.executable, "-c", PROBE, *args], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     head, _, mods = r.stdout.rpartition("IMPORTED ")
-    return head, set(eval(mods))  # a list of module names printed by the probe
+    names = set(eval(mods))  # the list of module names the probe printed
+    return head, names | {m.split(".")[0] for m in names}
 
 
 def test_help_imports_neither_numpy_nor_rich():
@@ -39,8 +40,9 @@ def test_version_and_short_help():
 
 def test_animate_to_csv_imports_no_scipy(tmp_path):
     """scipy's signal, interpolate, ndimage and spatial modules (and numpy.ma, pulled in by
-    np.median) cost more to import than a clip's work: the animate path uses winded.dsp."""
+    np.median and np.percentile) cost more to import than a clip's work: the animate path uses
+    winded.dsp."""
     clip = MOCAP / "cmu_iclone" / "002_03.bvh"
     _, mods = _run("animate", str(clip), "--format", "csv", "-o", str(tmp_path / "out"))
-    assert not mods & {"scipy", "matplotlib", "sklearn", "pyarrow"}, mods
+    assert not mods & {"scipy", "matplotlib", "sklearn", "pyarrow", "numpy.ma"}, sorted(mods)
     assert (tmp_path / "out" / "winded.csv").stat().st_size > 0

@@ -84,3 +84,18 @@ def test_quaternions_and_matrices():
     np.testing.assert_allclose(dsp.matrix_to_quat(m), Rotation.from_matrix(m).as_quat(), atol=1e-15)
     np.testing.assert_allclose(dsp.matrix_to_quat(m.reshape(40, 50, 3, 3)).reshape(-1, 4),
                                Rotation.from_matrix(m).as_quat(), atol=1e-15)
+
+
+def test_median_percentile_unique_equal_numpy():
+    rng = np.random.default_rng(5)
+    for n in range(1, 80):
+        x = rng.standard_normal(n)
+        assert dsp.median(x) == np.median(x)
+        for q in (0, 5, 33.3, 50, 90, 95, 99, 100):
+            assert dsp.percentile(x, q) == np.percentile(x, q), (n, q)
+        X = rng.standard_normal((n, 3, 2))
+        assert np.array_equal(dsp.median(X, axis=0), np.median(X, axis=0))
+        assert np.array_equal(dsp.median(X, axis=1), np.median(X, axis=1))
+        k = rng.integers(0, 5, n)
+        assert np.array_equal(dsp.unique(k), np.unique(k))
+    assert np.isnan(dsp.median([1.0, np.nan, 3.0])) and np.isnan(dsp.percentile([1.0, np.nan], 50))

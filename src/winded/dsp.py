@@ -338,3 +338,12 @@ def percentile(a, q: float) -> float:
     below, above = a[lo], a[hi]
     diff = above - below
     return float(above - diff * (1 - t) if t >= 0.5 else below + diff * t)
+
+
+def unique(a) -> np.ndarray:
+    """np.unique(a) of a 1-D array (sorted distinct values), without np.unique's check for
+    masked arrays, which imports numpy.ma."""
+    s = np.sort(np.asarray(a).ravel())
+    if s.size == 0:
+        return s
+    return s[np.concatenate(([True], s[1:] != s[:-1]))]

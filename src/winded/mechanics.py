@@ -408,7 +408,7 @@ def _repair_ends(com: np.ndarray, q: np.ndarray, mass_kg: np.ndarray, fps: float
     if F < 4 * n:
         return com, q, []
     r = pose_step_rms(com, mass_kg)
-    thr = max(END_CUT_MIN_M, END_CUT_RATIO * float(np.percentile(r, 99)))
+    thr = max(END_CUT_MIN_M, END_CUT_RATIO * float(dsp.percentile(r, 99)))
     lit = np.flatnonzero(r[:n] > thr)
     head = int(lit[-1]) + 1 if lit.size else 0            # frames [0, head) go
     lit = np.flatnonzero(r[-n:] > thr)

@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from winded import dsp
+
 _W = 16  # widest value: '-' + 'd.dddddddde-XXX' (16) / '-0.000ddddddddd' (15)
 _P10 = np.array([float(f"1e{k}") for k in range(-330, 331)])  # 10**k correctly rounded (0 and inf at the ends)
 _CHUNK = 1 << 16  # values per block: temporaries of a few MB
@@ -153,7 +155,7 @@ def _format_block(v: np.ndarray, seps: np.ndarray, null: bool) -> bytes:
     key = np.where(np.isfinite(key), np.clip(key, -6, 9), 10).astype(np.int8)
     order = nz[np.argsort(key, kind="stable")]
     # templates: "0" and "-0" before each distinct separator byte
-    sep_values = np.unique(seps)
+    sep_values = dsp.unique(seps)
     n_t = 2 * sep_values.size
     t_out = np.zeros((n_t, _W + 2), dtype=np.uint8)
     t_keep = np.zeros((n_t, _W + 2), dtype=bool)

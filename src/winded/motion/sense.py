@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from winded import dsp  # np.median / np.percentile import numpy.ma (0.1-0.4 s)
 # Adult stature: the world's national means are 1.50-1.83 m (NCD-RisC 2016, eLife 5:e13410),
 # with a standard deviation of about 7 cm: 1.3 m is 3 SD below the shortest mean, 2.2 m 5 SD
 # above the tallest.  The shared clips measure 1.43-1.78 m.
@@ -47,7 +48,7 @@ def skeleton_warnings(positions_m: np.ndarray, index: dict, stature_m: float, so
         out.append(f"{source}: the skeleton stands {stature_m:.2f} m tall{unit_note}; an adult is "
                    f"{lo:g}-{hi:g} m: if the unit is wrong pass --unit (cm, m, inch, mm, cmu), or --height")
     lowest = positions_m[:, :, 1].min(axis=1)
-    floor = float(np.percentile(lowest, 5))
+    floor = float(dsp.percentile(lowest, 5))
     lo, hi = FLOOR_RANGE_M
     if not lo <= floor <= hi:
         where = f"{-floor:.2f} m below" if floor < 0 else f"{floor:.2f} m above"
@@ -60,7 +61,7 @@ def skeleton_warnings(positions_m: np.ndarray, index: dict, stature_m: float, so
         for side in ("left", "right"):
             ja, jb = index.get(side + a), index.get(side + b)
             if ja is not None and jb is not None:
-                lengths[side] = float(np.median(np.linalg.norm(positions_m[:, ja] - positions_m[:, jb], axis=1)))
+                lengths[side] = float(dsp.median(np.linalg.norm(positions_m[:, ja] - positions_m[:, jb], axis=1)))
         for side, length in lengths.items():
             ratio = length / (frac * stature_m)
             if not SEGMENT_RATIO_RANGE[0] <= ratio <= SEGMENT_RATIO_RANGE[1]:
@@ -115,7 +116,7 @@ def flight_gravity(positions_m: np.ndarray, dt_s: float, index: dict) -> tuple[f
     """(median apparent gravity in units of g over the clip's flight phases, their number);
     (nan, n) when fewer than FLIGHT_MIN_PHASES."""
     lowest = positions_m[:, :, 1].min(axis=1)
-    floor = np.percentile(lowest, 5)
+    floor = dsp.percentile(lowest, 5)
     centre = positions_m[:, sorted(set(index.values())), 1].mean(axis=1)
     gs = []
     for a, b in _runs(lowest > floor + FLIGHT_CLEARANCE_M):
@@ -129,7 +130,7 @@ def flight_gravity(positions_m: np.ndarray, dt_s: float, index: dict) -> tuple[f
         g = -2.0 * coef[0] / G_M_S2
         if g > 0 and r2 >= FLIGHT_MIN_R2 and np.ptp(y) >= FLIGHT_MIN_RISE_M:
             gs.append(g)
-    return (float(np.median(gs)) if len(gs) >= FLIGHT_MIN_PHASES else float("nan")), len(gs)
+    return (float(dsp.median(gs)) if len(gs) >= FLIGHT_MIN_PHASES else float("nan")), len(gs)
 
 
 def gait_constant(positions_m: np.ndarray, dt_s: float, index: dict):
@@ -140,7 +141,7 @@ def gait_constant(positions_m: np.ndarray, dt_s: float, index: dict):
         return None
     P = positions_m
     F = P.shape[0]
-    leg = float(np.median(np.linalg.norm(P[:, index["leftUpperLeg"]] - P[:, index["leftLowerLeg"]], axis=1)
+    leg = float(dsp.median(np.linalg.norm(P[:, index["leftUpperLeg"]] - P[:, index["leftLowerLeg"]], axis=1)
                           + np.linalg.norm(P[:, index["leftLowerLeg"]] - P[:, index["leftFoot"]], axis=1)))
     hip = P[:, index["hips"]][:, [0, 2]]
     v = np.gradient(hip, axis=0)                      # m per frame, horizontal
@@ -167,7 +168,7 @@ def gait_constant(positions_m: np.ndarray, dt_s: float, index: dict):
     stride = k0 + int(np.argmax(ac[k0:stop]))
     if ac[stride] < GAIT_MIN_AUTOCORR:
         return None
-    v_frame = float(np.median(speed))                  # m per frame
+    v_frame = float(dsp.median(speed))                  # m per frame
     stride_m = v_frame * stride
     if stride_m < GAIT_MIN_STRIDE_LEGS * leg:
         return None

@@ -23,6 +23,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from winded import dsp
 from winded.errors import InputError, ParameterError
 from winded.physiology import epoc as _epoc
 from winded.physiology.heart import HeartParams, HeartState, heart_params, initial_state, step
@@ -213,7 +214,7 @@ def _blocks(t: np.ndarray):
     block_id = np.floor(cum / BLOCK_S + 1e-9).astype(np.int64)
     starts = np.flatnonzero(np.r_[True, block_id[1:] != block_id[:-1]])
     bounds = np.r_[starts, f - 1] if starts[-1] != f - 1 else starts
-    bounds = np.unique(bounds)
+    bounds = dsp.unique(bounds)  # np.unique imports numpy.ma (0.1-0.4 s)
     return bounds, t[bounds[1:]] - t[bounds[:-1]]
 
 
