@@ -16,6 +16,8 @@ class Exporter:
     suffix: str
     write: Callable
     description: str
+    default: bool = True
+    """Written when no format is named (a folder of `winded animate`); False: on request only."""
 
 
 def _write_csv(session, path, **_):
@@ -52,6 +54,30 @@ def _write_plot(session, path, **_):
     plot_session(path, session)
 
 
+def _cues(session):
+    cues = getattr(session, "cues", None)  # a layered take carries the breaths it placed
+    if cues is None:
+        from winded.breath import breath_cues
+        cues = breath_cues(session.table())
+    return cues
+
+
+def _write_cues_json(session, path, **_):
+    from winded.breath import write_cues_json
+    write_cues_json(path, _cues(session), meta={"duration_s": float(session.time_s[-1] - session.time_s[0])})
+
+
+def _write_cues_csv(session, path, **_):
+    from winded.breath import write_cues_csv
+    write_cues_csv(path, _cues(session))
+
+
+def _write_breath_bvh(session, path, **_):
+    from winded.breath import breath_body_curves, write_breath_bvh
+    table = session.table()
+    write_breath_bvh(path, table.time_s, breath_body_curves(table, _cues(session)))
+
+
 EXPORTERS: dict[str, Exporter] = {
     "csv": Exporter(".csv", _write_csv, "per-frame curves with units in the header"),
     "json": Exporter(".json", _write_json, "curves with metadata (units, character, events)"),
@@ -59,16 +85,20 @@ EXPORTERS: dict[str, Exporter] = {
     "livelink": Exporter(".livelink.csv", _write_livelink, "Live Link Face CSV (Unreal, Blender add-ons)"),
     "blender": Exporter(".blender.py", _write_blender, "Blender script keying the shape keys of the selected mesh"),
     "plot": Exporter(".png", _write_plot, "PNG plot of physiology and components over time"),
+    "cues": Exporter(".cues.json", _write_cues_json, "breath cues for sound: inhalations, exhalations, puffs, gulps", False),
+    "cues_csv": Exporter(".cues.csv", _write_cues_csv, "the breath cues as CSV", False),
+    "breath_bvh": Exporter(".breath.bvh", _write_breath_bvh, "additive BVH of breathing (chest, clavicles)", False),
 }
+DEFAULT_FORMATS = tuple(k for k, e in EXPORTERS.items() if e.default)
 
 
 def write_all(session, out_dir: str | Path, formats=None, *, stem: str = "winded", head=None,
               livelink_fps: int = 60) -> list[Path]:
-    """Write the chosen formats (default: all) into `out_dir`; returns the paths written.
+    """Write the chosen formats (default: DEFAULT_FORMATS) into `out_dir`; returns the paths written.
     livelink_fps: the Live Link Face CSV's rate, 60 or 30."""
     out_dir = Path(out_dir)
     written = []
-    for name in formats or EXPORTERS:
+    for name in formats or DEFAULT_FORMATS:
         exp = EXPORTERS[name]
         path = out_dir / f"{stem}{exp.suffix}"
         exp.write(session, path, head=head, livelink_fps=livelink_fps)

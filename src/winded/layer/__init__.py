@@ -1,0 +1,247 @@
+"""Effort layered over a facial performance (speech): `winded layer`.
+
+`layer(performance, effort, weights=LayerWeights()) -> LayeredTake`, where `performance` is a
+`Performance` (`winded.layer.performance.read_performance`) and `effort` the curves of a winded
+session (`CurveTable` of `winded animate`, read back or computed).  The effort is resampled onto
+the performance's frames (its t = 0 at the performance's start plus `offset_s`).
+
+Combination rules, per ARKit channel group (docs/expression.md, "Layering over speech"):
+
+* **mouth** (jaw, lips, tongue, cheek puff: `MOUTH_SHAPES`): speech owns them while it is active.
+  With speech activity a in 0..1 (`speech_activity`), out = a speech + (1 - a) w_breath effort:
+  the effort's open-mouth breathing shows in the pauses, cross-faded over `CROSSFADE_S`.
+  Inhalations are placed in the performance's own silences (`place_breaths`): when breathless
+  (the respiration rate high), every pause takes a breath and the gasp grows with the tidal
+  volume; a pause longer than a breath cycle keeps breathing at the effort's rate.
+* **upper face** (brows, squint, cheek squint, nose sneer): additive, out = clip(speech + w effort,
+  0, 1), so the strained brows and narrowed eyes of effort stay on throughout the speech.
+* **eyes** (blinks, gaze, wide): the performance's own.
+
+Speech activity comes from the performance's mouth movement (the opening of jaw and lips, and
+its speed), or, when an audio file is given, from the audio's energy (`audio_activity`): frames
+within `SILENCE_DB` of the loudest 20 ms are speech.  Gaps shorter than `BRIDGE_S` (closures
+inside words: /p/ /b/ /m/) are bridged; a silence is a gap of at least `MIN_SILENCE_S`.
+Thresholds are winded's choices, measured on the tests' performances (tests/test_layer.py).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from winded.errors import ParameterError
+
+MOUTH_SHAPES = ("jawForward", "jawLeft", "jawRight", "jawOpen", "mouthClose", "mouthFunnel", "mouthPucker",
+                "mouthLeft", "mouthRight", "mouthSmileLeft", "mouthSmileRight", "mouthFrownLeft", "mouthFrownRight",
+                "mouthDimpleLeft", "mouthDimpleRight", "mouthStretchLeft", "mouthStretchRight", "mouthRollLower",
+                "mouthRollUpper", "mouthShrugLower", "mouthShrugUpper", "mouthPressLeft", "mouthPressRight",
+                "mouthLowerDownLeft", "mouthLowerDownRight", "mouthUpperUpLeft", "mouthUpperUpRight", "cheekPuff",
+                "tongueOut")
+UPPER_SHAPES = ("browDownLeft", "browDownRight", "browInnerUp", "browOuterUpLeft", "browOuterUpRight",
+                "eyeSquintLeft", "eyeSquintRight", "cheekSquintLeft", "cheekSquintRight", "noseSneerLeft",
+                "noseSneerRight")
+OPENING_SHAPES = ("jawOpen", "mouthFunnel", "mouthPucker", "mouthLowerDownLeft", "mouthLowerDownRight",
+                  "mouthUpperUpLeft", "mouthUpperUpRight", "mouthClose", "mouthRollLower", "mouthStretchLeft",
+                  "mouthStretchRight", "mouthSmileLeft", "mouthSmileRight")
+ACTIVE_OPENING = 0.06    # mouth opening (max over OPENING_SHAPES) above which the mouth is articulating
+ACTIVE_SPEED = 0.6       # or opening speed, 1/s (a syllable moves the jaw ~0.3 in ~0.1 s: 3/s)
+BRIDGE_S = 0.18
+MIN_SILENCE_S = 0.2
+CROSSFADE_S = 0.08
+SILENCE_DB = 35.0
+MIN_GASP_S = 0.15        # the shortest inhalation placed (a quick gasp between phrases)
+GASP_JAW = (0.12, 0.45)  # jawOpen of an inhalation gasp at intensity 0 and 1
+
+
+@dataclass(frozen=True)
+class LayerWeights:
+    """Per-group weights of the effort layer (1 = as winded computes it)."""
+
+    breath: float = 1.0   # effort's mouth in the pauses, and the gasps
+    brows: float = 1.0
+    squint: float = 1.0   # eye squint and cheek squint
+    nose: float = 1.0
+
+    def __post_init__(self):
+        for k, v in self.__dict__.items():
+            if not (isinstance(v, (int, float)) and 0.0 <= v <= 3.0):
+                raise ParameterError(f"layer weight {k} must be a number from 0 to 3, got {v!r}")
+
+
+def _bridge(active: np.ndarray, dt: float, gap_s: float) -> np.ndarray:
+    """Fill runs of False shorter than gap_s between True runs."""
+    a = active.copy()
+    idx = np.flatnonzero(np.diff(np.concatenate([[0], a.astype(np.int8), [0]])))
+    starts, ends = idx[::2], idx[1::2]
+    for e, s in zip(ends[:-1], starts[1:]):
+        if (s - e) * dt < gap_s:
+            a[e:s] = True
+    return a
+
+
+def mouth_activity(perf) -> np.ndarray:
+    """(F,) bool: frames where the performance's mouth articulates (opening or moving)."""
+    from winded.retarget import ARKIT_INDEX
+
+    w = perf.weights[:, [ARKIT_INDEX[n] for n in OPENING_SHAPES]]
+    opening = w.max(axis=1)
+    dt = float(np.median(np.diff(perf.time_s)))
+    speed = np.abs(np.gradient(opening, perf.time_s))
+    return (opening > ACTIVE_OPENING) | (speed > ACTIVE_SPEED), dt
+
+
+def audio_activity(samples: np.ndarray, sample_rate: int, time_s: np.ndarray) -> np.ndarray:
+    """(F,) bool on the performance's frames: 20-ms RMS within SILENCE_DB of the loudest."""
+    hop = max(1, int(0.02 * sample_rate))
+    n = samples.size // hop
+    if n < 1:
+        raise ParameterError("the audio is shorter than 20 ms")
+    rms = np.sqrt(np.mean(samples[: n * hop].reshape(n, hop).astype(float) ** 2, axis=1))
+    loud = rms > rms.max() * 10 ** (-SILENCE_DB / 20.0) if rms.max() > 0 else np.zeros(n, bool)
+    tc = (np.arange(n) + 0.5) * hop / sample_rate
+    return np.interp(time_s, tc, loud.astype(float)) > 0.5
+
+
+def speech_activity(perf, audio=None) -> tuple[np.ndarray, np.ndarray]:
+    """(active (F,) bool after bridging, a (F,) 0..1 cross-faded weight of speech)."""
+    active, dt = mouth_activity(perf)
+    if audio is not None:
+        active = audio_activity(audio[0], audio[1], perf.time_s)
+    active = _bridge(active, dt, BRIDGE_S)
+    n = max(1, int(round(CROSSFADE_S / dt)))
+    kernel = np.hanning(2 * n + 1)
+    kernel /= kernel.sum()
+    a = np.convolve(np.pad(active.astype(float), n, mode="edge"), kernel, mode="valid")
+    return active, np.clip(np.maximum(a, active * 1.0), 0.0, 1.0)  # full weight wherever speech is
+
+
+def silences(active: np.ndarray, time_s: np.ndarray) -> list[tuple[float, float]]:
+    """Intervals (start_s, end_s) without speech, at least MIN_SILENCE_S long."""
+    idx = np.flatnonzero(np.diff(np.concatenate([[1], active.astype(np.int8), [1]])))
+    out = []
+    t = time_s
+    dt = float(np.median(np.diff(t)))
+    for s, e in zip(idx[::2], idx[1::2]):
+        a, b = t[s], t[e - 1] + dt
+        if b - a >= MIN_SILENCE_S:
+            out.append((float(a), float(b)))
+    return out
+
+
+def place_breaths(gaps, time_s, rr_bpm, nhr, tidal_l):
+    """Inhalation and exhalation cues in the silences: a silence after at least half a breath
+    period since the last inhalation takes one at its start (when breathless, that is every
+    pause); a long silence keeps breathing at the effort's rate.  Returns a list of breath.Cue."""
+    from winded.breath import TIDAL_FULL_L, Cue, _inspiratory_fraction
+
+    cues = []
+    last_inhale = -np.inf
+    for a, b in gaps:
+        t = a + 0.03
+        while True:
+            j = int(np.clip(np.searchsorted(time_s, t), 0, time_s.size - 1))
+            period = 60.0 / max(float(rr_bpm[j]), 1.0)
+            if t - last_inhale < 0.5 * period:
+                t = last_inhale + 0.5 * period
+            ti = min(_inspiratory_fraction(nhr[j]) * period, 0.8)
+            if b - t < MIN_GASP_S:  # no room for a breath in what is left of the pause
+                break
+            ti = min(ti, b - t)  # a short pause takes a quicker gasp
+            intensity = float(np.clip(tidal_l[j] / TIDAL_FULL_L, 0.0, 1.0))
+            cues.append(Cue("inhale", float(t), float(ti), intensity))
+            te = min(period - ti, b - (t + ti))
+            if te > 0.05:
+                cues.append(Cue("exhale", float(t + ti), float(te), intensity))
+            last_inhale = t
+            t = t + period
+            if t >= b:
+                break
+    return cues
+
+
+@dataclass
+class LayeredTake:
+    """The layered result, in the shape winded's exporters take (`table()`, `time_s`,
+    `arkit_names`, `arkit_weights`) plus its breath cues."""
+
+    time_s: np.ndarray
+    arkit_weights: np.ndarray
+    speech_weight: np.ndarray
+    effort: dict
+    cues: list
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def arkit_names(self):
+        from winded.retarget import ARKIT_NAMES
+        return ARKIT_NAMES
+
+    def table(self):
+        from winded.export.curves import CurveTable
+
+        cols, units = {"speech_weight": self.speech_weight}, {"speech_weight": "1"}
+        for k, (v, u) in self.effort.items():
+            cols[k], units[k] = v, u
+        for j, n in enumerate(self.arkit_names):
+            cols[f"arkit_{n}"], units[f"arkit_{n}"] = self.arkit_weights[:, j], "1"
+        return CurveTable(time_s=self.time_s, columns=cols, units=units, meta=self.meta)
+
+
+EFFORT_COLUMNS = ("hr_bpm", "nhr", "respiration_rate_bpm", "ventilation_l_min", "fatigue", "mouth_stretch",
+                  "mouth_open", "eye_squint", "brows")
+
+
+def layer(perf, effort, *, weights: LayerWeights = LayerWeights(), offset_s: float = 0.0, audio=None) -> LayeredTake:
+    """Layer the effort session's face over the performance (rules in the module docstring)."""
+    from winded.retarget import ARKIT_INDEX, ARKIT_NAMES
+
+    t = perf.time_s
+    te = np.asarray(effort.time_s, float) - float(offset_s)
+    missing = [c for c in EFFORT_COLUMNS + tuple(f"arkit_{n}" for n in ARKIT_NAMES) if c not in effort.columns]
+    if missing:
+        raise ParameterError(f"the effort session lacks {', '.join(missing[:4])}...; expected `winded animate` curves")
+    if te[-1] < t[-1] - 1e-6 or te[0] > t[0] + 1e-6:
+        raise ParameterError(f"the effort session covers {te[0]:.2f}-{te[-1]:.2f} s of the performance's "
+                             f"0-{t[-1]:.2f} s; give a longer session or another --offset")
+    res = lambda name: np.interp(t, te, np.asarray(effort.columns[name], float))  # noqa: E731
+    eff = np.stack([res(f"arkit_{n}") for n in ARKIT_NAMES], axis=1)
+    speech = perf.weights
+    active, a = speech_activity(perf, audio)
+    out = speech.copy()
+    mouth = [ARKIT_INDEX[n] for n in MOUTH_SHAPES]
+    out[:, mouth] = a[:, None] * speech[:, mouth] + (1 - a[:, None]) * weights.breath * eff[:, mouth]
+    group_w = {n: weights.brows for n in UPPER_SHAPES if n.startswith("brow")}
+    group_w.update({n: weights.squint for n in UPPER_SHAPES if "Squint" in n})
+    group_w.update({n: weights.nose for n in UPPER_SHAPES if n.startswith("nose")})
+    for n, w in group_w.items():
+        j = ARKIT_INDEX[n]
+        out[:, j] = speech[:, j] + w * eff[:, j]
+    rr, nhr, ve = res("respiration_rate_bpm"), res("nhr"), res("ventilation_l_min")
+    gaps = silences(active, t)
+    cues = place_breaths(gaps, t, rr, nhr, ve / np.maximum(rr, 1e-6))
+    from winded.breath import lung_volume
+
+    gasp = np.zeros(t.size)
+    for c in cues:
+        if c.kind == "inhale":
+            m = (t >= c.start_s) & (t < c.start_s + c.duration_s)
+            x = (t[m] - c.start_s) / c.duration_s
+            amp = GASP_JAW[0] + (GASP_JAW[1] - GASP_JAW[0]) * c.intensity
+            gasp[m] = np.maximum(gasp[m], amp * np.sin(np.pi * x))
+    gasp *= weights.breath * (1 - a)
+    j = ARKIT_INDEX["jawOpen"]
+    out[:, j] = np.maximum(out[:, j], gasp)
+    for n in ("mouthLowerDownLeft", "mouthLowerDownRight"):
+        out[:, ARKIT_INDEX[n]] = np.maximum(out[:, ARKIT_INDEX[n]], 0.4 * gasp)
+    jc = ARKIT_INDEX["mouthClose"]
+    out[:, jc] = np.minimum(out[:, jc], out[:, j])  # ARKit: mouthClose <= jawOpen
+    out = np.clip(out, 0.0, 1.0)
+    effort_cols = {c: (res(c), u) for c, u in (("hr_bpm", "1/min"), ("nhr", "1"), ("respiration_rate_bpm", "breaths/min"),
+                                               ("fatigue", "1"), ("brows", "1 (-1 raised .. 1 lowered)"),
+                                               ("eye_squint", "1"))}
+    effort_cols["breath_lung_volume"] = (lung_volume(t, cues), "1")
+    meta = {"layer": {"performance": perf.source, "kind": perf.kind, "offset_s": float(offset_s),
+                      "weights": weights.__dict__, "silences_s": gaps,
+                      "speech_fraction": float(active.mean())},
+            "effort": dict(effort.meta or {})}
+    return LayeredTake(time_s=t.copy(), arkit_weights=out, speech_weight=a, effort=effort_cols, cues=cues, meta=meta)
