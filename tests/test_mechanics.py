@@ -241,6 +241,22 @@ def test_streaming_handles_irregular_frame_times():
         s.push(m.positions_m[0][:3], m.rotations_xyzw[0], 2.0)
 
 
+def test_streaming_pose_cut_on_the_third_frame_after_a_reset():
+    """Regression: a whole-body jump on the third frame after a reset (before any running mean of
+    the deviation exists) is judged by the absolute cut test, not a crash."""
+    m = synth.clip("run", 2.0, fps=60)
+    body = build_body(m, map_humanoid(m.skeleton), mass_kg=70)
+    s = StreamingMechanics(body)
+    for f in range(2):
+        s.push(m.positions_m[f], m.rotations_xyzw[f], m.time_s[f])
+    shifted = m.positions_m[2] + np.array([0.06, 0.0, 0.0])  # 6 cm sideways: past LIVE_CUT_M
+    first = s.push(shifted, m.rotations_xyzw[2], m.time_s[2])
+    assert s.rejected_frames == 1 and np.isfinite(first.power_w)
+    for f in range(3, 20):  # the stream goes on
+        out = s.push(m.positions_m[f] + np.array([0.06, 0.0, 0.0]), m.rotations_xyzw[f], m.time_s[f])
+    assert np.isfinite(out.power_w)
+
+
 def test_streaming_work_window():
     m, _, body = clip("007_12")
     s = StreamingMechanics(body, window_s=0.5)

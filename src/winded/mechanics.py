@@ -605,7 +605,8 @@ class StreamingMechanics:
         if self._last_v is not None:  # a pose cut (LIVE_CUT_M): the whole body off its course
             dev = (step - self._last_v * (t - self._last_t)).reshape(-1, 3)
             dev_m = float(np.sqrt(np.einsum("sc,sc,s->", dev, dev, self._mass_w)))
-            cut = dev_m > LIVE_CUT_M and dev_m > LIVE_CUT_RATIO * self._dev_mean
+            # no running mean yet (the third frame after a reset): the absolute test alone
+            cut = dev_m > LIVE_CUT_M and (self._dev_mean is None or dev_m > LIVE_CUT_RATIO * self._dev_mean)
         if cut or jump > GLITCH_M + MAX_SEGMENT_SPEED_M_S * (t - self._last_t):
             self._glitches += 1
             self.rejected_frames += 1
