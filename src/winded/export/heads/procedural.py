@@ -15,7 +15,7 @@ from winded.export.heads.types import _BROW, _IRIS, _LIP, _MOUTH_IN, _PUPIL, _SC
 # ---------------------------------------------------------------- procedural head
 
 PROCEDURAL_TARGETS = (
-    "jawOpen", "mouthClose", "mouthStretchLeft", "mouthStretchRight", "mouthUpperUpLeft",
+    "eyeBlinkLeft", "eyeBlinkRight", "jawOpen", "mouthClose", "mouthStretchLeft", "mouthStretchRight", "mouthUpperUpLeft",
     "mouthUpperUpRight", "mouthPressLeft", "mouthPressRight", "mouthRollLower", "mouthFunnel",
     "mouthPucker", "cheekPuff", "cheekSquintLeft", "cheekSquintRight", "eyeSquintLeft",
     "eyeSquintRight", "browDownLeft", "browDownRight",
@@ -31,6 +31,7 @@ _MOUTH_V, _MOUTH_HW = -0.44, 0.34
 _EYE_R = 0.0125  # eyeball radius, m (a human eyeball is about 24 mm across)
 _BROW_U, _BROW_V = 0.40, 0.27
 _JAW_MAX_RAD = np.radians(17.0)   # jawOpen = 1: about 17 degrees of jaw rotation, ~3 cm at the lips
+_JAW_CORNER = 0.5                # mouth-corner share of the jaw rotation (ICT FaceKit jawOpen: 0.38)
 _PIVOT = np.array([0.0, -0.005, -0.005])  # jaw hinge, near the ears (the temporomandibular joint)
 
 
@@ -275,6 +276,18 @@ def procedural_head(*, resolution: int = 1) -> Head:
         out[sl_shell] = shell(du, dv, dd) - neutral_shell
         return out
 
+    def lid_delta(side, du=0.0, dv=0.0):
+        """shell_delta that keeps the lids outside the eyeball (pushed out along the normal)."""
+        p = shell(du, dv)[:u0.size]
+        n = _ellipsoid(u0 + du, v0 + dv)[1]
+        q = p - eye_centres[side]
+        qn = np.einsum("ij,ij->i", q, n)
+        r2 = (_EYE_R + 0.0008) ** 2
+        qq = np.einsum("ij,ij->i", q, q)
+        disc = qn ** 2 - qq + r2
+        push = np.where((qq < r2) & (disc > 0) & (side * u0 > 0), -qn + np.sqrt(np.maximum(disc, 0)), 0.0)
+        return shell_delta(du, dv, push)
+
     sgn_u = np.sign(u0)
     mouth_region = _g(u0, _MOUTH_HW * 1.2) * _g(v0 - _MOUTH_V, 0.16)
     lips = _g(u0, _MOUTH_HW * 0.9) * _g(v0 - _MOUTH_V, 0.07)
@@ -289,7 +302,13 @@ def procedural_head(*, resolution: int = 1) -> Head:
     # so the chin never passes under the skin behind it and folds)
     z_n = neutral_shell[:u0.size, 2]
     under = np.where(v0 < -0.85, _smoothstep(-0.045, 0.045, z_n), 1.0)
-    w_jaw = np.where(lower, lateral * np.maximum(lip_profile * (au < _MOUTH_HW), ramp) * under, 0.0)
+    # the mouth corners follow the jaw part of the way (the ICT FaceKit's jawOpen drops its corners
+    # by 0.38 of the lower lip's drop): an oval opening, not a bowl under a still upper lip
+    # (below the lip line the weight does not fall off downward: skin under the corner never
+    # moves less than the corner, which would fold it)
+    corner_w = _JAW_CORNER * _g(au - _MOUTH_HW, 0.10) * np.where(lower, 1.0, _g(v0 - _MOUTH_V, 0.07))
+    w_jaw = np.where(lower, np.maximum(lateral * np.maximum(lip_profile * (au < _MOUTH_HW), ramp) * under, corner_w),
+                     corner_w)
     w_jaw = np.concatenate([w_jaw, [0.0, 0.0]])
 
     def rotate(points, angle):
@@ -304,49 +323,74 @@ def procedural_head(*, resolution: int = 1) -> Head:
     # skin facing down (under the jaw) follows the jaw down but not back, so it stretches
     # instead of folding over the skin behind it
     ny = np.concatenate([_ellipsoid(u0, v0)[1][:, 1], [-1.0, 1.0]])
-    jaw[sl_shell, 2] *= 1.0 - _smoothstep(0.15, 0.7, -ny)
+    # (only behind the chin: the chin itself goes down and back with the jaw, as on the ICT head)
+    jaw[sl_shell, 2] *= 1.0 - _smoothstep(0.15, 0.7, -ny) * (1.0 - 0.6 * _smoothstep(0.02, 0.075, neutral_shell[:, 2]))
     jaw[sl_cav] = rotate(cav_p, _JAW_MAX_RAD * cav_lower) - cav_p
 
     T = {}
     T["jawOpen"] = jaw
     # mouthClose: the lips close over an open jaw (used with jawOpen, mouthClose <= jawOpen):
     # the lower lip band undoes the jaw drop, the upper lip comes down a little
-    close_w = np.concatenate([np.where(lower, lip_profile * _g(v0 - _MOUTH_V, 0.09), 0.0), [0, 0]])
+    close_w = np.concatenate([_g(v0 - _MOUTH_V, 0.09) * np.maximum(np.where(lower, lip_profile, 0.0),
+                                                                     _g(au - _MOUTH_HW, 0.12)), [0, 0]])
     mc = np.zeros((V, 3))
-    mc[sl_shell] = -jaw[sl_shell] * close_w[:, None] * 0.8
+    mc[sl_shell] = -jaw[sl_shell] * close_w[:, None] * 0.9
     mc += shell_delta(dv=np.where(upper, -0.012 * lip_profile * _g(v0 - _MOUTH_V, 0.05), 0.0))
     T["mouthClose"] = mc
     for side, nm in ((1, "Left"), (-1, "Right")):
         corner = _g(u0 - side * _MOUTH_HW, 0.16) * _g(v0 - _MOUTH_V, 0.10)
         # AU20 lip stretcher: the corner is pulled sideways and a little down, lips flatten
         T["mouthStretch" + nm] = shell_delta(du=side * 0.12 * corner, dv=-0.025 * corner, dd=-0.003 * corner)
-        up = _g(u0 - side * 0.11, 0.12) * _g(v0 - _MOUTH_V - 0.02, 0.06) * upper
-        T["mouthUpperUp" + nm] = shell_delta(dv=0.040 * up, dd=0.001 * up)
-        half = _smoothstep(-0.05, 0.10, side * u0) * lips
-        # pressed lips: the lip band thins toward the lip line and flattens
-        T["mouthPress" + nm] = shell_delta(dv=-(v0 - _MOUTH_V) * 0.55 * half, dd=-0.003 * half)
-        cheek = _g(au - 0.52, 0.16) * _g(v0 + 0.10, 0.11) * (side * u0 > 0)
-        T["cheekSquint" + nm] = shell_delta(dv=0.035 * cheek, dd=0.002 * cheek)
-        # eye squint (AU7): the lower lid rises, the upper lid lowers a little
+        # AU10: the upper lip, the corner and the skin up to the nostril wing rise together
+        up = _g(u0 - side * 0.17, 0.20) * _g(v0 - _MOUTH_V - 0.12, 0.22) * upper
+        cheek_up = _g(au - 0.42, 0.14) * _g(v0 + 0.10, 0.10) * (side * u0 > 0)
+        T["mouthUpperUp" + nm] = shell_delta(du=side * (0.010 * up + 0.012 * cheek_up), dv=0.065 * up + 0.028 * cheek_up,
+                                             dd=0.002 * cheek_up)
+        half = _smoothstep(-0.15, 0.15, side * u0)
+        # pressed lips (AU24): the lower lip and the chin push up against a still upper lip, whose
+        # band thins a little; the corner goes up with the lower lip
+        press_lo = half * _g(u0, _MOUTH_HW * 1.1) * _smoothstep(_MOUTH_V + 0.02, _MOUTH_V - 0.03, v0) * _g(v0 - _MOUTH_V + 0.2, 0.3)
+        press_side = (_g(au - _MOUTH_HW, 0.10) * _g(v0 - _MOUTH_V, 0.07)
+                      + 0.7 * _g(au - 0.45, 0.15) * _g(v0 + 0.12, 0.14)) * (side * u0 > 0)
+        press_up = half * lips * upper
+        T["mouthPress" + nm] = shell_delta(dv=0.026 * press_lo + 0.016 * press_side - 0.25 * (v0 - _MOUTH_V) * press_up,
+                                           dd=0.0015 * press_lo * lips)
+        cheek = _g(au - 0.52, 0.16) * _g(v0 + 0.06, 0.13) * (side * u0 > 0)
+        T["cheekSquint" + nm] = shell_delta(dv=0.075 * cheek, dd=0.004 * cheek)
+        # eye squint (ARKit's, as the ICT FaceKit makes it): the lower lid rises and the cheek
+        # under it goes up and in; the upper lid stays (eyeBlink lowers it)
         r = almond(u0, v0, side)
+        du_eye = np.clip((u0 - side * _EYE_U) / _EYE_HW, -1, 1)
         # lids move most in the middle and not at the corners, where they meet (no crossing)
-        mid = np.clip(1 - ((u0 - side * _EYE_U) / _EYE_HW) ** 2, 0, 1) ** 1.5
+        mid = np.clip(1 - du_eye ** 2, 0, 1) ** 1.5
         near = _smoothstep(2.4, 1.0, r) * mid
-        dvs = np.where(v0 < _EYE_V, 0.55 * _EYE_HH, -0.18 * _EYE_HH) * near
-        T["eyeSquint" + nm] = shell_delta(dv=dvs)
-        brow = _g(au - _BROW_U, 0.20) * _g(v0 - _BROW_V - 0.02, 0.09) * (side * u0 > 0)
-        # AU4: brows down and drawn together
-        T["browDown" + nm] = shell_delta(du=-side * 0.035 * brow, dv=-0.060 * brow, dd=0.002 * brow)
-    T["mouthRollLower"] = shell_delta(dv=np.where(lower, (_MOUTH_V - v0) * 0.5 * lips + 0.004 * lips, 0.0),
-                                      dd=np.where(lower, -0.006 * lips, 0.0))
-    # funnel: lips forward and rounded open; pucker: lips forward, corners together, closed
+        under_eye = _g(au - _EYE_U - 0.03, 0.16) * _g(v0 - _EYE_V + 0.14, 0.08) * (side * u0 > 0)
+        T["eyeSquint" + nm] = lid_delta(side, du=-side * 0.012 * under_eye,
+                                        dv=np.where(v0 < _EYE_V, 0.45 * _EYE_HH * near, 0.0) + 0.012 * under_eye)
+        # eye blink: the upper lid margin comes down to the lower lid (the almond's height at each
+        # point of the opening), the skin above it following less and less
+        height = _EYE_HH * (1 - 0.25 * du_eye ** 2) * np.sqrt(np.clip(1 - du_eye ** 2, 0, 1))
+        lid_up = _smoothstep(-0.004, 0.004, v0 - _EYE_V - 0.012 * side * du_eye) * _smoothstep(2.4, 1.0, r) * (side * u0 > 0)
+        T["eyeBlink" + nm] = lid_delta(side, dv=-(1.0 + 0.6 * (1 - du_eye ** 2)) * height * lid_up)
+        brow = _g(au - _BROW_U, 0.24) * _g(v0 - _BROW_V - 0.02, 0.09) * (side * u0 > 0)
+        # AU4: brows down and drawn together, the outer part most (as on the ICT FaceKit head)
+        T["browDown" + nm] = shell_delta(du=-side * 0.070 * brow, dv=-0.050 * brow, dd=0.003 * brow)
+    # the lower lip rolls in: its band folds up toward the lip line and back into the mouth
+    roll = _g(u0, _MOUTH_HW * 0.9) * _g(v0 - _MOUTH_V, 0.10) * lower
+    T["mouthRollLower"] = shell_delta(dv=(_MOUTH_V - v0) * 0.75 * roll, dd=-0.010 * roll)
+    # funnel: lips forward and rounded open (the jaw drops a little); pucker: lips forward,
+    # corners together, closed
     T["mouthFunnel"] = shell_delta(du=-0.30 * u0 * mouth_region,
-                                   dv=np.where(lower, -0.028, 0.018) * lips * lip_profile,
-                                   dd=0.013 * mouth_region)
+                                   dv=np.where(lower, -0.045, 0.050) * lips * lip_profile,
+                                   dd=0.0105 * mouth_region) + 0.17 * jaw
     T["mouthPucker"] = shell_delta(du=-0.45 * u0 * mouth_region, dd=0.015 * mouth_region)
+    # puffed cheeks push the lips and the whole muzzle forward, the corners a little together
     puff = _g(au - 0.42, 0.22) * _g(v0 + 0.36, 0.16)
-    T["cheekPuff"] = shell_delta(du=0.02 * sgn_u * puff, dd=0.014 * puff)
-    inner = _g(au - 0.20, 0.16) * _g(v0 - _BROW_V - 0.02, 0.10)
+    muzzle = _g(u0, 0.40) * _g(v0 + 0.30, 0.26)
+    T["cheekPuff"] = shell_delta(du=-0.10 * u0 * muzzle, dv=0.025 * _g(u0, 0.4) * _g(v0 - _MOUTH_V, 0.10),
+                                 dd=0.014 * puff + 0.011 * muzzle)
+    # AU1 (+ a little AU2): the inner brows rise most, the outer brows a third as much
+    inner = (_g(au - 0.20, 0.16) + 0.3 * _g(au - 0.50, 0.14)) * _g(v0 - _BROW_V - 0.02, 0.10)
     T["browInnerUp"] = shell_delta(dv=0.065 * inner, du=0.01 * sgn_u * inner)
 
     # orient every triangle outward (away from its part's centre) so backface culling is right
@@ -367,9 +411,40 @@ def procedural_head(*, resolution: int = 1) -> Head:
     P, F, colors = P[used], remap[F], colors[used]
     V = len(P)
     targets = {name: T[name][used].astype(np.float32) for name in PROCEDURAL_TARGETS}
+    landmarks = {k: int(remap[v]) for k, v in _landmarks(u0, v0, below[:u0.size], used[:u0.size], slit, dup).items()}
     return Head(positions=P.astype(np.float32), normals=vertex_normals(P, F), indices=F.astype(np.uint32),
                 targets=targets, name="winded procedural head", source="winded.export.heads.procedural_head",
                 colors=colors.astype(np.float32),
-                info={"units": "m", "resolution": resolution, "vertices": int(V), "triangles": int(len(F))})
+                info={"units": "m", "resolution": resolution, "vertices": int(V), "triangles": int(len(F)),
+                      "landmarks": landmarks})
+
+
+def _landmarks(u0, v0, below, used, slit, dup):
+    """{iBUG 68-point index: shell vertex} for the points winded.export.heads.landmarks uses:
+    the vertex nearest each point's surface parameters (u, v), on the right lip for lip points."""
+    pts = {}
+    for side, outer, inner, up, lo in ((-1, 36, 39, (37, 38), (41, 40)), (1, 45, 42, (44, 43), (46, 47))):
+        # corners: the almond's ends (the outer corner a little higher, see almond()); lids at a
+        # third of the width from the middle (outer first)
+        pts[outer] = (side * (_EYE_U + _EYE_HW), _EYE_V + 0.012, None)
+        pts[inner] = (side * (_EYE_U - _EYE_HW), _EYE_V - 0.012, None)
+        for k, du in zip(up + lo, (1 / 3, -1 / 3, 1 / 3, -1 / 3)):
+            h = _EYE_HH * (1 - 0.25 * du * du) * (1 if k in up else -1)
+            pts[k] = (side * (_EYE_U + du * _EYE_HW), _EYE_V + 0.012 * du + h, None)
+    for k, u in ((21, -0.19), (22, 0.19), (18, -0.52), (25, 0.52)):
+        au = abs(u)
+        arc = _BROW_V + 0.035 * (1 - ((au - _BROW_U) / 0.2) ** 2) - 0.02 * (au > _BROW_U) * ((au - _BROW_U) / 0.2)
+        pts[k] = (u, arc, None)
+    pts.update({30: (0.0, -0.08, None), 33: (0.0, -0.21, None), 31: (-0.12, -0.12, None), 35: (0.12, -0.12, None),
+                8: (0.0, -0.86, None), 48: (-_MOUTH_HW, _MOUTH_V, None), 54: (_MOUTH_HW, _MOUTH_V, None),
+                51: (0.0, _MOUTH_V + 0.048, False), 57: (0.0, _MOUTH_V - 0.062, True)})
+    out = {}
+    for k, (u, v, lower) in pts.items():
+        ok = used & (np.ones_like(below) if lower is None else (below == lower))
+        dist = np.hypot((u0 - u) * np.cos(v), v0 - v)
+        out[k] = int(np.argmin(np.where(ok, dist, np.inf)))
+    mid = slit[np.argmin(np.abs(u0[slit]))]
+    out[62], out[66] = int(mid), int(dup[mid])      # the inner lip midpoints: upper, lower
+    return out
 
 
