@@ -45,7 +45,7 @@ PAGE = """<!doctype html><html><head><meta charset="utf-8">
  .label { position: absolute; width: __W__px; text-align: center; font-size: 19px; font-weight: bold; }
  .facts { position: absolute; width: __W__px; text-align: center; font-size: 12px; line-height: 1.35;
           color: #c9ccd3; white-space: pre; }
- .row { position: absolute; left: 6px; font-size: 12px; color: #8c9099; }
+ .row { position: absolute; left: 10px; font-size: 14px; color: #aeb2ba; }
  #title { position: absolute; left: 0; bottom: 4px; width: __TW__px; text-align: center; font-size: 12px; color: #8c9099; }
 </style>
 <script type="importmap">{"imports": {"three": "./three/build/three.module.js",
@@ -85,7 +85,7 @@ for (let r = 0; r < cfg.rows.length; r++) {
   const c = row.center;
   cam.position.set(c[0] + row.dist * Math.sin(cfg.yaw) * 0.35, c[1] + 0.01 * row.dist, c[2] + row.dist);
   cam.lookAt(c[0], c[1], c[2]);
-  const y0 = cfg.top + r * (cfg.VH + cfg.gap);
+  const y0 = cfg.top + cfg.head + r * (cfg.VH + cfg.gap + cfg.head);
   for (let i = 0; i < cfg.shots.length; i++) {
     mixer.setTime(i);
     // viewport y counts from the bottom of the canvas
@@ -94,7 +94,7 @@ for (let r = 0; r < cfg.rows.length; r++) {
     renderer.render(scene, cam);
     text('facts', i * cfg.W, y0 + cfg.VH - 2, row.facts[i]);
   }
-  text('row', 0, y0 + 4, row.label);
+  text('row', 0, y0 - cfg.head + 2, row.label);
 }
 for (let i = 0; i < cfg.shots.length; i++) text('label', i * cfg.W, 8, cfg.shots[i]);
 const title = document.createElement('div'); title.id = 'title'; title.textContent = cfg.title; views.appendChild(title);
@@ -173,6 +173,7 @@ def render(moments, heads, out: Path, *, title: str, yaw: float = 0.3) -> dict:
     from winded.export.atomic import atomic_path
     from winded.export.curves import arkit_columns
     from winded.export.gltf import write_glb
+    from winded.export.heads.landmarks import landmark_points
 
     vendor = Path(winded.__file__).parent / "preview" / "static" / "vendor" / "three"
     if not (vendor / "build" / "three.module.js").is_file():
@@ -184,20 +185,20 @@ def render(moments, heads, out: Path, *, title: str, yaw: float = 0.3) -> dict:
         rows_w.append(dict(zip(names, w[i])))
     names = list(rows_w[0])
     weights = np.array([[r.get(n, 0.0) for n in names] for r in rows_w])
-    VH, gap, top = H - 70, 64, 36
-    TH = top + len(heads) * (VH + gap) + 18
-    cfg = {"W": W, "VH": VH, "gap": gap, "top": top, "TW": W * len(moments), "TH": TH, "yaw": yaw, "title": title,
+    VH, gap, top, head_h = H - 70, 58, 34, 20
+    TH = top + len(heads) * (VH + gap + head_h) + 18
+    cfg = {"W": W, "VH": VH, "gap": gap, "top": top, "head": head_h, "TW": W * len(moments), "TH": TH, "yaw": yaw, "title": title,
            "shots": labels, "rows": []}
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         for k, (label, head) in enumerate(heads):
             write_glb(folder / f"head{k}.glb", head, names, np.arange(len(moments), dtype=float), weights)
-            p = head.positions
-            # frame the face: from the brows to the chin, centred on the nose (landmarks if any)
-            lo, hi = np.percentile(p, 2, axis=0), np.percentile(p, 98, axis=0)
-            height = hi[1] - lo[1]
-            centre = [0.0, float(lo[1] + 0.47 * height), float(hi[2])]
-            cfg["rows"].append({"glb": f"head{k}.glb", "label": label, "center": centre, "dist": float(3.2 * 0.62 * height),
+            # frame the face on its landmarks: from above the brows to below the chin
+            lm = landmark_points(head)
+            brow, chin = 0.5 * (lm[21] + lm[22]), lm[8]
+            span = float(brow[1] - chin[1])
+            centre = [0.0, float(chin[1] + 0.47 * span), float(lm[30][2])]
+            cfg["rows"].append({"glb": f"head{k}.glb", "label": label, "center": centre, "dist": float(3.9 * span),
                                 "facts": [_facts(t, i) for _, t, i in moments]})
         html = (PAGE.replace("__CFG__", json.dumps(cfg)).replace("__TW__", str(cfg["TW"])).replace("__TH__", str(TH))
                 .replace("__W__", str(W)))

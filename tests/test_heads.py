@@ -106,8 +106,10 @@ def test_targets_move_the_way_their_names_say(head):
     sel, d = _moved(head, "mouthPucker")
     assert d[sel, 2].mean() > 0.004                                         # lips forward
     assert np.mean(d[sel, 0] * np.sign(p[sel, 0])) < -0.001                 # corners together
-    sel, d = _moved(head, "mouthFunnel")
-    assert d[sel, 2].mean() > 0.004
+    # the funnel's lips go forward (the jaw drops a little with it, as on the ICT FaceKit head)
+    from winded.export.heads.landmarks import region_motion
+    m = region_motion(head, head.targets["mouthFunnel"])
+    assert m["upperLip"][2] > 0.004 and m["lowerLip"][2] > 0.004
     sel, d = _moved(head, "mouthRollLower")
     assert d[sel, 2].mean() < -0.001                                         # lower lip rolls in
     # mouthClose closes the lips over an open jaw: the lip gap shrinks

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from winded.errors import InputError
-from winded.retarget import (ARKIT_NAMES, DEFAULT_ARKIT_MAPPING, apply_mapping, canonical_arkit_name, load_mapping,
+from winded.retarget import (ARKIT_NAMES, BROW_GAIN, DEFAULT_ARKIT_MAPPING, apply_mapping, canonical_arkit_name, load_mapping,
                              to_arkit, to_facs)
 
 # Live Link Face CSV header (PascalCase, its own column order), as recorded by the iOS app
@@ -54,7 +54,7 @@ def test_to_arkit_follows_the_design_table():
     c = np.array([[0.8, 0.0, 0.0, 0.0],    # stretch
                   [0.0, 0.6, 0.0, 0.0],    # open
                   [0.0, 0.0, 0.7, 0.0],    # squint
-                  [0.0, 0.0, 0.0, 0.5],    # brows lowered (effort)
+                  [0.0, 0.0, 0.0, 0.3],    # brows lowered (effort)
                   [0.0, 0.0, 0.0, -0.4]])  # brows raised (fatigue)
     W = to_arkit(c, {})
     assert W.shape == (5, 52) and W.min() >= 0 and W.max() <= 1
@@ -63,8 +63,13 @@ def test_to_arkit_follows_the_design_table():
     assert _col(W, "jawOpen")[1] == pytest.approx(0.6)
     assert _col(W, "eyeSquintLeft")[2] == _col(W, "eyeSquintRight")[2] == pytest.approx(0.7)
     assert 0 < _col(W, "cheekSquintLeft")[2] < 0.7
-    assert _col(W, "browDownLeft")[3] == pytest.approx(0.5) and _col(W, "browInnerUp")[3] == 0
-    assert _col(W, "browInnerUp")[4] == pytest.approx(0.4) and _col(W, "browDownLeft")[4] == 0
+    assert 0 < _col(W, "eyeBlinkLeft")[2] == _col(W, "eyeBlinkRight")[2] < 0.35   # the upper lid's part of AU7
+    # brows with their gain (ARKit's browDown moves the ICT FaceKit's brows 2.3 mm at 1): +0.3 -> 0.6
+    assert _col(W, "browDownLeft")[3] == pytest.approx(0.3 * BROW_GAIN) and _col(W, "browInnerUp")[3] == 0
+    assert 0 < _col(W, "noseSneerLeft")[3] < _col(W, "browDownLeft")[3]           # AU9 with effort only
+    assert _col(W, "browInnerUp")[4] == pytest.approx(min(1.0, 0.4 * BROW_GAIN)) and _col(W, "browDownLeft")[4] == 0
+    assert _col(W, "noseSneerLeft")[4] == 0
+    assert to_arkit(np.array([[0, 0, 0, 1.0]]))[0].max() == 1.0                   # clipped
     # each row lights only its own shapes
     assert np.count_nonzero(W[1]) == 1
 
@@ -91,7 +96,8 @@ def test_to_facs_action_units():
     c = np.array([[0.6, 0.9, 0.5, 0.4], [0.0, 0.0, 0.0, -0.7]])
     au = to_facs(c, {"breath_puff": np.array([0.0, 1.0]), "gulp": np.zeros(2)})
     assert au["AU20"][0] == pytest.approx(0.6) and au["AU7"][0] == pytest.approx(0.5)
-    assert au["AU4"][0] == pytest.approx(0.4) and au["AU1"][1] == pytest.approx(0.7)
+    assert au["AU4"][0] == pytest.approx(min(1.0, 0.4 * BROW_GAIN)) and au["AU1"][1] == pytest.approx(min(1.0, 0.7 * BROW_GAIN))
+    assert au["AU9"][0] > 0 and au["AU9"][1] == 0 and au["AU43"][0] > 0
     assert au["AU27"][0] > 0 and au["AU27"][1] == 0           # wide opening only
     assert au["AU34"][1] == pytest.approx(1.0) and au["AU34"][0] == 0
     assert all(v.shape == (2,) and v.min() >= 0 and v.max() <= 1 for v in au.values())

@@ -50,16 +50,32 @@ COMPONENTS = ("mouth_stretch", "mouth_open", "eye_squint", "brows")  # = winded.
 SOURCES = COMPONENTS + ("brows_down", "brows_up", "breath_puff", "gulp", "breath_cycle")
 
 # DESIGN.md section 2 table.  Primary targets weigh 1; the secondary shapes the table lists
-# ("+ some mouthUpperUp", "+ cheekSquint") and the event shapes are winded's choices.
+# ("+ some mouthUpperUp", "+ cheekSquint") and the event shapes are winded's choices, and so are
+# the strain shapes and the brow gain below (measured on the deformed ICT FaceKit and procedural
+# heads, docs/expression.md "Reading as effort", tests/test_face_semantics.py):
+# - eye_squint also lowers the upper lid (eyeBlink 0.3): ARKit's eyeSquint (the ICT FaceKit's)
+#   raises only the lower lid, while a lid tightener (AU7) narrows the eye from both sides;
+#   with it the eye opening shrinks by 45-50 % at squint 0.85 (a third without).
+# - brows drive their shapes with a gain of 2 (clipped to 1): browDown = 1 lowers the ICT
+#   FaceKit's brows by only 2.3 mm, so brows = +0.3 (a hard run) moved them 0.7 mm, below what a
+#   viewer sees; with the gain, 1.4 mm at +0.3 and the full shape from +0.5 (and browInnerUp
+#   likewise for the fatigue side).
+# - brows_down (effort beats fatigue: a burst) adds noseSneer 0.5: the nose wrinkler (AU9) of
+#   the strain and pain face (Prkachin 1992: AU4, AU6/7, AU9/10, AU43) that also pulls the inner
+#   brows down; it never appears with brows < 0, so the breathless recovery face keeps a
+#   smooth nose and raised brows.
+BROW_GAIN = 2.0
 DEFAULT_ARKIT_MAPPING = {
     "mouth_stretch": [("mouthStretchLeft", 1.0), ("mouthStretchRight", 1.0),
                       ("mouthUpperUpLeft", 0.3), ("mouthUpperUpRight", 0.3)],
     "mouth_open": [("jawOpen", 1.0)],
     "breath_cycle": [("jawOpen", 1.0)],
     "eye_squint": [("eyeSquintLeft", 1.0), ("eyeSquintRight", 1.0),
-                   ("cheekSquintLeft", 0.5), ("cheekSquintRight", 0.5)],
-    "brows_down": [("browDownLeft", 1.0), ("browDownRight", 1.0)],
-    "brows_up": [("browInnerUp", 1.0)],
+                   ("cheekSquintLeft", 0.5), ("cheekSquintRight", 0.5),
+                   ("eyeBlinkLeft", 0.3), ("eyeBlinkRight", 0.3)],
+    "brows_down": [("browDownLeft", BROW_GAIN), ("browDownRight", BROW_GAIN),
+                   ("noseSneerLeft", 0.5), ("noseSneerRight", 0.5)],
+    "brows_up": [("browInnerUp", BROW_GAIN)],
     "breath_puff": [("cheekPuff", 1.0), ("mouthFunnel", 0.6), ("mouthPucker", 0.3)],
     "gulp": [("mouthPressLeft", 0.8), ("mouthPressRight", 0.8), ("mouthRollLower", 0.5), ("mouthClose", 0.5)],
 }
@@ -67,13 +83,14 @@ GULP_JAW_CLOSE = 0.8
 """A swallow closes the jaw: jawOpen is multiplied by (1 - 0.8 x gulp)."""
 
 # FACS (Ekman & Friesen 1978) action units; AD 80 is FACS's 'swallow' code.
+# The same choices as the ARKit table: AU43 (eyes closing) for eyeBlink, the brow gain, AU9.
 DEFAULT_FACS_MAPPING = {
     "mouth_stretch": [("AU20", 1.0), ("AU10", 0.3)],
     "mouth_open": [("AU26", 1.0)],
     "breath_cycle": [("AU26", 1.0)],
-    "eye_squint": [("AU7", 1.0), ("AU6", 0.5)],
-    "brows_down": [("AU4", 1.0)],
-    "brows_up": [("AU1", 1.0)],
+    "eye_squint": [("AU7", 1.0), ("AU6", 0.5), ("AU43", 0.3)],
+    "brows_down": [("AU4", BROW_GAIN), ("AU9", 0.5)],
+    "brows_up": [("AU1", BROW_GAIN)],
     "breath_puff": [("AU34", 1.0), ("AU22", 0.6), ("AU18", 0.3)],
     "gulp": [("AU24", 0.8), ("AU28", 0.5), ("AD80", 1.0)],
 }
@@ -188,7 +205,8 @@ _ARKIT_W = _arkit_matrix()
 def to_facs(components, events=None, breath_cycle=None) -> dict:
     """FACS action-unit intensities, {AU code: (F,) 0..1}: AU20 lip stretcher, AU26 jaw drop,
     AU25 lips part, AU27 mouth stretch (wide jaw, openings above 0.6), AU7 lid tightener,
-    AU6 cheek raiser, AU4 brow lowerer, AU1 inner brow raiser, AU34 puff, AU22 funneler,
+    AU6 cheek raiser, AU43 eyes closing, AU4 brow lowerer, AU9 nose wrinkler, AU1 inner brow
+    raiser, AU34 puff, AU22 funneler,
     AU18 pucker, AU24 lip pressor, AU28 lip suck, AD80 swallow.  With leading axes (N, F, 4):
     {AU: (N, F)}."""
     src, shape = _sources(components, events, breath_cycle)

@@ -169,15 +169,19 @@ def face_measures(head, positions, regs=None, lms=None) -> dict[str, float]:
     corner_rise_{L,R}: mouth corner height minus the upper-lip midpoint's (a smile raises it);
     lip_aperture: inner lip midpoints apart; eye_aperture_{L,R}: upper minus lower lid margin height
     (landmark vertices 37, 38 - 41, 40 and 43, 44 - 47, 46);
-    brow_{L,R}: mean height of the inner and outer brow regions."""
+    brow_{L,R}: mean height of the inner and outer brow regions; cheek_{L,R}: cheek height;
+    mouth_width: the corners apart (stretched lips widen it)."""
     regs = regions(head) if regs is None else regs
     lm = landmark_vertices(head) if lms is None else lms
     p = np.asarray(positions, dtype=np.float64)
     y = {k: p[v, 1].mean() for k, v in regs.items()}
-    out = {"lip_aperture": float(np.linalg.norm(p[lm[62]] - p[lm[66]]))}
+    c = {k: p[v].mean(0) for k, v in regs.items() if k.startswith("mouthCorner")}
+    out = {"lip_aperture": float(np.linalg.norm(p[lm[62]] - p[lm[66]])),
+           "mouth_width": float(np.linalg.norm(c["mouthCornerL"] - c["mouthCornerR"]))}
     for s, lids in (("L", (43, 44, 47, 46)), ("R", (38, 37, 40, 41))):
         out["corner_rise_" + s] = float(y["mouthCorner" + s] - y["upperLip"])
         out["eye_aperture_" + s] = float(np.mean([p[lm[i], 1] for i in lids[:2]]) - np.mean([p[lm[i], 1] for i in lids[2:]]))
         out["brow_" + s] = float(0.5 * (y["browInner" + s] + y["browOuter" + s]))
+        out["cheek_" + s] = float(y["cheek" + s])
     return out
 

@@ -18,7 +18,7 @@ PROCEDURAL_TARGETS = (
     "eyeBlinkLeft", "eyeBlinkRight", "jawOpen", "mouthClose", "mouthStretchLeft", "mouthStretchRight", "mouthUpperUpLeft",
     "mouthUpperUpRight", "mouthPressLeft", "mouthPressRight", "mouthRollLower", "mouthFunnel",
     "mouthPucker", "cheekPuff", "cheekSquintLeft", "cheekSquintRight", "eyeSquintLeft",
-    "eyeSquintRight", "browDownLeft", "browDownRight",
+    "eyeSquintRight", "browDownLeft", "browDownRight", "noseSneerLeft", "noseSneerRight",
     "browInnerUp",
 )
 
@@ -225,8 +225,11 @@ def procedural_head(*, resolution: int = 1) -> Head:
     cav_p, cav_f, cav_d = sphere(cav_c, np.array([0.036, 0.021, 0.030]), 32, 20)
     cav_col = np.tile(_MOUTH_IN, (len(cav_p), 1))
     front = cav_d[:, 2] > 0.35
-    cav_col[front & (cav_d[:, 1] > 0.12) & (cav_d[:, 1] < 0.55)] = _TEETH    # upper teeth
-    cav_col[front & (cav_d[:, 1] < -0.25) & (cav_d[:, 1] > -0.6)] = _TEETH  # lower teeth
+    # teeth: the edges of the upper row just below the upper lip and of the lower row above the
+    # lower lip, narrow bands (an open panting mouth shows them little; a wide white band under
+    # a still upper lip reads as a grin)
+    cav_col[front & (cav_d[:, 1] > 0.30) & (cav_d[:, 1] < 0.55)] = _TEETH    # upper teeth
+    cav_col[front & (cav_d[:, 1] < -0.40) & (cav_d[:, 1] > -0.6)] = _TEETH  # lower teeth
     cav_lower = np.clip(-cav_d[:, 1] * 3 + 0.5, 0, 1)  # how much of each cavity vertex rides the jaw
 
     # eyeballs: latitude rings around the gaze axis, with rings on the pupil and iris edges so
@@ -331,10 +334,10 @@ def procedural_head(*, resolution: int = 1) -> Head:
     T["jawOpen"] = jaw
     # mouthClose: the lips close over an open jaw (used with jawOpen, mouthClose <= jawOpen):
     # the lower lip band undoes the jaw drop, the upper lip comes down a little
-    close_w = np.concatenate([_g(v0 - _MOUTH_V, 0.09) * np.maximum(np.where(lower, lip_profile, 0.0),
+    close_w = np.concatenate([_g(v0 - _MOUTH_V, 0.16) * np.maximum(np.where(lower, lip_profile, 0.0),
                                                                      _g(au - _MOUTH_HW, 0.12)), [0, 0]])
     mc = np.zeros((V, 3))
-    mc[sl_shell] = -jaw[sl_shell] * close_w[:, None] * 0.9
+    mc[sl_shell] = -jaw[sl_shell] * close_w[:, None] * 0.95
     mc += shell_delta(dv=np.where(upper, -0.012 * lip_profile * _g(v0 - _MOUTH_V, 0.05), 0.0))
     T["mouthClose"] = mc
     for side, nm in ((1, "Left"), (-1, "Right")):
@@ -346,6 +349,14 @@ def procedural_head(*, resolution: int = 1) -> Head:
         cheek_up = _g(au - 0.42, 0.14) * _g(v0 + 0.10, 0.10) * (side * u0 > 0)
         T["mouthUpperUp" + nm] = shell_delta(du=side * (0.010 * up + 0.012 * cheek_up), dv=0.065 * up + 0.028 * cheek_up,
                                              dd=0.002 * cheek_up)
+        # AU9 nose wrinkler (the ICT FaceKit's noseSneer): the nostril wing, the cheek beside the
+        # nose, the upper lip and the corner rise together, and the inner brow is pulled down
+        sneer_cheek = _g(au - 0.32, 0.20) * _g(v0 + 0.10, 0.12) * (side * u0 > 0)
+        sneer_corner = _g(au - _MOUTH_HW, 0.10) * _g(v0 - _MOUTH_V, 0.08) * (side * u0 > 0)
+        sneer_brow = _g(au - 0.20, 0.14) * _g(v0 - _BROW_V, 0.10) * _smoothstep(-0.1, 0.1, side * u0)
+        T["noseSneer" + nm] = shell_delta(du=side * 0.010 * up - side * 0.012 * sneer_cheek - side * 0.004 * sneer_brow,
+                                          dv=0.080 * up + 0.060 * sneer_cheek + 0.035 * sneer_corner - 0.026 * sneer_brow,
+                                          dd=0.003 * sneer_cheek)
         half = _smoothstep(-0.15, 0.15, side * u0)
         # pressed lips (AU24): the lower lip and the chin push up against a still upper lip, whose
         # band thins a little; the corner goes up with the lower lip
