@@ -166,7 +166,8 @@ def _facts(table, i: int) -> str:
 
 
 def render(moments, heads, out: Path, *, title: str, yaw: float = 0.3) -> dict:
-    """heads: [(row label, Head)].  Writes the strip PNG atomically."""
+    """heads: [(row label, Head, framing)], framing = (height of the view's centre between the chin
+    and the brows as a fraction, camera distance in chin-to-brow spans).  Writes the PNG atomically."""
     from playwright.sync_api import sync_playwright
 
     import winded
@@ -191,14 +192,14 @@ def render(moments, heads, out: Path, *, title: str, yaw: float = 0.3) -> dict:
            "shots": labels, "rows": []}
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        for k, (label, head) in enumerate(heads):
+        for k, (label, head, (up, dist)) in enumerate(heads):
             write_glb(folder / f"head{k}.glb", head, names, np.arange(len(moments), dtype=float), weights)
             # frame the face on its landmarks: from above the brows to below the chin
             lm = landmark_points(head)
             brow, chin = 0.5 * (lm[21] + lm[22]), lm[8]
             span = float(brow[1] - chin[1])
-            centre = [0.0, float(chin[1] + 0.47 * span), float(lm[30][2])]
-            cfg["rows"].append({"glb": f"head{k}.glb", "label": label, "center": centre, "dist": float(3.9 * span),
+            centre = [0.0, float(chin[1] + up * span), float(lm[30][2])]
+            cfg["rows"].append({"glb": f"head{k}.glb", "label": label, "center": centre, "dist": float(dist * span),
                                 "facts": [_facts(t, i) for _, t, i in moments]})
         html = (PAGE.replace("__CFG__", json.dumps(cfg)).replace("__TW__", str(cfg["TW"])).replace("__TH__", str(TH))
                 .replace("__W__", str(W)))
@@ -242,9 +243,10 @@ def main(argv=None) -> int:
     heads = []
     for which in a.head or ["ict", "procedural"]:
         if which == "ict":
-            heads.append(("ICT FaceKit head (MIT, USC ICT)", load_head(ICT_HEAD)))
+            heads.append(("ICT FaceKit head (MIT, USC ICT)", load_head(ICT_HEAD), (0.47, 3.9)))
         else:
-            heads.append(("winded's procedural head", procedural_head(resolution=2)))
+            # its chin landmark sits under the jaw's curve, lower in the face than the ICT's
+            heads.append(("winded's procedural head", procedural_head(resolution=2), (0.62, 3.9)))
     title = (f"driven by winded, default character: the built-in workout ({', '.join(f'{n} {d:g} s' for n, d in plan)}); "
              f"the lift: CMU 02_06 with {LIFT_LOAD_KG:g} kg in each hand")
     t1 = time.perf_counter()

@@ -223,7 +223,9 @@ def procedural_head(*, resolution: int = 1) -> Head:
     mouth_front, _ = _ellipsoid(np.array([0.0]), np.array([_MOUTH_V]))
     cav_c = mouth_front[0] + np.array([0.0, -0.004, -0.040])
     cav_p, cav_f, cav_d = sphere(cav_c, np.array([0.036, 0.021, 0.030]), 32, 20)
-    cav_col = np.tile(_MOUTH_IN, (len(cav_p), 1))
+    # the inside is darkest in the middle of the opening (the throat's shadow), so an open mouth
+    # reads as a hole, not as a lit red bulge
+    cav_col = _MOUTH_IN * np.clip(0.3 + 1.4 * np.abs(cav_d[:, 1]), 0.3, 1.0)[:, None]
     front = cav_d[:, 2] > 0.35
     # teeth: the edges of the upper row just below the upper lip and of the lower row above the
     # lower lip, narrow bands (an open panting mouth shows them little; a wide white band under
