@@ -6,6 +6,7 @@ face stage alone over long sessions (events fire: identical times) with the rule
 learned engine, and the heart step with measured and steered NHR.  Every output within 1e-6."""
 from __future__ import annotations
 
+import ctypes
 import math
 
 import numpy as np
@@ -262,3 +263,23 @@ def test_heart_step_with_measured_and_steered_nhr_equals_python(model):
                         ("respiration_rate_bpm", fr.respiration_rate_bpm), ("fatigue", fr.fatigue),
                         ("epoc_ml_kg", fr.epoc_ml_kg), ("energy_kcal", fr.energy_kcal)):
             assert abs(float(a[0]) - getattr(f, name)) <= TOL, (i, name, float(a[0]), getattr(f, name))
+
+
+def test_facs_of_a_frame_equals_python(lib, rng):
+    """winded_facs (the C table) against winded.retarget.to_facs on random components, events
+    and breathing cycles, every action unit by name."""
+    from winded.retarget import to_facs
+
+    c = np.column_stack([rng.uniform(0, 1, (200, 3)), rng.uniform(-1, 1, 200)])
+    ev = {"breath_puff": rng.uniform(0, 1, 200), "gulp": rng.uniform(0, 1, 200)}
+    cycle = rng.uniform(0, 0.4, 200)
+    py = to_facs(c, ev, cycle)
+    names = [lib.winded_facs_name(i).decode() for i in range(native.N_FACS)]
+    assert sorted(names) == sorted(py)
+    f, out = native.Frame(), np.zeros(native.N_FACS)
+    for k in range(len(c)):
+        f.components[:] = list(c[k])
+        f.breath_puff, f.gulp, f.breath_cycle = ev["breath_puff"][k], ev["gulp"][k], cycle[k]
+        assert lib.winded_facs(ctypes.byref(f), out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), native.N_FACS) == 0
+        for i, n in enumerate(names):
+            assert abs(out[i] - py[n][k]) <= TOL, (n, k)

@@ -38,7 +38,7 @@ extern "C" {
 #define WINDED_N_BONES 55      /* Unity HumanBodyBones (winded's canonical bones) */
 #define WINDED_N_COMPONENTS 4  /* mouth_stretch, mouth_open, eye_squint, brows */
 #define WINDED_N_ARKIT 52      /* ARKit blend shapes in Apple's order */
-#define WINDED_N_FACS 15       /* action units, winded_facs_name() */
+#define WINDED_N_FACS 17       /* action units, winded_facs_name() */
 #define WINDED_ERROR_LEN 256
 
 enum winded_status {

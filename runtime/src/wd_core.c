@@ -494,7 +494,9 @@ void wd_expression_push(wd_expression *x, double power_w, const double regions[4
 enum { A_JAW_OPEN = 17, A_MOUTH_CLOSE = 18, A_FUNNEL = 19, A_PUCKER = 20, A_STRETCH_L = 29, A_STRETCH_R = 30,
        A_ROLL_LOWER = 31, A_PRESS_L = 35, A_PRESS_R = 36, A_UPPER_UP_L = 39, A_UPPER_UP_R = 40, A_BROW_DOWN_L = 41,
        A_BROW_DOWN_R = 42, A_BROW_INNER_UP = 43, A_CHEEK_PUFF = 46, A_CHEEK_SQUINT_L = 47, A_CHEEK_SQUINT_R = 48,
-       A_EYE_SQUINT_L = 5, A_EYE_SQUINT_R = 12 };
+       A_EYE_SQUINT_L = 5, A_EYE_SQUINT_R = 12, A_EYE_BLINK_L = 0, A_EYE_BLINK_R = 7, A_NOSE_SNEER_L = 49,
+       A_NOSE_SNEER_R = 50 };
+#define BROW_GAIN 2.0 /* winded.retarget.BROW_GAIN */
 
 void wd_to_arkit(const double c[4], double puff, double gulp, double breath, double out[52])
 {
@@ -510,9 +512,13 @@ void wd_to_arkit(const double c[4], double puff, double gulp, double breath, dou
     out[A_EYE_SQUINT_R] = c[2] * 1.0;
     out[A_CHEEK_SQUINT_L] = c[2] * 0.5;
     out[A_CHEEK_SQUINT_R] = c[2] * 0.5;
-    out[A_BROW_DOWN_L] = bd * 1.0;
-    out[A_BROW_DOWN_R] = bd * 1.0;
-    out[A_BROW_INNER_UP] = bu * 1.0;
+    out[A_EYE_BLINK_L] = c[2] * 0.3;
+    out[A_EYE_BLINK_R] = c[2] * 0.3;
+    out[A_BROW_DOWN_L] = bd * BROW_GAIN;
+    out[A_BROW_DOWN_R] = bd * BROW_GAIN;
+    out[A_NOSE_SNEER_L] = bd * 0.5;
+    out[A_NOSE_SNEER_R] = bd * 0.5;
+    out[A_BROW_INNER_UP] = bu * BROW_GAIN;
     out[A_CHEEK_PUFF] = puff * 1.0;
     out[A_FUNNEL] = puff * 0.6;
     out[A_PUCKER] = puff * 0.3;
@@ -525,8 +531,9 @@ void wd_to_arkit(const double c[4], double puff, double gulp, double breath, dou
     out[A_MOUTH_CLOSE] = fmin(out[A_MOUTH_CLOSE], out[A_JAW_OPEN]);
 }
 
-static const char *const FACS_NAMES[WINDED_N_FACS] = {"AU20", "AU10", "AU26", "AU7", "AU6", "AU4", "AU1", "AU34",
-                                                      "AU22", "AU18", "AU24", "AU28", "AD80", "AU27", "AU25"};
+static const char *const FACS_NAMES[WINDED_N_FACS] = {"AU20", "AU10", "AU26", "AU7",  "AU6",  "AU43",
+                                                      "AU4",  "AU9",  "AU1",  "AU34", "AU22", "AU18",
+                                                      "AU24", "AU28", "AD80", "AU27", "AU25"};
 
 const char *winded_facs_name(int i) { return i >= 0 && i < WINDED_N_FACS ? FACS_NAMES[i] : NULL; }
 
@@ -535,13 +542,14 @@ int winded_facs(const winded_frame *f, double *out, int n_out)
     if (!f || !out || n_out < WINDED_N_FACS) return WINDED_ERR_ARGUMENT;
     const double *c = f->components;
     double bd = fmax(c[3], 0.0), bu = fmax(-c[3], 0.0);
-    double v[15] = {c[0] * 1.0, c[0] * 0.3, c[1] * 1.0 + f->breath_cycle * 1.0, c[2] * 1.0, c[2] * 0.5, bd * 1.0,
-                    bu * 1.0, f->breath_puff * 1.0, f->breath_puff * 0.6, f->breath_puff * 0.3, f->gulp * 0.8,
-                    f->gulp * 0.5, f->gulp * 1.0, 0, 0};
+    double v[WINDED_N_FACS] = {c[0] * 1.0, c[0] * 0.3, c[1] * 1.0 + f->breath_cycle * 1.0, c[2] * 1.0, c[2] * 0.5,
+                               c[2] * 0.3, bd * BROW_GAIN, bd * 0.5, bu * BROW_GAIN, f->breath_puff * 1.0,
+                               f->breath_puff * 0.6, f->breath_puff * 0.3, f->gulp * 0.8, f->gulp * 0.5, f->gulp * 1.0,
+                               0, 0};
     double jaw = wd_clip(c[1] + f->breath_cycle, 0.0, 1.0);
-    for (int i = 0; i < 13; i++) v[i] = wd_clip(v[i], 0.0, 1.0);
-    v[13] = wd_clip((jaw - 0.6) / 0.4, 0.0, 1.0);
-    v[14] = wd_clip(jaw * 5.0, 0.0, 1.0);
+    for (int i = 0; i < WINDED_N_FACS - 2; i++) v[i] = wd_clip(v[i], 0.0, 1.0);
+    v[WINDED_N_FACS - 2] = wd_clip((jaw - 0.6) / 0.4, 0.0, 1.0); /* AU27 */
+    v[WINDED_N_FACS - 1] = wd_clip(jaw * 5.0, 0.0, 1.0);          /* AU25 */
     memcpy(out, v, sizeof v);
     return WINDED_OK;
 }

@@ -32,7 +32,7 @@ from winded.errors import InputError, ParameterError
 RUNTIME_DIR = Path(__file__).resolve().parents[2] / "runtime"
 DEFAULT_BUILD_DIR = RUNTIME_DIR / "build"
 LIB_NAME = "libwinded.so"
-N_BONES, N_ARKIT, N_FACS = 55, 52, 15
+N_BONES, N_ARKIT, N_FACS = 55, 52, 17
 SOURCES = ("mouth_stretch", "mouth_open", "eye_squint", "brows", "brows_down", "brows_up", "breath_puff", "gulp",
            "breath_cycle")
 FACE_MODEL_MAGIC = b"WDFACE\0\0"
