@@ -106,7 +106,7 @@ def main() -> None:
                                     stage=tmp / "crowd", formats=[], n_workers=2,
                                     worker_peak_rss_mb=rss)
         dt = time.perf_counter() - t0
-        print(f"crowd of {len(rows):,} members x 20 loops of 002_03 (~28 s at 120 fps), 2 workers: {dt:.1f} s "
+        print(f"crowd of {len(rows):,} members x 20 loops of 002_03 (~29 s at 60 fps), 2 workers: {dt:.1f} s "
               f"({len(rows) / dt:,.0f} members/s); peak RSS per worker "
               f"{', '.join(f'{v:.0f}' for v in rss.values())} MB, this process "
               f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB; {load()}")
