@@ -53,22 +53,13 @@ def _unique(names: list[str]) -> list[str]:
     return out
 
 
-def _int_field(text: str, where: str, what: str, lo: int, hi: int) -> int:
+def _number_field(text: str, where: str, what: str, lo: float, hi: float, kind=float):
+    """`kind(text)` within [lo, hi] (NaN refused), or InputError naming the place and field."""
     try:
-        v = int(text)
+        v = kind(text)
     except ValueError:
-        raise InputError(f"{where}: {what} must be a whole number, got {text!r}") from None
+        raise InputError(f"{where}: {what} must be {'a whole number' if kind is int else 'a number'}, got {text!r}") from None
     if not lo <= v <= hi:
-        raise InputError(f"{where}: {what} must be from {lo} to {hi}, got {v}")
-    return v
-
-
-def _float_field(text: str, where: str, what: str, lo: float, hi: float) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise InputError(f"{where}: {what} must be a number, got {text!r}") from None
-    if not lo <= v <= hi:  # also refuses NaN
         raise InputError(f"{where}: {what} must be from {lo:g} to {hi:g}, got {text!r}")
     return v
 
@@ -100,8 +91,8 @@ def read_manifest(path: Path) -> list[BatchClip]:
             clip_path = path.parent / clip_path
         if not clip_path.is_file():
             raise InputError(f"{where}: clip {rec['clip']!r} not found (looked at {clip_path})")
-        loop = _int_field(rec.get("loop") or "1", where, "loop", 1, 10000)
-        rest = _float_field(rec.get("rest_s") or "0", where, "rest_s", 0.0, 24 * 3600.0)
+        loop = _number_field(rec.get("loop") or "1", where, "loop", 1, 10000, kind=int)
+        rest = _number_field(rec.get("rest_s") or "0", where, "rest_s", 0.0, 24 * 3600.0)
         clips.append(BatchClip(clip_path, loop, rest, rec.get("name") or ""))
     if not clips:
         raise InputError(f"{path}: no clips listed")

@@ -43,7 +43,7 @@ def register(app: typer.Typer) -> None:
     ):
         """Animate a motion library for a cast of characters, locally or on a Dask cluster."""
         from winded.batch import BatchConfig, crowd_cast, find_clips, plan_batch, read_cast, run_batch, write_index
-        from winded.cli.common import parse_sex_mix, parse_vary, progress_sink, stderr
+        from winded.cli.common import head_option, parse_sex_mix, parse_vary, progress_sink, stderr
         from winded.errors import ParameterError, WindedError
         from winded.pipeline import ReadOptions
 
@@ -62,9 +62,7 @@ def register(app: typer.Typer) -> None:
         if not 1 <= loop <= 10000:
             raise ParameterError(f"--loop must be from 1 to 10000, got {loop}")
         found = find_clips(clips, loop=loop, rest_s=rest)
-        if head is not None:  # a bad head fails here, not on every worker
-            from winded.export.heads import load_head
-            load_head(head)
+        head_option(head)  # a bad head fails here, not on every worker
         config = BatchConfig(formats=tuple(f.strip() for f in (formats or "").split(",") if f.strip()), fps=fps,
                              read=ReadOptions(), head_path=head)
         plan = plan_batch(found, members, output, config, force=force)

@@ -145,10 +145,7 @@ def run_session(clip_specs, character, *, output: Path, formats, fps, head_path,
     if livelink_fps not in (30, 60):  # checked before the long work (winded.export.livelink.CSV_FPS)
         from winded.errors import ParameterError
         raise ParameterError(f"--livelink-fps must be 30 or 60, got {livelink_fps}")
-    head = None
-    if head_path is not None:
-        from winded.export.heads import load_head
-        head = load_head(head_path)
+    head = head_option(head_path)
     mapping = None
     if mapping_path is not None:
         from winded.retarget import load_mapping
@@ -250,3 +247,11 @@ def parse_sex_mix(text: str | None) -> dict:
         except ValueError:
             raise ParameterError(f"--sex-mix must look like female=0.5,male=0.5, got {text!r}") from None
     return out
+
+
+def head_option(path):
+    """The --head of a command, loaded (and so checked) before any work; None without one."""
+    if path is None:
+        return None
+    from winded.export.heads import load_head
+    return load_head(path)

@@ -35,7 +35,7 @@ def register(app: typer.Typer) -> None:
         char=None,
     ):
         """Layer the face of effort over a facial performance (speech)."""
-        from winded.cli.common import clip_specs, parse_output, stderr
+        from winded.cli.common import clip_specs, head_option, parse_output, stderr
         from winded.errors import InputError, ParameterError
         from winded.export import EXPORTERS, write_all
         from winded.export.atomic import atomic_folder
@@ -64,10 +64,7 @@ def register(app: typer.Typer) -> None:
         if audio is not None:
             from winded.layer.audio import read_wav
             sound = read_wav(audio)
-        head_model = None
-        if head is not None:
-            from winded.export.heads import load_head
-            head_model = load_head(head)
+        head_model = head_option(head)
         if effort is not None:
             from winded.export.curves import read_csv, read_json
             effort_table = read_json(effort) if effort.suffix.lower() == ".json" else read_csv(effort)
