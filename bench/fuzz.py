@@ -191,9 +191,9 @@ def _fit_fixed(data: bytes) -> bytes:
     return out + struct.pack("<H", Crc.calculate(out))
 
 
-def _small_fit(messages: int = 150) -> bytes:
+def _small_fit(messages: int = 60) -> bytes:
     """The first `messages` messages of the shared FIT file (definitions included), re-framed:
-    the whole 2,263-record file takes 0.35 s to parse, this cut a fortieth of it."""
+    the whole 2,263-record file takes 0.35 s to parse, this cut a hundredth of it."""
     import io
 
     import fitparse
