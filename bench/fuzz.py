@@ -542,7 +542,9 @@ def _tracer(frame, event, arg):
     return local
 
 
-def _worker(target_name: str, conn) -> None:
+def _worker(target_name: str, conn, parent_end=None) -> None:
+    if parent_end is not None:
+        parent_end.close()  # else the worker holds its own pipe open and never sees the parent go
     import logging
     import warnings
     warnings.simplefilter("ignore")  # numpy's overflow warnings on hostile numbers are not errors
@@ -550,6 +552,10 @@ def _worker(target_name: str, conn) -> None:
     target = TARGETS[target_name]
     try:
         state = target.setup()
+        # warm-up: the first run imports the reader's modules (seconds on a loaded machine),
+        # which must not count against the first case's timeout
+        with tempfile.TemporaryDirectory(prefix="winded-fuzz-") as d:
+            target.run(state, target.seeds_cache[0], Path(d))
     except Exception:
         conn.send(("setup-failed", traceback.format_exc()))
         return
@@ -584,7 +590,7 @@ class _Runner:
     def start(self):
         ctx = mp.get_context("fork")
         parent, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker, args=(self.target_name, child), daemon=True)
+        self.proc = ctx.Process(target=_worker, args=(self.target_name, child, parent), daemon=True)
         self.proc.start()
         child.close()
         self.conn = parent

@@ -165,3 +165,17 @@ def test_model_file_drives_the_expression_stage_offline_and_live(tmp_path):
     bad.write_text("{}")
     with pytest.raises(InputError, match="not a winded face model"):
         express(mech, phys, ch, engine=str(bad))
+
+
+def test_bad_face_model_is_refused_before_the_work(tmp_path):
+    # issue #12: inputs are validated before the long work starts
+    from conftest import CLIP_PER_CONVENTION
+    from winded.character import Character
+    from winded.pipeline import ClipSpec, animate
+    bad = tmp_path / "face.json"
+    bad.write_text('{"format": "winded-face-model", "format_version": 1}')
+    stages = []
+    with pytest.raises(InputError, match="face.json"):
+        animate([ClipSpec(path=CLIP_PER_CONVENTION["cmu_mb"])], Character(engine=str(bad)),
+                progress=lambda stage, f: stages.append(stage))
+    assert stages == []

@@ -286,6 +286,9 @@ def animate(clips: Sequence[ClipSpec] | Prepared, character: Character, *, fps: 
     from winded.physiology import simulate
     from winded.retarget import ARKIT_NAMES, to_arkit
 
+    if character.engine not in (None, "rules"):  # a bad face model is refused before the long work too
+        from winded.expression import _resolve_engine
+        _resolve_engine(character.engine)  # cached: express() reuses it
     recording = None
     if heart.recording_path is not None:  # read (and refused) before the long work
         from winded.physiology import load_hr_recording

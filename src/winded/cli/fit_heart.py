@@ -60,8 +60,9 @@ def register(app: typer.Typer) -> None:
             if len(level_list) != len(recordings):
                 raise ParameterError(f"--levels gives {len(level_list)} levels for {len(recordings)} recordings")
         rows, trees, tls = [], [], []
+        loaded = [load_hr_recording(path) for path in recordings]  # every file checked before the fits
         for i, path in enumerate(recordings):
-            rec = load_hr_recording(path)
+            rec = loaded[i]
             a = rec.athlete
 
             def pick(cli, key, default):
