@@ -30,9 +30,7 @@ worker on a hang.  --save DIR keeps every traceback and hang case for a regressi
 from __future__ import annotations
 
 import argparse
-import base64
 import gzip
-import io
 import json
 import multiprocessing as mp
 import os
@@ -42,7 +40,6 @@ import resource
 import socket
 import sys
 import tempfile
-import threading
 import time
 import traceback
 from pathlib import Path
@@ -152,9 +149,12 @@ def _reader_outcome(fn) -> str:
 
 class FileTarget(Target):
     suffix = ""
+    reader = ("", "")  # (module, function) called with the case's path
 
     def read(self, path: Path):
-        raise NotImplementedError
+        import importlib
+        module, function = self.reader
+        getattr(importlib.import_module(module), function)(path)
 
     def run(self, state, data, work):
         path = work / f"case{self.suffix}"
@@ -164,13 +164,10 @@ class FileTarget(Target):
 
 class Bvh(FileTarget):
     name, suffix = "bvh", ".bvh"
+    reader = ("winded.motion", "load_bvh")
 
     def seeds(self):
         return [_small_bvh()]
-
-    def read(self, path):
-        from winded.motion import load_bvh
-        load_bvh(path)
 
 
 def _fit_fixed(data: bytes) -> bytes:
@@ -209,6 +206,7 @@ def _small_fit(messages: int = 60) -> bytes:
 
 class Fit(FileTarget):
     name, suffix = "fit", ".fit"
+    reader = ("winded.physiology", "load_hr_recording")
 
     def seeds(self):
         return [_small_fit()]
@@ -216,13 +214,10 @@ class Fit(FileTarget):
     def run(self, state, data, work):
         return super().run(state, _fit_fixed(data), work)
 
-    def read(self, path):
-        from winded.physiology import load_hr_recording
-        load_hr_recording(path)
-
 
 class Tcx(FileTarget):
     name, suffix = "tcx", ".tcx"
+    reader = ("winded.physiology", "load_hr_recording")
 
     def seeds(self):
         text = (SHARED / "metabolic" / "hr_ramp.tcx").read_text()
@@ -231,13 +226,10 @@ class Tcx(FileTarget):
         tail = "</Track></Lap></Activity></Activities></TrainingCenterDatabase>\n"
         return [("<Trackpoint>".join(parts[:61]).rsplit("</Trackpoint>", 1)[0] + "</Trackpoint>" + tail).encode()]
 
-    def read(self, path):
-        from winded.physiology import load_hr_recording
-        load_hr_recording(path)
-
 
 class Csv(FileTarget):
     name, suffix = "csv_recording", ".csv"
+    reader = ("winded.physiology", "load_hr_recording")
 
     def seeds(self):
         out = []
@@ -245,32 +237,22 @@ class Csv(FileTarget):
             out.append(b"\n".join(p.read_bytes().splitlines()[:80]) + b"\n")
         return out
 
-    def read(self, path):
-        from winded.physiology import load_hr_recording
-        load_hr_recording(path)
-
 
 class FaceModelJson(FileTarget):
     name, suffix = "face_model", ".json"
+    reader = ("winded.expression.learned", "load_face_model")
 
     def seeds(self):
         return [_face_model_json()]
 
-    def read(self, path):
-        from winded.expression.learned import load_face_model
-        load_face_model(path)
-
 
 class CharacterToml(FileTarget):
     name, suffix = "character_toml", ".toml"
+    reader = ("winded.character", "load_character")
 
     def seeds(self):
         return [b'age = 35\nsex = "female"\nheight = 1.68\nmass = 61.5\ntraining-level = 6\n'
                 b'expressiveness = [1.0, 1.2, 0.8, 1.0]\nload_back = 5\nheart_model = "paper"\nseed = 7\n']
-
-    def read(self, path):
-        from winded.character import load_character
-        load_character(path)
 
 
 class CharacterJson(CharacterToml):
@@ -283,6 +265,7 @@ class CharacterJson(CharacterToml):
 
 class MappingJson(FileTarget):
     name, suffix = "mapping", ".json"
+    reader = ("winded.retarget", "load_mapping")
 
     def seeds(self):
         return [json.dumps({"version": 1, "scale": 100, "map": {
@@ -290,24 +273,18 @@ class MappingJson(FileTarget):
             "mouth_open": [{"target": "Jaw_Open", "weight": 0.8}], "eye_squint": ["Eye_Squint"],
             "brows": [["Brow_Down", 1.0]]}}).encode()]
 
-    def read(self, path):
-        from winded.retarget import load_mapping
-        load_mapping(path)
-
 
 class HeadGlb(FileTarget):
     name, suffix = "head_glb", ".glb"
+    reader = ("winded.export.heads", "load_head")
 
     def seeds(self):
         return [_small_glb()]
 
-    def read(self, path):
-        from winded.export.heads import load_head
-        load_head(path)
-
 
 class HeadGltf(FileTarget):
     name, suffix = "head_gltf", ".gltf"
+    reader = ("winded.export.heads", "load_head")
 
     def seeds(self):
         import pygltflib
@@ -317,10 +294,6 @@ class HeadGltf(FileTarget):
             g = pygltflib.GLTF2().load(str(p))
             g.convert_buffers(pygltflib.BufferFormat.DATAURI)
             return [g.to_json().encode()]
-
-    def read(self, path):
-        from winded.export.heads import load_head
-        load_head(path)
 
 
 class HeadObjFolder(Target):
@@ -384,11 +357,9 @@ class Vmc(Target):
         return VmcParser(on_notice=lambda text: None)
 
     def run(self, parser, data, work):
-        bad = parser.stats.malformed if hasattr(parser.stats, "malformed") else None
-        before = _stat_total(parser.stats)
+        before = parser.stats.malformed
         parser.feed(data, time.monotonic())
-        _ = bad
-        return CLEAN if _stat_total(parser.stats) > before else ACCEPTED
+        return CLEAN if parser.stats.malformed > before else ACCEPTED
 
 
 class WebSocketInput(Target):
@@ -406,21 +377,9 @@ class WebSocketInput(Target):
         return WsPoseParser(on_notice=lambda text: None)
 
     def run(self, parser, data, work):
-        before = _stat_total(parser.stats)
+        before = parser.stats.malformed  # the live parsers count and skip what they refuse
         parser.feed(data, time.monotonic())
-        return CLEAN if _stat_total(parser.stats) > before else ACCEPTED
-
-
-def _stat_total(stats) -> int:
-    """Malformed messages counted so far (ParseStats keeps them per reason)."""
-    for name in ("malformed", "bad_count", "n_bad"):
-        v = getattr(stats, name, None)
-        if isinstance(v, int):
-            return v
-    reasons = getattr(stats, "reasons", None) or getattr(stats, "bad_reasons", None)
-    if isinstance(reasons, dict):
-        return sum(reasons.values())
-    raise RuntimeError(f"cannot read the malformed count of {stats!r}")
+        return CLEAN if parser.stats.malformed > before else ACCEPTED
 
 
 class PreviewApi(Target):

@@ -2,7 +2,6 @@
 InputError naming the file, never a traceback, a hang or a memory blow-up."""
 from __future__ import annotations
 
-import base64
 import gzip
 import os
 import struct
