@@ -165,3 +165,15 @@ def test_export_command_converts_between_curve_formats(tmp_path, rng):
     assert r.stderr.strip().splitlines() == [f"winded: error: {bad}:1: missing '# winded-curves N' line; "
                                              "expected a winded-curves CSV"]
     assert not (tmp_path / "e.json").exists()
+
+
+@pytest.mark.parametrize("meta, words", [('{"a": ' + "1" * 5000 + "}", "integer of 5000 digits"),
+                                         ("[" * 100_000, "nested too deep")])
+def test_hostile_meta_lines_are_one_line_errors(tmp_path, meta, words):
+    # issue #12: a huge integer or deep nesting in the meta line gave ValueError/RecursionError
+    from winded.export.curves import read_csv
+    path = tmp_path / "c.csv"
+    path.write_text(f"# winded-curves 1\n# meta: {meta}\ntime_s [s],x [1]\n0,1\n")
+    with pytest.raises(InputError) as e:
+        read_csv(path)
+    assert str(e.value).startswith(f"{path}:2: not valid JSON") and words in str(e.value)

@@ -74,17 +74,19 @@ def _check_nesting(doc, where: str, what: str) -> None:
             stack.extend((v, depth + 1) for v in node)
 
 
-def parse_json(text: str, *, where: str, what: str):
-    """The parsed JSON `text`; InputError 'WHERE[:LINE]: not valid JSON (...); expected WHAT'."""
+def parse_json(text: str, *, where: str, what: str, line: int | None = None):
+    """The parsed JSON `text`; InputError 'WHERE[:LINE]: not valid JSON (...); expected WHAT'.
+    `line`: the line of `where` on which `text` starts (JSON embedded in another file)."""
+    at = f"{where}:{line}" if line is not None else where
     try:
         doc = json.loads(text, parse_int=_parse_int)
     except json.JSONDecodeError as e:
-        raise InputError(f"{where}:{e.lineno}: not valid JSON ({e.msg}); expected {what}") from None
+        raise InputError(f"{where}:{e.lineno + (line or 1) - 1}: not valid JSON ({e.msg}); expected {what}") from None
     except RecursionError:
-        raise InputError(f"{where}: not valid JSON (nested too deep); expected {what}") from None
+        raise InputError(f"{at}: not valid JSON (nested too deep); expected {what}") from None
     except _Refused as e:
-        raise InputError(f"{where}: not valid JSON ({e}); expected {what}") from None
-    _check_nesting(doc, where, what)
+        raise InputError(f"{at}: not valid JSON ({e}); expected {what}") from None
+    _check_nesting(doc, at, what)
     return doc
 
 

@@ -201,10 +201,8 @@ def read_csv(path) -> CurveTable:
             except ValueError:
                 raise InputError(f"{path}:{i + 1}: bad format line {lines[i]!r}; expected '# {FORMAT_NAME} {FORMAT_VERSION}'") from None
         elif body.startswith("meta:"):
-            try:
-                meta = json.loads(body[5:])
-            except json.JSONDecodeError as e:
-                raise InputError(f"{path}:{i + 1}: meta is not valid JSON ({e.msg}); expected '# meta: {{...}}'") from None
+            from winded.textfile import parse_json  # huge integers, deep nesting: one line too
+            meta = parse_json(body[5:], where=str(path), line=i + 1, what="a meta line '# meta: {...}'")
             if not isinstance(meta, dict):
                 raise InputError(f"{path}:{i + 1}: meta must be a JSON object")
         i += 1

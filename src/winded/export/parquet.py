@@ -71,7 +71,7 @@ def read_parquet(path) -> list:
     raw = (table.schema.metadata or {}).get(b"winded")
     try:
         meta = json.loads(raw) if raw else None
-    except json.JSONDecodeError:
+    except (ValueError, RecursionError):  # not JSON, a 5000-digit integer, deep nesting
         meta = None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
         raise InputError(f"{path}: no '{FORMAT_NAME}' metadata; expected a file written by winded crowd --format parquet")
