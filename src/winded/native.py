@@ -356,17 +356,11 @@ class NativePipeline:
                          at_rest=bool(f.at_rest), epoc_ml_kg=f.epoc_ml_kg, joints_m=with_joints)
 
     def push(self, frame, t_s: float, *, gap: bool | None = None):
-        if frame.kind != self.mode:
-            raise InputError(f"live frame: mode {frame.kind!r} after a stream that started in mode {self.mode!r}; "
-                             f"expected one mode per session")
-        idx = self._idx
-        if not self._late_bones_told and int(np.count_nonzero(frame.present)) > len(idx):
-            from winded.live.vmc import UNITY_BONES, UNITY_INDEX
+        from winded.live.engine import check_mode, tell_late_bones
 
-            late = [b for b in UNITY_BONES if frame.present[UNITY_INDEX[b]] and b not in self.bones]
-            self._late_bones_told = True
-            self.on_notice(f"bone(s) {', '.join(late[:10])} appeared after the stream started and are ignored "
-                           f"(the skeleton is fixed by the first frame; restart winded live to use them)")
+        check_mode(self, frame)
+        tell_late_bones(self, frame)
+        idx = self._idx
         g = -1 if gap is None else int(bool(gap))
         if self.mode == "local":
             lp = np.array(frame.local_positions_m[idx], dtype=float)

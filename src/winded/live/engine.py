@@ -187,6 +187,23 @@ def _shortest_arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return q / n
 
 
+def tell_late_bones(pipeline, frame) -> None:
+    """Say once (pipeline.on_notice) that bones appeared after the first frame fixed the
+    skeleton; shared by StreamingPipeline and winded.native.NativePipeline."""
+    if not pipeline._late_bones_told and int(np.count_nonzero(frame.present)) > len(pipeline.bones):
+        late = [b for b in UNITY_BONES if frame.present[UNITY_INDEX[b]] and b not in pipeline.bones]
+        pipeline._late_bones_told = True
+        pipeline.on_notice(f"bone(s) {', '.join(late[:10])} appeared after the stream started and are ignored "
+                           f"(the skeleton is fixed by the first frame; restart winded live to use them)")
+
+
+def check_mode(pipeline, frame) -> None:
+    """One pose kind per session (local or world), as the first frame set it."""
+    if frame.kind != pipeline.mode:
+        raise InputError(f"live frame: mode {frame.kind!r} after a stream that started in mode {pipeline.mode!r}; "
+                         f"expected one mode per session")
+
+
 class StreamingPipeline:
     """Live pipeline for one character and one streamed skeleton.
 
@@ -310,11 +327,7 @@ class StreamingPipeline:
     def world_pose(self, frame):
         """World positions (B,3) m (scaled) and rotations (B,4) of the streamed bones."""
         idx = self._idx
-        if not self._late_bones_told and int(np.count_nonzero(frame.present)) > len(idx):
-            late = [b for b in UNITY_BONES if frame.present[UNITY_INDEX[b]] and b not in self.bones]
-            self._late_bones_told = True
-            self.on_notice(f"bone(s) {', '.join(late[:10])} appeared after the stream started and are ignored "
-                           f"(the skeleton is fixed by the first frame; restart winded live to use them)")
+        tell_late_bones(self, frame)
         if self.mode == "local":
             lp = frame.local_positions_m[idx]
             given = getattr(frame, "positions_given", None)
@@ -349,9 +362,7 @@ class StreamingPipeline:
     def push(self, frame, t_s: float, *, gap: bool | None = None) -> LiveFrame:
         """One received PoseFrame at pipeline time t_s (s, increasing) -> LiveFrame.
         gap: the stream paused before this frame (None: decided by t_s - previous > gap_s)."""
-        if frame.kind != self.mode:
-            raise InputError(f"live frame: mode {frame.kind!r} after a stream that started in mode {self.mode!r}; "
-                             f"expected one mode per session")
+        check_mode(self, frame)
         pos, rot = self.world_pose(frame)
         if not np.isfinite(pos.sum() + rot.sum()):
             raise InputError("live frame: non-finite pose after forward kinematics")
