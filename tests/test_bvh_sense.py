@@ -260,6 +260,20 @@ def test_session_metadata_carries_the_clip_warnings(tmp_path):
         session = animate([ClipSpec(path=low), ClipSpec(path=src)], Character())
     meta = session.table().meta
     assert len(meta["warnings"]) == 1 and "below the floor" in meta["warnings"][0]
+    assert "warnings" not in animate([ClipSpec(path=src)], Character()).table().meta
+
+
+def test_crowd_members_carry_the_clip_warnings(tmp_path):
+    from winded.character import Character
+    from winded.crowd import animate_crowd
+    from winded.pipeline import ClipSpec
+
+    src = MOCAP / "cmu_max" / "131_01.bvh"
+    low = rewrite(src, tmp_path / "low.bvh", add=lambda v, b: v.__setitem__((slice(None), 1), v[:, 1] - 25))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", WindedWarning)
+        crowd = animate_crowd([ClipSpec(path=low)], [Character(seed=1), Character(seed=2)])
+    assert all("below the floor" in " ".join(s.table().meta["warnings"]) for s in crowd.sessions)
 
 
 def _suggested_fps(line: str) -> float:

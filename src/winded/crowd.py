@@ -244,7 +244,7 @@ def animate_crowd(clips, characters: Sequence[Character], *, fps: float | None =
     offset is 0 (tests/test_crowd.py)."""
     from winded.expression import express_many
     from winded.physiology.simulate import simulate_many
-    from winded.pipeline import Prepared, ReadOptions, Session, _no_progress, prepare, session_mechanics
+    from winded.pipeline import Prepared, ReadOptions, Session, _no_progress, clip_warnings, prepare, session_mechanics
     from winded.retarget import ARKIT_NAMES, to_arkit
 
     progress = progress or _no_progress
@@ -301,7 +301,7 @@ def animate_crowd(clips, characters: Sequence[Character], *, fps: float | None =
                            breath_cycle=np.stack([e.breath_cycle for e in part]))
         for i, expr, w in zip(range(b, b + len(part)), part, weights):
             info = {"method": method, "cutoff_hz": cutoff_hz, "crowd_index": first_index + i,
-                    "offset_s": float(shifts[i] * dt_s)}
+                    "offset_s": float(shifts[i] * dt_s), **clip_warnings(prepared)}
             sessions.append(Session(time_s=time_s, mechanics=mechs[i], physiology=phys[i], expression=expr,
                                     arkit_names=tuple(ARKIT_NAMES), arkit_weights=w, character=characters[i],
                                     placements=placements[i], info=info))

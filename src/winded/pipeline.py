@@ -274,6 +274,13 @@ def session_mechanics(prepared: Prepared, character: Character, *, fps: float | 
     return Mechanics.concatenate(parts), tuple(placements)
 
 
+def clip_warnings(prepared: Prepared) -> dict:
+    """{"warnings": [...]} of the readers' warnings on the clips (winded.errors.warn), for a
+    session's metadata (the CSV/JSON meta); {} when there are none."""
+    warned = [w for pc in prepared.clips for w in pc.motion.info.get("warnings", [])]
+    return {"warnings": warned} if warned else {}
+
+
 def animate(clips: Sequence[ClipSpec] | Prepared, character: Character, *, fps: float | None = None,
             heart: HeartInputs = HeartInputs(), read: ReadOptions = ReadOptions(),
             method: str = "segments", cutoff_hz: float = 6.0, mapping: dict | None = None,
@@ -315,9 +322,7 @@ def animate(clips: Sequence[ClipSpec] | Prepared, character: Character, *, fps: 
     weights = to_arkit(expr.components, expr.events, breath_cycle=expr.breath_cycle)
     progress("done", 1.0)
     info = {"method": method, "cutoff_hz": cutoff_hz}
-    warned = [w for pc in prepared.clips for w in pc.motion.info.get("warnings", [])]
-    if warned:  # the readers' warnings (winded.errors.warn), into the CSV/JSON metadata
-        info["warnings"] = warned
+    info.update(clip_warnings(prepared))
     if heart.recording_path is not None:
         info["hr_recording"] = str(heart.recording_path)
     return Session(time_s=mech.time_s, mechanics=mech, physiology=phys, expression=expr,
