@@ -315,3 +315,10 @@ def test_motion_that_shows_no_clock_is_not_judged(tmp_path):
     for name in ("002_05", "002_06", "006_10"):
         path = rewrite(MOCAP / "cmu_iclone" / f"{name}.bvh", tmp_path / f"{name}.bvh", frame_time=0.04)
         assert _warnings_of(path)[1] == []
+
+
+def test_absurd_coordinates_are_warned_about_not_crashed_on(tmp_path):
+    """1e150 cm offsets: squares overflow to inf; the checks still give lines, no traceback."""
+    src = MOCAP / "cmu_iclone" / "002_03.bvh"
+    m, lines = _warnings_of(rewrite(src, tmp_path / "huge.bvh", scale=1e150), unit="cm")
+    assert any("tall" in line for line in lines), lines

@@ -123,6 +123,8 @@ def flight_gravity(positions_m: np.ndarray, dt_s: float, index: dict) -> tuple[f
             continue
         t = np.arange(b - a) * dt_s
         y = centre[a:b]
+        if not np.all(np.isfinite(y)):  # coordinates so large that the mean overflowed
+            continue
         coef = np.polyfit(t, y, 2)
         ss = float(((y - y.mean()) ** 2).sum())
         r2 = 1.0 - float(((y - np.polyval(coef, t)) ** 2).sum()) / max(ss, 1e-12)
@@ -154,7 +156,7 @@ def gait_constant(positions_m: np.ndarray, dt_s: float, index: dict):
     n = 1 << int(np.ceil(np.log2(2 * F)))
     spec = np.fft.rfft(sep, n)
     ac = np.fft.irfft(spec * np.conj(spec), n)[:F]
-    if ac[0] <= 0:
+    if not (np.isfinite(ac[0]) and ac[0] > 0):
         return None
     ac = ac / ac[0]
     neg = np.flatnonzero(ac < 0)
