@@ -108,7 +108,9 @@ def test_bad_input_exits_2_without_output(tmp_path, capsys, args, message):
     argv = ["mechanics", *[subs.get(a, a) for a in args], "-o", str(outdir / "m.csv")]
     assert run(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("winded: error:") and message in err[0]
+    # one error line; warnings may precede it (--fps 10 on a run: the motion contradicts it)
+    errors = [line for line in err if not line.startswith("winded: warning:")]
+    assert len(errors) == 1 and errors[0].startswith("winded: error:") and message in errors[0], err
     assert _no_files(outdir) == []
 
 
