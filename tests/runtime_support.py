@@ -12,7 +12,7 @@ from winded import native
 
 
 def source_hash() -> str:
-    h = hashlib.sha256()
+    h = hashlib.sha256(str(native.RUNTIME_DIR).encode())  # one build per checkout (CMake caches its source path)
     for p in sorted(native.RUNTIME_DIR.rglob("*")):
         if p.is_file() and "build" not in p.relative_to(native.RUNTIME_DIR).parts[:1]:
             h.update(str(p.relative_to(native.RUNTIME_DIR)).encode())
