@@ -1,27 +1,106 @@
 #!/usr/bin/env bash
-# Installs winded from this checkout on a fresh machine: the web page's scripts from the npm
-# registry (copied into the package), then the Python package.  `--test` adds the test tools
-# and Debian's chromium for the browser tests.
+# Installs winded from this checkout into a project-local virtual environment, .venv (PEP 668:
+# Debian's and Ubuntu's system Python refuse a global pip install): the web page's scripts from
+# the npm registry (copied into the package), then the Python package; `.venv/bin/winded` runs it.
+#
+#   ./install.sh            winded and its dependencies in .venv
+#   ./install.sh --test     + pytest, Playwright, bvhio in .venv; Debian's chromium (apt) for the
+#                           browser tests; Blender as a Python module (bpy, about 1 GB) in its own
+#                           environment under ${XDG_CACHE_HOME:-~/.cache}/winded/ (bpy pins
+#                           numpy < 2 and Python 3.11); tests find it there
+#   --bpy-dir DIR           put the Blender environment in DIR instead (e.g. --bpy-dir .venv-bpy
+#                           keeps it in the checkout, where the tests also look)
+#
+# Prerequisites, checked before anything changes: Python >= 3.11 with its venv module, npm.
+# Steps that need root (apt-get) run directly as root, through sudo when it is there, and
+# otherwise stop with the exact command to run.
 set -euo pipefail
 cd "$(dirname "$0")"
+BPY_VERSION=5.0.1  # the bpy release the Blender tests run (PyPI "bpy"; wheels for CPython 3.11 only)
 test_deps=0
-[ "${1:-}" = "--test" ] && test_deps=1
-if [ "$test_deps" = 1 ] && ! command -v chromium >/dev/null 2>&1; then
-  echo "install: chromium (Debian) for the browser tests" >&2
-  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
-    || { echo "install: could not install chromium" >&2; exit 1; }
+bpy_dir="${XDG_CACHE_HOME:-$HOME/.cache}/winded/bpy-$BPY_VERSION"
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --test) test_deps=1 ;;
+    --bpy-dir) [ $# -ge 2 ] || { echo "install: --bpy-dir needs a folder" >&2; exit 2; }; bpy_dir="$2"; shift ;;
+    -h|--help) sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "install: unknown option $1 (expected --test, --bpy-dir DIR)" >&2; exit 2 ;;
+  esac
+  shift
+done
+say() { echo "install: $*" >&2; }
+die() { echo "install: $*" >&2; exit 1; }
+
+# -- prerequisites: all checked, nothing changed yet ------------------------------------------
+python=${PYTHON:-python3}
+command -v "$python" >/dev/null 2>&1 \
+  || die "Python 3.11 or newer is needed and $python was not found (Debian/Ubuntu: apt-get install python3 python3-venv)"
+"$python" -c 'import sys; sys.exit(sys.version_info < (3, 11))' \
+  || die "Python 3.11 or newer is needed; $python is $("$python" -c 'import platform; print(platform.python_version())') (set PYTHON=/path/to/python3.11)"
+command -v npm >/dev/null 2>&1 \
+  || die "npm is needed for the preview page's scripts and was not found (Debian/Ubuntu: apt-get install npm)"
+
+# Debian and Ubuntu ship the venv module's pip in a separate package (python3.X-venv).
+apt_packages=()
+if [ ! -x .venv/bin/python ] && ! "$python" -m ensurepip --version >/dev/null 2>&1; then
+  command -v apt-get >/dev/null 2>&1 \
+    || die "$python has no working venv module (ensurepip); install your distribution's python venv package"
+  apt_packages+=("python$("$python" -c 'import sys; print(f"{sys.version_info[0]}.{sys.version_info[1]}")')-venv")
 fi
-echo "install: web page scripts (npm)" >&2
+bpy_python="" bpy_wanted=0
+if [ "$test_deps" = 1 ]; then
+  command -v chromium >/dev/null 2>&1 || apt_packages+=(chromium)
+  # the shared libraries bpy's module links (X11 and GL client libraries, no display needed)
+  if command -v dpkg-query >/dev/null 2>&1; then
+    for pkg in libgl1 libsm6 libice6 libx11-6 libxext6 libxfixes3 libxi6 libxkbcommon0 libxrender1 libxxf86vm1; do
+      dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "ok installed" || apt_packages+=("$pkg")
+    done
+  fi
+  [ "$("$bpy_dir/bin/python" -c 'from importlib.metadata import version; print(version("bpy"))' 2>/dev/null)" = "$BPY_VERSION" ] \
+    || bpy_wanted=1
+  if [ "$bpy_wanted" = 1 ] && [ ! -x "$bpy_dir/bin/python" ]; then
+    # bpy's wheels are built for one CPython: 3.11 for Blender 4.x and 5.0
+    for cand in "$python" python3.11; do
+      if command -v "$cand" >/dev/null 2>&1 && "$cand" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null; then
+        bpy_python=$cand; break
+      fi
+    done
+    [ -n "$bpy_python" ] || die "Blender's bpy $BPY_VERSION needs Python 3.11 for the Blender tests; install python3.11 (with its venv module) or set WINDED_BPY_PYTHON to an interpreter that has bpy"
+  fi
+fi
+if [ ${#apt_packages[@]} -gt 0 ]; then
+  apt_cmd="apt-get update && apt-get install -y ${apt_packages[*]}"
+  if [ "$(id -u)" = 0 ]; then
+    as_root=()
+  elif command -v sudo >/dev/null 2>&1; then
+    as_root=(sudo)
+  else
+    die "needs root for Debian packages (${apt_packages[*]}); run as root: $apt_cmd"
+  fi
+fi
+
+# -- changes ------------------------------------------------------------------------------------
+if [ ${#apt_packages[@]} -gt 0 ]; then
+  say "Debian packages: ${apt_packages[*]} (apt-get${as_root:+ through sudo})"
+  "${as_root[@]}" env DEBIAN_FRONTEND=noninteractive apt-get update -qq \
+    && "${as_root[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${apt_packages[@]}" >/dev/null \
+    || die "could not install ${apt_packages[*]}; run as root: $apt_cmd"
+fi
+say "web page scripts (npm)"
 npm --prefix web ci --no-audit --no-fund --loglevel=error
 npm --prefix web run --silent build
-echo "install: python package" >&2
+say "python package into .venv"
+[ -x .venv/bin/python ] || "$python" -m venv .venv
+pip=(.venv/bin/python -m pip install --quiet --disable-pip-version-check)
 if [ "$test_deps" = 1 ]; then
-  python3 -m pip install --quiet --disable-pip-version-check -e ".[test]"
-  # Blender as a Python module (bpy, PyPI) for tests/test_blender.py; it pins numpy < 2, so it
-  # gets its own virtual environment and the tests run it in a subprocess.
-  echo "install: Blender (bpy from PyPI) in .venv-bpy for the Blender import tests" >&2
-  [ -x .venv-bpy/bin/python ] || python3 -m venv .venv-bpy
-  .venv-bpy/bin/python -m pip install --quiet --disable-pip-version-check "bpy==5.0.1"
+  "${pip[@]}" -e ".[test]"
+  if [ "$bpy_wanted" = 1 ]; then
+    say "Blender (bpy $BPY_VERSION from PyPI, about 1 GB) into $bpy_dir for the Blender tests"
+    mkdir -p "$(dirname "$bpy_dir")"
+    [ -x "$bpy_dir/bin/python" ] || "$bpy_python" -m venv "$bpy_dir"
+    "$bpy_dir/bin/python" -m pip install --quiet --disable-pip-version-check "bpy==$BPY_VERSION"
+  fi
 else
-  python3 -m pip install --quiet --disable-pip-version-check -e .
+  "${pip[@]}" -e .
 fi
+say "done: .venv/bin/winded runs winded (or: source .venv/bin/activate)"

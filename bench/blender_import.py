@@ -1,6 +1,6 @@
 """Benchmark: winded's face outputs in real Blender (bpy from PyPI), on a long session.
 
-    python bench/blender_import.py [--python .venv-bpy/bin/python] [--minutes 5] [--head ict|procedural]
+    python bench/blender_import.py [--python BPY_PYTHON] [--minutes 5] [--head ict|procedural]
 
 Runs the pipeline on a shared run/jog clip looped for the given minutes, writes the .glb (ICT
 FaceKit head by default) and the Blender script, then in Blender (a subprocess of the bpy
@@ -75,7 +75,9 @@ json.dump({"version": bpy.app.version_string, "fps": fps, "start": sc.frame_star
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--python", default=str(REPO / ".venv-bpy" / "bin" / "python"), help="interpreter with bpy")
+    sys.path.insert(0, str(REPO / "tests"))  # tests/bpy_env.py: where install.sh --test put bpy
+    from bpy_env import find_bpy_python
+    ap.add_argument("--python", default=str(find_bpy_python()), help="interpreter with bpy (default: install.sh --test's)")
     ap.add_argument("--minutes", type=float, default=5.0)
     ap.add_argument("--head", choices=["ict", "procedural"], default="ict")
     a = ap.parse_args(argv)

@@ -2,13 +2,12 @@
 holding the exported weights, and the generated script keys a mesh's shape keys (slotted
 actions on Blender 4.4+).
 
-bpy pins numpy < 2, so it lives in its own virtual environment (install.sh --test makes
-.venv-bpy); Blender runs in a subprocess of that interpreter.  WINDED_BPY_PYTHON overrides the
-interpreter."""
+bpy pins numpy < 2, so it lives in its own virtual environment (install.sh --test makes it, by
+default under ~/.cache/winded/; tests/bpy_env.py finds it); Blender runs in a subprocess of that
+interpreter.  WINDED_BPY_PYTHON overrides the interpreter."""
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import textwrap
 from pathlib import Path
@@ -16,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import REPO
+from bpy_env import bpy_candidates, find_bpy_python
 from winded.export.blender import write_blender_script
 from winded.export.curves import CurveTable
 from winded.export.gltf import write_glb
@@ -25,10 +24,10 @@ from winded.export.heads import procedural_head
 
 @pytest.fixture(scope="module")
 def bpy_python() -> str:
-    py = os.environ.get("WINDED_BPY_PYTHON") or str(REPO / ".venv-bpy" / "bin" / "python")
-    assert Path(py).is_file(), (f"no Blender Python at {py}: run ./install.sh --test (it installs bpy from PyPI "
-                                "into .venv-bpy) or set WINDED_BPY_PYTHON")
-    return py
+    py = find_bpy_python()
+    assert py is not None, (f"no Blender Python at {' or '.join(map(str, bpy_candidates()))}: run ./install.sh --test "
+                            "(it installs bpy from PyPI) or set WINDED_BPY_PYTHON")
+    return str(py)
 
 
 def _run(py: str, tmp_path: Path, body: str) -> dict:

@@ -16,16 +16,24 @@ from winded.errors import ParameterError
 
 def plot_timeseries(path, time_s, panels, events=None, *, title: str = "", dpi: int = 110) -> Path:
     """Write a PNG of stacked panels.  time_s (F,) s; each series (F,) (NaN gaps allowed)."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    from matplotlib.figure import Figure  # Figure objects: no pyplot global state
-
     from winded.export.atomic import atomic_path
 
     path = Path(path)
     if path.suffix.lower() != ".png":
         raise ParameterError(f"plot file {path}: expected a .png file name")
+    fig = timeseries_figure(time_s, panels, events, title=title, dpi=dpi)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    return path
+
+
+def timeseries_figure(time_s, panels, events=None, *, title: str = "", dpi: int = 110):
+    """The matplotlib Figure that plot_timeseries writes (legends beside the panels)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure  # Figure objects: no pyplot global state
+
     t = np.asarray(time_s, dtype=float).ravel()
     panels = list(panels)
     if not panels:
@@ -46,8 +54,8 @@ def plot_timeseries(path, time_s, panels, events=None, *, title: str = "", dpi: 
         ax.set_title(ptitle, fontsize=9, loc="left")
         ax.grid(alpha=0.3)
         ax.tick_params(labelsize=8)
-        if len(series) > 1:
-            ax.legend(fontsize=7, loc="upper right", ncol=min(len(series), 4))
+        if len(series) > 1:  # beside the panel, never over the curves
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.005, 1.0), borderaxespad=0.0)
         for j, (name, times) in enumerate((events or {}).items()):
             ts = np.asarray(times, dtype=float)
             if ts.size:
@@ -55,11 +63,9 @@ def plot_timeseries(path, time_s, panels, events=None, *, title: str = "", dpi: 
                           colors=colors[(j + 3) % len(colors)], alpha=0.35, lw=0.8,
                           label=name if ax is axes[0] else None)
     if events and any(np.asarray(v).size for v in events.values()):
-        axes[0].legend(fontsize=7, loc="upper left")
+        axes[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.005, 1.0), borderaxespad=0.0)
     axes[-1].set_xlabel("time, min" if minutes else "time, s", fontsize=8)
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    return path
+    return fig

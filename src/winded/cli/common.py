@@ -14,13 +14,14 @@ stderr = Console(stderr=True)
 def progress_sink(enabled: bool = True):
     """Yield a `progress(stage, fraction)` callback rendered as a bar on stderr."""
     if not enabled or not sys.stderr.isatty():
-        last = {"stage": None}
+        last = {"stage": ""}
 
         def quiet(stage: str, fraction: float) -> None:
-            head = stage.split(" ")[0]
-            if enabled and head != last["stage"]:
-                last["stage"] = head
-                stderr.print(f"[dim]{stage}[/dim]")
+            # a line per step: "reading a.bvh", "reading b.bvh", ... (the same clip twice in a row
+            # too: its fraction differs); the closing "reading" after the last clip is not news
+            if enabled and (stage, fraction) != last.get("key") and not last["stage"].startswith(stage + " "):
+                last.update(stage=stage, key=(stage, fraction))
+                stderr.print(f"[dim]{stage}[/dim]", soft_wrap=True)
 
         yield quiet
         return
@@ -35,15 +36,17 @@ def progress_sink(enabled: bool = True):
 
 
 def print_summary(summary: dict, written=()) -> None:
+    """The results, on stdout (progress and warnings go to stderr), one plain line each: never
+    wrapped in the middle of a value when stdout is a file or a pipe."""
     s = summary
-    stderr.print(
+    print(
         f"session {s['duration_s']:.1f} s, {s['frames']} frames; mean power {s['mean_power_w_per_kg']:.2f} W/kg; "
         f"peak HR {s['peak_hr_bpm']:.0f} bpm (NHR {s['peak_nhr']:.2f}); peak EPOC {s['peak_epoc_ml_kg']:.1f} ml/kg; "
         f"energy {s['energy_kcal']:.1f} kcal; {s['puffs']} breath puffs, {s['gulps']} gulps")
     active = ", ".join(f"{k} {100 * v:.0f}%" for k, v in s["active_fraction"].items())
-    stderr.print(f"time active (>0.1): {active}")
+    print(f"time active (>0.1): {active}")
     for path in written:
-        stderr.print(f"wrote {path}")
+        print(f"wrote {path}")
 
 
 def clip_specs(clips, loop, rest):

@@ -32,4 +32,4 @@ def register(app: typer.Typer) -> None:
 
         run_session(workout_specs(char, fps), char, output=output, formats=formats, fps=fps, head_path=head,
                     heart=HeartInputs(), read=ReadOptions(), method="segments", cutoff_hz=6.0,
-                    plot=None, quiet=quiet, stem="workout")
+                    plot=None, quiet=quiet)

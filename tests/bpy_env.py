@@ -1,0 +1,33 @@
+"""Where the Blender test environment (bpy from PyPI, made by `./install.sh --test`) lives.
+
+bpy pins numpy < 2 and CPython 3.11, so it has a virtual environment of its own, by default
+outside the checkout (about 1 GB): ${XDG_CACHE_HOME:-~/.cache}/winded/bpy-<version>/.  Looked up
+in this order: WINDED_BPY_PYTHON (any interpreter with bpy), .venv-bpy in the checkout
+(`./install.sh --test --bpy-dir .venv-bpy`), then the cache folder.  Shared by tests/test_blender.py
+and bench/blender_import.py.
+"""
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def bpy_version() -> str:
+    """The bpy release install.sh installs (its BPY_VERSION line: one place for the number)."""
+    m = re.search(r"^BPY_VERSION=(\S+)", (REPO / "install.sh").read_text(encoding="utf-8"), re.M)
+    return m.group(1)
+
+
+def bpy_candidates() -> list[Path]:
+    if os.environ.get("WINDED_BPY_PYTHON"):
+        return [Path(os.environ["WINDED_BPY_PYTHON"])]
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return [REPO / ".venv-bpy" / "bin" / "python", cache / "winded" / f"bpy-{bpy_version()}" / "bin" / "python"]
+
+
+def find_bpy_python() -> Path | None:
+    """The first candidate that exists, or None."""
+    return next((p for p in bpy_candidates() if p.is_file()), None)
