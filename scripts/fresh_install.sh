@@ -82,10 +82,22 @@ new_root() {  # new_root NAME EXTRA_PACKAGES... -> $root, a fresh copy of base w
   cp /etc/resolv.conf "$root/etc/resolv.conf"
   mount -t proc proc "$root/proc"; mounted+=("$root/proc")
   bind /sys "$root/sys"; bind /dev "$root/dev"  # with /dev/pts and /dev/shm (chromium's shared memory)
-  log "$(basename "$root"): apt-get install python3 npm $*"
+  log "$(basename "$root"): apt-get install python3 npm ca-certificates $*"
   chroot "$root" env DEBIAN_FRONTEND=noninteractive sh -c \
-    "apt-get update -qq && apt-get install -y -qq --no-install-recommends python3 npm $* >/dev/null" \
+    "apt-get update -qq && apt-get install -y -qq --no-install-recommends python3 npm ca-certificates $* >/dev/null" \
     || { log "prerequisites failed"; exit 1; }
+  # The host's network setup, not winded's: a machine that reaches the registries through an
+  # egress proxy with its own CA has it in /usr/local/share/ca-certificates and points the tools
+  # at the system bundle; the root gets the same (nothing to copy on a machine without one).
+  if compgen -G "/usr/local/share/ca-certificates/*.crt" >/dev/null; then
+    cp /usr/local/share/ca-certificates/*.crt "$root/usr/local/share/ca-certificates/"
+    chroot "$root" update-ca-certificates >/dev/null 2>&1
+  fi
+  local v
+  for v in SSL_CERT_FILE NODE_EXTRA_CA_CERTS PIP_CERT REQUESTS_CA_BUNDLE CURL_CA_BUNDLE; do
+    [ -n "${!v:-}" ] && [ -e "$root${!v}" ] && echo "$v=${!v}" >> "$root/etc/environment"
+  done
+  return 0
 }
 
 checkout() {  # checkout ROOT HOME OWNER -> HOME/winded, a clean clone, and HOME/shared

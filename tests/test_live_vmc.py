@@ -5,6 +5,7 @@ performers send them, and the live loop end to end over real UDP sockets on loop
 receives the blend shapes, and the curves match `winded animate`'s offline result."""
 from __future__ import annotations
 
+import re
 import socket
 import threading
 import time
@@ -359,7 +360,15 @@ def test_replay_to_live_to_python_osc_listener_matches_offline_animate(tmp_path)
     for text in ("frames in", "dropped", "malformed 0", "latency packet-in to blend-out: median", "p99"):
         assert text in err
     assert not vmc_rx.bad_types and not osc_rx.bad_types
-    assert vmc_rx.applied == len(vmc_rx.frames) > 500  # of 1102 sent at 240 fps; some may be superseded under load
+    # every packet is accounted for: processed, or superseded by a newer pose while the machine
+    # was busy (how many depends on the machine's load: speed is bench/live_latency.py's), and
+    # every processed frame (+ idle frames) reached the receiver
+    count = {key: int(re.search(rf"{key} (\d+)", err).group(1))
+             for key in ("frames in", "out", "idle during", "dropped", "too close", "kernel")}
+    count["idle"] = int(re.search(r"\+(\d+) idle", err).group(1))
+    # too-close frames are counted in and dropped; kernel drops never reached the socket
+    assert count["frames in"] + count["dropped"] - count["too close"] == 1102
+    assert vmc_rx.applied == len(vmc_rx.frames) == count["out"] + count["idle"] >= 20
     # Perfect Sync names, every frame complete
     names = [n[:1].upper() + n[1:] for n in ARKIT_NAMES]
     assert all(set(f[1]) == set(names) for f in vmc_rx.frames)
