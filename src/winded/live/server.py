@@ -213,6 +213,7 @@ class LiveServer:
         self.rss_start = 0
         self.rss_peak = 0
         self._last_recv = None    # arrival time of the last processed frame
+        self._last_echo = None    # (time echoed, session time) of the last frame sent
         self._last_sender = None  # its sender time
         self._seen_last = None    # (sender time, arrival time) of the last received frame
         self._pending_gap = False
@@ -532,6 +533,7 @@ class LiveServer:
             return
         t_echo = frame.t_sender_s if frame.t_sender_s is not None else t
         self._emit(out, t_echo)
+        self._last_echo = (t_echo, t)
         self.frames_out += 1
         i = self._lat_n % LATENCY_RING
         self._lat[i] = time.perf_counter() - frame.t_recv_s
@@ -550,7 +552,10 @@ class LiveServer:
         if engine.t_last_s is not None and t <= engine.t_last_s:
             return
         out = engine.idle(t)
-        self._emit(out, t)
+        # the echoed time goes on from the last frame's (its sender's clock, which the session
+        # clock can fall behind of when this machine was too busy to read for a while)
+        echo, t_frame = self._last_echo if self._last_echo is not None else (t, t)
+        self._emit(out, echo + (t - t_frame))
         self.idle_frames_out += 1
 
     def _emit(self, out, t_echo: float) -> None:
