@@ -152,7 +152,7 @@ def test_fuzz_and_flood_over_udp_leave_the_live_process_running_with_bounded_mem
     try:
         time.sleep(0.05)
         # wait until the live node answers
-        deadline = time.time() + 20
+        deadline = time.time() + 60  # generous: the live process starts on a busy machine
         k = 0
         while rx.count == 0 and time.time() < deadline and live.poll() is None:
             tx.sendto(_valid_frame(k, rng), ("127.0.0.1", port))

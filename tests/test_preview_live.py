@@ -22,6 +22,7 @@ CLIP = MOCAP / "cmu_max" / "131_03.bvh"  # hops, 9.2 s at 120 fps
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run"]
 WINDED = [sys.executable, "-m", "winded"]
+LONG_MS = 60_000  # deadline of a wait for the page: generous, the machine may be busy (no fixed waits)
 
 
 def free_port(kind=socket.SOCK_STREAM) -> int:
@@ -30,11 +31,11 @@ def free_port(kind=socket.SOCK_STREAM) -> int:
         return s.getsockname()[1]
 
 
-def start_live(vmc_port: int, ws_port: int, duration_s: float = 30.0) -> subprocess.Popen:
+def start_live(vmc_port: int, ws_port: int, duration_s: float = 180.0) -> subprocess.Popen:
     proc = subprocess.Popen(WINDED + ["live", "--in", f"vmc://127.0.0.1:{vmc_port}", "--out", f"ws://127.0.0.1:{ws_port}",
                                       "--duration", str(duration_s), "-q"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 15
+    deadline = time.monotonic() + 60  # generous: a busy machine
     while time.monotonic() < deadline:  # until its feed server listens
         if proc.poll() is not None:
             raise RuntimeError(f"winded live exited: {proc.stderr.read()}")
@@ -102,7 +103,7 @@ def open_page(browser, url):
     pg.on("pageerror", lambda e: pg.console_errors.append(f"pageerror: {e}"))
     pg.on("websocket", lambda ws: pg.sockets.append(ws.url))
     pg.goto(url)
-    pg.wait_for_selector("body[data-ready='1']", timeout=30_000)
+    pg.wait_for_selector("body[data-ready='1']", timeout=LONG_MS)
     return pg
 
 
@@ -119,19 +120,25 @@ def test_page_shows_the_live_feed_and_reconnects(server, browser, ports):
         live = start_live(ports["vmc"], ports["ws"])
         page = open_page(browser, server.url)
         assert page.evaluate("window.winded.mode") == "live"
-        page.wait_for_function("window.winded.live.state === 'connected'", timeout=10_000)
+        page.wait_for_function("window.winded.live.state === 'connected'", timeout=LONG_MS)
         # before any pose the body view says it waits; the feed has not sent a frame yet
         assert page.evaluate("window.winded.live.frames") == 0
         assert not page.is_hidden("#body-note")
-        replay = subprocess.Popen(WINDED + ["replay", str(CLIP), "--out", f"vmc://127.0.0.1:{ports['vmc']}", "--loop", "3", "-q"],
+        replay = subprocess.Popen(WINDED + ["replay", str(CLIP), "--out", f"vmc://127.0.0.1:{ports['vmc']}", "--loop", "10", "-q"],
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        page.wait_for_function("window.winded.live.frames > 60 && window.winded.plotted('nhr').length > 10", timeout=15_000)
+        page.wait_for_function("window.winded.live.frames > 60 && window.winded.plotted('nhr').length > 10", timeout=LONG_MS)
         first = page.evaluate(PROBE)
-        page.wait_for_timeout(1500)
+        t_first = time.perf_counter()
+        # more of the stream (how fast it comes depends on the machine's load: no fixed wait)
+        page.wait_for_function(f"""(() => {{ const w = window.winded, L = w.live;
+            return L.frames > {first['frames'] + 50} && L.last.t_s > {first['t'] + 1.0}
+                && ['nhr', 'hr_bpm', 'mouth_stretch', 'eye_squint'].every(k => w.plotted(k).length > {len(first['nhr']) + 20}); }})()""",
+                               timeout=LONG_MS)
         second = page.evaluate(PROBE)
+        dt_probe = time.perf_counter() - t_first
 
         assert second["state"] == "connected" and second["connects"] == 1
-        assert second["frames"] > first["frames"] + 50  # ~120 frames/s streamed
+        assert second["frames"] > first["frames"] + 50
         assert second["t"] > first["t"] + 1.0
         # the head follows the streamed ARKit weights: it moves, and it shows the newest frame
         moved = max(abs(second["head"][n] - first["head"][n]) for n in second["head"])
@@ -160,13 +167,13 @@ def test_page_shows_the_live_feed_and_reconnects(server, browser, ports):
 
         # winded live restarts: the page says so, reconnects by itself and starts new plots
         stop(live)
-        page.wait_for_function("window.winded.live.state === 'reconnecting'", timeout=5_000)
+        page.wait_for_function("window.winded.live.state === 'reconnecting'", timeout=LONG_MS)
         assert "reconnecting" in page.text_content("#live-status")
         live2 = start_live(ports["vmc"], ports["ws"])
         t_up = time.perf_counter()
-        page.wait_for_function("window.winded.live.connects === 2", timeout=15_000)
+        page.wait_for_function("window.winded.live.connects === 2", timeout=LONG_MS)
         t_reconnect = time.perf_counter() - t_up
-        page.wait_for_function("window.winded.live.sessions === 1", timeout=10_000)
+        page.wait_for_function("window.winded.live.sessions === 1", timeout=LONG_MS)
         third = page.evaluate(PROBE)
         assert third["state"] == "connected" and third["frames"] > second["frames"]
         assert third["t"] < second["t"]  # the new session's clock
@@ -177,7 +184,7 @@ def test_page_shows_the_live_feed_and_reconnects(server, browser, ports):
         # the page connected only to the address it was given
         assert set(page.sockets) == {f"ws://127.0.0.1:{ports['ws']}/"}
         assert page.console_errors == []
-        rate = (second["frames"] - first["frames"]) / 1.5
+        rate = (second["frames"] - first["frames"]) / dt_probe
         print(f"\nlive page: {rate:.0f} feed frames/s received (replay sends 120/s), head moved by up to {moved:.3f}, "
               f"{len(second['nhr'])} points plotted after {second['t']:.1f} s; reconnected {t_reconnect:.2f} s "
               f"after the restarted feed listened")
@@ -190,10 +197,13 @@ def test_page_shows_the_live_feed_and_reconnects(server, browser, ports):
 def test_cannot_connect_status_and_back_to_the_session(server, browser):
     nobody = free_port()
     page = open_page(browser, server.url + f"?live=ws://127.0.0.1:{nobody}")
-    page.wait_for_function("window.winded.live.state === 'error'", timeout=5_000)
+    page.wait_for_function("window.winded.live.state === 'error' && "
+                           "document.getElementById('live-status').textContent.includes('cannot connect')", timeout=LONG_MS)
     text = page.text_content("#live-status")
     assert "cannot connect" in text and f"127.0.0.1:{nobody}" in text and "retrying" in text
-    page.wait_for_timeout(1200)
+    deadline = time.monotonic() + LONG_MS / 1000
+    while len(page.sockets) < 2 and time.monotonic() < deadline:  # it retries
+        page.wait_for_timeout(100)
     assert page.evaluate("window.winded.live.state") == "error"  # still trying, still saying so
     assert len(page.sockets) >= 2 and set(page.sockets) == {f"ws://127.0.0.1:{nobody}/"}
     # disconnecting returns to the offline session, unchanged
@@ -205,7 +215,7 @@ def test_cannot_connect_status_and_back_to_the_session(server, browser):
     n_before = len(page.sockets)
     page.fill("#live-url", f"ws://localhost:{nobody}")
     page.click("#live-connect")
-    page.wait_for_function("window.winded.live.state === 'error'", timeout=5_000)
+    page.wait_for_function("window.winded.live.state === 'error'", timeout=LONG_MS)
     assert page.evaluate("window.winded.mode") == "live" and f"localhost:{nobody}" in page.text_content("#live-status")
     assert page.sockets[n_before:] and set(page.sockets[n_before:]) == {f"ws://localhost:{nobody}/"}
     assert page.console_errors == []
@@ -213,7 +223,7 @@ def test_cannot_connect_status_and_back_to_the_session(server, browser):
 
     # an address that is not ws:// is refused without any connection attempt
     page = open_page(browser, server.url + "?live=http://example.com:80/")
-    page.wait_for_function("window.winded.live.state === 'error'", timeout=5_000)
+    page.wait_for_function("window.winded.live.state === 'error'", timeout=LONG_MS)
     assert "expected ws://HOST:PORT" in page.text_content("#live-status")
     page.wait_for_timeout(300)
     assert page.sockets == []
@@ -270,7 +280,7 @@ def test_feed_carries_the_skeleton_and_its_joint_positions():
     def read(name, n):
         with connect(f"ws://127.0.0.1:{server.feed_port}", open_timeout=5) as ws:
             while len(got[name]) < n:
-                got[name].append(json.loads(ws.recv(timeout=5)))
+                got[name].append(json.loads(ws.recv(timeout=60)))
 
     try:
         a = threading.Thread(target=read, args=("a", 60), daemon=True)
@@ -279,10 +289,10 @@ def test_feed_carries_the_skeleton_and_its_joint_positions():
         sender = threading.Thread(target=replay, args=(vclip, "127.0.0.1", server.input_address[1]),
                                   kwargs={"stop": stop}, daemon=True)
         sender.start()
-        a.join(15)
+        a.join(120)
         b = threading.Thread(target=read, args=("b", 5), daemon=True)  # a client that comes later
         b.start()
-        b.join(10)
+        b.join(120)
     finally:
         stop.set()
         loop.join(10)
@@ -350,9 +360,9 @@ def test_a_feed_without_joint_positions_greys_the_body(server, browser):
         port = old_feed.socket.getsockname()[1]
         threading.Thread(target=old_feed.serve_forever, daemon=True).start()
         page = open_page(browser, server.url + f"?live=ws://127.0.0.1:{port}")
-        page.wait_for_function("window.winded.live.frames > 40", timeout=10_000)
+        page.wait_for_function("window.winded.live.frames > 40", timeout=LONG_MS)
         first = page.evaluate(PROBE)
-        page.wait_for_timeout(800)
+        page.wait_for_function(f"window.winded.plotted('nhr').length > {len(first['nhr']) + 20}", timeout=LONG_MS)
         second = page.evaluate(PROBE)
         x_range = page.evaluate("window.winded.live.xRange()")
         live_state = page.get_attribute("#live-status", "data-state")

@@ -147,10 +147,11 @@ def test_replay_demo_streams_the_workout_until_ctrl_c():
     try:
         proc = subprocess.Popen([sys.executable, "-m", "winded", "replay", "--demo", "--out", f"vmc://127.0.0.1:{rx.port}",
                                  "--speed", "4"], stderr=subprocess.PIPE, text=True)
-        deadline = time.time() + 30
+        deadline = time.time() + 120  # generous: it builds the 320 s workout first, on a busy machine
         while len(rx.packets) < 60 and time.time() < deadline and proc.poll() is None:
             time.sleep(0.05)
-        err = interrupt(proc, 10)  # Ctrl-C: clean stop and its summary
+        assert len(rx.packets) >= 60, "replay --demo sent nothing within the deadline"
+        err = interrupt(proc, 30)  # Ctrl-C: clean stop and its summary
     finally:
         kill_if_running(proc)
         rx.close()

@@ -26,6 +26,7 @@ def register(app: typer.Typer) -> None:
         fps: Annotated[Optional[float], typer.Option("--fps", help="Output frame rate, Hz (default: the first clip's).", rich_help_panel=OUT)] = None,
         head: Annotated[Optional[Path], typer.Option("--head", help="Your head: a GLB/glTF with ARKit morph targets, or a folder of OBJ shapes (ICT FaceKit layout).", rich_help_panel=OUT)] = None,
         plot: Annotated[Optional[Path], typer.Option("--plot", help="Also write a PNG plot here.", rich_help_panel=OUT)] = None,
+        key_tolerance: o.KeyTolerance = o.DEFAULT_TOLERANCE,
         livelink_fps: Annotated[int, typer.Option("--livelink-fps", help="Frame rate of the Live Link Face CSV: 60 (the app's default) or 30, whatever the session's rate.", rich_help_panel=OUT)] = 60,
         mapping: Annotated[Optional[Path], typer.Option("--mapping", help="JSON mapping of components/events to your rig's shape names (VRM expressions, studio names); adds rig_<name> curves to the CSV/JSON.", rich_help_panel=OUT)] = None,
         unit: Annotated[Optional[str], typer.Option("--unit", help="BVH length unit: cmu, cm, m, inch, mm or metres per unit (default: detected).", rich_help_panel=R)] = None,
@@ -58,6 +59,6 @@ def register(app: typer.Typer) -> None:
                             fit_recording=heart_fit_recording)
         run_session(specs, char, output=output, formats=formats, fps=fps, head_path=head, heart=heart,
                     read=read, method=method, cutoff_hz=cutoff_hz, plot=plot, quiet=quiet,
-                    mapping_path=mapping, livelink_fps=livelink_fps)
+                    mapping_path=mapping, livelink_fps=livelink_fps, key_tolerance=key_tolerance)
 
 

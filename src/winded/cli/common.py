@@ -3,8 +3,8 @@ runner, progress rendering and summaries.  Imports no command module (the comman
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 from contextlib import contextmanager
+from pathlib import Path
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -37,9 +37,10 @@ def progress_sink(enabled: bool = True):
         yield update
 
 
-def print_summary(summary: dict, written=()) -> None:
+def print_summary(summary: dict, written=(), reductions=None) -> None:
     """The results, on stdout (progress and warnings go to stderr), one plain line each: never
-    wrapped in the middle of a value when stdout is a file or a pipe."""
+    wrapped in the middle of a value when stdout is a file or a pipe.  reductions: {file name:
+    KeyReduction} of the keyframe outputs, printed with their files."""
     s = summary
     print(
         f"session {s['duration_s']:.1f} s, {s['frames']} frames; mean power {s['mean_power_w_per_kg']:.2f} W/kg; "
@@ -48,7 +49,14 @@ def print_summary(summary: dict, written=()) -> None:
     active = ", ".join(f"{k} {100 * v:.0f}%" for k, v in s["active_fraction"].items())
     print(f"time active (>0.1): {active}")
     for path in written:
-        print(f"wrote {path}")
+        print(wrote_line(path, (reductions or {}).get(Path(path).name)))
+
+
+def wrote_line(path, reduction=None) -> str:
+    """'wrote PATH (SIZE)', with the keys kept and the largest error for a reduced animation."""
+    size = Path(path).stat().st_size
+    text = f"wrote {path} ({size / 1e6:.2f} MB" if size >= 100_000 else f"wrote {path} ({size / 1e3:.1f} kB"
+    return text + (f"; {reduction.describe()})" if reduction is not None else ")")
 
 
 def clip_specs(clips, loop, rest):
@@ -138,13 +146,17 @@ def per_clip(values, n, name, default):
 
 
 def run_session(clip_specs, character, *, output: Path, formats, fps, head_path, heart, read,
-                method, cutoff_hz, plot, quiet, stem="winded", mapping_path=None, livelink_fps=60):
+                method, cutoff_hz, plot, quiet, stem="winded", mapping_path=None, livelink_fps=60,
+                key_tolerance=None):
     """Shared by `animate` and `demo`: run, write, summarize."""
-    from winded.export import EXPORTERS, write_all
+    from winded.export import DEFAULT_TOLERANCE, EXPORTERS, write_all
     from winded.export.atomic import atomic_folder
+    from winded.export.keys import check_tolerance
     from winded.pipeline import animate
 
     out_dir, fmts, single = parse_output(output, formats)
+    key_tolerance = check_tolerance(DEFAULT_TOLERANCE if key_tolerance is None else key_tolerance)
+    reductions = {}
     if livelink_fps not in (30, 60):  # checked before the long work (winded.export.livelink.CSV_FPS)
         from winded.errors import ParameterError
         raise ParameterError(f"--livelink-fps must be 30 or 60, got {livelink_fps}")
@@ -161,17 +173,21 @@ def run_session(clip_specs, character, *, output: Path, formats, fps, head_path,
                           cutoff_hz=cutoff_hz, mapping=mapping, progress=progress)
         progress("writing", 0.0)
         if single is not None:
-            EXPORTERS[fmts[0]].write(session, single, head=head, livelink_fps=livelink_fps)
+            info = EXPORTERS[fmts[0]].write(session, single, head=head, livelink_fps=livelink_fps,
+                                            key_tolerance=key_tolerance)
+            if info is not None:
+                reductions[single.name] = info
             written = [single]
         else:  # all files or none: staged beside the folder, moved in when every one is written
             with atomic_folder(out_dir) as stage:
-                staged = write_all(session, stage, fmts, stem=stem, head=head, livelink_fps=livelink_fps)
+                staged = write_all(session, stage, fmts, stem=stem, head=head, livelink_fps=livelink_fps,
+                                   key_tolerance=key_tolerance, reductions=reductions)
             written = [out_dir / p.name for p in staged]
         if plot is not None:
             EXPORTERS["plot"].write(session, plot)
             written.append(plot)
     if not quiet:
-        print_summary(session.summary(), written)
+        print_summary(session.summary(), written, reductions)
     return session
 
 

@@ -22,6 +22,7 @@ def register(app: typer.Typer) -> None:
         fps: Annotated[float, typer.Option("--fps", help="Frame rate of the generated workout and of the output, Hz.")] = 30.0,
         formats: Annotated[Optional[str], typer.Option("--format", help="Comma list of: csv,json,glb,livelink,blender,plot (default: all).")] = None,
         head: Annotated[Optional[Path], typer.Option("--head", help="Your head (GLB/glTF or OBJ folder) instead of the built-in one.")] = None,
+        key_tolerance: o.KeyTolerance = o.DEFAULT_TOLERANCE,
         quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
         char: Character = None,
     ):
@@ -32,4 +33,4 @@ def register(app: typer.Typer) -> None:
 
         run_session(workout_specs(char, fps), char, output=output, formats=formats, fps=fps, head_path=head,
                     heart=HeartInputs(), read=ReadOptions(), method="segments", cutoff_hz=6.0,
-                    plot=None, quiet=quiet)
+                    plot=None, quiet=quiet, key_tolerance=key_tolerance)

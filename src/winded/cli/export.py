@@ -9,6 +9,8 @@ from typing import Annotated, Optional
 
 import typer
 
+from winded.cli import options as o
+
 Curves = Annotated[Path, typer.Argument(help="Curves written by `winded animate` (.json or .csv).")]
 Output = Annotated[Path, typer.Option("-o", "--output", help="File to write.")]
 
@@ -32,9 +34,9 @@ def _arkit(table, curves: Path):
     return names, w
 
 
-def _done(path: Path, what: str) -> None:
-    from winded.cli.common import stderr
-    stderr.print(f"wrote {what}: {path}")
+def _done(path: Path, what: str, reduction=None) -> None:
+    from winded.cli.common import wrote_line
+    print(f"{what}: {wrote_line(path, reduction)}")
 
 
 def register(app: typer.Typer) -> None:
@@ -43,9 +45,11 @@ def register(app: typer.Typer) -> None:
 
     @export.command("blender")
     def blender_cmd(curves: Curves, output: Output,
-                    names: Annotated[Optional[str], typer.Option("--names", help="Comma list of ARKit names to key (default: all).")] = None):
+                    names: Annotated[Optional[str], typer.Option("--names", help="Comma list of ARKit names to key (default: all).")] = None,
+                    key_tolerance: o.KeyTolerance = o.DEFAULT_TOLERANCE):
         """A Blender script keying the curves onto the shape keys of the selected mesh (Blender 4.4+ slotted actions; older Blender too)."""
         from winded.export.blender import write_blender_script
+        from winded.export.keys import check_tolerance
         from winded.retarget import canonical_arkit_name
 
         table = _read(curves)
@@ -58,8 +62,8 @@ def register(app: typer.Typer) -> None:
                     from winded.errors import ParameterError
                     raise ParameterError(f"--names: {n.strip()!r} is not an ARKit blend-shape name")
                 subset.append(c)
-        write_blender_script(output, table, names=subset)
-        _done(output, "Blender script (run it in Blender with the face mesh selected)")
+        reduction = write_blender_script(output, table, names=subset, key_tolerance=check_tolerance(key_tolerance))
+        _done(output, "Blender script (run it in Blender with the face mesh selected)", reduction)
 
     @export.command("livelink")
     def livelink_cmd(curves: Curves, output: Output,
@@ -75,16 +79,18 @@ def register(app: typer.Typer) -> None:
 
     @export.command("glb")
     def glb_cmd(curves: Curves, output: Output,
-                head: Annotated[Optional[Path], typer.Option("--head", help="Your head: a GLB/glTF with ARKit morph targets or a folder of OBJ shapes (ICT FaceKit layout). Default: winded's procedural head.")] = None):
+                head: Annotated[Optional[Path], typer.Option("--head", help="Your head: a GLB/glTF with ARKit morph targets or a folder of OBJ shapes (ICT FaceKit layout). Default: winded's procedural head.")] = None,
+                key_tolerance: o.KeyTolerance = o.DEFAULT_TOLERANCE):
         """A glTF 2.0 binary with the head, its ARKit morph targets and their animation."""
         from winded.export.gltf import write_glb
         from winded.export.heads import load_head, procedural_head
+        from winded.export.keys import check_tolerance
 
         table = _read(curves)
         names, w = _arkit(table, curves)
         h = load_head(head) if head is not None else procedural_head()
-        write_glb(output, h, names, table.time_s, w)
-        _done(output, f"GLB ({len(h.target_names)} morph targets, {table.frame_count} keyframes)")
+        reduction = write_glb(output, h, names, table.time_s, w, key_tolerance=check_tolerance(key_tolerance))
+        _done(output, f"GLB ({len(h.target_names)} morph targets, {table.frame_count} frames)", reduction)
 
     @export.command("csv")
     def csv_cmd(curves: Curves, output: Output):

@@ -11,6 +11,11 @@ from typing import Annotated, Optional
 import typer
 
 from winded.character import Character, load_character
+from winded.export import DEFAULT_TOLERANCE
+
+KeyTolerance = Annotated[float, typer.Option(
+    "--key-tolerance", help="glb and Blender keys: drop the frames linear interpolation reproduces within this "
+    "weight (0 = every frame); the CSV, JSON and Live Link curves stay complete.", rich_help_panel="Output")]
 
 P = "Character"  # help panel
 

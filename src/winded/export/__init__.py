@@ -1,7 +1,9 @@
 """Export stage: every output format behind one small interface.
 
 `EXPORTERS[name] = Exporter(suffix, write)` where `write(session, path, **options)` writes one
-file atomically.  A new format is a new module plus one entry here; `winded animate` and the
+file atomically and returns None, or for the keyframe animations (glb, blender) the
+winded.export.keys.KeyReduction it applied (`key_tolerance=`, default DEFAULT_TOLERANCE; the
+CSV, JSON and Live Link curves stay complete).  A new format is a new module plus one entry here; `winded animate` and the
 preview only look formats up in this table.
 """
 from __future__ import annotations
@@ -9,6 +11,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
+
+# Keyframe reduction of the glb and Blender keys, in weight (winded.export.keys): about a fifth
+# of a percent of a blend-shape weight, below what a viewer sees on a face (an 8-bit colour step
+# is 0.004 of full scale).  Size and error on the demo: bench/keyframes.py, docs/formats.md.
+DEFAULT_TOLERANCE = 0.002
 
 
 @dataclass(frozen=True)
@@ -28,11 +35,11 @@ def _write_json(session, path, **_):
     write_json(path, session.table())
 
 
-def _write_glb(session, path, *, head=None, **_):
+def _write_glb(session, path, *, head=None, key_tolerance=DEFAULT_TOLERANCE, **_):
     from winded.export.gltf import write_glb
     from winded.export.heads.procedural import procedural_head
-    write_glb(path, head if head is not None else procedural_head(), list(session.arkit_names),
-              session.time_s, session.arkit_weights)
+    return write_glb(path, head if head is not None else procedural_head(), list(session.arkit_names),
+                     session.time_s, session.arkit_weights, key_tolerance=key_tolerance)
 
 
 def _write_livelink(session, path, *, livelink_fps=60, **_):
@@ -41,10 +48,9 @@ def _write_livelink(session, path, *, livelink_fps=60, **_):
     write_livelink_csv(path, session.time_s, session.arkit_weights, fps=livelink_fps)
 
 
-def _write_blender(session, path, **_):
-    from winded.export.atomic import atomic_write_text
-    from winded.export.blender import blender_script
-    atomic_write_text(path, blender_script(session.table()))
+def _write_blender(session, path, *, key_tolerance=DEFAULT_TOLERANCE, **_):
+    from winded.export.blender import write_blender_script
+    return write_blender_script(path, session.table(), key_tolerance=key_tolerance)
 
 
 def _write_plot(session, path, **_):
@@ -63,14 +69,18 @@ EXPORTERS: dict[str, Exporter] = {
 
 
 def write_all(session, out_dir: str | Path, formats=None, *, stem: str = "winded", head=None,
-              livelink_fps: int = 60) -> list[Path]:
+              livelink_fps: int = 60, key_tolerance: float = DEFAULT_TOLERANCE,
+              reductions: dict | None = None) -> list[Path]:
     """Write the chosen formats (default: all) into `out_dir`; returns the paths written.
-    livelink_fps: the Live Link Face CSV's rate, 60 or 30."""
+    livelink_fps: the Live Link Face CSV's rate, 60 or 30.  key_tolerance: of the glb and
+    Blender keys (winded.export.keys).  reductions: a dict to fill with {file name: KeyReduction}."""
     out_dir = Path(out_dir)
     written = []
     for name in formats or EXPORTERS:
         exp = EXPORTERS[name]
         path = out_dir / f"{stem}{exp.suffix}"
-        exp.write(session, path, head=head, livelink_fps=livelink_fps)
+        info = exp.write(session, path, head=head, livelink_fps=livelink_fps, key_tolerance=key_tolerance)
+        if info is not None and reductions is not None:
+            reductions[path.name] = info
         written.append(path)
     return written

@@ -7,7 +7,8 @@ Layout (docs/formats.md):
   deltas), in the head's target order, named in ``mesh.extras.targetNames`` (three.js, Blender, glTFast and
   Babylon read the names there);
 * one animation, one channel ``target.path = "weights"`` on the node, LINEAR sampler: input
-  = keyframe times (s, float32), output = keyframes x targets float32, frame-major;
+  = keyframe times (s, float32), output = keyframes x targets float32, frame-major; with a key
+  tolerance, only the frames linear interpolation needs (shared by every target: one channel);
 * weights for names the head lacks are dropped; head targets with no curve stay at 0;
 * ``asset.extras`` records the winded version and the names that were dropped.
 """
@@ -24,8 +25,15 @@ _FLOAT, _UINT32 = 5126, 5125
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 
 
-def glb_bytes(head, arkit_names, time_s, weights, *, name: str = "winded", morph_normals: bool = True) -> bytes:
+def glb_bytes(head, arkit_names, time_s, weights, *, name: str = "winded", morph_normals: bool = True,
+              key_tolerance: float = 0.0) -> bytes:
     """The .glb file as bytes; see `write_glb`."""
+    return _glb(head, arkit_names, time_s, weights, name=name, morph_normals=morph_normals,
+                key_tolerance=key_tolerance)[0]
+
+
+def _glb(head, arkit_names, time_s, weights, *, name, morph_normals, key_tolerance):
+    """(the .glb as bytes, the KeyReduction of its weights channel)."""
     import pygltflib as g
     from winded import __version__
     from winded.export.heads.types import vertex_normals
@@ -58,6 +66,11 @@ def glb_bytes(head, arkit_names, time_s, weights, *, name: str = "winded", morph
         if tn in column:
             out_w[:, j] = w[:, column[tn]]
     np.clip(out_w, 0.0, 1.0, out=out_w)
+    # one weights channel drives every target (glTF): the targets share their key times
+    from winded.export.keys import KeyReduction, keep_mask, max_error
+    kept = keep_mask(t, out_w, key_tolerance)
+    key_t, key_w = t[kept].astype(np.float32), out_w[kept]
+    reduction = KeyReduction(key_tolerance, out_w.size, int(key_w.size), max_error(t, out_w, key_t, key_w))
 
     chunks: list[bytes] = []
     views: list = []
@@ -97,8 +110,8 @@ def glb_bytes(head, arkit_names, time_s, weights, *, name: str = "winded", morph
             nd = vertex_normals(head.positions + d, head.indices) - head.normals
             attrs_t.NORMAL = add(nd.astype(np.float32), "VEC3", _ARRAY_BUFFER)
         targets.append(attrs_t)
-    t_acc = add(t.astype(np.float32), "SCALAR", minmax=True)
-    w_acc = add(out_w.reshape(-1), "SCALAR")
+    t_acc = add(key_t, "SCALAR", minmax=True)
+    w_acc = add(key_w.reshape(-1), "SCALAR")
     blob = b"".join(chunks)
 
     # double-sided: through the mouth and eye openings one sees the inside of the face shell
@@ -118,10 +131,11 @@ def glb_bytes(head, arkit_names, time_s, weights, *, name: str = "winded", morph
         meshes=[mesh], materials=[material], accessors=accessors, bufferViews=views,
         buffers=[g.Buffer(byteLength=len(blob))], animations=[anim])
     gltf.set_binary_blob(blob)
-    return b"".join(gltf.save_to_bytes())
+    return b"".join(gltf.save_to_bytes()), reduction
 
 
-def write_glb(path, head, arkit_names, time_s, weights, *, name: str = "winded", morph_normals: bool = True) -> None:
+def write_glb(path, head, arkit_names, time_s, weights, *, name: str = "winded", morph_normals: bool = True,
+              key_tolerance: float = 0.0):
     """Write a .glb with `head` and the animation of its morph-target weights, atomically.
 
     head : winded.export.heads.Head.
@@ -131,8 +145,14 @@ def write_glb(path, head, arkit_names, time_s, weights, *, name: str = "winded",
         curve stay at 0.
     morph_normals : also store NORMAL deltas per target (the normals of the fully deformed mesh
         minus the neutral's), so lighting follows the shapes.
+    key_tolerance : drop the frames that linear interpolation reproduces within this weight for
+        every target (winded.export.keys; 0 keeps every frame).
+    Returns the KeyReduction (keys kept, the largest error against the full curves).
     """
-    atomic_write_bytes(path, glb_bytes(head, arkit_names, time_s, weights, name=name, morph_normals=morph_normals))
+    data, reduction = _glb(head, arkit_names, time_s, weights, name=name, morph_normals=morph_normals,
+                           key_tolerance=key_tolerance)
+    atomic_write_bytes(path, data)
+    return reduction
 
 
 def read_glb_weights(path):
