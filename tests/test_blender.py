@@ -204,3 +204,62 @@ def test_generated_script_refuses_a_mesh_without_arkit_keys(bpy_python, tmp_path
     json.dump({{"msg": msg}}, open(OUT, "w"))
     """)
     assert res["msg"] and "none of the 1 curves matches a shape key" in res["msg"] and "smile" in res["msg"]
+
+
+def test_reduced_keys_play_the_full_curves_within_tolerance_in_blender(bpy_python, tmp_path):
+    """The default key reduction, through Blender: the glTF importer's f-curves and the script's
+    f-curves, evaluated by Blender at every frame of a real clip's session, stay within the
+    tolerance of the full curves (+ float32 rounding in the glb)."""
+    from conftest import CLIP_PER_CONVENTION
+    from winded.character import Character
+    from winded.export import DEFAULT_TOLERANCE
+    from winded.export.curves import arkit_columns
+    from winded.pipeline import ClipSpec, animate
+
+    session = animate([ClipSpec(path=CLIP_PER_CONVENTION["cmu_iclone"], rest_after_s=5)], Character(), fps=24)
+    table = session.table()
+    names, w = arkit_columns(table)
+    w = np.clip(w, 0, 1)
+    head = procedural_head()
+    glb, script = tmp_path / "face.glb", tmp_path / "winded.blender.py"
+    rg = write_glb(glb, head, names, table.time_s, w, key_tolerance=DEFAULT_TOLERANCE)
+    rb = write_blender_script(script, table, key_tolerance=DEFAULT_TOLERANCE)
+    assert rg.keys < rg.full_keys and rb.keys < 0.5 * rb.full_keys
+    n = table.frame_count
+    res = _run(bpy_python, tmp_path, f"""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    sc = bpy.context.scene
+    sc.render.fps, sc.render.fps_base, sc.frame_start = 24, 1.0, 1
+    assert bpy.ops.import_scene.gltf(filepath={str(glb)!r}) == {{"FINISHED"}}
+    obj = [o for o in bpy.data.objects if o.type == "MESH"][0]
+    key = obj.data.shape_keys
+    {textwrap.indent(textwrap.dedent(_fcurves_dump()), "    ").strip()}
+    fcs, _, _ = fcurves_of(key)
+    # the importer keys at time * scene fps (from frame 0 or 1, whichever it chose: read it back)
+    first = min(fc.keyframe_points[0].co[0] for fc in fcs)
+    imported = {{fc.data_path.split('"')[1]: [fc.evaluate(first + f) for f in range({n})] for fc in fcs}}
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    sc = bpy.context.scene
+    sc.render.fps, sc.render.fps_base, sc.frame_start = 24, 1.0, 1
+    bpy.ops.mesh.primitive_cube_add()
+    face = bpy.context.active_object
+    face.shape_key_add(name="Basis")
+    for nm in {list(names)!r}:
+        face.shape_key_add(name=nm)
+    sys.argv = ["blender"]
+    runpy.run_path({str(script)!r}, run_name="__main__")
+    fcs, _, _ = fcurves_of(face.data.shape_keys)
+    scripted = {{fc.data_path.split('"')[1]: [fc.evaluate(1 + f) for f in range({n})] for fc in fcs}}
+    json.dump({{"imported": imported, "scripted": scripted}}, open(OUT, "w"))
+    """)
+    tol = DEFAULT_TOLERANCE
+    worst = {"imported": 0.0, "scripted": 0.0}
+    for k, name in enumerate(names):
+        for kind in worst:
+            if name in res[kind]:
+                worst[kind] = max(worst[kind], np.abs(np.array(res[kind][name]) - w[:, k]).max())
+    print(f"Blender at every frame, tolerance {tol}: glb f-curves off by {worst['imported']:.5f}, "
+          f"script f-curves by {worst['scripted']:.5f}; keys {rg.describe()} / {rb.describe()}")
+    assert len(res["scripted"]) == len(names) and len(res["imported"]) == len(head.target_names)
+    assert worst["scripted"] <= tol + 1e-5
+    assert worst["imported"] <= tol + 2e-4  # float32 key times (the glb's) at steep slopes
