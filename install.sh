@@ -50,6 +50,12 @@ fi
 bpy_python="" bpy_wanted=0
 if [ "$test_deps" = 1 ]; then
   command -v chromium >/dev/null 2>&1 || apt_packages+=(chromium)
+  # the native runtime's checks (tests/test_runtime_safety.py): clang with its sanitizer and
+  # libFuzzer runtimes, valgrind, and CMake to build it
+  if ! command -v clang >/dev/null 2>&1 || ! command -v valgrind >/dev/null 2>&1 || ! command -v cmake >/dev/null 2>&1 \
+     || ! ls /usr/lib/llvm-*/lib/clang/*/lib/linux/libclang_rt.fuzzer-*.a >/dev/null 2>&1; then
+    apt_packages+=(clang libclang-rt-dev valgrind cmake)
+  fi
   # the shared libraries bpy's module links (X11 and GL client libraries, no display needed)
   if command -v dpkg-query >/dev/null 2>&1; then
     for pkg in libgl1 libsm6 libice6 libx11-6 libxext6 libxfixes3 libxi6 libxkbcommon0 libxrender1 libxxf86vm1; do
@@ -102,5 +108,14 @@ if [ "$test_deps" = 1 ]; then
   fi
 else
   "${pip[@]}" -e .
+fi
+# libwinded, the live pipeline as a C library (runtime/, docs/runtime.md): built when a C
+# compiler and CMake are there; winded live uses it then (--runtime), and works without it
+if command -v cmake >/dev/null 2>&1 && { command -v cc >/dev/null 2>&1 || command -v gcc >/dev/null 2>&1 || command -v clang >/dev/null 2>&1; }; then
+  say "native runtime (runtime/ -> runtime/build/libwinded.so)"
+  cmake -S runtime -B runtime/build -DCMAKE_BUILD_TYPE=Release >/dev/null
+  cmake --build runtime/build -j2 >/dev/null
+else
+  say "no C compiler or CMake: the native runtime (libwinded) is not built; winded runs on Python alone"
 fi
 say "done: .venv/bin/winded runs winded (or: source .venv/bin/activate)"
