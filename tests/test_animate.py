@@ -77,13 +77,33 @@ def test_demo_writes_every_format(tmp_path):
     files = sorted(p.name for p in (tmp_path / "demo").iterdir())
     for suffix in (".csv", ".json", ".glb", ".livelink.csv", ".blender.py", ".png"):
         assert any(f.endswith(suffix) for f in files), (suffix, files)
-    assert "peak HR" in proc.stderr
+    # the same files as animate, and the summary on stdout, progress on stderr
+    assert sorted(f.split(".", 1)[0] for f in files) == ["winded"] * 6
+    assert "peak HR" in proc.stdout and "peak HR" not in proc.stderr
+    assert "reading built-in workout" in proc.stderr and "reading" not in proc.stdout
     from winded.export.curves import read_csv
-    t = read_csv(tmp_path / "demo" / "workout.csv")
+    t = read_csv(tmp_path / "demo" / "winded.csv")
     # the workout sprints: the heart must climb well above rest, then recover somewhat
     peak = int(np.argmax(t.columns["hr_bpm"]))
     assert t.columns["nhr"][peak] > 0.5
     assert t.columns["hr_bpm"][-1] < t.columns["hr_bpm"][peak] - 10
+
+
+def test_progress_names_every_clip_and_the_summary_is_one_line_per_item(tmp_path):
+    """Without a terminal: a progress line for every clip read (stderr), and the summary on stdout
+    as plain lines, not wrapped in the middle of a value (rich would wrap at 80 columns)."""
+    a, b = MOCAP / "cmu_mb" / "13_29.bvh", MOCAP / "cmu_iclone" / "007_04.bvh"
+    proc = run_winded("animate", a, b, a, "-o", tmp_path / "s", "--format", "csv,blender", "--fps", "20")
+    err = proc.stderr.splitlines()
+    assert [l for l in err if l.startswith("reading ")] == ["reading 13_29.bvh", "reading 007_04.bvh", "reading 13_29.bvh"]
+    assert any(l.startswith("mechanics of 007_04.bvh") for l in err)
+    out = proc.stdout.splitlines()
+    assert out[0].startswith("session ") and out[0].endswith("gulps") and "peak HR" in out[0] and len(out[0]) > 80
+    assert out[1].startswith("time active (>0.1): mouth_stretch")
+    wrote = [l for l in out if l.startswith("wrote ")]
+    assert [l.split()[1] for l in wrote] == [str(tmp_path / "s" / "winded.csv"), str(tmp_path / "s" / "winded.blender.py")]
+    assert "keys" in wrote[1] and "max error" in wrote[1] and "MB" in wrote[0] + wrote[1] or "kB" in wrote[0]
+    assert not any("session" in l or "wrote" in l for l in err)
 
 
 def test_chained_session_carries_state(tmp_path):
