@@ -76,9 +76,10 @@ if [ "$test_deps" = 1 ]; then
 fi
 if [ ${#apt_packages[@]} -gt 0 ]; then
   apt_cmd="apt-get update && apt-get install -y ${apt_packages[*]}"
+  # sudo when it will work: without a password, or asking for one on a terminal
   if [ "$(id -u)" = 0 ]; then
     as_root=()
-  elif command -v sudo >/dev/null 2>&1; then
+  elif command -v sudo >/dev/null 2>&1 && { sudo -n true 2>/dev/null || [ -t 0 ]; }; then
     as_root=(sudo)
   else
     die "needs root for Debian packages (${apt_packages[*]}); run as root: $apt_cmd"

@@ -30,6 +30,7 @@ def _run(tmp_path, names, fakes=None, args=()):
     shutil.copy(REPO / "install.sh", checkout / "install.sh")
     _tools(tmp_path / "bin", ["bash", "dirname", "sed", "ls", *names], fakes)
     proc = subprocess.run(["bash", str(checkout / "install.sh"), *args], capture_output=True, text=True, timeout=60,
+                          stdin=subprocess.DEVNULL,
                           env={"PATH": str(tmp_path / "bin"), "HOME": str(tmp_path / "home")})
     lines = proc.stderr.strip().splitlines()
     changed = sorted(p.name for p in checkout.iterdir()) != ["install.sh", "web"] or any((checkout / "web").iterdir())
@@ -56,13 +57,16 @@ def test_missing_prerequisite_is_one_line_before_any_change(tmp_path, case):
     assert not changed and proc.stdout == ""
 
 
-def test_normal_user_without_sudo_is_told_the_exact_apt_command(tmp_path):
+@pytest.mark.parametrize("sudo", [None, "no rights"])
+def test_normal_user_without_sudo_is_told_the_exact_apt_command(tmp_path, sudo):
     # a Python 3.11 whose venv module is missing (Debian without python3.11-venv), apt-get present,
-    # a normal user (id -u: 1000) and no sudo
+    # a normal user (id -u: 1000), and no sudo, or a sudo that refuses without a terminal to ask on
     python = ('if [ "$1" = -m ] && [ "$2" = ensurepip ]; then exit 1; fi\n'
               'case "$2" in *version_info\\[0\\]*) echo 3.11;; *platform*) echo 3.11.2;; esac; exit 0\n')
-    proc, lines, changed = _run(tmp_path, ["npm"], {"python3": python, "apt-get": "exit 0\n",
-                                                    "id": 'echo 1000\n'})
+    fakes = {"python3": python, "apt-get": "exit 0\n", "id": 'echo 1000\n'}
+    if sudo:
+        fakes["sudo"] = 'echo "sudo: a password is required" >&2; exit 1\n'
+    proc, lines, changed = _run(tmp_path, ["npm"], fakes)
     assert proc.returncode == 1 and len(lines) == 1, proc.stderr
     assert lines[0] == ("install: needs root for Debian packages (python3.11-venv); "
                         "run as root: apt-get update && apt-get install -y python3.11-venv")
