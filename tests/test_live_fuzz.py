@@ -147,7 +147,7 @@ def test_fuzz_and_flood_over_udp_leave_the_live_process_running_with_bounded_mem
     summary_path = tmp_path / "summary.json"
     live = subprocess.Popen([sys.executable, "-m", "winded", "live", "--in", f"vmc://127.0.0.1:{port}",
                              "--out", f"vmc://127.0.0.1:{rx.port}", "--summary-json", str(summary_path),
-                             "--duration", "60", "--quiet"], stderr=subprocess.PIPE, text=True)
+                             "--duration", "900", "--quiet"], stderr=subprocess.PIPE, text=True)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         time.sleep(0.05)

@@ -111,9 +111,12 @@ def test_local_pose_over_websocket_drives_the_feed_and_matches_the_vmc_path(clip
             time.sleep(0.01)
         with connect(f"ws://127.0.0.1:{live.server.input_address[1]}", open_timeout=5) as ws:
             _send_paced(ws, _local_messages(vclip, N_FRAMES))
-        # every frame handled, then (after the 0.5 s gap threshold) idle frames in the feed
+        # every frame handled, the newest (the last sent) processed, then (after the 0.5 s gap
+        # threshold) idle frames in the feed
+        t_last = round((N_FRAMES - 1) * vclip.dt_s, 6)
         _wait_until(lambda: _accounted(live, N_FRAMES) and any(
-            isinstance(m, dict) and m.get("at_rest") for m in feed[-3:]))
+            isinstance(m, dict) and abs(m.get("t_pose_s", -1) - t_last) < 1e-5 for m in feed)
+            and any(isinstance(m, dict) and m.get("at_rest") for m in feed[-3:]))
         feed_stop.set()
         reader.join(5)
         summary = live.server.summary()

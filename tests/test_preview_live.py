@@ -22,7 +22,7 @@ CLIP = MOCAP / "cmu_max" / "131_03.bvh"  # hops, 9.2 s at 120 fps
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run"]
 WINDED = [sys.executable, "-m", "winded"]
-LONG_MS = 60_000  # deadline of a wait for the page: generous, the machine may be busy (no fixed waits)
+LONG_MS = 120_000  # deadline of a wait for the page: generous, the machine may be busy (no fixed waits)
 
 
 def free_port(kind=socket.SOCK_STREAM) -> int:
@@ -287,7 +287,7 @@ def test_feed_carries_the_skeleton_and_its_joint_positions():
         a.start()
         time.sleep(0.2)
         sender = threading.Thread(target=replay, args=(vclip, "127.0.0.1", server.input_address[1]),
-                                  kwargs={"stop": stop}, daemon=True)
+                                  kwargs={"stop": stop, "loop": 100}, daemon=True)  # until stopped
         sender.start()
         a.join(120)
         b = threading.Thread(target=read, args=("b", 5), daemon=True)  # a client that comes later

@@ -357,8 +357,16 @@ class LiveServer:
             return
         try:
             self._queue.put_nowait(frame)
-        except queue.Full:
+        except queue.Full:  # the oldest waiting pose goes, not this one: a live node wants the newest
+            try:
+                self._queue.get_nowait()
+            except queue.Empty:
+                pass
             self.dropped_queue += 1
+            try:
+                self._queue.put_nowait(frame)
+            except queue.Full:  # another connection's thread filled it meanwhile
+                self.dropped_queue += 1
             try:  # keep the newest: drop the oldest
                 self._queue.get_nowait()
                 self._queue.put_nowait(frame)
