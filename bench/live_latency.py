@@ -134,8 +134,8 @@ def main() -> None:
               f"({len(clip.bone_names)} bones, 52 blend shapes):")
         print(f"  median {np.median(lat):.2f} ms   p90 {np.percentile(lat, 90):.2f} ms   "
               f"p99 {np.percentile(lat, 99):.2f} ms   max {lat.max():.2f} ms   unanswered {lost}")
-        print(f"  goal: median < 2 ms {'OK' if np.median(lat) < 2 else 'MISSED'}, "
-              f"p99 < 10 ms {'OK' if np.percentile(lat, 99) < 10 else 'MISSED'}")
+        print(f"  goal: median < 2 ms {'MET' if np.median(lat) < 2 else 'NOT MET'}, "
+              f"p99 < 10 ms {'MET' if np.percentile(lat, 99) < 10 else 'NOT MET'}")
         if llrx is not None:
             sent_of = dict(sent_at)
             if len(llrx.times) != len(rx.order):
@@ -237,8 +237,11 @@ def main() -> None:
           f"blend encode {enc_us:.0f} us")
     from winded.live.livelink import LiveLinkEncoder, head_angles
 
+    from winded.live.livelink import body_basis
+
     h, t = eng._head
-    head_us = per_call_us(lambda i: head_angles(rot[h], rot[t], eng._body_basis), 2000)
+    basis = body_basis(*eng._rest_legs)
+    head_us = per_call_us(lambda i: head_angles(rot[h], rot[t], basis), 2000)
     llenc = LiveLinkEncoder()
     ll_us = per_call_us(lambda i: llenc.encode(np.full(52, 0.5), 1.0 + i / 60, (0.1, 0.2, 0.3)), 2000)
     print(f"Live Link Face output, in process: head angles {head_us:.0f} us, packet encode {ll_us:.0f} us")
@@ -247,4 +250,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from conditions import run
+
+    run(main)

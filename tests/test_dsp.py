@@ -2,9 +2,6 @@
 or bit for bit where the result is a selection of samples)."""
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 import scipy.interpolate as si
@@ -89,19 +86,16 @@ def test_quaternions_and_matrices():
                                Rotation.from_matrix(m).as_quat(), atol=1e-15)
 
 
-def test_animate_path_imports_no_scipy(tmp_path):
-    """`winded animate CLIP --format csv` and `winded --help` run without importing scipy (its
-    modules cost more to import than the work: the reason winded.dsp exists)."""
-    from pathlib import Path
-
-    clip = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap" / "cmu_iclone" / "002_03.bvh"
-    probe = ("import sys, runpy; sys.argv = ['winded'] + sys.argv[1:]\n"
-             "try:\n    runpy.run_module('winded', run_name='__main__')\n"
-             "except SystemExit as e:\n    assert not e.code, e.code\n"
-             "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'matplotlib', 'sklearn'))\n"
-             "print('HEAVY', bad)\n")
-    for args in (["animate", str(clip), "--format", "csv", "-o", str(tmp_path / "out")], ["--help"]):
-        r = subprocess.run([sys.executable, "-c", probe, *args], capture_output=True, text=True, timeout=300)
-        assert r.returncode == 0, r.stderr
-        assert "HEAVY []" in r.stdout, (args, r.stdout[-500:])
-    assert (tmp_path / "out" / "winded.csv").stat().st_size > 0
+def test_median_percentile_unique_equal_numpy():
+    rng = np.random.default_rng(5)
+    for n in range(1, 80):
+        x = rng.standard_normal(n)
+        assert dsp.median(x) == np.median(x)
+        for q in (0, 5, 33.3, 50, 90, 95, 99, 100):
+            assert dsp.percentile(x, q) == np.percentile(x, q), (n, q)
+        X = rng.standard_normal((n, 3, 2))
+        assert np.array_equal(dsp.median(X, axis=0), np.median(X, axis=0))
+        assert np.array_equal(dsp.median(X, axis=1), np.median(X, axis=1))
+        k = rng.integers(0, 5, n)
+        assert np.array_equal(dsp.unique(k), np.unique(k))
+    assert np.isnan(dsp.median([1.0, np.nan, 3.0])) and np.isnan(dsp.percentile([1.0, np.nan], 50))

@@ -11,6 +11,7 @@ recurse: 100,000 '[' raise RecursionError) are refused as malformed input, not t
 from __future__ import annotations
 
 import json
+import re
 import tomllib
 from pathlib import Path
 
@@ -40,6 +41,11 @@ def read_json_file(path, *, what: str, format: str | None = None):
     return doc
 
 
+# characters a curve name or unit must not hold: winded-curves CSV headers are 'name [unit]',
+# comma-separated, with '#' comment lines (winded.export.curves); mappings' target names become
+# curve names, so they are checked with the same rule when the mapping is read
+CSV_NAME_FORBIDDEN = re.compile(r"[,\[\]\n\r\"#]")
+
 # winded's own documents nest 5 levels at most (face model: models -> component -> support
 # vectors -> row -> number); 64 leaves room for user metadata and stays far from the stack
 MAX_NESTING = 64
@@ -68,17 +74,19 @@ def _check_nesting(doc, where: str, what: str) -> None:
             stack.extend((v, depth + 1) for v in node)
 
 
-def parse_json(text: str, *, where: str, what: str):
-    """The parsed JSON `text`; InputError 'WHERE[:LINE]: not valid JSON (...); expected WHAT'."""
+def parse_json(text: str, *, where: str, what: str, line: int | None = None):
+    """The parsed JSON `text`; InputError 'WHERE[:LINE]: not valid JSON (...); expected WHAT'.
+    `line`: the line of `where` on which `text` starts (JSON embedded in another file)."""
+    at = f"{where}:{line}" if line is not None else where
     try:
         doc = json.loads(text, parse_int=_parse_int)
     except json.JSONDecodeError as e:
-        raise InputError(f"{where}:{e.lineno}: not valid JSON ({e.msg}); expected {what}") from None
+        raise InputError(f"{where}:{e.lineno + (line or 1) - 1}: not valid JSON ({e.msg}); expected {what}") from None
     except RecursionError:
-        raise InputError(f"{where}: not valid JSON (nested too deep); expected {what}") from None
+        raise InputError(f"{at}: not valid JSON (nested too deep); expected {what}") from None
     except _Refused as e:
-        raise InputError(f"{where}: not valid JSON ({e}); expected {what}") from None
-    _check_nesting(doc, where, what)
+        raise InputError(f"{at}: not valid JSON ({e}); expected {what}") from None
+    _check_nesting(doc, at, what)
     return doc
 
 
