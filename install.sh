@@ -56,9 +56,10 @@ if [ "$test_deps" = 1 ]; then
      || ! ls /usr/lib/llvm-*/lib/clang/*/lib/linux/libclang_rt.fuzzer-*.a >/dev/null 2>&1; then
     apt_packages+=(clang libclang-rt-dev valgrind cmake)
   fi
-  # the shared libraries bpy's module links (X11 and GL client libraries, no display needed)
+  # the shared libraries bpy's module links (X11 and GL client libraries, no display needed),
+  # and libatomic1 for the node binary in Playwright's driver (not in a minimal Debian 12)
   if command -v dpkg-query >/dev/null 2>&1; then
-    for pkg in libgl1 libsm6 libice6 libx11-6 libxext6 libxfixes3 libxi6 libxkbcommon0 libxrender1 libxxf86vm1; do
+    for pkg in libgl1 libsm6 libice6 libx11-6 libxext6 libxfixes3 libxi6 libxkbcommon0 libxrender1 libxxf86vm1 libatomic1; do
       dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "ok installed" || apt_packages+=("$pkg")
     done
   fi
