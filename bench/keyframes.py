@@ -12,7 +12,6 @@ The CSV/JSON curves are not reduced and are listed for scale.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -35,7 +34,7 @@ def main() -> None:
 
     from winded.character import Character
     from winded.cli.common import workout_specs
-    from winded.export.blender import write_blender_script
+    from winded.export.blender import read_blender_script_data, write_blender_script
     from winded.export.curves import arkit_columns, write_csv
     from winded.export.gltf import read_glb_weights, write_glb
     from winded.export.heads import load_head
@@ -71,7 +70,7 @@ def main() -> None:
             t0 = time.perf_counter()
             rb = write_blender_script(s, table, key_tolerance=tol)
             ms_b = 1e3 * (time.perf_counter() - t0)
-            data = json.loads(eval(s.read_text().split("DATA = json.loads(", 1)[1].split(")\n", 1)[0]))
+            data = read_blender_script_data(s)
             tt = np.array(data["time_s"])
             meas_b = max(np.abs(np.interp(tt, tt[data["frames"][k]], data["values"][k]) - w[:, names.index(n)]).max()
                          for k, n in enumerate(data["names"]))

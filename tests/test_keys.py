@@ -5,7 +5,6 @@ error is that largest difference, and the glb / Blender script carry the reduced
 the CSV, JSON and Live Link curves stay complete."""
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 
@@ -68,7 +67,7 @@ def test_shapes_the_reduction_must_keep_and_drop():
 
 
 def test_glb_and_blender_script_carry_the_reduced_keys(real_curves, tmp_path):
-    from winded.export.blender import write_blender_script
+    from winded.export.blender import read_blender_script_data, write_blender_script
     from winded.export.gltf import read_glb_weights, write_glb
     from winded.export.heads.procedural import procedural_head
 
@@ -91,8 +90,7 @@ def test_glb_and_blender_script_carry_the_reduced_keys(real_curves, tmp_path):
 
     script = tmp_path / "winded.blender.py"
     rb = write_blender_script(script, session.table(), key_tolerance=tol)
-    text = script.read_text()
-    data = json.loads(eval(text.split("DATA = json.loads(", 1)[1].split(")\n", 1)[0]))  # the script's own literal
+    data = read_blender_script_data(script)
     times = np.array(data["time_s"])
     assert times.size == t.size
     got_err = 0.0

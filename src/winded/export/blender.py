@@ -223,3 +223,15 @@ def write_blender_script(path, table, *, names=None, key_tolerance: float = 0.0)
     text, reduction = _blender_script(table, names, key_tolerance)
     atomic_write_text(path, text)
     return reduction
+
+
+def read_blender_script_data(path) -> dict:
+    """The curve data a script from `write_blender_script` holds: {"names", "time_s", "frames"
+    (per curve, indices of its keys into time_s), "values" (per curve, at those keys)}."""
+    import ast
+    from pathlib import Path
+
+    text = Path(path).read_text(encoding="utf-8")
+    literal = text.split("DATA = json.loads(", 1)[1].split(")\n", 1)[0]
+    return json.loads(ast.literal_eval(literal))
+
