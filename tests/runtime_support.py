@@ -12,7 +12,9 @@ from winded import native
 
 
 def source_hash() -> str:
-    h = hashlib.sha256()
+    """Hash of the runtime's sources and of where they are: CMake refuses a build folder
+    configured from another checkout, so two checkouts (a CI clone, a worktree) never share one."""
+    h = hashlib.sha256(str(native.RUNTIME_DIR.resolve()).encode())
     for p in sorted(native.RUNTIME_DIR.rglob("*")):
         if p.is_file() and "build" not in p.relative_to(native.RUNTIME_DIR).parts[:1]:
             h.update(str(p.relative_to(native.RUNTIME_DIR)).encode())
