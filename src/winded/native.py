@@ -32,7 +32,7 @@ from winded.errors import InputError, ParameterError
 RUNTIME_DIR = Path(__file__).resolve().parents[2] / "runtime"
 DEFAULT_BUILD_DIR = RUNTIME_DIR / "build"
 LIB_NAME = "libwinded.so"
-N_BONES, N_ARKIT, N_FACS = 55, 52, 15
+N_BONES, N_ARKIT, N_FACS = 55, 52, 17
 SOURCES = ("mouth_stretch", "mouth_open", "eye_squint", "brows", "brows_down", "brows_up", "breath_puff", "gulp",
            "breath_cycle")
 FACE_MODEL_MAGIC = b"WDFACE\0\0"
@@ -86,6 +86,7 @@ _SIGNATURES = {
     "winded_character_joints": (ctypes.c_int, [_P, _D, ctypes.c_int]),
     "winded_character_set_expressiveness": (ctypes.c_int, [_P, _D]),
     "winded_character_set_measured_hr": (ctypes.c_int, [_P, ctypes.c_double]),
+    "winded_character_set_loads": (ctypes.c_int, [_P, ctypes.c_double, ctypes.c_double, ctypes.c_double]),
     "winded_character_set_nhr_target": (ctypes.c_int, [_P, ctypes.c_double, ctypes.c_double]),
     "winded_crowd_create": (ctypes.c_int, [ctypes.c_int, ctypes.POINTER(Options), ctypes.c_int, _I, _D, ctypes.c_int,
                                            ctypes.POINTER(_P), ctypes.c_char_p, ctypes.c_size_t]),
@@ -355,17 +356,11 @@ class NativePipeline:
                          at_rest=bool(f.at_rest), epoc_ml_kg=f.epoc_ml_kg, joints_m=with_joints)
 
     def push(self, frame, t_s: float, *, gap: bool | None = None):
-        if frame.kind != self.mode:
-            raise InputError(f"live frame: mode {frame.kind!r} after a stream that started in mode {self.mode!r}; "
-                             f"expected one mode per session")
-        idx = self._idx
-        if not self._late_bones_told and int(np.count_nonzero(frame.present)) > len(idx):
-            from winded.live.vmc import UNITY_BONES, UNITY_INDEX
+        from winded.live.engine import check_mode, tell_late_bones
 
-            late = [b for b in UNITY_BONES if frame.present[UNITY_INDEX[b]] and b not in self.bones]
-            self._late_bones_told = True
-            self.on_notice(f"bone(s) {', '.join(late[:10])} appeared after the stream started and are ignored "
-                           f"(the skeleton is fixed by the first frame; restart winded live to use them)")
+        check_mode(self, frame)
+        tell_late_bones(self, frame)
+        idx = self._idx
         g = -1 if gap is None else int(bool(gap))
         if self.mode == "local":
             lp = np.array(frame.local_positions_m[idx], dtype=float)
@@ -405,6 +400,10 @@ class NativePipeline:
     def set_nhr_target(self, nhr: float | None, tau_s: float = 5.0) -> None:
         self._check(self._lib.winded_character_set_nhr_target(self.handle, math.nan if nhr is None else float(nhr),
                                                               float(tau_s)))
+
+    def set_loads(self, left_kg: float = 0.0, right_kg: float = 0.0, back_kg: float = 0.0) -> None:
+        """Loads picked up or dropped between frames (the mechanics restart; docs/runtime.md)."""
+        self._check(self._lib.winded_character_set_loads(self.handle, float(left_kg), float(right_kg), float(back_kg)))
 
     def set_expressiveness(self, values) -> None:
         e = np.ascontiguousarray(values, dtype=float)

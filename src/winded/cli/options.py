@@ -10,6 +10,12 @@ from typing import Annotated, Optional
 
 import typer
 
+from winded.export import DEFAULT_TOLERANCE  # a number (winded.export imports nothing heavy)
+
+KeyTolerance = Annotated[float, typer.Option(
+    "--key-tolerance", help="glb and Blender keys: drop the frames linear interpolation reproduces within this "
+    "weight (0 = every frame); the CSV, JSON and Live Link curves stay complete.", rich_help_panel="Output")]
+
 P = "Character"  # help panel
 
 CharacterFile = Annotated[Optional[Path], typer.Option("--character", help="Character file (TOML or JSON) with the same keys as these options.", rich_help_panel=P)]
