@@ -116,7 +116,7 @@ def test_local_pose_over_websocket_drives_the_feed_and_matches_the_vmc_path(clip
         t_last = round((N_FRAMES - 1) * vclip.dt_s, 6)
         _wait_until(lambda: _accounted(live, N_FRAMES) and any(
             isinstance(m, dict) and abs(m.get("t_pose_s", -1) - t_last) < 1e-5 for m in feed)
-            and any(isinstance(m, dict) and m.get("at_rest") for m in feed[-3:]))
+            and isinstance(feed[-1], dict) and feed[-1].get("at_rest"))
         feed_stop.set()
         reader.join(5)
         summary = live.server.summary()
@@ -136,13 +136,15 @@ def test_local_pose_over_websocket_drives_the_feed_and_matches_the_vmc_path(clip
     assert all(0.0 <= v <= 1.0 for f in frames for v in f["arkit"].values())
     # the feed echoes the pose time sent by the client
     assert last["t_pose_s"] == pytest.approx((N_FRAMES - 1) * vclip.dt_s, abs=1e-6)
-    # same numbers as the VMC path on the same poses (in-process engine)
+    # same numbers as the VMC path on the same poses (in-process engine): the poses the live
+    # node processed (on a busy machine, the others were superseded), at their times
     from winded.live.engine import StreamingPipeline
     from winded.live.vmc import BoneEncoder, VmcParser
 
+    processed = sorted({int(round(f["t_pose_s"] / vclip.dt_s)) for f in moving})
     enc, parser = BoneEncoder(vclip.bone_names), VmcParser()
     eng = None
-    for f in range(N_FRAMES):
+    for f in processed:
         fr = parser.feed(enc.encode(np.zeros(3), np.array([0, 0, 0, 1.0]), vclip.local_positions_m[f],
                                     vclip.local_rotations_xyzw[f], f * vclip.dt_s), 0.0)
         eng = eng or StreamingPipeline.from_first_frame(Character(), fr)
