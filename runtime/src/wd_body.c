@@ -345,6 +345,9 @@ int wd_mechanics_init(wd_mechanics *m, const wd_body *body, double cutoff_hz, do
     m->max_gap_s = max_gap_s;
     m->window_s = window_s;
     m->nx = body->n_seg * 7;
+    double total = 0.0;
+    for (int s = 0; s < body->n_seg; s++) total += body->mass[s];
+    for (int s = 0; s < body->n_seg; s++) m->mass_w[s] = body->mass[s] / total;
     /* scipy.signal.butter(2, fc, fs=rate, output="sos"): analog prototype, prewarp, bilinear */
     double wn = 2.0 * cutoff_hz / rate_hz, fs = 2.0;
     double warped = 2.0 * fs * tan(WD_PI * wn / fs);
@@ -373,6 +376,7 @@ void wd_mechanics_reset(wd_mechanics *m)
     m->work_sum = 0.0;
     memset(&m->frame, 0, sizeof m->frame);
     m->glitches = 0;
+    m->have_last_v = m->have_dev_mean = 0;
 }
 
 static void pack(wd_mechanics *m, const double *pos, const double *rot, double *x)
@@ -403,12 +407,10 @@ static void filter_sample(wd_mechanics *m, const double *x, double *y)
 static void hist_push(wd_mechanics *m, const double *y)
 {
     int S = m->body->n_seg;
-    if (m->n_hist == 3) {
-        memmove(m->hist_c[0], m->hist_c[1], 2 * sizeof m->hist_c[0]);
-        memmove(m->hist_q[0], m->hist_q[1], 2 * sizeof m->hist_q[0]);
-        m->n_hist = 2;
-    }
-    int h = m->n_hist++;
+    int h;
+    if (m->n_hist < 2) h = m->n_hist++;
+    else h = 1 - m->hist_new; /* overwrite the older of the two */
+    m->hist_new = h;
     for (int s = 0; s < S; s++) {
         for (int c = 0; c < 3; c++) m->hist_c[h][s][c] = y[3 * s + c];
         const double *q = y + 3 * S + 4 * s;
@@ -421,8 +423,9 @@ static void step_tick(wd_mechanics *m, double tick, int record)
 {
     if (m->n_hist < 2) return;
     const wd_body *b = m->body;
-    int S = b->n_seg, h1 = m->n_hist - 2, h2 = m->n_hist - 1;
-    double dt = m->dt, e[3][WD_MAX_SEG];
+    int S = b->n_seg, h2 = m->hist_new, h1 = 1 - h2;
+    double dt = m->dt;
+    double (*e)[WD_MAX_SEG] = m->e_buf[1 - m->e_cur], (*prev)[WD_MAX_SEG] = m->e_buf[m->e_cur];
     for (int s = 0; s < S; s++) {
         const double *c1 = m->hist_c[h1][s], *c2 = m->hist_c[h2][s], *q1 = m->hist_q[h1][s], *q2 = m->hist_q[h2][s];
         double v[3], cq[4] = {-q1[0], -q1[1], -q1[2], q1[3]}, r[4], om[3];
@@ -440,9 +443,7 @@ static void step_tick(wd_mechanics *m, double tick, int record)
                          + om[2] * om[2] * b->inertia[s][2]);
     }
     int had = m->have_prev;
-    double prev[3][WD_MAX_SEG];
-    memcpy(prev, m->prev_e, sizeof prev);
-    memcpy(m->prev_e, e, sizeof e);
+    m->e_cur = 1 - m->e_cur; /* this tick's energies become the previous ones */
     m->have_prev = 1;
     if (!had || !record) return;
     double total = 0.0, reg[4] = {0, 0, 0, 0};
@@ -511,13 +512,27 @@ void wd_mechanics_push(wd_mechanics *m, const double *pos, const double *rot, do
         return;
     }
     int S = m->body->n_seg;
-    double jump = 0.0;
+    double jump = 0.0, step[WD_MAX_SEG * 3], dt_f = t - m->last_t, dev_m = 0.0;
+    for (int i = 0; i < 3 * S; i++) step[i] = x[i] - m->last_x[i];
     for (int s = 0; s < S; s++) {
-        double d[3] = {x[3 * s] - m->last_x[3 * s], x[3 * s + 1] - m->last_x[3 * s + 1], x[3 * s + 2] - m->last_x[3 * s + 2]};
+        const double *d = step + 3 * s;
         double dd = sqrt((d[0] * d[0] + d[1] * d[1]) + d[2] * d[2]);
         if (dd > jump) jump = dd;
     }
-    if (jump > 0.25 + 40.0 * (t - m->last_t)) { /* GLITCH_M + MAX_SEGMENT_SPEED_M_S dt */
+    int cut = 0;
+    if (m->have_last_v) { /* a pose cut: a loop seam, a take change (mechanics.LIVE_CUT_M, LIVE_CUT_RATIO) */
+        double acc = 0.0;
+        for (int s = 0; s < S; s++)
+            for (int c = 0; c < 3; c++) {
+                double dv = step[3 * s + c] - m->last_v[3 * s + c] * dt_f;
+                acc += dv * dv * m->mass_w[s];
+            }
+        dev_m = sqrt(acc);
+        /* before the running mean exists (the 3rd frame after a restart) the ratio test has
+         * nothing to compare with: the absolute threshold decides */
+        cut = dev_m > 0.04 && (!m->have_dev_mean || dev_m > 10.0 * m->dev_mean);
+    }
+    if (cut || jump > 0.25 + 40.0 * dt_f) { /* GLITCH_M + MAX_SEGMENT_SPEED_M_S dt */
         m->glitches++;
         m->rejected++;
         if (m->glitches < 3) { *out = m->frame; return; }
@@ -529,6 +544,13 @@ void wd_mechanics_push(wd_mechanics *m, const double *pos, const double *rot, do
         return;
     }
     m->glitches = 0;
+    if (m->have_last_v) {
+        double a = fmin(1.0, dt_f / 1.0); /* LIVE_CUT_MEAN_S */
+        m->dev_mean = m->have_dev_mean ? (1 - a) * m->dev_mean + a * dev_m : dev_m;
+        m->have_dev_mean = 1;
+    }
+    for (int i = 0; i < 3 * S; i++) m->last_v[i] = step[i] / dt_f;
+    m->have_last_v = 1;
     if (!m->have_zi) preroll(m, x, t);
     int n = (int)floor((t - m->tick) / m->dt + 1e-9);
     if (n <= 0) {

@@ -123,15 +123,19 @@ typedef struct {
     int have_last, have_zi, have_prev;
     double last_t, tick;
     double last_x[WD_X_MAX], zi[2][WD_X_MAX];
-    int n_hist;
-    double hist_c[3][WD_MAX_SEG][3], hist_q[3][WD_MAX_SEG][4];
-    double prev_e[3][WD_MAX_SEG];
+    int n_hist, hist_new;                                  /* the last two filtered samples, a ring */
+    double hist_c[2][WD_MAX_SEG][3], hist_q[2][WD_MAX_SEG][4];
+    double e_buf[2][3][WD_MAX_SEG];                        /* energies of this and the previous tick */
+    int e_cur;
     double work_t[WD_WORK_CAP], work_v[WD_WORK_CAP];
     int work_head, work_n;
     double work_sum;
     wd_mech_frame frame;
     int glitches;
     long rejected;
+    /* pose cuts (mechanics.LIVE_CUT_M): the whole body off its constant-velocity course */
+    double mass_w[WD_MAX_SEG], last_v[WD_MAX_SEG * 3], dev_mean;
+    int have_last_v, have_dev_mean;
 } wd_mechanics;
 
 int wd_mechanics_init(wd_mechanics *m, const wd_body *body, double cutoff_hz, double window_s, double rate_hz,
