@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import re
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -33,7 +34,7 @@ def test_example_drives_a_character_from_a_bvh_clip_like_python(tmp_path):
 
     clip = MOCAP / "cmu_iclone" / "007_12.bvh"
     poses = tmp_path / "clip.poses"
-    assert subprocess.run(["python3", "-m", "winded.native", "poses", str(clip), "-o", str(poses)],
+    assert subprocess.run([sys.executable, "-m", "winded.native", "poses", str(clip), "-o", str(poses)],
                           capture_output=True, text=True, timeout=300).returncode == 0
     loops = 6
     r = subprocess.run([str(built() / "bvh_character"), str(poses), str(loops)], capture_output=True, text=True,
@@ -101,10 +102,10 @@ def test_winded_live_runs_on_the_native_pipeline_and_refuses_a_missing_one(tmp_p
 
     library()
     env = dict(os.environ, WINDED_NATIVE_LIB=str(tmp_path / "missing.so"))
-    r = subprocess.run(["python3", "-m", "winded", "live", "--runtime", "native", "--duration", "1"], env=env,
+    r = subprocess.run([sys.executable, "-m", "winded", "live", "--runtime", "native", "--duration", "1"], env=env,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "not built" in r.stderr and "Traceback" not in r.stderr, r.stderr
-    r = subprocess.run(["python3", "-m", "winded", "live", "--runtime", "rust", "--duration", "1"],
+    r = subprocess.run([sys.executable, "-m", "winded", "live", "--runtime", "rust", "--duration", "1"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "--runtime must be auto, native or python" in r.stderr, r.stderr
 

@@ -6,6 +6,7 @@ seed corpus without a finding (the long run is in docs/runtime.md)."""
 from __future__ import annotations
 
 import subprocess
+import sys
 
 from conftest import MOCAP
 from runtime_support import built
@@ -13,7 +14,7 @@ from runtime_support import built
 
 def _poses(tmp_path):
     out = tmp_path / "clip.poses"
-    r = subprocess.run(["python3", "-m", "winded.native", "poses", str(MOCAP / "cmu_max" / "131_03.bvh"), "-o", str(out)],
+    r = subprocess.run([sys.executable, "-m", "winded.native", "poses", str(MOCAP / "cmu_max" / "131_03.bvh"), "-o", str(out)],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     return out
