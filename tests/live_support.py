@@ -118,6 +118,16 @@ class UdpReceiver:
         self.sock.close()
 
 
+def run_server_in_thread(server) -> tuple[threading.Event, threading.Thread]:
+    """Start an in-process `LiveServer` and run its loop on a daemon thread; set the returned
+    event to stop it, then join the thread."""
+    server.start()
+    stop = threading.Event()
+    th = threading.Thread(target=server.run, args=(stop,), daemon=True)
+    th.start()
+    return stop, th
+
+
 def interrupt(proc: subprocess.Popen, timeout_s: float = 20.0) -> str:
     """Stop a winded subprocess the way Ctrl-C does (SIGINT: a clean stop that prints its
     summary) and return its stderr.  One that has not stopped within timeout_s raises

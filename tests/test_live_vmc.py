@@ -17,7 +17,7 @@ from pythonosc.osc_message import OscMessage
 from scipy.spatial.transform import Rotation
 
 from conftest import MOCAP
-from live_support import free_udp_port, interrupt, kill_if_running, osc_bundle, osc_message, osc_typetags
+from live_support import free_udp_port, interrupt, kill_if_running, osc_bundle, osc_message, osc_typetags, run_server_in_thread
 from winded.live.vmc import (UNITY_BONES, UNITY_PARENT, BlendEncoder, BoneEncoder, ParamEncoder, VmcParser,
                              present_parents, unity_to_winded_positions, unity_to_winded_quaternions)
 
@@ -449,10 +449,7 @@ def test_forward_bones_relays_the_body_and_adds_the_face(vclip):
     in_port = free_udp_port()
     server = LiveServer(Character(), LiveConfig(input_url=f"vmc://127.0.0.1:{in_port}",
                                                 outputs=(f"vmc://127.0.0.1:{rx.getsockname()[1]}",), forward_bones=True))
-    server.start()
-    stop = threading.Event()
-    th = threading.Thread(target=server.run, args=(stop,), daemon=True)
-    th.start()
+    stop, th = run_server_in_thread(server)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     enc = BoneEncoder(clip.bone_names)
     sent = []

@@ -8,7 +8,6 @@ import socket
 import struct
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
@@ -17,7 +16,7 @@ from pylivelinkface import FaceBlendShape, PyLiveLinkFace
 from scipy.spatial.transform import Rotation
 
 from conftest import MOCAP
-from live_support import HOST, UdpReceiver, free_udp_port, interrupt, kill_if_running
+from live_support import HOST, UdpReceiver, free_udp_port, interrupt, kill_if_running, run_server_in_thread
 from winded.export.livelink import LIVELINK_NAMES
 from winded.live.livelink import (LiveLinkEncoder, MalformedPacket, body_basis, decode_packet, frame_time,
                                   head_angles)
@@ -174,10 +173,7 @@ def test_live_sends_one_live_link_packet_per_output_frame_with_the_vmc_face_and_
     server = LiveServer(Character(), LiveConfig(
         input_url=f"vmc://{HOST}:{in_port}", subject="effort",
         outputs=(f"livelink://{HOST}:{ll.port}", f"vmc://{HOST}:{vmc.port}")))
-    server.start()
-    stop = threading.Event()
-    th = threading.Thread(target=server.run, args=(stop,), daemon=True)
-    th.start()
+    stop, th = run_server_in_thread(server)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     from winded.live.vmc import BoneEncoder
 
@@ -234,10 +230,7 @@ def test_live_relays_a_phone_face_stream_beside_its_own_subject():
     server = LiveServer(Character(), LiveConfig(
         input_url=f"vmc://{HOST}:0", face_input_url=f"livelink://{HOST}:{face_port}",
         outputs=(f"livelink://{HOST}:{ll.port}",)), on_notice=notices.append)
-    server.start()
-    stop = threading.Event()
-    th = threading.Thread(target=server.run, args=(stop,), daemon=True)
-    th.start()
+    stop, th = run_server_in_thread(server)
     phone = PyLiveLinkFace("Performer_iPhone", fps=60)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sent = []

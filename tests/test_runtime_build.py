@@ -89,10 +89,9 @@ def test_winded_live_runs_on_the_native_pipeline_and_refuses_a_missing_one(tmp_p
     an unknown runtime, is one line, exit 2."""
     import os
     import socket
-    import threading
     import time
 
-    from live_support import free_udp_port
+    from live_support import free_udp_port, run_server_in_thread
     from winded.character import Character
     from winded.cli.live import _engine_factory
     from winded.live.replay import vmc_clip
@@ -114,10 +113,7 @@ def test_winded_live_runs_on_the_native_pipeline_and_refuses_a_missing_one(tmp_p
     cfg = LiveConfig(input_url=f"vmc://127.0.0.1:{in_port}", outputs=())
     ch = Character()
     server = LiveServer(ch, cfg, engine_factory=_engine_factory("native", ch, cfg, lambda t: None))
-    server.start()
-    stop = threading.Event()
-    th = threading.Thread(target=server.run, args=(stop,), daemon=True)
-    th.start()
+    stop, th = run_server_in_thread(server)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     enc = BoneEncoder(clip.bone_names)
     try:
