@@ -648,9 +648,11 @@ def main(argv=None) -> int:
     unknown = [t for t in names if t not in TARGETS]
     if unknown:
         ap.error(f"unknown target(s) {', '.join(unknown)}")
-    import platform
+    sys.path.insert(0, str(REPO / "bench"))
+    from conditions import load_line, machine_line  # what every bench prints beside its figures
+    print(machine_line(), flush=True)
     print(f"winded fuzz: {args.n} cases per target, seed {args.seed}, timeout {args.timeout} s per case; "
-          f"{platform.machine()}, {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at start", flush=True)
+          f"load average {os.getloadavg()[0]:.2f} at start", flush=True)
     rows = []
     for name in names:
         def progress(row, dt):
@@ -661,10 +663,10 @@ def main(argv=None) -> int:
         for outcome, data, detail in row["failures"][:3]:
             last = detail.strip().splitlines()[-1] if detail.strip() else ""
             print(f"  {name} {outcome}: {last[:160]}  (case {data[:60]!r})", flush=True)
-        print(_table([row]).splitlines()[-1], flush=True)
+        print(_table([row]).splitlines()[-1] + f"   (load average {os.getloadavg()[0]:.2f} at its end)", flush=True)
     print()
     print(_table(rows))
-    print(f"load average {os.getloadavg()[0]:.1f} at the end")
+    print(load_line())
     return 1 if any(r[TRACEBACK] or r[HANG] for r in rows) else 0
 
 
