@@ -9,10 +9,17 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 option(WINDED_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(WINDED_FUZZ "Build the libFuzzer harness (clang)" OFF)
+option(WINDED_FLOAT32 "Mechanics state and arithmetic in float (docs/runtime.md states the bound against the double reference)" OFF)
 
 # -ffp-contract=off: no fused multiply-adds, so results match the Python reference (numpy does
-# not fuse) on every architecture
-set(WINDED_FLAGS -Wall -Wextra -ffp-contract=off -fvisibility=hidden)
+# not fuse) on every architecture.  -fno-math-errno: sqrt becomes one instruction the vectorizer
+# can use (the library never reads errno; results are the same, sqrt is correctly rounded).
+# -fno-trapping-math: selects in the lane loops may evaluate both arms (no FP traps are enabled;
+# it allows no reassociation, the values do not change; clang's default).
+set(WINDED_FLAGS -Wall -Wextra -ffp-contract=off -fno-math-errno -fno-trapping-math -fvisibility=hidden)
+if(WINDED_FLOAT32)
+  add_compile_definitions(WINDED_FLOAT32)
+endif()
 if(WINDED_SANITIZE)
   list(APPEND WINDED_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)

@@ -34,7 +34,7 @@ extern "C" {
 #endif
 
 #define WINDED_VERSION_MAJOR 1
-#define WINDED_VERSION_MINOR 0
+#define WINDED_VERSION_MINOR 1
 #define WINDED_N_BONES 55      /* Unity HumanBodyBones (winded's canonical bones) */
 #define WINDED_N_COMPONENTS 4  /* mouth_stretch, mouth_open, eye_squint, brows */
 #define WINDED_N_ARKIT 52      /* ARKit blend shapes in Apple's order */
@@ -101,6 +101,9 @@ typedef struct winded_face_model winded_face_model;
 typedef struct winded_mapping winded_mapping;
 
 WINDED_API const char *winded_version(void);
+/* sizeof the mechanics' real type: 8 (double, the reference's), 4 in a WINDED_FLOAT32 build
+ * (docs/runtime.md "float32 build" states its bound). */
+WINDED_API int winded_real_bytes(void);
 /* Bones: id 0..54 in Unity HumanBodyBones order, parents first (Hips = 0).  Name lookup is
  * case-insensitive ("LeftUpperArm" or "leftUpperArm"); -1 if unknown. */
 WINDED_API const char *winded_bone_name(int id);

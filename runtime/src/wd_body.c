@@ -135,7 +135,7 @@ enum { B_HIPS = 0, B_SPINE = 1, B_LUL = 2, B_RUL = 3, B_CHEST = 4, B_LLL = 5, B_
        B_RHAND = 24, B_LMIDDLE = 27, B_RMIDDLE = 32 };
 
 int wd_body_build(wd_body *b, int n, const int *bones, const int *parents, const double *pos0, int sex,
-                  double mass_kg, const double loads[3], char *err, size_t errn)
+                  double mass_kg, const double loads[3], int all_loads, char *err, size_t errn)
 {
     int idx[WINDED_N_BONES];
     for (int i = 0; i < WINDED_N_BONES; i++) idx[i] = -1;
@@ -284,7 +284,7 @@ int wd_body_build(wd_body *b, int n, const int *bones, const int *parents, const
     /* loads: point masses with the hands' CoM and on the upper back */
     int hand_rows[2] = {4, 10};
     for (int l = 0; l < 3; l++) {
-        if (!(loads[l] > 0)) continue;
+        if (!(loads[l] > 0) && !all_loads) continue;
         point pt;
         int att;
         if (l < 2) { pt = com_pts[hand_rows[l]]; att = b->attach[hand_rows[l]]; }
@@ -293,7 +293,7 @@ int wd_body_build(wd_body *b, int n, const int *bones, const int *parents, const
             att = idx[B_UCHEST] >= 0 ? idx[B_UCHEST] : idx[B_CHEST] >= 0 ? idx[B_CHEST]
                 : idx[B_SPINE] >= 0 ? idx[B_SPINE] : idx[B_HIPS];
         }
-        b->mass[ns] = loads[l];
+        b->mass[ns] = loads[l] > 0 ? loads[l] : 0.0;
         b->region[ns] = l < 2 ? 2 : 1;
         b->attach[ns] = pt.attach < 0 ? att : pt.attach;
         b->frame_q[ns][3] = 1.0;
@@ -319,35 +319,41 @@ static void quat_rotate(const double *q, const double *v, double *o)
     o[2] = v[2] + w * tz + (x * ty - y * tx);
 }
 
-void wd_segment_state(const wd_body *b, const double *pos, const double *rot, double *com, double *q)
-{
-    for (int s = 0; s < b->n_seg; s++) {
-        double r[3];
-        const double *ra = rot + 4 * b->attach[s];
-        for (int c = 0; c < 3; c++) {
-            double acc = 0.0;
-            for (int k = 0; k < b->nk[s]; k++) acc += pos[3 * b->cidx[s][k] + c] * b->cw[s][k];
-            com[3 * s + c] = acc;
-        }
-        quat_rotate(ra, b->offset[s], r);
-        for (int c = 0; c < 3; c++) com[3 * s + c] += r[c];
-        wd_quat_mul(ra, b->frame_q[s], q + 4 * s);
-    }
-}
+/* ================================================================ StreamingMechanics
+ * winded.mechanics.StreamingMechanics for the L lanes of a block at once.  The scalar parts
+ * (the clock, gaps, glitch and pose-cut tests, the preroll's start, the work window) run per
+ * member; the per-tick parts (resampling, the causal Butterworth, the differences, energies and
+ * power) run over the lanes in loops the compiler vectorizes (-O3; lanes of members that do not
+ * tick keep their state by selects).  The arithmetic is the reference's, in its order, except
+ * the rotation angle: 2 atan2(|v|, w) / |v| is a series in tan(angle / 2) below 0.08 (the
+ * truncation is below 1e-17 relative; libm's atan2 above, per lane). */
+#if defined(__GNUC__)
+#define WD_INLINE static inline __attribute__((always_inline))
+#else
+#define WD_INLINE static inline
+#endif
+/* the crowd's block kernel in an AVX2 version too (picked at load time by the CPU); SSE2 otherwise */
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(WD_NO_CLONES) && defined(__has_attribute)
+#if __has_attribute(target_clones) && !defined(__SANITIZE_ADDRESS__)
+#define WD_CLONES __attribute__((target_clones("avx2", "default")))
+#endif
+#endif
+#ifndef WD_CLONES
+#define WD_CLONES
+#endif
 
-/* ================================================================ StreamingMechanics */
-int wd_mechanics_init(wd_mechanics *m, const wd_body *body, double cutoff_hz, double window_s, double rate_hz,
-                      double max_gap_s)
+#define ANGLE_SERIES_MAX 0.08
+
+void wd_mech_params_init(wd_mech_params *m, const wd_body *body, double cutoff_hz, double window_s, double rate_hz,
+                         double max_gap_s)
 {
     memset(m, 0, sizeof *m);
     m->body = body;
     m->dt = 1.0 / rate_hz;
     m->max_gap_s = max_gap_s;
     m->window_s = window_s;
+    m->S = body->n_seg;
     m->nx = body->n_seg * 7;
-    double total = 0.0;
-    for (int s = 0; s < body->n_seg; s++) total += body->mass[s];
-    for (int s = 0; s < body->n_seg; s++) m->mass_w[s] = body->mass[s] / total;
     /* scipy.signal.butter(2, fc, fs=rate, output="sos"): analog prototype, prewarp, bilinear */
     double wn = 2.0 * cutoff_hz / rate_hz, fs = 2.0;
     double warped = 2.0 * fs * tan(WD_PI * wn / fs);
@@ -364,11 +370,42 @@ int wd_mechanics_init(wd_mechanics *m, const wd_body *body, double cutoff_hz, do
     double B0 = m->b1 - m->a1 * m->b0, B1 = m->b2 - m->a2 * m->b0;
     m->zi0[0] = (B0 + B1) / (1.0 + m->a1 + m->a2);
     m->zi0[1] = B1 - m->a2 * m->zi0[0];
-    wd_mechanics_reset(m);
-    return WINDED_OK;
+    int np = (int)rint(0.5 / m->dt); /* PREROLL_S */
+    for (int basis = 0; basis < 2; basis++) {
+        double x0 = basis == 0, slope = basis == 1, start = x0 + (-m->dt * np) * slope;
+        double z0 = m->zi0[0] * start, z1 = m->zi0[1] * start;
+        for (int k = np; k >= 0; k--) {
+            double xs = x0 + (-m->dt * k) * slope, y = m->b0 * xs + z0;
+            z0 = m->b1 * xs - m->a1 * y + z1;
+            z1 = m->b2 * xs - m->a2 * y;
+            if (k < 3) m->pre_y[2 - k][basis] = y;
+        }
+        m->pre_z[0][basis] = z0;
+        m->pre_z[1][basis] = z1;
+    }
 }
 
-void wd_mechanics_reset(wd_mechanics *m)
+void wd_lanes_init(wd_lanes *ln, int L, double *buf)
+{
+    memset(buf, 0, (size_t)L * (WD_LANE_DOUBLES + WD_LANE_REALS) * sizeof(double));
+    ln->L = L;
+    double *d = buf;
+    ln->cw = d, d += L * WD_MAX_SEG * WD_MAX_K;
+    ln->offset = d, d += L * WD_MAX_SEG * 3;
+    ln->frame_q = d, d += L * WD_MAX_SEG * 4;
+    wd_real *r = (wd_real *)d;
+    ln->mass = r, r += L * WD_MAX_SEG;
+    ln->inertia = r, r += L * WD_MAX_SEG * 3;
+    ln->last_x = r, r += L * WD_X_MAX;
+    ln->zi0 = r, r += L * WD_X_MAX;
+    ln->zi1 = r, r += L * WD_X_MAX;
+    ln->x = r, r += L * WD_X_MAX;
+    ln->prev_c = r, r += L * WD_MAX_SEG * 3;
+    ln->prev_q = r, r += L * WD_MAX_SEG * 4;
+    ln->e_prev = r;
+}
+
+void wd_mech_member_reset(wd_mech_member *m)
 {
     m->have_last = m->have_zi = m->have_prev = 0;
     m->n_hist = 0;
@@ -379,81 +416,169 @@ void wd_mechanics_reset(wd_mechanics *m)
     m->have_last_v = m->have_dev_mean = 0;
 }
 
-static void pack(wd_mechanics *m, const double *pos, const double *rot, double *x)
+void wd_mech_member_init(wd_mech_member *m, const wd_lanes *ln, int l, const wd_body *b)
 {
-    int S = m->body->n_seg;
-    wd_segment_state(m->body, pos, rot, x, x + 3 * S);
-    if (m->have_last) {
-        for (int s = 0; s < S; s++) {
-            double *q = x + 3 * S + 4 * s;
-            const double *pq = m->last_x + 3 * S + 4 * s;
-            double d = q[0] * pq[0] + q[1] * pq[1] + q[2] * pq[2] + q[3] * pq[3];
+    int L = ln->L;
+    memset(m, 0, sizeof *m);
+    double total = 0.0;
+    for (int s = 0; s < b->n_seg; s++) total += b->mass[s];
+    for (int s = 0; s < b->n_seg; s++) {
+        m->mass_w[s] = b->mass[s] / total;
+        m->n_seg_used += b->mass[s] > 0;
+        for (int k = 0; k < WD_MAX_K; k++) ln->cw[(s * WD_MAX_K + k) * L + l] = k < b->nk[s] ? b->cw[s][k] : 0.0;
+        for (int c = 0; c < 3; c++) ln->offset[(s * 3 + c) * L + l] = b->offset[s][c];
+        for (int c = 0; c < 4; c++) ln->frame_q[(s * 4 + c) * L + l] = b->frame_q[s][c];
+        ln->mass[s * L + l] = (wd_real)b->mass[s];
+        for (int c = 0; c < 3; c++) ln->inertia[(s * 3 + c) * L + l] = (wd_real)b->inertia[s][c];
+    }
+    m->body_mass = b->body_mass;
+    wd_mech_member_reset(m);
+}
+
+/* segment CoMs and orientations of lane l (body.segment_state), into the lane's x (pack) */
+WD_INLINE void lane_state(const wd_mech_params *p, wd_lanes *ln, int L, int l, const wd_mech_member *m,
+                          const double *pos, const double *rot)
+{
+    const wd_body *b = p->body;
+    int S = p->S;
+    for (int s = 0; s < S; s++) {
+        const double *ra = rot + 4 * b->attach[s];
+        double com[3], off[3], fq[4], r[3], q[4];
+        for (int c = 0; c < 3; c++) {
+            double acc = 0.0;
+            for (int k = 0; k < b->nk[s]; k++) acc += pos[3 * b->cidx[s][k] + c] * ln->cw[(s * WD_MAX_K + k) * L + l];
+            com[c] = acc;
+            off[c] = ln->offset[(s * 3 + c) * L + l];
+        }
+        for (int c = 0; c < 4; c++) fq[c] = ln->frame_q[(s * 4 + c) * L + l];
+        quat_rotate(ra, off, r);
+        wd_quat_mul(ra, fq, q);
+        if (m->have_last) { /* the hemisphere of the previous frame's quaternion */
+            const wd_real *pq = ln->last_x + (3 * S + 4 * s) * L + l;
+            double d = q[0] * pq[0] + q[1] * pq[L] + q[2] * pq[2 * L] + q[3] * pq[3 * L];
             if (d < 0) for (int c = 0; c < 4; c++) q[c] = -q[c];
         }
+        for (int c = 0; c < 3; c++) ln->x[(3 * s + c) * L + l] = (wd_real)(com[c] + r[c]);
+        for (int c = 0; c < 4; c++) ln->x[(3 * S + 4 * s + c) * L + l] = (wd_real)q[c];
     }
 }
 
-static void filter_sample(wd_mechanics *m, const double *x, double *y)
+WD_INLINE void lane_copy(int nx, int L, int l, wd_real *dst, const wd_real *src)
 {
-    for (int i = 0; i < m->nx; i++) {
-        double xn = x[i];
-        double yn = m->b0 * xn + m->zi[0][i];
-        m->zi[0][i] = m->b1 * xn - m->a1 * yn + m->zi[1][i];
-        m->zi[1][i] = m->b2 * xn - m->a2 * yn;
-        y[i] = yn;
-    }
+    for (int i = 0; i < nx; i++) dst[i * L + l] = src[i * L + l];
 }
 
-static void hist_push(wd_mechanics *m, const double *y)
+/* one biquad step of every channel of the lanes with act[l] != 0 (sosfilt, transposed form II) */
+WD_INLINE void lanes_filter(const wd_mech_params *p, wd_lanes *ln, const int L, const wd_real *xs,
+                            const wd_real *act, wd_real *y)
 {
-    int S = m->body->n_seg;
-    int h;
-    if (m->n_hist < 2) h = m->n_hist++;
-    else h = 1 - m->hist_new; /* overwrite the older of the two */
-    m->hist_new = h;
+    const wd_real b0 = (wd_real)p->b0, b1 = (wd_real)p->b1, b2 = (wd_real)p->b2, a1 = (wd_real)p->a1,
+                  a2 = (wd_real)p->a2;
+    for (int i = 0; i < p->nx; i++)
+        for (int l = 0; l < L; l++) {
+            int j = i * L + l;
+            wd_real xn = xs[j], z0 = ln->zi0[j], z1 = ln->zi1[j];
+            wd_real yn = b0 * xn + z0;
+            wd_real n0 = b1 * xn - a1 * yn + z1, n1 = b2 * xn - a2 * yn;
+            ln->zi0[j] = act[l] != 0 ? n0 : z0;
+            ln->zi1[j] = act[l] != 0 ? n1 : z1;
+            y[j] = yn;
+        }
+}
+
+/* the filtered sample y of the lanes with act[l]: normalised quaternions, and where the lane has
+ * a previous sample (ok[l]) velocities, angular velocities, energies; where it also has previous
+ * energies (rec[l]) the power, summed into total[l] and reg[region * L + l] */
+WD_INLINE void lanes_energy(const wd_mech_params *p, wd_lanes *ln, const int L, const wd_real *y, const wd_real *act,
+                            const wd_real *ok, const wd_real *rec, wd_real *total, wd_real *reg)
+{
+    const wd_body *b = p->body;
+    const int S = p->S;
+    const wd_real dt = (wd_real)p->dt, g = (wd_real)G_M_S2, half = (wd_real)0.5, zmax = (wd_real)ANGLE_SERIES_MAX;
+    /* the updates go through temporaries: `a[l] = c ? v : a[l]` would become a conditional
+     * store, which the vectorizer does not take */
+    wd_real rq[4][WD_LANES], sc[WD_LANES], zt[WD_LANES], nq4[4][WD_LANES], nc[3][WD_LANES], ne[3][WD_LANES];
+    for (int l = 0; l < L; l++) total[l] = 0;
+    for (int l = 0; l < 4 * L; l++) reg[l] = 0;
     for (int s = 0; s < S; s++) {
-        for (int c = 0; c < 3; c++) m->hist_c[h][s][c] = y[3 * s + c];
-        const double *q = y + 3 * S + 4 * s;
-        double n = sqrt(((q[0] * q[0] + q[1] * q[1]) + q[2] * q[2]) + q[3] * q[3]);
-        for (int c = 0; c < 4; c++) m->hist_q[h][s][c] = q[c] / n;
+        const wd_real *yq = y + (3 * S + 4 * s) * L, *yc = y + 3 * s * L;
+        wd_real *pc = ln->prev_c + 3 * s * L, *pq = ln->prev_q + 4 * s * L, *pe = ln->e_prev + 3 * s * L;
+        for (int l = 0; l < L; l++) {
+            wd_real q0 = yq[l], q1 = yq[L + l], q2 = yq[2 * L + l], q3 = yq[3 * L + l];
+            wd_real nq = WD_SQRT(((q0 * q0 + q1 * q1) + q2 * q2) + q3 * q3);
+            q0 = q0 / nq, q1 = q1 / nq, q2 = q2 / nq, q3 = q3 / nq;
+            /* r = conj(q_prev) q (wd_quat_mul's order) */
+            wd_real ax = -pq[l], ay = -pq[L + l], az = -pq[2 * L + l], aw = pq[3 * L + l];
+            wd_real r0 = aw * q0 + ax * q3 + ay * q2 - az * q1;
+            wd_real r1 = aw * q1 - ax * q2 + ay * q3 + az * q0;
+            wd_real r2 = aw * q2 + ax * q1 - ay * q0 + az * q3;
+            wd_real r3 = aw * q3 - ax * q0 - ay * q1 - az * q2;
+            wd_real sg = r3 < 0 ? (wd_real)-1 : (wd_real)1;
+            r0 *= sg, r1 *= sg, r2 *= sg, r3 *= sg;
+            wd_real sn = WD_SQRT((r0 * r0 + r1 * r1) + r2 * r2);
+            wd_real z = sn / r3, w = z * z; /* tan(angle / 2) */
+            /* atan(z) / z = 1 - z^2/3 + z^4/5 - ... */
+            wd_real at = (wd_real)1
+                         + w * ((wd_real)(-1.0 / 3) + w * ((wd_real)(1.0 / 5) + w * ((wd_real)(-1.0 / 7)
+                         + w * ((wd_real)(1.0 / 9) + w * ((wd_real)(-1.0 / 11) + w * (wd_real)(1.0 / 13))))));
+            sc[l] = (wd_real)2 / r3 * at;
+            zt[l] = z;
+            rq[0][l] = r0, rq[1][l] = r1, rq[2][l] = r2, rq[3][l] = r3;
+            /* the new sample becomes the previous one (lanes that ticked) */
+            wd_real on = act[l];
+            nq4[0][l] = on != 0 ? q0 : -ax;
+            nq4[1][l] = on != 0 ? q1 : -ay;
+            nq4[2][l] = on != 0 ? q2 : -az;
+            nq4[3][l] = on != 0 ? q3 : aw;
+        }
+        for (int c = 0; c < 4; c++)
+            for (int l = 0; l < L; l++) pq[c * L + l] = nq4[c][l];
+        for (int l = 0; l < L; l++) { /* large rotations within one tick: the reference's formula */
+            wd_real r3 = rq[3][l];
+            if (act[l] == 0 || (r3 > 0 && zt[l] < zmax)) continue;
+            wd_real sn = WD_SQRT((rq[0][l] * rq[0][l] + rq[1][l] * rq[1][l]) + rq[2][l] * rq[2][l]);
+            double angle = 2.0 * atan2((double)sn, (double)r3);
+            sc[l] = (wd_real)(sn > 1e-12 ? angle / fmax(sn, 1e-300) : 2.0 / fmax(r3, 1e-12));
+        }
+        const wd_real *ms = ln->mass + s * L, *in = ln->inertia + 3 * s * L;
+        wd_real *rg = reg + b->region[s] * L;
+        for (int l = 0; l < L; l++) {
+            wd_real cx = yc[l], cy = yc[L + l], cz = yc[2 * L + l];
+            wd_real vx = (cx - pc[l]) / dt, vy = (cy - pc[L + l]) / dt, vz = (cz - pc[2 * L + l]) / dt;
+            wd_real ox = rq[0][l] * sc[l] / dt, oy = rq[1][l] * sc[l] / dt, oz = rq[2][l] * sc[l] / dt;
+            wd_real mass = ms[l];
+            wd_real e0 = mass * g * cy;
+            wd_real e1 = half * mass * ((vx * vx + vy * vy) + vz * vz);
+            wd_real e2 = half * ((ox * ox * in[l] + oy * oy * in[L + l]) + oz * oz * in[2 * L + l]);
+            wd_real ps = WD_FABS((e0 - pe[l]) / dt) + WD_FABS((e1 - pe[L + l]) / dt) + WD_FABS((e2 - pe[2 * L + l]) / dt);
+            wd_real on = act[l], good = on * ok[l], add = good * rec[l] != 0 ? ps : 0;
+            total[l] += add;
+            rg[l] += add;
+            ne[0][l] = good != 0 ? e0 : pe[l];
+            ne[1][l] = good != 0 ? e1 : pe[L + l];
+            ne[2][l] = good != 0 ? e2 : pe[2 * L + l];
+            nc[0][l] = on != 0 ? cx : pc[l];
+            nc[1][l] = on != 0 ? cy : pc[L + l];
+            nc[2][l] = on != 0 ? cz : pc[2 * L + l];
+        }
+        for (int c = 0; c < 3; c++)
+            for (int l = 0; l < L; l++) {
+                pe[c * L + l] = ne[c][l];
+                pc[c * L + l] = nc[c][l];
+            }
     }
 }
 
-static void step_tick(wd_mechanics *m, double tick, int record)
+/* after a tick of lane l: the sample counters, and the power into the work window and the frame */
+static void member_after_tick(const wd_mech_params *p, wd_mech_member *m, int record, double tick, double total,
+                              const double reg[4])
 {
-    if (m->n_hist < 2) return;
-    const wd_body *b = m->body;
-    int S = b->n_seg, h2 = m->hist_new, h1 = 1 - h2;
-    double dt = m->dt;
-    double (*e)[WD_MAX_SEG] = m->e_buf[1 - m->e_cur], (*prev)[WD_MAX_SEG] = m->e_buf[m->e_cur];
-    for (int s = 0; s < S; s++) {
-        const double *c1 = m->hist_c[h1][s], *c2 = m->hist_c[h2][s], *q1 = m->hist_q[h1][s], *q2 = m->hist_q[h2][s];
-        double v[3], cq[4] = {-q1[0], -q1[1], -q1[2], q1[3]}, r[4], om[3];
-        for (int c = 0; c < 3; c++) v[c] = (c2[c] - c1[c]) / dt;
-        wd_quat_mul(cq, q2, r);
-        if (r[3] < 0) for (int c = 0; c < 4; c++) r[c] = -r[c];
-        double sn = sqrt((r[0] * r[0] + r[1] * r[1]) + r[2] * r[2]);
-        double angle = 2.0 * atan2(sn, r[3]);
-        double scale = sn > 1e-12 ? angle / fmax(sn, 1e-300) : 2.0 / fmax(r[3], 1e-12);
-        for (int c = 0; c < 3; c++) om[c] = r[c] * scale / dt;
-        double mass = b->mass[s];
-        e[0][s] = mass * G_M_S2 * c2[1];
-        e[1][s] = 0.5 * mass * ((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2]);
-        e[2][s] = 0.5 * ((om[0] * om[0] * b->inertia[s][0] + om[1] * om[1] * b->inertia[s][1])
-                         + om[2] * om[2] * b->inertia[s][2]);
-    }
-    int had = m->have_prev;
-    m->e_cur = 1 - m->e_cur; /* this tick's energies become the previous ones */
+    int ok = m->n_hist >= 1, had = m->have_prev;
+    if (m->n_hist < 2) m->n_hist++;
+    if (!ok) return;
     m->have_prev = 1;
     if (!had || !record) return;
-    double total = 0.0, reg[4] = {0, 0, 0, 0};
-    for (int s = 0; s < S; s++) {
-        double ps = fabs((e[0][s] - prev[0][s]) / dt) + fabs((e[1][s] - prev[1][s]) / dt)
-                    + fabs((e[2][s] - prev[2][s]) / dt);
-        total += ps;
-        reg[b->region[s]] += ps;
-    }
-    double pdt = total * dt;
+    double dt = p->dt, pdt = total * dt;
     if (m->work_n == WD_WORK_CAP) { /* cannot happen at window_s * rate < WD_WORK_CAP */
         m->work_sum -= m->work_v[m->work_head];
         m->work_head = (m->work_head + 1) % WD_WORK_CAP;
@@ -464,112 +589,185 @@ static void step_tick(wd_mechanics *m, double tick, int record)
     m->work_v[slot] = pdt;
     m->work_n++;
     m->work_sum += pdt;
-    while (m->work_n && m->work_t[m->work_head] <= tick - m->window_s + 1e-6 * dt) {
+    while (m->work_n && m->work_t[m->work_head] <= tick - p->window_s + 1e-6 * dt) {
         m->work_sum -= m->work_v[m->work_head];
         m->work_head = (m->work_head + 1) % WD_WORK_CAP;
         m->work_n--;
     }
     m->frame.power_w = total;
-    m->frame.power_w_per_kg = total / b->body_mass;
+    m->frame.power_w_per_kg = total / m->body_mass;
     m->frame.work_j = fmax(m->work_sum, 0.0);
-    memcpy(m->frame.regions, reg, sizeof reg);
+    memcpy(m->frame.regions, reg, 4 * sizeof(double));
     m->frame.t_s = tick;
 }
 
-static void preroll(wd_mechanics *m, const double *x1, double t1)
+/* one tick of the lanes with act[l]: xs resampled input (NULL: y is the filtered sample already) */
+WD_INLINE void lanes_tick(const wd_mech_params *p, wd_lanes *ln, const int L, wd_mech_member *const *mem,
+                          const wd_real *xs, const wd_real *act, int record, const double *tick, wd_real *y)
 {
-    double x0[WD_X_MAX], slope[WD_X_MAX], xs[WD_X_MAX], y[WD_X_MAX];
-    double t0 = m->last_t;
-    memcpy(x0, m->last_x, (size_t)m->nx * sizeof(double));
-    for (int i = 0; i < m->nx; i++) slope[i] = (x1[i] - x0[i]) / (t1 - t0);
-    int n = (int)rint(0.5 / m->dt); /* PREROLL_S */
-    for (int k = n; k >= 0; k--) {
-        double tick = t0 - m->dt * k;
-        for (int i = 0; i < m->nx; i++) xs[i] = x0[i] + (tick - t0) * slope[i];
-        if (k == n)
-            for (int i = 0; i < m->nx; i++) { m->zi[0][i] = m->zi0[0] * xs[i]; m->zi[1][i] = m->zi0[1] * xs[i]; }
-        filter_sample(m, xs, y);
-        if (k < 3) {
-            hist_push(m, y);
-            step_tick(m, t0, 0);
-        }
+    wd_real ok[WD_LANES], rec[WD_LANES], total[WD_LANES], reg[4 * WD_LANES];
+    for (int l = 0; l < L; l++) {
+        ok[l] = act[l] != 0 && mem[l]->n_hist >= 1;
+        rec[l] = record && mem[l] && mem[l]->have_prev;
     }
-    m->tick = t0;
-    m->have_zi = 1;
+    if (xs) lanes_filter(p, ln, L, xs, act, y);
+    lanes_energy(p, ln, L, y, act, ok, rec, total, reg);
+    for (int l = 0; l < L; l++)
+        if (act[l] != 0) {
+            double r4[4] = {reg[l], reg[L + l], reg[2 * L + l], reg[3 * L + l]};
+            member_after_tick(p, mem[l], record, tick[l], total[l], r4);
+        }
 }
 
-void wd_mechanics_push(wd_mechanics *m, const double *pos, const double *rot, double t, wd_mech_frame *out)
+enum { LANE_IDLE, LANE_TICK };
+
+WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd_mech_member *const *mem,
+                          const double *const *pos, const double *const *rot, double t, wd_mech_frame *out)
 {
-    double x[WD_X_MAX];
-    if (m->have_last && t <= m->last_t) { *out = m->frame; return; }
-    pack(m, pos, rot, x);
-    if (!m->have_last || t - m->last_t > m->max_gap_s) {
-        wd_mechanics_reset(m);
-        m->have_last = 1;
-        m->last_t = m->tick = t;
-        memcpy(m->last_x, x, (size_t)m->nx * sizeof(double));
-        *out = m->frame;
-        return;
-    }
-    int S = m->body->n_seg;
-    double jump = 0.0, step[WD_MAX_SEG * 3], dt_f = t - m->last_t, dev_m = 0.0;
-    for (int i = 0; i < 3 * S; i++) step[i] = x[i] - m->last_x[i];
-    for (int s = 0; s < S; s++) {
-        const double *d = step + 3 * s;
-        double dd = sqrt((d[0] * d[0] + d[1] * d[1]) + d[2] * d[2]);
-        if (dd > jump) jump = dd;
-    }
-    int cut = 0;
-    if (m->have_last_v) { /* a pose cut: a loop seam, a take change (mechanics.LIVE_CUT_M, LIVE_CUT_RATIO) */
-        double acc = 0.0;
-        for (int s = 0; s < S; s++)
-            for (int c = 0; c < 3; c++) {
-                double dv = step[3 * s + c] - m->last_v[3 * s + c] * dt_f;
-                acc += dv * dv * m->mass_w[s];
+    const int S = p->S, nx = p->nx;
+    int state[WD_LANES], n[WD_LANES], kmax = 0, any_pre = 0;
+    wd_real pre[WD_LANES], act[WD_LANES];
+    double tick[WD_LANES] = {0};
+    for (int l = 0; l < L; l++) {
+        wd_mech_member *m = mem[l];
+        state[l] = LANE_IDLE;
+        pre[l] = 0;
+        n[l] = 0;
+        if (!m) continue;
+        if (m->have_last && t <= m->last_t) { out[l] = m->frame; continue; }
+        lane_state(p, ln, L, l, m, pos[l], rot[l]);
+        if (!m->have_last || t - m->last_t > p->max_gap_s) {
+            wd_mech_member_reset(m);
+            m->have_last = 1;
+            m->last_t = m->tick = t;
+            lane_copy(nx, L, l, ln->last_x, ln->x);
+            out[l] = m->frame;
+            continue;
+        }
+        double jump = 0.0, step[WD_MAX_SEG * 3], dt_f = t - m->last_t, dev_m = 0.0;
+        for (int i = 0; i < 3 * S; i++) step[i] = (double)ln->x[i * L + l] - (double)ln->last_x[i * L + l];
+        for (int s = 0; s < S; s++) {
+            const double *d = step + 3 * s;
+            double dd = sqrt((d[0] * d[0] + d[1] * d[1]) + d[2] * d[2]);
+            if (dd > jump && m->mass_w[s] > 0) jump = dd;
+        }
+        int cut = 0;
+        if (m->have_last_v) { /* a pose cut: a loop seam, a take change (mechanics.LIVE_CUT_M, LIVE_CUT_RATIO) */
+            double acc = 0.0;
+            for (int s = 0; s < S; s++)
+                for (int c = 0; c < 3; c++) {
+                    double dv = step[3 * s + c] - m->last_v[3 * s + c] * dt_f;
+                    acc += dv * dv * m->mass_w[s];
+                }
+            dev_m = sqrt(acc);
+            /* before the running mean exists (the 3rd frame after a restart) the ratio test has
+             * nothing to compare with: the absolute threshold decides */
+            cut = dev_m > 0.04 && (!m->have_dev_mean || dev_m > 10.0 * m->dev_mean);
+        }
+        if (cut || jump > 0.25 + 40.0 * dt_f) { /* GLITCH_M + MAX_SEGMENT_SPEED_M_S dt */
+            m->glitches++;
+            m->rejected++;
+            if (m->glitches >= 3) {
+                wd_mech_member_reset(m);
+                m->have_last = 1;
+                m->last_t = m->tick = t;
+                lane_copy(nx, L, l, ln->last_x, ln->x);
             }
-        dev_m = sqrt(acc);
-        /* before the running mean exists (the 3rd frame after a restart) the ratio test has
-         * nothing to compare with: the absolute threshold decides */
-        cut = dev_m > 0.04 && (!m->have_dev_mean || dev_m > 10.0 * m->dev_mean);
+            out[l] = m->frame;
+            continue;
+        }
+        m->glitches = 0;
+        if (m->have_last_v) {
+            double a = fmin(1.0, dt_f / 1.0); /* LIVE_CUT_MEAN_S */
+            m->dev_mean = m->have_dev_mean ? (1 - a) * m->dev_mean + a * dev_m : dev_m;
+            m->have_dev_mean = 1;
+        }
+        for (int i = 0; i < 3 * S; i++) m->last_v[i] = step[i] / dt_f;
+        m->have_last_v = 1;
+        state[l] = LANE_TICK;
+        if (!m->have_zi) { pre[l] = 1; any_pre = 1; m->tick = m->last_t; }
+        n[l] = (int)floor((t - m->tick) / p->dt + 1e-9);
+        if (n[l] > kmax) kmax = n[l];
     }
-    if (cut || jump > 0.25 + 40.0 * dt_f) { /* GLITCH_M + MAX_SEGMENT_SPEED_M_S dt */
-        m->glitches++;
-        m->rejected++;
-        if (m->glitches < 3) { *out = m->frame; return; }
-        wd_mechanics_reset(m);
-        m->have_last = 1;
-        m->last_t = m->tick = t;
-        memcpy(m->last_x, x, (size_t)m->nx * sizeof(double));
-        *out = m->frame;
-        return;
+    wd_real xs[WD_X_MAX * WD_LANES], y[WD_X_MAX * WD_LANES];
+    if (any_pre) { /* the filter's history: the first two frames' line extended 0.5 s back (PREROLL_S) */
+        wd_real slope[WD_X_MAX * WD_LANES];
+        double t0[WD_LANES];
+        for (int l = 0; l < L; l++) t0[l] = pre[l] != 0 ? mem[l]->last_t : t - 1.0;
+        for (int i = 0; i < nx; i++)
+            for (int l = 0; l < L; l++) {
+                int j = i * L + l;
+                slope[j] = (ln->x[j] - ln->last_x[j]) / (wd_real)(t - t0[l]);
+            }
+        for (int k = 0; k < 3; k++) { /* its last three samples go through the differences */
+            const wd_real c0 = (wd_real)p->pre_y[k][0], c1 = (wd_real)p->pre_y[k][1];
+            for (int i = 0; i < nx; i++)
+                for (int l = 0; l < L; l++) {
+                    int j = i * L + l;
+                    y[j] = c0 * ln->last_x[j] + c1 * slope[j];
+                }
+            lanes_tick(p, ln, L, mem, NULL, pre, 0, t0, y);
+        }
+        const wd_real z00 = (wd_real)p->pre_z[0][0], z01 = (wd_real)p->pre_z[0][1], z10 = (wd_real)p->pre_z[1][0],
+                      z11 = (wd_real)p->pre_z[1][1];
+        for (int i = 0; i < nx; i++)
+            for (int l = 0; l < L; l++) {
+                int j = i * L + l;
+                wd_real x0 = ln->last_x[j], sl = slope[j];
+                xs[j] = pre[l] != 0 ? z00 * x0 + z01 * sl : ln->zi0[j];
+                y[j] = pre[l] != 0 ? z10 * x0 + z11 * sl : ln->zi1[j];
+            }
+        for (int j = 0; j < nx * L; j++) {
+            ln->zi0[j] = xs[j];
+            ln->zi1[j] = y[j];
+        }
+        for (int l = 0; l < L; l++)
+            if (pre[l] != 0) { mem[l]->tick = t0[l]; mem[l]->have_zi = 1; }
     }
-    m->glitches = 0;
-    if (m->have_last_v) {
-        double a = fmin(1.0, dt_f / 1.0); /* LIVE_CUT_MEAN_S */
-        m->dev_mean = m->have_dev_mean ? (1 - a) * m->dev_mean + a * dev_m : dev_m;
-        m->have_dev_mean = 1;
+    for (int k = 1; k <= kmax; k++) {
+        wd_real am[WD_LANES], ap[WD_LANES];
+        for (int l = 0; l < L; l++) {
+            act[l] = state[l] == LANE_TICK && k <= n[l];
+            double a = 0.0;
+            if (act[l] != 0) {
+                tick[l] = mem[l]->tick + p->dt * k;
+                a = (tick[l] - mem[l]->last_t) / (t - mem[l]->last_t);
+            }
+            am[l] = (wd_real)(1 - a);
+            ap[l] = (wd_real)a;
+        }
+        for (int i = 0; i < nx; i++)
+            for (int l = 0; l < L; l++) {
+                int j = i * L + l;
+                xs[j] = am[l] * ln->last_x[j] + ap[l] * ln->x[j];
+            }
+        lanes_tick(p, ln, L, mem, xs, act, 1, tick, y);
     }
-    for (int i = 0; i < 3 * S; i++) m->last_v[i] = step[i] / dt_f;
-    m->have_last_v = 1;
-    if (!m->have_zi) preroll(m, x, t);
-    int n = (int)floor((t - m->tick) / m->dt + 1e-9);
-    if (n <= 0) {
+    for (int l = 0; l < L; l++) {
+        if (state[l] != LANE_TICK) continue;
+        wd_mech_member *m = mem[l];
+        if (n[l] > 0) m->tick = m->tick + p->dt * n[l];
         m->last_t = t;
-        memcpy(m->last_x, x, (size_t)m->nx * sizeof(double));
-        *out = m->frame;
-        return;
+        lane_copy(nx, L, l, ln->last_x, ln->x);
+        out[l] = m->frame;
     }
-    double xs[WD_X_MAX], y[WD_X_MAX], tick = m->tick;
-    for (int k = 1; k <= n; k++) {
-        tick = m->tick + m->dt * k;
-        double a = (tick - m->last_t) / (t - m->last_t);
-        for (int i = 0; i < m->nx; i++) xs[i] = (1 - a) * m->last_x[i] + a * x[i];
-        filter_sample(m, xs, y);
-        hist_push(m, y);
-        step_tick(m, tick, 1);
-    }
-    m->tick = tick;
-    m->last_t = t;
-    memcpy(m->last_x, x, (size_t)m->nx * sizeof(double));
-    *out = m->frame;
+}
+
+static void push_1(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem, const double *const *pos,
+                   const double *const *rot, double t, wd_mech_frame *out)
+{
+    push_block(p, ln, 1, mem, pos, rot, t, out);
+}
+
+WD_CLONES static void push_lanes(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem,
+                                 const double *const *pos, const double *const *rot, double t, wd_mech_frame *out)
+{
+    push_block(p, ln, WD_LANES, mem, pos, rot, t, out);
+}
+
+void wd_mech_push(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem, const double *const *pos,
+                  const double *const *rot, double t, wd_mech_frame *out)
+{
+    if (ln->L == 1) push_1(p, ln, mem, pos, rot, t, out);
+    else push_lanes(p, ln, mem, pos, rot, t, out);
 }

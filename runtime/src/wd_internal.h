@@ -12,7 +12,7 @@
 #define WD_MAX_SEG 17       /* 14 de Leva segments (whole trunk) + 3 loads */
 #define WD_MAX_K 4          /* joints in one CoM formula */
 #define WD_MAX_HAMPEL 21    /* window frames: 2 h + 1, h <= 10 (dt_nominal >= 1/240 s) */
-#define WD_WORK_CAP 256     /* ticks in the 1 s work window at 120 Hz: 121 at most */
+#define WD_WORK_CAP 128     /* ticks in the 1 s work window at 120 Hz: 121 at most */
 #define WD_MAX_PULSES 64    /* visible pulses per event train */
 
 /* ---------------------------------------------------------------- physiology */
@@ -105,43 +105,82 @@ typedef struct {
 } wd_body;
 
 /* pos0: rest world positions (n x 3, rotations identity) of the present bones `bones`. */
+/* all_loads: the three load segments are there even when a load is 0 (mass 0: no energy, no
+ * power, not in the glitch test), so every load is one layout (crowd members share it). */
 int wd_body_build(wd_body *b, int n, const int *bones, const int *parents, const double *pos0, int sex,
-                  double mass_kg, const double loads[3], char *err, size_t errn);
-void wd_segment_state(const wd_body *b, const double *pos, const double *rot, double *com, double *q);
+                  double mass_kg, const double loads[3], int all_loads, char *err, size_t errn);
 
 #define WD_X_MAX (WD_MAX_SEG * 7)
 typedef struct {
     double power_w, power_w_per_kg, work_j, regions[4], t_s;
 } wd_mech_frame;
 
+/* The mechanics' real type: double (the reference's), float with -DWINDED_FLOAT32=ON (twice
+ * the members per SIMD register; docs/runtime.md states its bound against the reference).
+ * Only the per-tick state and arithmetic (resampling, Butterworth, differences, energies,
+ * power) use it; segment geometry, the work window, physiology and the face stay double. */
+#ifdef WINDED_FLOAT32
+typedef float wd_real;
+#define WD_SQRT sqrtf
+#define WD_FABS fabsf
+#else
+typedef double wd_real;
+#define WD_SQRT sqrt
+#define WD_FABS fabs
+#endif
+
+/* Members stepped together by one crowd call: the per-channel state of WD_LANES members is
+ * interleaved (value i of lane l at [i * L + l]), so the tick loops run over the lanes, which
+ * the compiler vectorizes.  A character alone is one lane (L = 1). */
+#define WD_LANES 8
+
+/* Filter and clock of the mechanics, shared by every member with the same segment layout. */
 typedef struct {
-    const wd_body *body;
+    const wd_body *body; /* the layout (n_seg, nk, cidx, attach, region); masses and geometry are per lane */
     double dt, max_gap_s, window_s;
     double b0, b1, b2, a1, a2, zi0[2];
-    int nx;
-    /* state */
-    int have_last, have_zi, have_prev;
-    double last_t, tick;
-    double last_x[WD_X_MAX], zi[2][WD_X_MAX];
-    int n_hist, hist_new;                                  /* the last two filtered samples, a ring */
-    double hist_c[2][WD_MAX_SEG][3], hist_q[2][WD_MAX_SEG][4];
-    double e_buf[2][3][WD_MAX_SEG];                        /* energies of this and the previous tick */
-    int e_cur;
+    /* the preroll (a line through the first two frames, PREROLL_S back) in closed form: the
+     * filter is linear, so its final state and last three outputs are c[0] x0 + c[1] slope */
+    double pre_z[2][2], pre_y[3][2];
+    int S, nx;
+} wd_mech_params;
+
+/* Per-lane arrays of L lanes (lane fastest).  Geometry in double (used per frame), tick state in wd_real. */
+typedef struct {
+    int L;
+    double *cw, *offset, *frame_q;            /* S*WD_MAX_K, S*3, S*4 values per lane */
+    wd_real *mass, *inertia;                   /* S, S*3 */
+    wd_real *last_x, *zi0, *zi1, *x;           /* nx each */
+    wd_real *prev_c, *prev_q, *e_prev;         /* S*3, S*4, S*3: the last filtered sample and its energies */
+} wd_lanes;
+
+/* values per lane in a wd_lanes block (doubles; wd_real arrays are rounded up to doubles) */
+#define WD_LANE_DOUBLES (WD_MAX_SEG * (WD_MAX_K + 3 + 4))
+#define WD_LANE_REALS (WD_MAX_SEG * (1 + 3) + 4 * WD_X_MAX + WD_MAX_SEG * (3 + 4 + 3))
+
+/* The mechanics state of one member that scalar code handles (clock, gaps, glitches, the work window). */
+typedef struct {
+    int have_last, have_zi, have_prev, n_hist, glitches, have_last_v, have_dev_mean, n_seg_used;
+    long rejected;
+    double last_t, tick, dev_mean, body_mass;
+    double mass_w[WD_MAX_SEG], last_v[WD_MAX_SEG * 3];
     double work_t[WD_WORK_CAP], work_v[WD_WORK_CAP];
     int work_head, work_n;
     double work_sum;
     wd_mech_frame frame;
-    int glitches;
-    long rejected;
-    /* pose cuts (mechanics.LIVE_CUT_M): the whole body off its constant-velocity course */
-    double mass_w[WD_MAX_SEG], last_v[WD_MAX_SEG * 3], dev_mean;
-    int have_last_v, have_dev_mean;
-} wd_mechanics;
+} wd_mech_member;
 
-int wd_mechanics_init(wd_mechanics *m, const wd_body *body, double cutoff_hz, double window_s, double rate_hz,
-                      double max_gap_s);
-void wd_mechanics_reset(wd_mechanics *m);
-void wd_mechanics_push(wd_mechanics *m, const double *pos, const double *rot, double t, wd_mech_frame *out);
+void wd_mech_params_init(wd_mech_params *p, const wd_body *body, double cutoff_hz, double window_s, double rate_hz,
+                         double max_gap_s);
+/* lay out a block of L lanes in buf (L * (WD_LANE_DOUBLES + WD_LANE_REALS) doubles) */
+void wd_lanes_init(wd_lanes *ln, int L, double *buf);
+/* lane l takes member m with this body (same layout as the params' body) */
+void wd_mech_member_init(wd_mech_member *m, const wd_lanes *ln, int l, const wd_body *body);
+void wd_mech_member_reset(wd_mech_member *m);
+/* One frame for the lanes of a block: pos[l], rot[l] (n_joints x 3 / x 4, the rotations complete)
+ * of member mem[l] (NULL: no member in that lane) at time t; out[l] its mechanics frame. */
+void wd_mech_push(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem, const double *const *pos,
+                  const double *const *rot, double t, wd_mech_frame *out);
 
 /* ---------------------------------------------------------------- helpers */
 void wd_set_error(char *buf, size_t n, const char *fmt, ...);

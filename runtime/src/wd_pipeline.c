@@ -34,7 +34,8 @@ static const char *const ARKIT[WINDED_N_ARKIT] = {
     "browDownRight", "browInnerUp", "browOuterUpLeft", "browOuterUpRight", "cheekPuff", "cheekSquintLeft",
     "cheekSquintRight", "noseSneerLeft", "noseSneerRight", "tongueOut"};
 
-const char *winded_version(void) { return "1.0"; }
+const char *winded_version(void) { return "1.1"; }
+int winded_real_bytes(void) { return (int)sizeof(wd_real); }
 const char *winded_bone_name(int id) { return id >= 0 && id < WINDED_N_BONES ? wd_bone_names[id] : NULL; }
 int winded_bone_parent(int id) { return id >= 0 && id < WINDED_N_BONES ? wd_bone_parent[id] : -2; }
 const char *winded_arkit_name(int i) { return i >= 0 && i < WINDED_N_ARKIT ? ARKIT[i] : NULL; }
@@ -74,7 +75,11 @@ struct winded_character {
     double stature, scale;
     double pos0[WINDED_N_BONES * 3]; /* rest pose in the world, rescaled: the body is built on it */
     wd_body body;
-    wd_mechanics mech;
+    int all_loads;          /* crowd members: the load segments are always there (one layout) */
+    wd_mech_params mp;
+    wd_mech_member mm;
+    wd_lanes *lanes;        /* the member's block (its own for a character alone) */
+    int lane;
     wd_heart_params hp;
     wd_heart_state hs;
     wd_expression expr;
@@ -85,7 +90,11 @@ struct winded_character {
     double measured_hr, target_nhr, target_tau;
     winded_frame last_out;
     char err[WINDED_ERROR_LEN];
+    /* a character alone: its one lane (crowd members are allocated without it) */
+    wd_lanes own;
+    double own_buf[WD_LANE_DOUBLES + WD_LANE_REALS];
 };
+#define MEMBER_BYTES ((offsetof(winded_character, own) + 63) / 64 * 64)
 
 static int fail(winded_character *ch, int code, const char *fmt, const char *what, double v)
 {
@@ -127,10 +136,13 @@ static int check_options(const winded_options *o, char *err, size_t n)
     return WINDED_OK;
 }
 
+/* lanes NULL: a character alone (its own lane); else a crowd member in lane `lane` of `lanes`
+ * (ch is then MEMBER_BYTES long) */
 static int init_character(winded_character *ch, const winded_options *opts, int n_bones, const int *bones,
-                          const double *rest_m, int mode, const winded_face_model *model, char *err, size_t errn)
+                          const double *rest_m, int mode, const winded_face_model *model, wd_lanes *lanes, int lane,
+                          char *err, size_t errn)
 {
-    memset(ch, 0, sizeof *ch);
+    memset(ch, 0, lanes ? MEMBER_BYTES : sizeof *ch);
     if (!opts || !bones || !rest_m) return wd_set_error(err, errn, "options, bones and rest_m must not be NULL"), WINDED_ERR_ARGUMENT;
     if (n_bones < 1 || n_bones > WINDED_N_BONES) return wd_set_error(err, errn, "n_bones must be 1-%d, got %d", WINDED_N_BONES, n_bones), WINDED_ERR_ARGUMENT;
     if (mode != WINDED_POSE_LOCAL && mode != WINDED_POSE_WORLD) return wd_set_error(err, errn, "mode must be 0 (local) or 1 (world), got %d", mode), WINDED_ERR_ARGUMENT;
@@ -185,9 +197,19 @@ static int init_character(winded_character *ch, const winded_options *opts, int 
     for (int i = 0; i < 3 * n_bones; i++) pos0[i] *= ch->scale;
     memcpy(ch->pos0, pos0, sizeof ch->pos0);
     double loads[3] = {opts->load_left_kg, opts->load_right_kg, opts->load_back_kg};
-    rc = wd_body_build(&ch->body, n_bones, bones, ch->parents, pos0, opts->sex, opts->mass_kg, loads, err, errn);
+    ch->all_loads = lanes != NULL;
+    rc = wd_body_build(&ch->body, n_bones, bones, ch->parents, pos0, opts->sex, opts->mass_kg, loads, ch->all_loads,
+                       err, errn);
     if (rc) return rc;
-    wd_mechanics_init(&ch->mech, &ch->body, 6.0, 1.0, 120.0, MAX_BRIDGE_S);
+    if (!lanes) {
+        wd_lanes_init(&ch->own, 1, ch->own_buf);
+        lanes = &ch->own;
+        lane = 0;
+    }
+    ch->lanes = lanes;
+    ch->lane = lane;
+    wd_mech_params_init(&ch->mp, &ch->body, 6.0, 1.0, 120.0, MAX_BRIDGE_S);
+    wd_mech_member_init(&ch->mm, ch->lanes, ch->lane, &ch->body);
     wd_heart_state_init(&ch->hs);
     ch->measured_hr = ch->target_nhr = ch->target_tau = NAN;
     return WINDED_OK;
@@ -201,7 +223,7 @@ int winded_character_create(const winded_options *opts, int n_bones, const int *
     *out = NULL;
     winded_character *ch = malloc(sizeof *ch);
     if (!ch) return wd_set_error(err, err_len, "out of memory"), WINDED_ERR_ARGUMENT;
-    int rc = init_character(ch, opts, n_bones, bones, rest_m, mode, model, err, err_len);
+    int rc = init_character(ch, opts, n_bones, bones, rest_m, mode, model, NULL, 0, err, err_len);
     if (rc) { free(ch); return rc; }
     *out = ch;
     return WINDED_OK;
@@ -214,17 +236,18 @@ int winded_character_info(const winded_character *ch, winded_info *info)
 {
     if (!ch || !info) return WINDED_ERR_ARGUMENT;
     info->n_bones = ch->n;
-    info->n_segments = ch->body.n_seg;
+    info->n_segments = ch->mm.n_seg_used;
     info->stature_estimate_m = ch->stature;
     info->scale = ch->scale;
     info->body_mass_kg = ch->body.body_mass;
     info->displaced_mass_kg = ch->body.total_mass;
     info->frames = ch->frames;
     info->gaps = ch->gaps;
-    info->rejected_frames = ch->mech.rejected;
+    info->rejected_frames = ch->mm.rejected;
     info->in_gap = ch->in_gap;
     info->t_last_s = ch->have_t ? ch->t_last : NAN;
-    info->bytes = sizeof *ch;
+    info->bytes = ch->lanes == &ch->own ? sizeof *ch
+                  : MEMBER_BYTES + (WD_LANE_DOUBLES + WD_LANE_REALS) * sizeof(double) + 7 * WINDED_N_BONES * sizeof(double);
     return WINDED_OK;
 }
 
@@ -274,7 +297,7 @@ static void advance(winded_character *ch, double t, const wd_mech_frame *mech, i
             make_frame(ch, t, zeros, 0, 0, 0, 0, mech, &pf, at_rest, &ch->last_out);
             return;
         }
-        double dtn = wd_clip(fmax(dt, ch->mech.dt), 1.0 / 240, 1.0 / 15);
+        double dtn = wd_clip(fmax(dt, ch->mp.dt), 1.0 / 240, 1.0 / 15);
         wd_expression_init(&ch->expr, &ch->opts, ch->body.body_mass, ch->body.total_mass, dtn, ch->model);
         ch->have_expr = 1;
     }
@@ -323,8 +346,8 @@ static int check_time(winded_character *ch, double t)
     return WINDED_OK;
 }
 
-static int push_world_scaled(winded_character *ch, const double *pos, const double *rot, double t, int gap,
-                             winded_frame *out)
+/* a pushed frame before the mechanics: a gap rests the body and restarts the mechanics */
+static void before_mech(winded_character *ch, const double *pos, double t, int gap)
 {
     if (ch->have_t) {
         double dt = t - ch->t_last;
@@ -332,16 +355,32 @@ static int push_world_scaled(winded_character *ch, const double *pos, const doub
         if (ch->in_gap || g || dt > MAX_BRIDGE_S) {
             rest_until(ch, t - 1.0 / 60);
             ch->held_power = 0.0;
-            wd_mechanics_reset(&ch->mech);
+            wd_mech_member_reset(&ch->mm);
             ch->in_gap = 0;
         }
     }
-    wd_mech_frame mech;
     memcpy(ch->last_pos, pos, (size_t)ch->n * 3 * sizeof(double));
-    wd_mechanics_push(&ch->mech, pos, rot, t, &mech);
-    advance(ch, t, &mech, 0);
+}
+
+static void after_mech(winded_character *ch, double t, const wd_mech_frame *mech, winded_frame *out)
+{
+    advance(ch, t, mech, 0);
     ch->frames++;
     if (out) *out = ch->last_out;
+}
+
+static int push_world_scaled(winded_character *ch, const double *pos, const double *rot, double t, int gap,
+                             winded_frame *out)
+{
+    wd_mech_member *mem[WD_LANES] = {NULL};
+    const double *P[WD_LANES] = {NULL}, *Q[WD_LANES] = {NULL};
+    wd_mech_frame mech[WD_LANES];
+    before_mech(ch, pos, t, gap);
+    mem[ch->lane] = &ch->mm;
+    P[ch->lane] = pos;
+    Q[ch->lane] = rot;
+    wd_mech_push(&ch->mp, ch->lanes, mem, P, Q, t, mech);
+    after_mech(ch, t, &mech[ch->lane], out);
     return WINDED_OK;
 }
 
@@ -358,17 +397,15 @@ static int finite_rows(const double *v, int n, int w, int allow_nan_rows, int *b
     return 1;
 }
 
-int winded_character_push_world(winded_character *ch, const double *pos, const double *rot, double t_s, int gap,
-                                winded_frame *out)
+/* checks a world frame and makes its complete rotations Q and rescaled positions P; no state changes */
+static int prepare_world(winded_character *ch, const double *pos, const double *rot, double t_s, double *P, double *Q)
 {
-    if (!ch) return WINDED_ERR_ARGUMENT;
     if (!pos) return fail(ch, WINDED_ERR_ARGUMENT, "positions must not be NULL", NULL, 0);
     if (ch->mode != WINDED_POSE_WORLD) return fail(ch, WINDED_ERR_STATE, "push_world on a character created for local poses (mode 0)", NULL, 0);
     int rc = check_time(ch, t_s), bad = -1;
     if (rc) return rc;
     if (!finite_rows(pos, ch->n, 3, 0, &bad)) { wd_set_error(ch->err, sizeof ch->err, "position of bone %s is not finite", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
     if (rot && !finite_rows(rot, ch->n, 4, 1, &bad)) { wd_set_error(ch->err, sizeof ch->err, "rotation of bone %s is not finite (a row of NaN means: not given)", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
-    double P[WINDED_N_BONES * 3], Q[WINDED_N_BONES * 4];
     int n = ch->n;
     for (int j = 0; j < n; j++) {
         const double *r = rot ? rot + 4 * j : NULL;
@@ -399,7 +436,16 @@ int winded_character_push_world(winded_character *ch, const double *pos, const d
         for (int c = 0; c < 4; c++) q[c] = v[c] / nq;
     }
     for (int i = 0; i < 3 * n; i++) P[i] = ch->scale != 1.0 ? pos[i] * ch->scale : pos[i];
-    return push_world_scaled(ch, P, Q, t_s, gap, out);
+    return WINDED_OK;
+}
+
+int winded_character_push_world(winded_character *ch, const double *pos, const double *rot, double t_s, int gap,
+                                winded_frame *out)
+{
+    if (!ch) return WINDED_ERR_ARGUMENT;
+    double P[WINDED_N_BONES * 3], Q[WINDED_N_BONES * 4];
+    int rc = prepare_world(ch, pos, rot, t_s, P, Q);
+    return rc ? rc : push_world_scaled(ch, P, Q, t_s, gap, out);
 }
 
 int winded_character_push_local(winded_character *ch, const double *local_pos, const double *local_rot,
@@ -474,15 +520,16 @@ int winded_character_set_loads(winded_character *ch, double left_kg, double righ
         }
     wd_body body;
     char err[WINDED_ERROR_LEN];
-    int rc = wd_body_build(&body, ch->n, ch->bones, ch->parents, ch->pos0, ch->opts.sex, ch->opts.mass_kg, loads, err,
-                           sizeof err);
+    int rc = wd_body_build(&body, ch->n, ch->bones, ch->parents, ch->pos0, ch->opts.sex, ch->opts.mass_kg, loads,
+                           ch->all_loads, err, sizeof err);
     if (rc) { wd_set_error(ch->err, sizeof ch->err, "%s", err); return rc; }
     /* the segments change: the mechanics restart at the next frame (as after a gap, without the
      * rest), the physiology and the face carry on with the new displaced mass */
-    long rejected = ch->mech.rejected;
+    long rejected = ch->mm.rejected;
     ch->body = body;
-    wd_mechanics_init(&ch->mech, &ch->body, 6.0, 1.0, 120.0, MAX_BRIDGE_S);
-    ch->mech.rejected = rejected;
+    wd_mech_params_init(&ch->mp, &ch->body, 6.0, 1.0, 120.0, MAX_BRIDGE_S);
+    wd_mech_member_init(&ch->mm, ch->lanes, ch->lane, &ch->body); /* crowd members: the same layout (all_loads) */
+    ch->mm.rejected = rejected;
     ch->opts.load_left_kg = left_kg;
     ch->opts.load_right_kg = right_kg;
     ch->opts.load_back_kg = back_kg;
@@ -508,12 +555,49 @@ int winded_character_set_nhr_target(winded_character *ch, double nhr, double tau
     return WINDED_OK;
 }
 
-/* ================================================================ crowd */
+/* ================================================================ crowd
+ * Members live in blocks of WD_LANES lanes; members of a block share one segment layout (the
+ * body's joints and weights structure; masses, inertias and geometry are per lane), so one
+ * call steps a block's mechanics with the lanes in SIMD registers.  Members with another
+ * layout (a different skeleton scale can change which joint ends a hand) open their own block. */
+typedef struct {
+    int n, member[WD_LANES];
+    wd_lanes lanes;
+    double *buf;
+} crowd_block;
+
 struct winded_crowd {
-    int n, n_bones;
-    winded_character *members;
+    int n, n_bones, n_blocks;
+    unsigned char *members; /* n x MEMBER_BYTES */
+    crowd_block *blocks;
+    double *scratch;        /* WD_LANES x n_bones x 7: one block's prepared poses */
     char err[WINDED_ERROR_LEN];
 };
+
+static winded_character *member_at(const winded_crowd *c, int i)
+{
+    return (winded_character *)(c->members + (size_t)i * MEMBER_BYTES);
+}
+
+static int same_layout(const wd_body *a, const wd_body *b)
+{
+    if (a->n_seg != b->n_seg || a->n_joints != b->n_joints) return 0;
+    for (int s = 0; s < a->n_seg; s++) {
+        if (a->nk[s] != b->nk[s] || a->attach[s] != b->attach[s] || a->region[s] != b->region[s]) return 0;
+        for (int k = 0; k < a->nk[s]; k++) if (a->cidx[s][k] != b->cidx[s][k]) return 0;
+    }
+    return 1;
+}
+
+void winded_crowd_destroy(winded_crowd *c)
+{
+    if (!c) return;
+    for (int b = 0; b < c->n_blocks; b++) free(c->blocks[b].buf);
+    free(c->blocks);
+    free(c->members);
+    free(c->scratch);
+    free(c);
+}
 
 int winded_crowd_create(int n, const winded_options *opts, int n_bones, const int *bones, const double *rest_m,
                         int mode, winded_crowd **out, char *err, size_t err_len)
@@ -522,19 +606,45 @@ int winded_crowd_create(int n, const winded_options *opts, int n_bones, const in
     *out = NULL;
     if (n < 1 || n > 10000000) return wd_set_error(err, err_len, "n must be 1-10000000, got %d", n), WINDED_ERR_ARGUMENT;
     if (!opts) return wd_set_error(err, err_len, "opts must not be NULL"), WINDED_ERR_ARGUMENT;
+    if (n_bones < 1 || n_bones > WINDED_N_BONES) return wd_set_error(err, err_len, "n_bones must be 1-%d, got %d", WINDED_N_BONES, n_bones), WINDED_ERR_ARGUMENT;
     winded_crowd *c = calloc(1, sizeof *c);
     if (!c) return wd_set_error(err, err_len, "out of memory"), WINDED_ERR_ARGUMENT;
-    c->members = malloc((size_t)n * sizeof *c->members);
-    if (!c->members) { free(c); return wd_set_error(err, err_len, "out of memory for %d characters", n), WINDED_ERR_ARGUMENT; }
+    c->members = malloc((size_t)n * MEMBER_BYTES);
+    c->blocks = calloc((size_t)n, sizeof *c->blocks); /* at most one block per member */
+    c->scratch = malloc(sizeof(double) * WD_LANES * 7 * (size_t)n_bones);
+    if (!c->members || !c->blocks || !c->scratch) {
+        winded_crowd_destroy(c);
+        return wd_set_error(err, err_len, "out of memory for %d characters", n), WINDED_ERR_ARGUMENT;
+    }
     char sub[WINDED_ERROR_LEN];
+    int open = -1; /* the block that takes the next member */
     for (int i = 0; i < n; i++) {
-        int rc = init_character(&c->members[i], &opts[i], n_bones, bones, rest_m, mode, NULL, sub, sizeof sub);
+        winded_character *ch = member_at(c, i);
+        int b = open, rc = WINDED_OK;
+        for (int attempt = 0; attempt < 2; attempt++) {
+            if (attempt || b < 0 || c->blocks[b].n == c->blocks[b].lanes.L) {
+                /* a new block: WD_LANES lanes, or one lane each for the last few members (a lane
+                 * costs the same whether a member is in it or not) */
+                b = c->n_blocks;
+                int L = n - i >= WD_LANES ? WD_LANES : 1;
+                c->blocks[b].buf = malloc((size_t)L * (WD_LANE_DOUBLES + WD_LANE_REALS) * sizeof(double));
+                if (!c->blocks[b].buf) { winded_crowd_destroy(c); return wd_set_error(err, err_len, "out of memory for %d characters", n), WINDED_ERR_ARGUMENT; }
+                wd_lanes_init(&c->blocks[b].lanes, L, c->blocks[b].buf);
+                c->n_blocks++;
+            }
+            rc = init_character(ch, &opts[i], n_bones, bones, rest_m, mode, NULL, &c->blocks[b].lanes,
+                                c->blocks[b].n, sub, sizeof sub);
+            /* the layout is known once the body is built: another one (a different scale can change
+             * which joint ends a hand) goes to a block of its own */
+            if (rc || c->blocks[b].n == 0 || same_layout(&ch->body, &member_at(c, c->blocks[b].member[0])->body)) break;
+        }
         if (rc) {
             wd_set_error(err, err_len, "member %d: %s", i, sub);
-            free(c->members);
-            free(c);
+            winded_crowd_destroy(c);
             return rc;
         }
+        c->blocks[b].member[c->blocks[b].n++] = i;
+        open = b;
     }
     c->n = n;
     c->n_bones = n_bones;
@@ -542,28 +652,45 @@ int winded_crowd_create(int n, const winded_options *opts, int n_bones, const in
     return WINDED_OK;
 }
 
-void winded_crowd_destroy(winded_crowd *c)
-{
-    if (!c) return;
-    free(c->members);
-    free(c);
-}
-
 const char *winded_crowd_error(const winded_crowd *c) { return c ? c->err : "NULL handle"; }
 
-winded_character *winded_crowd_member(winded_crowd *c, int i) { return c && i >= 0 && i < c->n ? &c->members[i] : NULL; }
+winded_character *winded_crowd_member(winded_crowd *c, int i) { return c && i >= 0 && i < c->n ? member_at(c, i) : NULL; }
 
+/* Per block: every member's frame is checked and prepared (no state changes), then the block is
+ * stepped.  On a bad member the call returns its error; the blocks before its own were stepped. */
 int winded_crowd_push_world(winded_crowd *c, const double *pos, const double *rot, double t_s, winded_frame *out)
 {
     if (!c) return WINDED_ERR_ARGUMENT;
     if (!pos || !out) { wd_set_error(c->err, sizeof c->err, "positions and out must not be NULL"); return WINDED_ERR_ARGUMENT; }
     size_t B = (size_t)c->n_bones;
-    for (int i = 0; i < c->n; i++) {
-        int rc = winded_character_push_world(&c->members[i], pos + 3 * B * i, rot ? rot + 4 * B * i : NULL, t_s, -1,
-                                             out + i);
-        if (rc) {
-            wd_set_error(c->err, sizeof c->err, "member %d: %s", i, c->members[i].err);
-            return rc;
+    for (int b = 0; b < c->n_blocks; b++) {
+        crowd_block *blk = &c->blocks[b];
+        wd_mech_member *mem[WD_LANES] = {NULL};
+        const double *P[WD_LANES] = {NULL}, *Q[WD_LANES] = {NULL};
+        wd_mech_frame mech[WD_LANES];
+        for (int l = 0; l < blk->n; l++) {
+            int i = blk->member[l];
+            winded_character *ch = member_at(c, i);
+            double *p = c->scratch + 7 * B * l, *q = p + 3 * B;
+            int rc = prepare_world(ch, pos + 3 * B * i, rot ? rot + 4 * B * i : NULL, t_s, p, q);
+            if (rc) {
+                wd_set_error(c->err, sizeof c->err, "member %d: %s", i, ch->err);
+                return rc;
+            }
+            mem[ch->lane] = &ch->mm;
+            P[ch->lane] = p;
+            Q[ch->lane] = q;
+        }
+        for (int l = 0; l < blk->n; l++) {
+            winded_character *ch = member_at(c, blk->member[l]);
+            before_mech(ch, P[ch->lane], t_s, -1);
+        }
+        winded_character *first = member_at(c, blk->member[0]);
+        wd_mech_push(&first->mp, &blk->lanes, mem, P, Q, t_s, mech);
+        for (int l = 0; l < blk->n; l++) {
+            int i = blk->member[l];
+            winded_character *ch = member_at(c, i);
+            after_mech(ch, t_s, &mech[ch->lane], out + i);
         }
     }
     return WINDED_OK;

@@ -93,6 +93,8 @@ _SIGNATURES = {
     "winded_crowd_destroy": (None, [_P]),
     "winded_crowd_error": (ctypes.c_char_p, [_P]),
     "winded_crowd_push_world": (ctypes.c_int, [_P, _D, _D, ctypes.c_double, ctypes.POINTER(Frame)]),
+    "winded_crowd_member": (_P, [_P, ctypes.c_int]),
+    "winded_real_bytes": (ctypes.c_int, []),
     "winded_face_model_load": (ctypes.c_int, [ctypes.c_char_p, ctypes.c_size_t, ctypes.POINTER(_P), ctypes.c_char_p,
                                               ctypes.c_size_t]),
     "winded_face_model_destroy": (None, [_P]),
@@ -118,6 +120,7 @@ _SIGNATURES = {
 }
 
 _LIB = None
+_SINCE_1_1 = {"winded_real_bytes"}
 
 
 def library_path(build_dir: Path | None = None) -> Path | None:
@@ -139,6 +142,8 @@ def load(path: Path | None = None):
         return None
     lib = ctypes.CDLL(str(p))
     for name, (res, args) in _SIGNATURES.items():
+        if name in _SINCE_1_1 and not hasattr(lib, name):
+            continue  # a library built before 1.1
         fn = getattr(lib, name)
         fn.restype = res
         fn.argtypes = args
@@ -223,6 +228,61 @@ def write_face_model(face_model, out_path) -> None:
         parts += [struct.pack("<2I2d", sv.shape[0], 0, float(s.gamma), float(s.intercept)), sv.tobytes(),
                   np.asarray(s.dual_coef, "<f8").tobytes()]
     atomic_write_bytes(out_path, b"".join(parts))
+
+
+class NativeCrowd:
+    """The library's crowd handle: N characters on one skeleton, world poses, one call a frame
+    (the members' mechanics run over SIMD lanes, docs/runtime.md "Speed").  Each member's
+    results are those of its own `StreamingPipeline` in world mode (tests/test_runtime_conformance.py)."""
+
+    def __init__(self, characters, bones, rest_world_positions_m, *, gap_s: float = 0.5, lib=None):
+        from winded.live.vmc import UNITY_INDEX
+
+        self._lib = lib = lib or require()
+        self.n = len(characters)
+        self.bones = tuple(bones)
+        ids = np.ascontiguousarray([UNITY_INDEX[b] for b in self.bones], dtype=np.int32)
+        rest = np.ascontiguousarray(rest_world_positions_m, dtype=float)
+        self._opts = (Options * self.n)(*[options_for(c, gap_s=gap_s) for c in characters])
+        err = ctypes.create_string_buffer(256)
+        h = _P()
+        if lib.winded_crowd_create(self.n, self._opts, len(ids), ids.ctypes.data_as(_I), _dptr(rest), 1,
+                                   ctypes.byref(h), err, 256):
+            raise ParameterError(f"native runtime: {err.value.decode()}")
+        self.handle = h
+        self._out = (Frame * self.n)()
+        self.frames = np.ctypeslib.as_array(self._out)  # structured view of the last frames, no copy
+
+    def push_world(self, positions_m, rotations_xyzw, t_s: float) -> np.ndarray:
+        """positions_m (N, bones, 3) m, rotations_xyzw (N, bones, 4) or None -> the N frames
+        (a structured array with Frame's fields, overwritten by the next push)."""
+        pos = np.ascontiguousarray(positions_m, dtype=float)
+        rot = None if rotations_xyzw is None else np.ascontiguousarray(rotations_xyzw, dtype=float)
+        if pos.shape != (self.n, len(self.bones), 3) or (rot is not None and rot.shape != (self.n, len(self.bones), 4)):
+            raise InputError(f"crowd frame: expected positions ({self.n}, {len(self.bones)}, 3) and rotations "
+                             f"({self.n}, {len(self.bones)}, 4), got {pos.shape} and {None if rot is None else rot.shape}")
+        if self._lib.winded_crowd_push_world(self.handle, _dptr(pos), None if rot is None else _dptr(rot), float(t_s),
+                                             self._out):
+            raise InputError(f"crowd frame: {self._lib.winded_crowd_error(self.handle).decode()}")
+        return self.frames
+
+    def info(self, i: int) -> dict:
+        m = self._lib.winded_crowd_member(self.handle, int(i))
+        inf = Info()
+        self._lib.winded_character_info(m, ctypes.byref(inf))
+        return {k: getattr(inf, k) for k, _ in Info._fields_}
+
+    def __del__(self):
+        h = getattr(self, "handle", None)
+        if h:
+            self._lib.winded_crowd_destroy(h)
+            self.handle = None
+
+
+def real_bytes(lib=None) -> int:
+    """8 when the library's mechanics run in double (the default), 4 for a WINDED_FLOAT32 build."""
+    lib = lib or require()
+    return int(lib.winded_real_bytes()) if hasattr(lib, "winded_real_bytes") else 8
 
 
 class NativeFaceModel:

@@ -1,0 +1,134 @@
+"""The crowd handle against the Python reference: every member of a libwinded crowd (members
+in SIMD lanes, docs/runtime.md "Speed") equals its own `StreamingPipeline` in world mode, frame
+by frame, within 1e-6 (the double build) — members with different masses, sexes, loads, heights,
+heart models and seeds, each at its own point of a looped clip (so the seams' pose cuts, the
+filter restarts and prerolls fall on different frames in different lanes of a block), through a
+pause of the stream.  The float32 build (-DWINDED_FLOAT32=ON) on the same frames within its
+documented bound, and `winded crowd`'s native path (`animate_crowd(..., runtime="native")`)."""
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+
+from conftest import MOCAP
+from runtime_support import built, library
+from winded import native
+from winded.body import Loads
+from winded.character import Character
+from winded.live.engine import StreamingPipeline
+from winded.live.vmc import present_parents
+from winded.motion import load_bvh
+from winded.physiology.person import Person
+
+TOL = 1e-6
+# the float32 build's bound against the double reference (docs/runtime.md "float32 build"):
+# about 3x the worst seen on these frames (power 0.018 W/kg, components 9e-4, ARKit 1.6e-3, NHR 1.5e-6,
+# HR 1.4e-4 bpm; the events fired on the same frames)
+F32_TOL = {"power_w_per_kg": 0.05, "nhr": 1e-5, "hr_bpm": 1e-3, "components": 3e-3, "arkit": 5e-3, "breath_puff": 1e-6, "gulp": 1e-6}
+N_MEMBERS, N_FRAMES, GAP_AT = 9, 100, 70
+FIELDS = ("components", "arkit", "nhr", "hr_bpm", "power_w_per_kg", "respiration_rate_bpm", "fatigue", "epoc_ml_kg")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def lib():
+    return library()
+
+
+def _characters():
+    out = []
+    for i in range(N_MEMBERS):  # a block of 8 lanes and a single lane
+        person = Person(age_years=25 + 4 * i, sex=("unspecified", "female", "male")[i % 3], mass_kg=60 + 3 * i,
+                        training_level=2 + i % 5, height_m=1.62 if i == 6 else 1.75)
+        loads = Loads(5.0, 0.0, 0.0) if i == 3 else Loads(0.0, 0.0, 8.0) if i == 8 else Loads()
+        out.append(Character(person=person, height_given=i == 6, loads=loads, seed=100 + i,
+                             heart_model="paper" if i == 4 else "improved"))
+    return out
+
+
+@functools.lru_cache(maxsize=None)
+def _clip():
+    """World positions and rotations of a shared clip, as the runtime's example reads them."""
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "clip.poses"
+        native.write_poses(load_bvh(MOCAP / "cmu_iclone" / "002_03.bvh"), p)
+        lines = p.read_text().splitlines()
+    names = lines[1].split()
+    rows = np.array([[float(v) for v in ln.split()] for ln in lines[2:]])
+    B = len(names)
+    return names, rows[:, :3 * B].reshape(-1, B, 3), rows[:, 3 * B:].reshape(-1, B, 4), 1.0 / float(lines[0].split()[4])
+
+
+def _schedule():
+    names, P, R, dt = _clip()
+    t, out = 0.0, []
+    for k in range(N_FRAMES):
+        if k == GAP_AT:
+            t += 2.0  # the stream pauses: every member rests, the mechanics restart
+        # each member at its own point of the loop: its seam (a pose cut) on frame 12 + 6 i
+        idx = [(k + len(P) - 12 - 6 * i) % len(P) for i in range(N_MEMBERS)]
+        out.append((t, P[idx], R[idx]))
+        t += dt
+    return out
+
+
+@functools.lru_cache(maxsize=None)
+def _reference():
+    """Each member through its own Python StreamingPipeline (world mode): (frames, members) per field."""
+    names, P, R, _ = _clip()
+    par = present_parents(names)
+    world0 = P[0]
+    local = world0.copy()
+    local[par >= 0] = world0[par >= 0] - world0[par[par >= 0]]
+    pys = [StreamingPipeline(c, names, local, mode="world", rest_world_positions_m=world0) for c in _characters()]
+    ref = {f: [] for f in FIELDS + ("breath_puff", "gulp", "t_s", "at_rest")}
+    for t, p, r in _schedule():
+        # Python's push_world takes the rescaled pose (world_pose scales), the library rescales itself
+        frames = [py.push_world(p[i] * py.scale, r[i], t) for i, py in enumerate(pys)]
+        for f in FIELDS + ("t_s", "at_rest"):
+            ref[f].append([np.asarray(getattr(x, f), float) for x in frames])
+        for e in ("breath_puff", "gulp"):
+            ref[e].append([x.events.get(e, 0.0) for x in frames])
+    return {k: np.array(v, float) for k, v in ref.items()}, [py.mechanics.rejected_frames for py in pys]
+
+
+def _run_crowd(lib=None):
+    names, P, _, _ = _clip()
+    crowd = native.NativeCrowd(_characters(), names, P[0], lib=lib)
+    got = {f: [] for f in FIELDS + ("breath_puff", "gulp", "t_s", "at_rest")}
+    for t, p, r in _schedule():
+        out = crowd.push_world(p, r, t)
+        for f in got:
+            got[f].append(np.array(out[f], float))
+    return {k: np.array(v) for k, v in got.items()}, crowd
+
+
+def test_crowd_members_equal_their_own_python_pipelines():
+    ref, rejected = _reference()
+    got, crowd = _run_crowd()
+    for f, want in ref.items():
+        d = np.abs(got[f] - want)
+        k, i = np.unravel_index(np.argmax(d.reshape(d.shape[0], d.shape[1], -1).max(axis=2)), d.shape[:2])
+        assert d.max() <= TOL, f"{f}: member {i} frame {k} differs by {d.max():.3g}"
+    # the seams were cut alike in every lane, and power flowed in every member
+    assert [crowd.info(i)["rejected_frames"] for i in range(crowd.n)] == rejected and min(rejected) > 0
+    assert (ref["power_w_per_kg"][GAP_AT - 1] > 0.5).all() and (ref["power_w_per_kg"][GAP_AT] == 0).all()
+    assert crowd.info(3)["n_segments"] == 15 and crowd.info(0)["n_segments"] == 14  # the left-hand load
+
+
+def test_float32_build_within_its_bound():
+    d = built("float32", extra=("-DWINDED_FLOAT32=ON",), targets=("winded",))
+    lib32 = native.load(d / native.LIB_NAME)
+    assert native.real_bytes(lib32) == 4 and native.real_bytes() == 8
+    ref, _ = _reference()
+    got, _ = _run_crowd(lib32)
+    worst = {f: float(np.abs(got[f] - ref[f]).max()) for f in FIELDS + ("breath_puff", "gulp")}
+    print("float32 worst differences:", {k: f"{v:.2g}" for k, v in worst.items()})
+    for f, bound in F32_TOL.items():
+        assert worst[f] <= bound, f"float32 {f}: {worst[f]:.3g} > {bound:.3g}"
+    # float32 is not double: the bound is not vacuous
+    assert worst["power_w_per_kg"] > 1e-9
