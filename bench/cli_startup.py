@@ -10,7 +10,8 @@ Rows:
   again): goal <= 1.5x, on a ~9 s clip (default 006_10, 9.3 s at 60 fps);
 then `-X importtime`'s top entries of the cold animate (what start-up is spent on).
 
-Times are the best of --repeat runs, in CPU seconds (user + system of the child, or of this
+The children run with bytecode cached (as in an installed copy; see _env) after one untimed
+run.  Times are the best of --repeat runs, in CPU seconds (user + system of the child, or of this
 process for the warm call) and wall-clock seconds: on a shared machine the wall clock mostly
 measures the other processes; goals are judged on CPU time.  --callgrind also counts
 instructions (valgrind), which do not depend on the machine's load (slow: a few minutes).
@@ -36,9 +37,17 @@ GOAL_HELP = 4.0
 GOAL_ANIMATE = 1.5
 
 
+PYCACHE = Path(tempfile.mkdtemp(prefix="winded-startup-pyc-"))
+
+
 def _env() -> dict:
+    """The children's environment: this checkout first, and bytecode cached as an installed
+    package has it (pip compiles it at install).  A PYTHONDONTWRITEBYTECODE in the caller's
+    environment would make every child compile winded's modules again (about 0.1 s of CPU)."""
     env = dict(os.environ)
     env["PYTHONPATH"] = str(REPO / "src") + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env["PYTHONPYCACHEPREFIX"] = str(PYCACHE)
     return env
 
 
@@ -112,7 +121,10 @@ def main(argv=None) -> int:
     anim = ["animate", str(args.clip), "--format", "csv", "-o", str(out / "cold")]
     anim_warm = ["animate", str(args.clip), "--format", "csv", "-o", str(out / "warm")]
 
+    child_times([py, "-m", "winded", *anim], 1)  # compiles the bytecode into PYCACHE (not timed)
+    child_times([py, "-m", "winded", "--help"], 1)
     bare = child_times([py, "-c", "pass"], args.repeat)
+    bare_numpy = child_times([py, "-c", "import numpy"], args.repeat)
     helps = child_times([py, "-m", "winded", "--help"], args.repeat)
     version = child_times([py, "-m", "winded", "--version"], args.repeat)
     cold = child_times([py, "-m", "winded", *anim], max(3, args.repeat // 2))
@@ -120,7 +132,7 @@ def main(argv=None) -> int:
 
     print(f"clip: {args.clip} ({args.clip.stat().st_size / 1e6:.2f} MB)")
     print(f"{'command':44s} {'CPU s':>7s} {'wall s':>7s}")
-    for name, (c, w) in [("python -c pass", bare), ("winded --help", helps), ("winded --version", version),
+    for name, (c, w) in [("python -c pass", bare), ("python -c 'import numpy'", bare_numpy), ("winded --help", helps), ("winded --version", version),
                          ("winded animate CLIP --format csv (cold)", cold),
                          ("  the same call in a warm process", warm)]:
         print(f"{name:44s} {c:7.3f} {w:7.3f}")
@@ -130,6 +142,10 @@ def main(argv=None) -> int:
     print(f"winded --help: {helps[0]:.3f} s CPU; goal (issue 11) < 0.3 s on an idle machine: {verdict(helps[0] < 0.3)}")
     print(f"animate cold / warm: {r_anim:.2f}x CPU ({cold[1] / warm[1]:.2f}x wall); goal <= {GOAL_ANIMATE:g}x: "
           f"{verdict(r_anim <= GOAL_ANIMATE)}")
+    floor = (bare_numpy[0] + warm[0]) / warm[0]
+    print(f"  of the cold call: interpreter + numpy {bare_numpy[0]:.3f} s, winded's imports and first calls "
+          f"{cold[0] - bare_numpy[0] - warm[0]:.3f} s, the work {warm[0]:.3f} s; the interpreter and numpy "
+          f"alone make {floor:.2f}x")
 
     if args.callgrind:
         env = _env()

@@ -125,8 +125,10 @@ def test_expression_stage_imports_nothing_above_itself():
 
 def test_cli_helpers_import_no_command():
     graph = import_graph(PACKAGE)
-    commands = {m for m in graph if m.startswith("winded.cli.") and m not in ("winded.cli.common", "winded.cli.options")}
-    for helper in ("winded.cli.common", "winded.cli.options"):
+    helpers = ("winded.cli.common", "winded.cli.options", "winded.cli.spec")
+    # winded.cli.quick dispatches (like winded.cli itself): it runs `animate`
+    commands = {m for m in graph if m.startswith("winded.cli.") and m not in helpers + ("winded.cli.quick",)}
+    for helper in helpers:
         assert not graph[helper] & commands, f"{helper} imports {sorted(graph[helper] & commands)}"
 
 

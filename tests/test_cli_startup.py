@@ -46,3 +46,6 @@ def test_animate_to_csv_imports_no_scipy(tmp_path):
     _, mods = _run("animate", str(clip), "--format", "csv", "-o", str(tmp_path / "out"))
     assert not mods & {"scipy", "matplotlib", "sklearn", "pyarrow", "numpy.ma"}, sorted(mods)
     assert (tmp_path / "out" / "winded.csv").stat().st_size > 0
+    # the quick path (winded.cli.quick): no typer (it imports pydantic), no rich off a terminal,
+    # no readers of what the line does not ask for (heart recordings, TOML)
+    assert not mods & {"typer", "pydantic", "click", "rich", "xml", "tomllib", "csv"}, sorted(mods)

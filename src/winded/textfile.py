@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import re
-import tomllib
 from pathlib import Path
 
 from winded.errors import InputError
@@ -92,6 +91,8 @@ def parse_json(text: str, *, where: str, what: str, line: int | None = None):
 
 def parse_toml(text: str, *, where: str, what: str) -> dict:
     """The parsed TOML `text` (a table), with the same refusals as `parse_json`."""
+    import tomllib  # only for TOML files (a character file)
+
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

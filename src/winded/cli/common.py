@@ -6,10 +6,21 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
-from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-stderr = Console(stderr=True)
+class _LazyConsole:
+    """rich's Console on stderr, imported on first use: rich costs about 0.03 s of start-up, and a
+    command whose stderr is not a terminal prints its progress as plain lines without it."""
+
+    _console = None
+
+    def __getattr__(self, name):
+        if _LazyConsole._console is None:
+            from rich.console import Console
+            _LazyConsole._console = Console(stderr=True)
+        return getattr(_LazyConsole._console, name)
+
+
+stderr = _LazyConsole()
 
 
 @contextmanager
@@ -23,10 +34,13 @@ def progress_sink(enabled: bool = True):
             # too: its fraction differs); the closing "reading" after the last clip is not news
             if enabled and (stage, fraction) != last.get("key") and not last["stage"].startswith(stage + " "):
                 last.update(stage=stage, key=(stage, fraction))
-                stderr.print(f"[dim]{stage}[/dim]", soft_wrap=True)
+                # plain: rich would print the same line on a non-terminal (no style, no wrap)
+                sys.stderr.write(f"{stage}\n")
 
         yield quiet
         return
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
     with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(),
                   console=stderr, transient=True) as bar:
         task = bar.add_task("starting", total=1.0)
@@ -188,7 +202,34 @@ def run_session(clip_specs, character, *, output: Path, formats, fps, head_path,
     return session
 
 
+def parse_expressiveness(text: str | None):
+    if text is None:
+        return None
+    from winded.errors import ParameterError
 
+    parts = [p for p in text.replace(" ", ",").split(",") if p]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise ParameterError(f"--expressiveness must be four numbers like '1,1,1,1', got {text!r}") from None
+    if len(values) != 4:
+        raise ParameterError(f"--expressiveness must be four numbers (stretch, open, squint, brows), got {len(values)}")
+    return values
+
+
+def build_character(*, character: Path | None = None, age=None, sex=None, height=None, mass=None,
+                    training_level=None, hr_rest=None, hr_max=None, vo2max=None, expressiveness=None,
+                    load_left=None, load_right=None, load_back=None, heart_model=None, engine=None,
+                    seed=None) -> Character:
+    from winded.character import Character, load_character  # numpy and the stages: not for --help
+
+    base = load_character(character) if character is not None else Character()
+    values = dict(age=age, sex=sex, height=height, mass=mass, training_level=training_level,
+                  hr_rest=hr_rest, hr_max=hr_max, vo2max=vo2max,
+                  expressiveness=parse_expressiveness(expressiveness), load_left=load_left,
+                  load_right=load_right, load_back=load_back, heart_model=heart_model,
+                  engine=engine, seed=seed)
+    return Character.from_flat(values, base=base, source="command line")
 
 
 def unit_option(unit):

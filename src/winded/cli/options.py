@@ -11,68 +11,52 @@ from typing import Annotated, Optional
 import typer
 
 from winded.export import DEFAULT_TOLERANCE  # a number (winded.export imports nothing heavy)
-
-KeyTolerance = Annotated[float, typer.Option(
-    "--key-tolerance", help="glb and Blender keys: drop the frames linear interpolation reproduces within this "
-    "weight (0 = every frame); the CSV, JSON and Live Link curves stay complete.", rich_help_panel="Output")]
-
-P = "Character"  # help panel
-
-CharacterFile = Annotated[Optional[Path], typer.Option("--character", help="Character file (TOML or JSON) with the same keys as these options.", rich_help_panel=P)]
-Age = Annotated[Optional[float], typer.Option("--age", help="Age, years [10-100]. Default 30.", rich_help_panel=P)]
-Sex = Annotated[Optional[str], typer.Option("--sex", help="female, male or unspecified (default).", rich_help_panel=P)]
-Height = Annotated[Optional[float], typer.Option("--height", help="Height, m; rescales the motion. Default: the skeleton's.", rich_help_panel=P)]
-Mass = Annotated[Optional[float], typer.Option("--mass", help="Body mass, kg. Default 70.", rich_help_panel=P)]
-TrainingLevel = Annotated[Optional[float], typer.Option("--training-level", "--tl", help="Firstbeat activity class 0-10. Default 5.", rich_help_panel=P)]
-HrRest = Annotated[Optional[float], typer.Option("--hr-rest", help="Resting HR override, bpm.", rich_help_panel=P)]
-HrMax = Annotated[Optional[float], typer.Option("--hr-max", help="Maximal HR override, bpm.", rich_help_panel=P)]
-Vo2max = Annotated[Optional[float], typer.Option("--vo2max", help="VO2max override, ml/kg/min.", rich_help_panel=P)]
-Expressiveness = Annotated[Optional[str], typer.Option("--expressiveness", help="Four numbers 'stretch,open,squint,brows' (1 = as predicted).", rich_help_panel=P)]
-LoadLeft = Annotated[Optional[float], typer.Option("--load-left", help="Mass in the left hand, kg.", rich_help_panel=P)]
-LoadRight = Annotated[Optional[float], typer.Option("--load-right", help="Mass in the right hand, kg.", rich_help_panel=P)]
-LoadBack = Annotated[Optional[float], typer.Option("--load-back", help="Mass on the back, kg.", rich_help_panel=P)]
-HeartModel = Annotated[Optional[str], typer.Option("--heart-model", help="improved (default) or paper.", rich_help_panel=P)]
-Engine = Annotated[Optional[str], typer.Option("--engine", help="Expression engine: 'rules' (default) or a trained face-model JSON file.", rich_help_panel=P)]
-Seed = Annotated[Optional[int], typer.Option("--seed", help="Seed of the random events (puffs, gulps).", rich_help_panel=P)]
+from winded.cli import spec
+from winded.cli.common import build_character  # noqa: F401  (typer-free: the quick path builds it too)
 
 
-def parse_expressiveness(text: str | None):
-    if text is None:
-        return None
-    from winded.errors import ParameterError
-
-    parts = [p for p in text.replace(" ", ",").split(",") if p]
-    try:
-        values = [float(p) for p in parts]
-    except ValueError:
-        raise ParameterError(f"--expressiveness must be four numbers like '1,1,1,1', got {text!r}") from None
-    if len(values) != 4:
-        raise ParameterError(f"--expressiveness must be four numbers (stretch, open, squint, brows), got {len(values)}")
-    return values
+def typer_annotation(opt: spec.Opt):
+    """The typer annotation of a spec.Opt (the one list of the option's names, type and help)."""
+    info = (typer.Argument(help=opt.help) if opt.argument else
+            typer.Option(*opt.decls, help=opt.help, rich_help_panel=opt.panel))
+    return Annotated[opt.annotation, info]
 
 
-def build_character(*, character: Path | None = None, age=None, sex=None, height=None, mass=None,
-                    training_level=None, hr_rest=None, hr_max=None, vo2max=None, expressiveness=None,
-                    load_left=None, load_right=None, load_back=None, heart_model=None, engine=None,
-                    seed=None) -> Character:
-    from winded.character import Character, load_character  # numpy and the stages: not for --help
+def typer_signature(opts) -> list:
+    """inspect.Parameters (keyword-only) of spec.Opts, for a command built from them."""
+    import inspect
 
-    base = load_character(character) if character is not None else Character()
-    values = dict(age=age, sex=sex, height=height, mass=mass, training_level=training_level,
-                  hr_rest=hr_rest, hr_max=hr_max, vo2max=vo2max,
-                  expressiveness=parse_expressiveness(expressiveness), load_left=load_left,
-                  load_right=load_right, load_back=load_back, heart_model=heart_model,
-                  engine=engine, seed=seed)
-    return Character.from_flat(values, base=base, source="command line")
+    return [inspect.Parameter(o.name, inspect.Parameter.KEYWORD_ONLY, annotation=typer_annotation(o),
+                              **({} if o.default is spec.REQUIRED else {"default": o.default}))
+            for o in opts]
+
+
+KeyTolerance = typer_annotation(spec.KEY_TOLERANCE)
+
+
+def spec_command(app: typer.Typer, name: str, opts, run, exclude: tuple[str, ...] = ()) -> None:
+    """Register `name`, whose options are spec.Opts and which takes the character's options too:
+    `run(**values, char=Character)` does the work (the quick path calls the same `run`)."""
+    import inspect
+
+    params = typer_signature(opts)
+
+    def command(**kwargs):
+        return run(**kwargs)
+
+    command.__name__ = command.__qualname__ = f"{name.replace('-', '_')}_cmd"
+    command.__doc__ = run.__doc__
+    command.__signature__ = inspect.Signature(params + [inspect.Parameter("char", inspect.Parameter.KEYWORD_ONLY)])
+    command.__annotations__ = {p.name: p.annotation for p in params}
+    app.command(name)(with_character(command, exclude=exclude))
 
 
 # name -> annotated type of every character option, in --help order
-CHARACTER_OPTIONS = {
-    "character": CharacterFile, "age": Age, "sex": Sex, "height": Height, "mass": Mass,
-    "training_level": TrainingLevel, "hr_rest": HrRest, "hr_max": HrMax, "vo2max": Vo2max,
-    "expressiveness": Expressiveness, "load_left": LoadLeft, "load_right": LoadRight,
-    "load_back": LoadBack, "heart_model": HeartModel, "engine": Engine, "seed": Seed,
-}
+CHARACTER_OPTIONS = {o.name: typer_annotation(o) for o in spec.CHARACTER}
+# the ones other commands (fit-heart, mechanics) declare one by one
+Age, Sex, Height, Mass, TrainingLevel, HrRest, HrMax, LoadLeft, LoadRight, LoadBack = (
+    CHARACTER_OPTIONS[n] for n in ("age", "sex", "height", "mass", "training_level", "hr_rest", "hr_max",
+                                   "load_left", "load_right", "load_back"))
 
 
 def with_character(func=None, *, exclude: tuple[str, ...] = ()):
