@@ -56,6 +56,12 @@ if [ "$test_deps" = 1 ]; then
      || ! ls /usr/lib/llvm-*/lib/clang/*/lib/linux/libclang_rt.fuzzer-*.a >/dev/null 2>&1; then
     apt_packages+=(clang libclang-rt-dev valgrind cmake)
   fi
+  # the WebAssembly build (runtime/wasm/build.sh, tests/test_wasm_conformance.py): wasm-ld,
+  # wasi-libc, compiler-rt's wasm32 builtins
+  if ! command -v wasm-ld >/dev/null 2>&1 || [ ! -f /usr/lib/wasm32-wasi/libc.a ] \
+     || ! ls /usr/lib/llvm-*/lib/clang/*/lib/wasi/libclang_rt.builtins-wasm32.a >/dev/null 2>&1; then
+    apt_packages+=(lld wasi-libc libclang-rt-dev-wasm32)
+  fi
   # the shared libraries bpy's module links (X11 and GL client libraries, no display needed),
   # and libatomic1 for the node binary in Playwright's driver (not in a minimal Debian 12)
   if command -v dpkg-query >/dev/null 2>&1; then
@@ -93,6 +99,19 @@ if [ ${#apt_packages[@]} -gt 0 ]; then
   "${as_root[@]}" env DEBIAN_FRONTEND=noninteractive apt-get update -qq \
     && "${as_root[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${apt_packages[@]}" >/dev/null \
     || die "could not install ${apt_packages[*]}; run as root: $apt_cmd"
+fi
+# libwinded as WebAssembly (runtime/wasm/winded-runtime.wasm, loaded by winded-runtime.mjs; the
+# page build below copies both into the preview page): built when clang has the wasm32 target,
+# wasm-ld and a WASI sysroot; without them the page computes on the server only
+if command -v clang >/dev/null 2>&1 && command -v wasm-ld >/dev/null 2>&1; then
+  if runtime/wasm/build.sh >/dev/null 2>/tmp/winded-wasm-build.$$; then
+    say "WebAssembly runtime (runtime/wasm/winded-runtime.wasm)"
+  else
+    say "WebAssembly runtime not built ($(tail -n 1 /tmp/winded-wasm-build.$$)); the preview page computes on the server"
+  fi
+  rm -f /tmp/winded-wasm-build.$$
+else
+  say "no clang/wasm-ld: the WebAssembly runtime is not built (Debian: apt-get install clang lld wasi-libc libclang-rt-dev-wasm32)"
 fi
 say "web page scripts (npm)"
 npm --prefix web ci --no-audit --no-fund --loglevel=error

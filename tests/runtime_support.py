@@ -16,7 +16,7 @@ def source_hash() -> str:
     configured from another checkout, so two checkouts (a CI clone, a worktree) never share one."""
     h = hashlib.sha256(str(native.RUNTIME_DIR.resolve()).encode())
     for p in sorted(native.RUNTIME_DIR.rglob("*")):
-        if p.is_file() and "build" not in p.relative_to(native.RUNTIME_DIR).parts[:1]:
+        if p.is_file() and "build" not in p.relative_to(native.RUNTIME_DIR).parts[:1] and p.suffix != ".wasm":
             h.update(str(p.relative_to(native.RUNTIME_DIR)).encode())
             h.update(p.read_bytes())
     return h.hexdigest()[:16]

@@ -94,13 +94,9 @@ def _character(spec):
     return Character(person=person, height_given=height_given, **spec)
 
 
-@pytest.mark.parametrize("case", sorted(CASES))
-def test_pipeline_frame_by_frame_equals_python(case, monkeypatch):
-    c = CASES[case]
-    frames, dt = _frames(MOCAP / c["clip"], every=c["every"], world=c["world"], drop_rotations=c.get("drop_rotations", False))
-    ch = _character(c["character"])
-    py = StreamingPipeline.from_first_frame(ch, frames[0])
-    nat = native.NativePipeline.from_first_frame(ch, frames[0])
+def _steps(case, c, frames, dt):
+    """The case's stream, in order: ("push", frame, t_s, where) and ("idle", None, t_s, where)
+    (also replayed through the WebAssembly build, tests/wasm_support.py)."""
     rng = np.random.default_rng(7)
     t = 0.0
     for k in range(c["frames"]):
@@ -110,10 +106,24 @@ def test_pipeline_frame_by_frame_equals_python(case, monkeypatch):
         if k == c.get("idle_at"):
             for _ in range(20):  # the server's idle frames while the stream is silent
                 t += 1 / 30
-                _compare(py.idle(t), nat.idle(t), f"{case} idle at {t:.3f} s")
+                yield "idle", None, t, f"{case} idle at {t:.3f} s"
             t += 1 / 30
-        _compare(py.push(f, t), nat.push(f, t), f"{case} frame {k} at {t:.4f} s")
+        yield "push", f, t, f"{case} frame {k} at {t:.4f} s"
         t += dt * (1.0 + c.get("jitter", 0.0) * rng.uniform(-1, 1))
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_pipeline_frame_by_frame_equals_python(case, monkeypatch):
+    c = CASES[case]
+    frames, dt = _frames(MOCAP / c["clip"], every=c["every"], world=c["world"], drop_rotations=c.get("drop_rotations", False))
+    ch = _character(c["character"])
+    py = StreamingPipeline.from_first_frame(ch, frames[0])
+    nat = native.NativePipeline.from_first_frame(ch, frames[0])
+    for kind, f, t, where in _steps(case, c, frames, dt):
+        if kind == "idle":
+            _compare(py.idle(t), nat.idle(t), where)
+        else:
+            _compare(py.push(f, t), nat.push(f, t), where)
     assert nat.gaps == py.gaps and nat.gaps >= (1 if "gap" in case else 0)
     # the loop seams are pose cuts / glitches dropped alike (mechanics.LIVE_CUT_M)
     assert nat.info()["rejected_frames"] == py.mechanics.rejected_frames

@@ -276,6 +276,37 @@ def mapping_table(mapping) -> tuple[list, np.ndarray, np.ndarray, np.ndarray, fl
     return names, np.array(src, np.int32), np.array(tgt, np.int32), np.array(w, float), float(m["scale"])
 
 
+def layout_from_first_frame(character, frame, *, gap_s: float = 0.5, on_notice=None):
+    """(bones, rest, mode) of winded_character_create for a stream's first PoseFrame, by
+    StreamingPipeline's first-frame rules (present bones, world or local, default offsets):
+    rest is the local rest offsets (mode "local") or the first frame's world positions ("world")."""
+    from winded.live.engine import StreamingPipeline
+    from winded.live.vmc import UNITY_INDEX
+
+    ref = StreamingPipeline.from_first_frame(character, frame, gap_s=gap_s, on_notice=on_notice)
+    if ref.mode == "world":
+        idx = np.array([UNITY_INDEX[b] for b in ref.bones])
+        return ref.bones, np.array(frame.local_positions_m[idx], dtype=float), "world"
+    return ref.bones, np.asarray(ref.rest_local, dtype=float), "local"
+
+
+def pose_arrays(frame, idx, mode: str):
+    """The C API's arrays of a PoseFrame for the present bones idx: mode "local" -> (local
+    positions with NaN rows where not given, local rotations, root position or None, root
+    rotation or None); "world" -> (world positions, world rotations)."""
+    if mode == "local":
+        lp = np.array(frame.local_positions_m[idx], dtype=float)
+        given = getattr(frame, "positions_given", None)
+        if given is not None:
+            lp[~given[idx]] = np.nan
+        lr = np.ascontiguousarray(frame.local_rotations_xyzw[idx], dtype=float)
+        rp = None if frame.root_position_m is None else np.ascontiguousarray(frame.root_position_m, dtype=float)
+        rr = None if frame.root_rotation_xyzw is None else np.ascontiguousarray(frame.root_rotation_xyzw, dtype=float)
+        return lp, lr, rp, rr
+    return (np.ascontiguousarray(frame.local_positions_m[idx], dtype=float),
+            np.ascontiguousarray(frame.local_rotations_xyzw[idx], dtype=float))
+
+
 class NativePipeline:
     """`StreamingPipeline` on libwinded: same constructor arguments (bones, rest offsets,
     mode), same `push` / `push_world` / `idle`, `LiveFrame` results."""
@@ -315,16 +346,9 @@ class NativePipeline:
 
     @classmethod
     def from_first_frame(cls, character, frame, *, gap_s: float = 0.5, on_notice=None):
-        from winded.live.engine import StreamingPipeline
-
-        # the same first-frame rules (present bones, world or local, default offsets)
-        ref = StreamingPipeline.from_first_frame(character, frame, gap_s=gap_s, on_notice=on_notice)
-        world = None
-        if ref.mode == "world":
-            idx = np.array([__import__("winded.live.vmc", fromlist=["UNITY_INDEX"]).UNITY_INDEX[b] for b in ref.bones])
-            world = frame.local_positions_m[idx]
-        return cls(character, ref.bones, ref.rest_local, mode=ref.mode, rest_world_positions_m=world, gap_s=gap_s,
-                   on_notice=on_notice)
+        bones, rest, mode = layout_from_first_frame(character, frame, gap_s=gap_s, on_notice=on_notice)
+        return cls(character, bones, rest if mode == "local" else None, mode=mode,
+                   rest_world_positions_m=rest if mode == "world" else None, gap_s=gap_s, on_notice=on_notice)
 
     def _check(self, rc):
         if rc:
@@ -360,24 +384,16 @@ class NativePipeline:
 
         check_mode(self, frame)
         tell_late_bones(self, frame)
-        idx = self._idx
         g = -1 if gap is None else int(bool(gap))
         if self.mode == "local":
-            lp = np.array(frame.local_positions_m[idx], dtype=float)
-            given = getattr(frame, "positions_given", None)
-            if given is not None:
-                lp[~given[idx]] = np.nan
-            lr = np.ascontiguousarray(frame.local_rotations_xyzw[idx], dtype=float)
-            rp = None if frame.root_position_m is None else np.ascontiguousarray(frame.root_position_m, dtype=float)
-            rr = None if frame.root_rotation_xyzw is None else np.ascontiguousarray(frame.root_rotation_xyzw, dtype=float)
+            lp, lr, rp, rr = pose_arrays(frame, self._idx, "local")
             rc = self._lib.winded_character_push_local(self.handle, _dptr(lp), _dptr(lr),
                                                        None if rp is None else _dptr(rp),
                                                        None if rr is None else _dptr(rr), float(t_s), g,
                                                        ctypes.byref(self._frame))
             self._check(rc)
             return self._live(with_joints=self._joints())
-        pos = np.ascontiguousarray(frame.local_positions_m[idx], dtype=float)
-        rot = np.ascontiguousarray(frame.local_rotations_xyzw[idx], dtype=float)
+        pos, rot = pose_arrays(frame, self._idx, "world")
         self._check(self._lib.winded_character_push_world(self.handle, _dptr(pos), _dptr(rot), float(t_s), g,
                                                           ctypes.byref(self._frame)))
         return self._live(with_joints=self._joints())

@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Builds libwinded to WebAssembly: runtime/wasm/winded-runtime.wasm (or OUT_DIR/winded-runtime.wasm),
+# which winded-runtime.mjs loads.  Debian: apt-get install clang lld wasi-libc libclang-rt-dev-wasm32
+# (clang's wasm32 target, wasm-ld, wasi-libc for malloc/vsnprintf/libm, compiler-rt's wasm32
+# builtins).  Another WASI sysroot: WASI_SYSROOT=/path.  CC=clang-N picks the compiler.
+#
+#   runtime/wasm/build.sh [OUT_DIR]
+#
+# Flags (docs/runtime.md, "WebAssembly"): -O2 (measured against -O3 and -Oz by bench/wasm_browser.py),
+# -ffp-contract=off as the native build (no fused multiply-adds: the Python reference's rounding),
+# a WASI "reactor" (no main; _initialize runs the C library's constructors), every WINDED_API
+# function exported, debug names stripped (118 kB -> see the size the script prints).
+set -euo pipefail
+here=$(cd "$(dirname "$0")" && pwd)
+out_dir=${1:-$here}
+cc=${CC:-clang}
+command -v "$cc" >/dev/null 2>&1 || { echo "wasm build: $cc not found (apt-get install clang lld wasi-libc libclang-rt-dev-wasm32)" >&2; exit 1; }
+sysroot=()
+[ -n "${WASI_SYSROOT:-}" ] && sysroot=(--sysroot "$WASI_SYSROOT")
+mkdir -p "$out_dir"
+tmp="$out_dir/.winded-runtime.wasm.$$"
+trap 'rm -f "$tmp"' EXIT
+"$cc" --target=wasm32-wasi "${sysroot[@]}" -std=c11 -O2 -ffp-contract=off -Wall -Wextra \
+  -I"$here/../include" -mexec-model=reactor -Wl,--export-dynamic -Wl,--strip-all \
+  -o "$tmp" "$here"/../src/*.c \
+  "$here/wd_wasm.c"
+mv -f "$tmp" "$out_dir/winded-runtime.wasm"  # atomic: a page never loads half a module
+echo "$out_dir/winded-runtime.wasm"
