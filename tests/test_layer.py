@@ -55,9 +55,10 @@ def sessions(tmp_path_factory):
     return {"run": run, "rest": rest, "run_json": d / "run.json", "end_of_run_s": float(run.time_s[-1] - 60.0)}
 
 
-def _layer(perf, effort, offset_s):
+def _layer(perf, effort, offset_s, **kw):
+    """Layered on the performance's own timing (pause growth has its own test)."""
     from winded.layer import layer
-    return layer(perf, effort, offset_s=offset_s)
+    return layer(perf, effort, offset_s=offset_s, **{"grow_pauses": False, **kw})
 
 
 def test_live_link_face_csv_speech_is_kept_where_spoken_and_effort_shows_throughout(tmp_path, sessions):
@@ -125,6 +126,64 @@ def _a2f_json(path, t, w, fps):
     path.write_text(json.dumps(doc))
 
 
+def _voice(t_end, phrases, sr=16000):
+    ts = np.arange(int(t_end * sr)) / sr
+    voice = 0.002 * np.sin(2 * np.pi * 50 * ts)  # the room's hum in the pauses
+    for a, b in phrases:
+        m = (ts >= a) & (ts < b)
+        voice[m] = 0.5 * np.sin(2 * np.pi * 180 * ts[m]) * (0.6 + 0.4 * np.sin(2 * np.pi * 4.4 * ts[m]))
+    return voice, sr
+
+
+def test_pauses_grow_out_of_breath_and_the_voice_is_warped_with_them(tmp_path, sessions):
+    from winded.layer import MAX_PAUSE_GROWTH_S, layer
+    from winded.layer.performance import Performance
+    from winded.retarget import ARKIT_INDEX
+
+    t, w, phrases, talking = speech_performance()
+    perf = Performance(t, w, "synthetic", "test")
+    voice, sr = _voice(t[-1] + 1 / 60, phrases)
+    hard = layer(perf, sessions["run"], offset_s=sessions["end_of_run_s"] + 2.0, audio=(voice, sr))
+    calm = layer(perf, sessions["rest"], offset_s=0.0)
+    info = hard.meta["layer"]
+    # at rest the performance keeps its timing; right after the run its pauses grow
+    assert calm.meta["layer"]["added_s"] == 0 and calm.time_s.size == t.size
+    assert info["added_s"] > 0.1 * len(phrases) and len(info["pauses_grown"]) >= len(phrases) // 2
+    assert all(0 < g["added_s"] <= MAX_PAUSE_GROWTH_S + 1e-9 for g in info["pauses_grown"])
+    assert hard.time_s[-1] == pytest.approx(t[-1] + info["added_s"], abs=1e-9)
+    # every output frame is the performance at performance_time_s: speech intact, phrases whole
+    tp = hard.performance_time_s
+    assert np.all(np.diff(tp) >= -1e-12) and tp[-1] == pytest.approx(t[-1])
+    j = ARKIT_INDEX["jawOpen"]
+    inner = np.zeros(tp.size, bool)
+    for a, b in phrases:
+        inner |= (tp >= a + 0.15) & (tp < b - 0.15)
+    np.testing.assert_allclose(hard.arkit_weights[inner, j], np.interp(tp[inner], t, w[:, j]), atol=1e-6)
+    for a, b in phrases:  # a phrase lasts as long as it did: time is added only in pauses
+        held = np.flatnonzero((tp >= a) & (tp < b))
+        assert (held[-1] - held[0]) == pytest.approx(np.count_nonzero((t >= a) & (t < b)) - 1, abs=1)
+    # the pauses that grew take longer breaths than the same pauses on the original timing
+    kept = layer(perf, sessions["run"], offset_s=sessions["end_of_run_s"] + 2.0, grow_pauses=False)
+    in_grown = [c.duration_s for c in hard.cues if c.kind == "inhale"
+                and any(g["at_s"] - 1.0 < c.start_s < g["at_s"] + g["added_s"] for g in info["pauses_grown"])]
+    as_kept = [c.duration_s for c in kept.cues if c.kind == "inhale"]
+    assert len(in_grown) == len(info["pauses_grown"])
+    assert min(in_grown) > min(as_kept) + 0.05 and np.mean(in_grown) > np.mean(as_kept) + 0.02
+    # the voice: longer by the added time, its speech where the warped performance speaks
+    samples, sr2 = hard.audio
+    assert sr2 == sr and samples.size == pytest.approx(voice.size + info["added_s"] * sr, abs=len(phrases) * 2)
+    hop = sr // 50
+    rms = np.sqrt(np.mean(samples[: samples.size // hop * hop].reshape(-1, hop) ** 2, axis=1))
+    tc = (np.arange(rms.size) + 0.5) / 50
+    spoken = np.interp(tc, hard.time_s, inner.astype(float)) > 0.99
+    assert rms[spoken].min() > 0.05  # the voice (>= 0.07 RMS) where the warped performance speaks
+    assert np.median(rms[~spoken & (np.interp(tc, hard.time_s, hard.speech_weight) < 0.01)]) < 0.01
+    # inserted time is room tone, not digital silence
+    for g in info["pauses_grown"]:
+        seg = samples[int((g["at_s"] + 0.2 * g["added_s"]) * sr): int((g["at_s"] + 0.8 * g["added_s"]) * sr)]
+        assert 0.0005 < np.sqrt(np.mean(seg ** 2)) < 0.01
+
+
 def test_audio2face_json_and_csv_and_rhubarb_read_as_performances(tmp_path):
     from winded.layer.performance import read_performance
     from winded.retarget import ARKIT_INDEX, ARKIT_NAMES
@@ -175,7 +234,8 @@ def test_audio_energy_places_the_breaths_in_the_sound_s_silences(tmp_path, sessi
     # a performance whose mouth never rests (constant jaw): only the audio can tell the pauses
     w2 = w.copy()
     w2[:, 17] = np.maximum(w2[:, 17], 0.2)
-    take = layer(Performance(t, w2, "x", "test"), sessions["run"], offset_s=sessions["end_of_run_s"] - 5, audio=audio)
+    take = layer(Performance(t, w2, "x", "test"), sessions["run"], offset_s=sessions["end_of_run_s"] - 5, audio=audio,
+                 grow_pauses=False)
     inhales = [c for c in take.cues if c.kind == "inhale"]
     assert len(inhales) >= len(phrases) - 1
     for c in inhales:
@@ -242,19 +302,33 @@ def test_body_curves_and_the_additive_bvh(tmp_path, sessions):
 def test_layer_command_end_to_end_and_bad_inputs(tmp_path, sessions):
     from winded.export.livelink import read_livelink_csv, write_livelink_csv
 
-    t, w, _, _ = speech_performance(duration_s=8.0)
+    from winded.breath import write_wav
+    from winded.export.curves import read_csv
+    from winded.layer.audio import read_wav
+
+    t, w, phrases, _ = speech_performance(duration_s=8.0)
     write_livelink_csv(tmp_path / "talk.csv", t, w, fps=60)
+    write_wav(tmp_path / "voice.wav", *_voice(t[-1], phrases))
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "winded", "layer", tmp_path / "talk.csv", "--effort", sessions["run_json"],
                         "--offset", "100", "-o", out, "--format", "csv,json,livelink,cues,cues_csv,breath_bvh",
-                        "--breath-audio", tmp_path / "breath.wav", "--weights", "brows=1.5"],
+                        "--breath-audio", tmp_path / "breath.wav", "--weights", "brows=1.5", "--audio", tmp_path / "voice.wav"],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert "breaths placed" in r.stdout
+    assert "breaths placed" in r.stdout and "pauses lengthened by" in r.stdout
     assert {p.name for p in out.iterdir()} == {"winded.csv", "winded.json", "winded.livelink.csv", "winded.cues.json",
-                                               "winded.cues.csv", "winded.breath.bvh"}
+                                               "winded.cues.csv", "winded.breath.bvh", "winded.voice.wav"}
+    curves = read_csv(out / "winded.csv")
+    added = curves.time_s[-1] - t[-1]
+    assert added > 0.2 and curves.columns["performance_time_s"][-1] == pytest.approx(t[-1], abs=1e-6)
+    voice, sr = read_wav(out / "winded.voice.wav")
+    assert voice.size / sr == pytest.approx(t[-1] + added, abs=0.05)
     take = read_livelink_csv(out / "winded.livelink.csv")
-    assert take.weights.shape[1] == 52 and abs(take.time_s[-1] - t[-1]) < 0.05
+    assert take.weights.shape[1] == 52 and abs(take.time_s[-1] - curves.time_s[-1]) < 0.05
+    r = subprocess.run([sys.executable, "-m", "winded", "layer", tmp_path / "talk.csv", "--effort", sessions["run_json"],
+                        "--offset", "100", "-o", tmp_path / "kept.csv", "--keep-timing"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and "lengthened" not in r.stdout, r.stderr
+    assert read_csv(tmp_path / "kept.csv").time_s[-1] == pytest.approx(t[-1])
     cues = json.loads((out / "winded.cues.json").read_text())
     assert cues["format"] == "winded-breath-cues 1" and any(c["kind"] == "inhale" for c in cues["cues"])
     assert (tmp_path / "breath.wav").stat().st_size > 1000

@@ -26,6 +26,7 @@ def register(app: typer.Typer) -> None:
         rest: Annotated[Optional[List[float]], typer.Option("--rest", help="With --clip: seconds of rest after each clip.", rich_help_panel=L)] = None,
         offset: Annotated[float, typer.Option("--offset", help="Where the performance starts in the effort session, s.", rich_help_panel=L)] = 0.0,
         audio: Annotated[Optional[Path], typer.Option("--audio", help="The performance's audio (WAV): its silences place the breaths (default: the mouth's movement).", rich_help_panel=L)] = None,
+        keep_timing: Annotated[bool, typer.Option("--keep-timing", help="Keep the performance's timing (default: pauses grow as the character runs out of breath; the voice given with --audio is warped with them).", rich_help_panel=L)] = False,
         weights: Annotated[Optional[str], typer.Option("--weights", help="Per-group effort weights, e.g. breath=1,brows=1.5,squint=1,nose=0.5 (0-3).", rich_help_panel=L)] = None,
         output: Annotated[Path, typer.Option("-o", "--output", help="Folder (or one file by its suffix) of the layered take.", rich_help_panel=OUT)] = Path("layer_out"),
         formats: Annotated[Optional[str], typer.Option("--format", help=f"Comma list of: {','.join(LAYER_FORMATS)} (default csv,json,livelink,cues).", rich_help_panel=OUT)] = None,
@@ -44,7 +45,8 @@ def register(app: typer.Typer) -> None:
 
         if (effort is None) == (not clip):
             raise ParameterError("give the effort with exactly one of --effort SESSION.json or --clip CLIP.bvh")
-        out_dir, fmts, single = parse_output(output, formats or "csv,json,livelink,cues")
+        out_dir, fmts, single = parse_output(output, formats)
+        fmts = fmts or ["csv", "json", "livelink", "cues"]
         bad = [f for f in fmts if f not in LAYER_FORMATS]
         if bad:
             raise ParameterError(f"--format: {', '.join(bad)} cannot be layered; expected some of {', '.join(LAYER_FORMATS)}")
@@ -71,13 +73,18 @@ def register(app: typer.Typer) -> None:
         else:
             from winded.pipeline import animate
             effort_table = animate(clip_specs(clip, loop, rest), char).table()
-        take = layer(perf, effort_table, weights=lw, offset_s=offset, audio=sound)
+        take = layer(perf, effort_table, weights=lw, offset_s=offset, audio=sound, grow_pauses=not keep_timing)
+        added_s = take.meta["layer"]["added_s"]
         if single is not None:
             EXPORTERS[fmts[0]].write(take, single, head=head_model)
             written = [single]
         else:
             with atomic_folder(out_dir) as stage:
                 staged = write_all(take, stage, fmts, stem="winded", head=head_model)
+                if sound is not None and added_s > 0:  # the voice on the lengthened timeline
+                    from winded.breath import write_wav
+                    write_wav(stage / "winded.voice.wav", take.audio[0], take.audio[1])
+                    staged.append(stage / "winded.voice.wav")
             written = [out_dir / p.name for p in staged]
         if breath_audio is not None:
             from winded.breath import breath_audio as make_audio, write_wav
@@ -88,6 +95,10 @@ def register(app: typer.Typer) -> None:
             inhales = sum(c.kind == "inhale" for c in take.cues)
             print(f"layered {perf.kind} performance of {take.time_s[-1]:.1f} s: speech {100 * info['speech_fraction']:.0f}% "
                   f"of the frames, {len(info['silences_s'])} silences, {inhales} breaths placed in them")
+            if added_s > 0:
+                print(f"pauses lengthened by {added_s:.2f} s in all ({len(info['pauses_grown'])} pauses); "
+                      + ("the voice is warped with them (winded.voice.wav)" if sound is not None else
+                         "warp the voice track by the performance_time_s column, or give --audio (--keep-timing keeps the timing)"))
             for p in written:
                 stderr.print(f"wrote {p}")
         if not written:

@@ -17,6 +17,13 @@ Combination rules, per ARKit channel group (docs/expression.md, "Layering over s
   0, 1), so the strained brows and narrowed eyes of effort stay on throughout the speech.
 * **eyes** (blinks, gaze, wide): the performance's own.
 
+* **pauses** grow with the breathlessness (`lengthen_pauses`; `layer(grow_pauses=True)`, the default): a speaker out of breath
+  needs longer inhalations between phrases, so each pause in which a breath is due is lengthened
+  by up to `MAX_PAUSE_GROWTH_S` as the tidal volume rises from rest to its maximum.  The
+  performance is held at the pause's middle frame (its mouth at rest) for the added time and its
+  audio gets the pause's own room tone for it; `performance_time_s` in the output maps every
+  output frame to the performance's time, so any other track can be warped the same way.
+
 Speech activity comes from the performance's mouth movement (the opening of jaw and lips, and
 its speed), or, when an audio file is given, from the audio's energy (`audio_activity`): frames
 within `SILENCE_DB` of the loudest 20 ms are speech.  Gaps shorter than `BRIDGE_S` (closures
@@ -51,6 +58,14 @@ CROSSFADE_S = 0.08
 SILENCE_DB = 35.0
 MIN_GASP_S = 0.15        # the shortest inhalation placed (a quick gasp between phrases)
 GASP_JAW = (0.12, 0.45)  # jawOpen of an inhalation gasp at intensity 0 and 1
+# Pause growth, winded's choice: speech inspirations are quick (a few tenths of a second between
+# long phonated expirations: Hixon, Goldman & Mead 1973, J Speech Hear Res 16:78); out of breath, a
+# speaker needs a larger breath in each pause.  A pause grows by up to MAX_PAUSE_GROWTH_S, in
+# proportion to the tidal volume above rest (0.5 l, the textbook resting tidal volume) up to
+# breath.TIDAL_FULL_L; at rest the performance keeps its own timing.
+MAX_PAUSE_GROWTH_S = 0.6
+MIN_PAUSE_GROWTH_S = 0.05  # smaller changes are not worth warping the voice for (tens of ms: within speech's own pause jitter)
+TIDAL_REST_L = 0.5
 
 
 @dataclass(frozen=True)
@@ -159,6 +174,85 @@ def place_breaths(gaps, time_s, rr_bpm, nhr, tidal_l):
     return cues
 
 
+def _room_tone(samples, sr: int, gap, extra_s: float) -> np.ndarray:
+    """extra_s of the pause's own sound (its middle half, repeated with 10-ms raised-cosine joins),
+    so inserted time sounds like the room and not like digital silence."""
+    n = int(round(extra_s * sr))
+    a, b = gap
+    q = 0.25 * (b - a)
+    src = samples[int((a + q) * sr): max(int((b - q) * sr), int((a + q) * sr) + 1)]
+    if src.size < 2:
+        return np.zeros(n)
+    reps = int(np.ceil(n / src.size)) + 1
+    tone = np.tile(src, reps)[:n].copy()
+    fade = min(int(0.01 * sr), src.size // 2, n // 2)
+    if fade > 0:  # fade the inserted piece in and out so its joins do not click
+        ramp = 0.5 * (1 - np.cos(np.pi * np.arange(fade) / fade))
+        tone[:fade] *= ramp
+        tone[n - fade:] *= ramp[::-1]
+    return tone
+
+
+def lengthen_pauses(perf, rr_at, tidal_at, audio=None):
+    """The performance with its pauses lengthened where a breath is due (module docstring).
+
+    `rr_at(t)` and `tidal_at(t)` give the effort's breathing rate (/min) and tidal volume (l) at
+    output times.  Returns (performance, audio or None, performance_time_s (F',) of every output
+    frame, [(output time s, added s), ...])."""
+    from winded.breath import TIDAL_FULL_L
+    from winded.layer.performance import Performance
+
+    active, _ = speech_activity(perf, audio)
+    t = perf.time_s
+    dt = float(np.median(np.diff(t)))
+    inserts, shift, last_inhale = [], 0.0, -np.inf
+    for a, b in silences(active, t):
+        start = a + shift
+        period = 60.0 / max(float(rr_at(start)), 1.0)
+        if start - last_inhale < 0.5 * period:
+            continue  # no breath due in this pause (place_breaths skips it too)
+        last_inhale = start
+        x = (float(tidal_at(start)) - TIDAL_REST_L) / (TIDAL_FULL_L - TIDAL_REST_L)
+        extra = round(MAX_PAUSE_GROWTH_S * float(np.clip(x, 0.0, 1.0)) / dt) * dt  # whole frames
+        if extra >= MIN_PAUSE_GROWTH_S:
+            inserts.append((0.5 * (a + b), extra, (a, b)))
+            shift += extra
+    if not inserts:
+        return perf, audio, t.copy(), []
+    # output frames on the performance's own frame clock; each insert holds the middle frame
+    n_out = t.size + int(round(shift / dt))
+    t_out = t[0] + dt * np.arange(n_out)
+    knots_out, knots_perf, s = [t[0]], [t[0]], 0.0
+    for m, extra, _ in inserts:
+        knots_out += [m + s, m + s + extra]
+        knots_perf += [m, m]
+        s += extra
+    knots_out.append(t[-1] + s)
+    knots_perf.append(t[-1])
+    t_perf = np.interp(t_out, knots_out, knots_perf)
+    # resample every channel at once: fractional frame index into the performance
+    idx = np.interp(t_perf, t, np.arange(t.size))
+    i0 = np.floor(idx).astype(int).clip(0, t.size - 1)
+    i1 = np.minimum(i0 + 1, t.size - 1)
+    f = (idx - i0)[:, None]
+    w = perf.weights[i0] * (1 - f) + perf.weights[i1] * f
+    warped = Performance(t_out, w, perf.source, perf.kind, dict(perf.info))
+    if audio is not None:
+        samples, sr = audio
+        pieces, prev = [], 0
+        for m, extra, gap in inserts:
+            cut = int(round(m * sr))
+            pieces += [samples[prev:cut], _room_tone(samples, sr, gap, extra)]
+            prev = cut
+        pieces.append(samples[prev:])
+        audio = (np.concatenate(pieces), sr)
+    out_times, s = [], 0.0
+    for m, extra, _ in inserts:
+        out_times.append((float(m + s), float(extra)))
+        s += extra
+    return warped, audio, t_perf, out_times
+
+
 @dataclass
 class LayeredTake:
     """The layered result, in the shape winded's exporters take (`table()`, `time_s`,
@@ -170,6 +264,9 @@ class LayeredTake:
     effort: dict
     cues: list
     meta: dict = field(default_factory=dict)
+    performance_time_s: np.ndarray | None = None
+    audio: tuple | None = None
+    """The performance's audio on the output's timeline (warped when pauses grew), or None."""
 
     @property
     def arkit_names(self):
@@ -180,6 +277,8 @@ class LayeredTake:
         from winded.export.curves import CurveTable
 
         cols, units = {"speech_weight": self.speech_weight}, {"speech_weight": "1"}
+        if self.performance_time_s is not None:
+            cols["performance_time_s"], units["performance_time_s"] = self.performance_time_s, "s"
         for k, (v, u) in self.effort.items():
             cols[k], units[k] = v, u
         for j, n in enumerate(self.arkit_names):
@@ -191,19 +290,27 @@ EFFORT_COLUMNS = ("hr_bpm", "nhr", "respiration_rate_bpm", "ventilation_l_min", 
                   "mouth_open", "eye_squint", "brows")
 
 
-def layer(perf, effort, *, weights: LayerWeights = LayerWeights(), offset_s: float = 0.0, audio=None) -> LayeredTake:
+def layer(perf, effort, *, weights: LayerWeights = LayerWeights(), offset_s: float = 0.0, audio=None,
+          grow_pauses: bool = True) -> LayeredTake:
     """Layer the effort session's face over the performance (rules in the module docstring)."""
     from winded.retarget import ARKIT_INDEX, ARKIT_NAMES
 
-    t = perf.time_s
     te = np.asarray(effort.time_s, float) - float(offset_s)
     missing = [c for c in EFFORT_COLUMNS + tuple(f"arkit_{n}" for n in ARKIT_NAMES) if c not in effort.columns]
     if missing:
         raise ParameterError(f"the effort session lacks {', '.join(missing[:4])}...; expected `winded animate` curves")
+    col = lambda name: np.asarray(effort.columns[name], float)  # noqa: E731
+    t_perf, grown = perf.time_s.copy(), []
+    if grow_pauses:
+        rr_all, ve_all = col("respiration_rate_bpm"), col("ventilation_l_min")
+        tidal_all = ve_all / np.maximum(rr_all, 1e-6)
+        perf, audio, t_perf, grown = lengthen_pauses(
+            perf, lambda x: np.interp(x, te, rr_all), lambda x: np.interp(x, te, tidal_all), audio)
+    t = perf.time_s
     if te[-1] < t[-1] - 1e-6 or te[0] > t[0] + 1e-6:
         raise ParameterError(f"the effort session covers {te[0]:.2f}-{te[-1]:.2f} s of the performance's "
                              f"0-{t[-1]:.2f} s; give a longer session or another --offset")
-    res = lambda name: np.interp(t, te, np.asarray(effort.columns[name], float))  # noqa: E731
+    res = lambda name: np.interp(t, te, col(name))  # noqa: E731
     eff = np.stack([res(f"arkit_{n}") for n in ARKIT_NAMES], axis=1)
     speech = perf.weights
     active, a = speech_activity(perf, audio)
@@ -242,6 +349,9 @@ def layer(perf, effort, *, weights: LayerWeights = LayerWeights(), offset_s: flo
     effort_cols["breath_lung_volume"] = (lung_volume(t, cues), "1")
     meta = {"layer": {"performance": perf.source, "kind": perf.kind, "offset_s": float(offset_s),
                       "weights": weights.__dict__, "silences_s": gaps,
-                      "speech_fraction": float(active.mean())},
+                      "speech_fraction": float(active.mean()),
+                      "pauses_grown": [{"at_s": m, "added_s": e} for m, e in grown],
+                      "added_s": float(sum(e for _, e in grown))},
             "effort": dict(effort.meta or {})}
-    return LayeredTake(time_s=t.copy(), arkit_weights=out, speech_weight=a, effort=effort_cols, cues=cues, meta=meta)
+    return LayeredTake(time_s=t.copy(), arkit_weights=out, speech_weight=a, effort=effort_cols, cues=cues, meta=meta,
+                       performance_time_s=t_perf, audio=audio)
