@@ -1,10 +1,11 @@
 """Motion stage: the `Motion` type every later stage reads, BVH reading, forward kinematics.
 
-Public surface: `Motion`, `Skeleton`, `load_bvh`, `forward_kinematics`.
+Public surface: `Motion`, `Skeleton`, `load_bvh`, `forward_kinematics`, `motion_from_arrays`
+(world joint transforms held in memory, e.g. a Blender armature's evaluated bones).
 """
 from winded.motion.types import Motion, Skeleton
 
-__all__ = ["Motion", "Skeleton", "load_bvh", "forward_kinematics"]
+__all__ = ["Motion", "Skeleton", "load_bvh", "forward_kinematics", "motion_from_arrays"]
 
 
 def __getattr__(name):  # lazy: keep `import winded.motion` light
@@ -14,4 +15,7 @@ def __getattr__(name):  # lazy: keep `import winded.motion` light
     if name == "forward_kinematics":
         from winded.motion.fk import forward_kinematics
         return forward_kinematics
+    if name == "motion_from_arrays":
+        from winded.motion.arrays import motion_from_arrays
+        return motion_from_arrays
     raise AttributeError(name)

@@ -36,11 +36,12 @@ from pathlib import Path
 import numpy as np
 
 from winded import dsp  # np.median / np.percentile import numpy.ma (0.1-0.4 s)
-from winded.errors import InputError, ParameterError
+from winded.errors import InputError
 from winded.motion.fk import forward_kinematics_joint_major
 from winded.motion.numtext import read_rows
 from winded.motion.types import Motion, Skeleton
-from winded.motion.units import detect_unit, parse_unit
+from winded.motion.arrays import _check_fps, _check_skip_type, world_motion
+from winded.motion.units import parse_unit
 
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CHANNEL_LOOKUP = {c.lower(): c for c in _CHANNELS}
@@ -552,7 +553,7 @@ def load_bvh(path, *, unit=None, fps=None, skip_frames=None) -> Motion:
            or metres per file unit (float)
     fps : None (from the header's Frame Time) or frames per second > 0 overriding it
     skip_frames : None, an int >= 0 of leading frames to drop, or "auto" (drop a converter's
-           prepended T-pose where it can be detected; see `detect_tpose_frames`)
+           prepended T-pose where it can be detected; see `winded.motion.arrays.detect_tpose_frames`)
 
     The arrays are (F, J, 3) and (F, J, 4) views of joint-major memory (frames contiguous for
     each joint coordinate); `np.ascontiguousarray` gives C order if a consumer needs it.
@@ -564,8 +565,6 @@ def load_bvh(path, *, unit=None, fps=None, skip_frames=None) -> Motion:
     Raises InputError ("FILE:LINE: what; expected ...") for malformed files, ParameterError
     for bad options (checked before the file is read).
     """
-    from winded.humanoid import estimate_standing_height  # humanoid imports motion.types only
-
     override = None if unit is None else parse_unit(unit)
     fps_v = None if fps is None else _check_fps(fps)
     _check_skip_type(skip_frames)
@@ -579,152 +578,11 @@ def load_bvh(path, *, unit=None, fps=None, skip_frames=None) -> Motion:
     # (F, J, k) views of joint-major memory: each coordinate's time series is contiguous,
     # which suits filtering along time, and skipping the copy saves 10 % of load_bvh.
     pos, wrot = bvh.world(contiguous=False)
-    decisions = bvh.position_channels
-    hmap = _try_map(skeleton_units)  # names and hierarchy only: the same in any unit
-
-    # Unit from all frames (both estimates are robust to a prepended T-pose frame), then trim.
-    if override is None:
-        height_all_u, _ = estimate_standing_height(pos, skeleton_units, hmap, map_if_none=False)
-        if not (height_all_u > 0 and math.isfinite(height_all_u)):
-            raise InputError(f"{spath}: the skeleton has no vertical extent; expected a posed skeleton, "
-                             "or give the unit explicitly (--unit)")
-        unit_name, mpu = detect_unit(height_all_u)
-        unit_source = "detected"
-    else:
-        (unit_name, mpu), unit_source = override, "override"
-    pos *= mpu
-    skeleton = Skeleton(names=skeleton_units.names, parents=skeleton_units.parents,
-                        offsets_m=skeleton_units.offsets_m * mpu, is_end_site=skeleton_units.is_end_site)
-    n_skip, skip_source = _resolve_skip(skip_frames, pos, skeleton, values.shape[0], hmap)
-    if n_skip:
-        pos, wrot = pos[n_skip:], wrot[n_skip:]
-    height_m, height_method = estimate_standing_height(pos, skeleton, hmap, map_if_none=False)
-    info = {
-        "format": "bvh",
-        "unit": unit_name,
-        "metres_per_unit": mpu,
-        "unit_source": unit_source,
-        "fps": 1.0 / dt_s,
-        "fps_source": fps_source,
-        "frame_time_header_s": frame_time,
-        "skipped_frames": n_skip,
-        "skipped_frames_source": skip_source,
-        "standing_height_m": height_m,
-        "standing_height_method": height_method,
-        "position_channels": decisions,
-        "n_channels": int(values.shape[1]),
-        "frames_in_file": int(values.shape[0]),
-    }
-    _sense(pos, float(dt_s), hmap, height_m, spath, info)
-    return Motion(skeleton=skeleton, positions_m=pos, rotations_xyzw=wrot, dt_s=float(dt_s),
-                  source=spath, info=info)
+    info = {"format": "bvh", "fps": 1.0 / dt_s, "fps_source": fps_source, "frame_time_header_s": frame_time,
+            "position_channels": bvh.position_channels, "n_channels": int(values.shape[1]),
+            "frames_in_file": int(values.shape[0])}
+    stated = "the header's Frame Time" if fps_source == "header" else "the frame time of --fps"
+    return world_motion(skeleton_units, pos, wrot, dt_s, unit=override, skip_frames=skip_frames, source=spath,
+                        info=info, stated=stated)
 
 
-def _sense(pos, dt_s, hmap, height_m, spath, info) -> None:
-    """Warnings (winded.errors.warn: one stderr line each, and info["warnings"]) for a skeleton
-    or a frame time that the motion contradicts (winded.motion.sense)."""
-    from winded.errors import warn
-    from winded.motion.sense import frame_time_warnings, skeleton_warnings
-
-    index = hmap.index if hmap is not None else {}
-    note = f" (unit {info['unit']}, {info['unit_source']})"
-    stated = "the header's Frame Time" if info["fps_source"] == "header" else "the frame time of --fps"
-    with np.errstate(all="ignore"):  # absurd but finite coordinates: inf/nan compare False
-        lines = (skeleton_warnings(pos, index, height_m, spath, unit_note=note)
-                 + frame_time_warnings(pos, dt_s, index, spath, stated=stated))
-    for line in lines:
-        warn(line, info)
-
-
-def _check_fps(fps) -> float:
-    try:
-        v = float(fps)
-    except (TypeError, ValueError):
-        raise ParameterError(f"fps must be a number of frames per second, got {fps!r}") from None
-    if not (0.1 <= v <= 10000.0):
-        raise ParameterError(f"fps must be between 0.1 and 10000 frames per second, got {fps!r}")
-    return v
-
-
-def _check_skip_type(skip_frames) -> None:
-    ok = skip_frames is None or (isinstance(skip_frames, (int, np.integer)) and not isinstance(skip_frames, bool)
-                                 and skip_frames >= 0)
-    if isinstance(skip_frames, str):
-        t = skip_frames.strip().lower()
-        ok = t == "auto" or t.isdigit()
-    if not ok:
-        raise ParameterError(f"skip_frames must be a whole number >= 0 or 'auto', got {skip_frames!r}")
-
-
-def _try_map(skeleton: Skeleton):
-    """The humanoid map of `skeleton`, or None when it is not a humanoid."""
-    from winded.humanoid import map_humanoid
-
-    try:
-        return map_humanoid(skeleton)
-    except InputError:
-        return None
-
-
-def _resolve_skip(skip_frames, pos, skeleton, n_frames, hmap=None) -> tuple[int, str]:
-    if skip_frames is None:
-        return 0, "none"
-    if isinstance(skip_frames, str):
-        if skip_frames.strip().lower() == "auto":
-            return detect_tpose_frames(pos, skeleton, hmap), "auto"
-        try:
-            skip_frames = int(skip_frames)
-        except ValueError:
-            raise ParameterError(f"skip_frames must be a whole number >= 0 or 'auto', got {skip_frames!r}") from None
-    if isinstance(skip_frames, bool) or not isinstance(skip_frames, (int, np.integer)):
-        raise ParameterError(f"skip_frames must be a whole number >= 0 or 'auto', got {skip_frames!r}")
-    n = int(skip_frames)
-    if not (0 <= n < n_frames):
-        raise ParameterError(f"skip_frames must be between 0 and {n_frames - 1} (the clip has {n_frames} frames), "
-                             f"got {n}")
-    return n, "override"
-
-
-# T-pose detection thresholds (docs/motion.md has the measurements behind them).  On the 14
-# shared clips the largest frame-to-frame displacement of any joint relative to the root is at
-# most 0.14 m in real motion at 60-120 fps (0.38 m once, mid-clip, in the climbing clip 001_14),
-# and 0.49-0.94 m between a converter's T-pose frame and the first real frame.
-TPOSE_MAX_FRAMES = 3        # converters prepend one frame; look no further than this
-TPOSE_JUMP_M = 0.3          # pose jump that ends a prepended T-pose, metres
-TPOSE_JUMP_RATIO = 8.0      # ... and at least this many times the clip's median jump
-
-
-def detect_tpose_frames(positions_m: np.ndarray, skeleton: Skeleton, humanoid_map=None) -> int:
-    """Number of leading frames that are a converter's T-pose (0 if none is detected).
-
-    positions_m : np.ndarray [shape=(F, J, 3)] world joint positions, metres
-    A leading run of at most TPOSE_MAX_FRAMES frames is a T-pose when (1) the pose (joint
-    positions relative to the root) jumps by more than TPOSE_JUMP_M and TPOSE_JUMP_RATIO times
-    the clip's median jump right after it, and (2) in its first frame both arms are horizontal
-    (hands within 0.15 m of the upper-arm joints' height and at least 0.25 m further out
-    sideways).  Condition (2) needs the humanoid bones; without them nothing is trimmed.
-    """
-    n = positions_m.shape[0]
-    if n < TPOSE_MAX_FRAMES + 3:
-        return 0
-    rel = positions_m - positions_m[:, :1]
-    jump = np.linalg.norm(np.diff(rel, axis=0), axis=2).max(axis=1)  # (F-1,)
-    median = float(dsp.median(jump))
-    cut = 0
-    for k in range(TPOSE_MAX_FRAMES):
-        if jump[k] > TPOSE_JUMP_M and jump[k] > TPOSE_JUMP_RATIO * median:
-            cut = k + 1
-    if cut == 0:
-        return 0
-    hm = humanoid_map if humanoid_map is not None else _try_map(skeleton)
-    if hm is None:
-        return 0
-    p0 = positions_m[0]
-    for side in ("left", "right"):
-        ua, hand = hm.index.get(f"{side}UpperArm"), hm.index.get(f"{side}Hand")
-        if ua is None or hand is None:
-            return 0
-        d = p0[hand] - p0[ua]
-        if abs(d[1]) > 0.15 or np.hypot(d[0], d[2]) < 0.25:
-            return 0
-    return cut
