@@ -256,8 +256,15 @@ def _client(scheduler: str | None, n_workers: int | None):
     n = n_workers or max(1, os.cpu_count() or 1)
     if not 1 <= n <= 1024:
         raise ParameterError(f"--workers must be from 1 to 1024, got {n}")
+    import dask
+
+    # A heartbeat that misses its deadline on a saturated machine is logged by the workers as an
+    # ERROR with two tracebacks, then retried and recovered (seen in bench/batch.py at load 18):
+    # longer comm deadlines, and worker logs only when critical, since winded itself reports every
+    # item that fails (index.csv, the exit status) and Dask retries the tasks of dead workers.
+    dask.config.set({"distributed.comm.timeouts.connect": "120s", "distributed.comm.timeouts.tcp": "120s"})
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR)
+                           silence_logs=logging.CRITICAL)
     return Client(cluster), cluster
 
 
