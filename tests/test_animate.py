@@ -172,3 +172,22 @@ def test_given_height_rescales_the_motion():
     assert tall.placements[0].motion.info["height_scale"] == pytest.approx(1.25)
     ratio = tall.mechanics.power_w_per_kg.mean() / own.mechanics.power_w_per_kg.mean()
     assert 1.25 < ratio < 1.25 ** 2 + 0.05
+
+
+def test_parquet_output_reads_back_as_the_csv(tmp_path):
+    """--format parquet (one session: member 0) and -o FILE.parquet, written atomically, equal to
+    the CSV of the same run (float32 there, 9 digits in the CSV)."""
+    from winded.export.curves import read_csv
+    from winded.export.parquet import read_parquet
+
+    clip = MOCAP / "cmu_iclone" / "002_03.bvh"
+    run_winded("animate", clip, "--format", "csv,parquet", "-o", tmp_path / "both", "-q")
+    assert sorted(p.name for p in (tmp_path / "both").iterdir()) == ["winded.csv", "winded.parquet"]
+    run_winded("animate", clip, "-o", tmp_path / "one.parquet", "-q")
+    c = read_csv(tmp_path / "both" / "winded.csv")
+    for path in (tmp_path / "both" / "winded.parquet", tmp_path / "one.parquet"):
+        [t] = read_parquet(path)
+        assert t.names == c.names and t.units == c.units and t.meta["clips"] == c.meta["clips"]
+        np.testing.assert_allclose(t.matrix(), c.matrix(), rtol=1.2e-7, atol=1e-30)
+        np.testing.assert_allclose(t.time_s, c.time_s, rtol=5e-9)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging left behind

@@ -172,7 +172,7 @@ def test_local_cluster_batch_reports_a_bad_clip_and_goes_on(tmp_path):
     manifest.write_text(f"clip,loop,rest_s,name\n{CLIPS[1]},3,5,jog3\n")
     out = tmp_path / "out"
     r = winded("batch", tmp_path / "lib", manifest, "--count", "2", "--vary", "training_level=0:10", "-o", out,
-               "--workers", "1", "--format", "csv")
+               "--workers", "1", "--format", "csv,parquet")
     assert r.returncode == 2
     assert "Traceback" not in r.stderr
     last = r.stderr.strip().splitlines()[-1]
@@ -189,6 +189,24 @@ def test_local_cluster_batch_reports_a_bad_clip_and_goes_on(tmp_path):
     assert float(jog["duration_s"]) > 5.0 + 3 * 1.0   # three loops of the 1.4 s jog and 5 s of rest
     assert (out / "character_000" / "sub_walk.csv").is_file()
     assert not list(out.rglob("broken.csv"))
+    # --format parquet: each item's curves, and every item that has curves in OUT/curves.parquet
+    # (one file, a member column), read back equal to the item's CSV (float32 there, 9 digits here)
+    from winded.export.curves import read_csv
+    from winded.export.parquet import read_parquet
+
+    members = read_parquet(out / "curves.parquet")
+    done = [(i, x) for i, x in enumerate(rows) if x["status"] == "done"]
+    assert len(members) == len(done) == 4
+    for t, (i, x) in zip(members, done):
+        assert t.meta["batch"] == {"character": x["character"], "clip": x["clip"], "index_row": i}
+        for source in (out / x["character"] / f"{x['clip']}.csv",):
+            c = read_csv(source)
+            assert t.names == c.names and t.frame_count == c.frame_count
+            np.testing.assert_allclose(t.matrix(), c.matrix(), rtol=1.2e-7, atol=1e-30)
+            np.testing.assert_allclose(t.time_s, c.time_s, rtol=5e-9)  # the CSV: 9 digits
+        own = read_parquet(out / x["character"] / f"{x['clip']}.parquet")
+        assert len(own) == 1 and np.array_equal(own[0].matrix(), t.matrix())
+    assert members[0].columns["nhr"].max() != members[1].columns["nhr"].max()
 
 
 @pytest.mark.parametrize("args, message", [

@@ -10,7 +10,8 @@ Public surface:
 - `run_batch(plan, *, scheduler=None, n_workers=None, progress=None) -> list[dict]`: runs the
   items left on a Dask cluster (a local one sized to the machine by default, or an existing
   scheduler's address) and returns one index row per item; `write_index(out, rows)` writes
-  `index.parquet` and `index.csv`.
+  `index.parquet` and `index.csv`; `merge_item_parquets(out, rows)` (with --format parquet) all
+  items' curves in `curves.parquet`.
 - `run_crowd_on_cluster(...)`: `winded crowd --scheduler`: a crowd split across workers.
 
 How the work is cut (docs/batch.md): one task is one clip with up to `CHARACTERS_PER_TASK`
@@ -31,8 +32,9 @@ from __future__ import annotations
 
 from winded.batch.inputs import BatchCharacter, BatchClip, crowd_cast, find_clips, read_cast, read_manifest
 from winded.batch.work import (CHARACTERS_PER_TASK, BatchConfig, BatchItem, BatchPlan, item_hash, marker_path,
-                               plan_batch, run_batch, run_crowd_on_cluster, run_on_cluster, run_task, write_index)
+                               merge_item_parquets, plan_batch, run_batch, run_crowd_on_cluster, run_on_cluster,
+                               run_task, write_index)
 
 __all__ = ["BatchCharacter", "BatchClip", "BatchConfig", "BatchItem", "BatchPlan", "CHARACTERS_PER_TASK",
-           "crowd_cast", "find_clips", "item_hash", "marker_path", "plan_batch", "read_cast", "read_manifest",
+           "crowd_cast", "find_clips", "item_hash", "marker_path", "merge_item_parquets", "plan_batch", "read_cast", "read_manifest",
            "run_batch", "run_crowd_on_cluster", "run_on_cluster", "run_task", "write_index"]

@@ -342,6 +342,25 @@ def write_index(out: Path, rows: list[dict]) -> list[Path]:
 
 # ---------------------------------------------------------------- crowds on a cluster
 
+def merge_item_parquets(out: Path, rows: list[dict]) -> Path | None:
+    """OUT/curves.parquet: the curves of every item that has them (done now or before: its own
+    `<character>/<clip>.parquet`), in index order; each member's metadata names its character,
+    clip and `index_row` (its row of index.parquet; a failed item has no member)."""
+    from winded.export.parquet import merge_parquet
+
+    out = Path(out)
+    files, extra = [], []
+    for i, r in enumerate(rows):
+        for f in (r["outputs"] or "").split(";") if r["status"] in ("done", "skipped") else ():
+            if f.endswith(".parquet"):
+                files.append(out / f)
+                extra.append({"batch": {"character": r["character"], "clip": r["clip"], "index_row": i}})
+    if not files:
+        return None
+    merge_parquet(out / "curves.parquet", files, extra)
+    return out / "curves.parquet"
+
+
 def crowd_task(chunk: tuple, specs, fps, stage: str, formats, head_path, livelink_fps) -> list[dict]:
     """Members [start, start + n) of a crowd: animate them, write their files into `stage`."""
     from winded.crowd import animate_crowd

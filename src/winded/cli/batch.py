@@ -35,14 +35,15 @@ def register(app: typer.Typer) -> None:
         workers: Annotated[Optional[int], typer.Option("--workers", help="Worker processes of the local cluster (default: one per core).", rich_help_panel=B)] = None,
         per_task: Annotated[int, typer.Option("--per-task", help="Characters per task (one clip each): larger tasks share more work, smaller ones spread better.", rich_help_panel=B)] = 8,
         force: Annotated[bool, typer.Option("--force", help="Redo items whose outputs exist with the same inputs.", rich_help_panel=B)] = False,
-        formats: Annotated[Optional[str], typer.Option("--format", help="Comma list of: csv,json,glb,livelink,blender,plot (default csv,json).", rich_help_panel=OUT)] = "csv,json",
+        formats: Annotated[Optional[str], typer.Option("--format", help="Comma list of: csv,json,glb,livelink,blender,plot,parquet (default csv,json); parquet: each item's curves, and all items in OUT/curves.parquet (member = the item's row of the index).", rich_help_panel=OUT)] = "csv,json",
         fps: Annotated[Optional[float], typer.Option("--fps", help="Output frame rate, Hz (default: each clip's).", rich_help_panel=OUT)] = None,
         head: Annotated[Optional[Path], typer.Option("--head", help="Head for glb output (GLB/glTF or OBJ folder).", rich_help_panel=OUT)] = None,
         quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress or summary.")] = False,
         char: Character = None,
     ):
         """Animate a motion library for a cast of characters, locally or on a Dask cluster."""
-        from winded.batch import BatchConfig, crowd_cast, find_clips, plan_batch, read_cast, run_batch, write_index
+        from winded.batch import (BatchConfig, crowd_cast, find_clips, merge_item_parquets, plan_batch, read_cast,
+                                  run_batch, write_index)
         from winded.cli.common import head_option, parse_sex_mix, parse_vary, progress_sink, stderr
         from winded.errors import ParameterError, WindedError
         from winded.pipeline import ReadOptions
@@ -73,11 +74,13 @@ def register(app: typer.Typer) -> None:
         with progress_sink(not quiet) as progress:
             rows = run_batch(plan, scheduler=scheduler, n_workers=workers, progress=progress, per_task=per_task)
         written = write_index(output, rows)
+        if "parquet" in config.formats and (merged := merge_item_parquets(output, rows)) is not None:
+            written.append(merged)
         failed = [r for r in rows if r["status"] == "failed"]
         if not quiet:
             done = sum(r["status"] == "done" for r in rows)
             print(f"{done} items done, {len(plan.done)} skipped (same inputs), {len(failed)} failed; "
-                  f"index: {written[0]} and {written[1]}")
+                  f"index: {written[0]} and {written[1]}" + (f"; curves of every item: {written[2]}" if len(written) > 2 else ""))
         if failed:
             first = failed[0]
             raise WindedError(f"{len(failed)} of {n_items} items failed (first: {first['character']}/{first['clip']}: "

@@ -64,10 +64,10 @@ def register(app: typer.Typer) -> None:
 
         # every check before any work, so a bad option writes nothing
         fmts = [f.strip() for f in (formats or "csv,json").split(",") if f.strip()]
-        bad = [f for f in fmts if f not in EXPORTERS and f != "parquet"]
+        bad = [f for f in fmts if f not in EXPORTERS]
         if bad or not fmts:
             raise ParameterError(f"--format: unknown format(s) {', '.join(bad) or '(none)'}; expected some of "
-                                 f"{', '.join(EXPORTERS)}, parquet")
+                                 f"{', '.join(EXPORTERS)}")
         parquet = "parquet" in fmts
         fmts = [f for f in fmts if f != "parquet"]
         if output.exists() and not output.is_dir():

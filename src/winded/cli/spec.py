@@ -66,7 +66,7 @@ R, H, OUT = "Reading motion", "Heart inputs", "Output"
 ANIMATE = (
     Opt("clips", [], List[Path], REQUIRED, "BVH clips, chained into one session in this order.", argument=True),
     Opt("output", ["-o", "--output"], Path, REQUIRED, "A folder (every format, or --format) or one file: .csv .json .glb .livelink.csv .blender.py .png", OUT),
-    Opt("formats", ["--format"], Optional[str], None, "Comma list of: csv,json,glb,livelink,blender,plot.", OUT),
+    Opt("formats", ["--format"], Optional[str], None, "Comma list of: csv,json,glb,livelink,blender,plot,parquet.", OUT),
     Opt("loop", ["--loop"], Optional[List[int]], None, "Times to play each clip (once for all, or once per clip).", R),
     Opt("rest", ["--rest"], Optional[List[float]], None, "Seconds of rest after each clip (once for all, or once per clip).", R),
     Opt("fps", ["--fps"], Optional[float], None, "Output frame rate, Hz (default: the first clip's).", OUT),

@@ -55,6 +55,11 @@ def _write_blender(session, path, *, key_tolerance=DEFAULT_TOLERANCE, **_):
     return write_blender_script(path, session.table(), key_tolerance=key_tolerance)
 
 
+def _write_parquet(session, path, **_):
+    from winded.export.parquet import write_parquet
+    write_parquet(path, [session.table()])
+
+
 def _write_plot(session, path, **_):
     from winded.export.plot import plot_session
     plot_session(path, session)
@@ -94,6 +99,8 @@ EXPORTERS: dict[str, Exporter] = {
     "cues": Exporter(".cues.json", _write_cues_json, "breath cues for sound: inhalations, exhalations, puffs, gulps", False),
     "cues_csv": Exporter(".cues.csv", _write_cues_csv, "the breath cues as CSV", False),
     "breath_bvh": Exporter(".breath.bvh", _write_breath_bvh, "additive BVH of breathing (chest, clavicles)", False),
+    "parquet": Exporter(".parquet", _write_parquet, "the curves as Parquet (float32, a member column; "
+                        "winded.export.parquet)", False),
 }
 DEFAULT_FORMATS = tuple(k for k, e in EXPORTERS.items() if e.default)
 
