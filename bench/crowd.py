@@ -153,7 +153,7 @@ def writing(crowd):
     before issue 19, the same text); Parquet of all members in one file, against the CSV folder."""
     import tempfile
 
-    from winded.export.curves import csv_text, json_text
+    from winded.export.curves import csv_bytes, json_bytes
     from winded.export.parquet import write_parquet
 
     tables = [s.table() for s in crowd]
@@ -163,8 +163,8 @@ def writing(crowd):
         out = f()
         return time.process_time() - t0, out
 
-    t_csv, csv_out = cpu(lambda: [csv_text(t) for t in tables])
-    t_json, json_out = cpu(lambda: [json_text(t) for t in tables])
+    t_csv, csv_out = cpu(lambda: [csv_bytes(t) for t in tables])
+    t_json, json_out = cpu(lambda: [json_bytes(t) for t in tables])
 
     def peer_rows(t):
         m = np.column_stack([t.time_s, t.matrix(t.names)])
@@ -173,7 +173,7 @@ def writing(crowd):
 
     sample = tables[: max(1, len(tables) // 10)]  # the peer on a tenth of the members (it is slow)
     t_peer, peer_out = cpu(lambda: [peer_rows(t) for t in sample])
-    same = all(p in c for p, c in zip(peer_out, csv_out))
+    same = all(p.encode() in c for p, c in zip(peer_out, csv_out))
     mb_csv = sum(len(x) for x in csv_out) / 1e6
     mb_json = sum(len(x) for x in json_out) / 1e6
     mb_peer = sum(len(x) for x in peer_out) / 1e6

@@ -35,7 +35,6 @@ numpy in one go.
 """
 from __future__ import annotations
 
-import io
 import json
 import math
 import re
@@ -46,7 +45,7 @@ import numpy as np
 
 from winded.textfile import CSV_NAME_FORBIDDEN as _BAD_NAME  # shared with mappings' target names
 from winded.errors import InputError, ParameterError
-from winded.export.atomic import atomic_write_text
+from winded.export.atomic import atomic_write_bytes
 
 FORMAT_NAME = "winded-curves"
 FORMAT_VERSION = 1
@@ -151,14 +150,6 @@ def arkit_columns(table: CurveTable) -> tuple[list[str], np.ndarray]:
     return names, table.matrix([chosen[n] for n in names])
 
 
-def _format_rows(m: np.ndarray) -> str:
-    """(F, K) float -> F comma-joined rows, each ending in a newline: '%.9g' of every value
-    ('nan' for missing), vectorized (export/numfmt.py; byte for byte Python's %.9g)."""
-    from winded.export.numfmt import format_g9
-
-    return format_g9(m, b",", b"\n").decode("ascii")
-
-
 def _full_meta(table: CurveTable) -> dict:
     meta = dict(table.meta)
     meta.setdefault("winded_version", _winded_version())
@@ -167,21 +158,31 @@ def _full_meta(table: CurveTable) -> dict:
 
 # ---------------------------------------------------------------- CSV
 
-def csv_text(table: CurveTable) -> str:
+def csv_bytes(table: CurveTable) -> bytes:
+    """The winded-curves CSV file of `table` (UTF-8): header lines, then F comma-joined rows of
+    '%.9g' numbers ('nan' for missing), vectorized (export/numfmt.py; byte for byte Python's)."""
+    from winded.export.numfmt import format_g9
+
     names = table.names
-    out = io.StringIO()
-    out.write(f"# {FORMAT_NAME} {FORMAT_VERSION}\n")
-    out.write("# meta: " + json.dumps(_full_meta(table), separators=(",", ":"), allow_nan=False) + "\n")
-    out.write(",".join(["time_s [s]"] + [f"{n} [{table.units[n]}]" for n in names]) + "\n")
-    if table.frame_count:
-        m = np.column_stack([table.time_s, table.matrix(names)]) if names else table.time_s[:, None]
-        out.write(_format_rows(m))
-    return out.getvalue()
+    head = (f"# {FORMAT_NAME} {FORMAT_VERSION}\n"
+            "# meta: " + json.dumps(_full_meta(table), separators=(",", ":"), allow_nan=False) + "\n"
+            + ",".join(["time_s [s]"] + [f"{n} [{table.units[n]}]" for n in names]) + "\n").encode("utf-8")
+    if not table.frame_count:
+        return head
+    m = np.empty((len(names) + 1, table.frame_count))  # contiguous row copies, then one transpose
+    m[0] = table.time_s
+    for i, n in enumerate(names, 1):
+        m[i] = table.columns[n]
+    return head + format_g9(m.T, b",", b"\n")
+
+
+def csv_text(table: CurveTable) -> str:
+    return csv_bytes(table).decode("utf-8")
 
 
 def write_csv(path, table: CurveTable) -> None:
     """Write `table` as winded-curves CSV (format 1), atomically."""
-    atomic_write_text(path, csv_text(table))
+    atomic_write_bytes(path, csv_bytes(table))
 
 
 def read_csv(path) -> CurveTable:
@@ -264,36 +265,44 @@ def _json_array(v: np.ndarray) -> str:
     return "[" + format_g9(np.asarray(v, dtype=np.float64)[None, :], b",", b"]", null=True).decode("ascii")
 
 
-def _json_arrays(table: CurveTable, names) -> list[str]:
+def _json_arrays(table: CurveTable, names) -> list[bytes]:
     """The columns' JSON arrays, formatted in one call (one row per column, each ending in ']')."""
     from winded.export.numfmt import format_g9
 
     if not names:
         return []
     if table.frame_count == 0:
-        return ["[]"] * len(names)
-    text = format_g9(table.matrix(names).T, b",", b"]", null=True).decode("ascii")
-    return ["[" + part + "]" for part in text.split("]")[:-1]]
+        return [b"[]"] * len(names)
+    m = np.empty((len(names), table.frame_count))  # row per column: contiguous, one copy
+    for i, n in enumerate(names):
+        m[i] = table.columns[n]
+    return [b"[" + part + b"]" for part in format_g9(m, b",", b"]", null=True).split(b"]")[:-1]]
 
 
-def json_text(table: CurveTable) -> str:
+def json_bytes(table: CurveTable) -> bytes:
+    """The winded-curves JSON file of `table` (ASCII: json.dumps escapes the rest)."""
     names = table.names
     head = {
         "format": FORMAT_NAME, "format_version": FORMAT_VERSION, "winded_version": _winded_version(),
         "frame_count": table.frame_count, "names": names,
         "units": {"time_s": "s", **table.units}, "meta": _full_meta(table),
     }
-    parts = [json.dumps(head, indent=1, allow_nan=False)[:-2]]  # drop the closing "\n}"
-    parts.append(',\n "time_s": ' + _json_array(table.time_s))
-    parts.append(',\n "columns": {')
-    parts.append(",".join(f'\n  {json.dumps(n)}: {a}' for n, a in zip(names, _json_arrays(table, names))))
-    parts.append("\n }\n}\n")
-    return "".join(parts)
+    parts = [json.dumps(head, indent=1, allow_nan=False)[:-2].encode("ascii")]  # drop the closing "\n}"
+    parts.append(b',\n "time_s": ' + _json_array(table.time_s).encode("ascii"))
+    parts.append(b',\n "columns": {')
+    parts.append(b",".join(b'\n  ' + json.dumps(n).encode("ascii") + b": " + a
+                           for n, a in zip(names, _json_arrays(table, names))))
+    parts.append(b"\n }\n}\n")
+    return b"".join(parts)
+
+
+def json_text(table: CurveTable) -> str:
+    return json_bytes(table).decode("ascii")
 
 
 def write_json(path, table: CurveTable) -> None:
     """Write `table` as winded-curves JSON (format 1), atomically."""
-    atomic_write_text(path, json_text(table))
+    atomic_write_bytes(path, json_bytes(table))
 
 
 def _floats(path, field_name, values, n) -> np.ndarray:

@@ -22,11 +22,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from winded import dsp
 
 _W = 16  # widest value: '-' + 'd.dddddddde-XXX' (16) / '-0.000ddddddddd' (15)
 _P10 = np.array([float(f"1e{k}") for k in range(-330, 331)])  # 10**k correctly rounded (0 and inf at the ends)
 _CHUNK = 1 << 16  # values per block: temporaries of a few MB
+# _KEEP[start * (_W + 2) + end]: bytes start..end of a row (start 0 with a '-', else 1)
+_KEEP = np.array([[start <= c <= end for c in range(_W + 2)] for start in (0, 1) for end in range(_W + 2)])
 
 
 def _pow10(k: np.ndarray) -> np.ndarray:
@@ -43,9 +44,10 @@ def _rows(mask: np.ndarray):
 
 
 def _format_rows_bytes(v: np.ndarray, seps: np.ndarray, null: bool):
-    """Values v (N,) float64 and the byte after each (N,) uint8 -> (out (N, _W + 2) bytes, keep
-    mask of the bytes to write, slow: values to re-format by Python) (non-finite values as 'null'
-    when `null`, else as %g writes them)."""
+    """Values v (N,) float64 and the byte after each (N,) uint8 -> (out (N, _W + 2) bytes, code
+    of the bytes to write (start * (_W + 2) + end: bytes start..end of the row, _KEEP), slow:
+    values to re-format by Python) (non-finite values as 'null' when `null`, else as %g writes
+    them)."""
     n = v.size
     finite = np.isfinite(v)
     a = np.where(finite, np.abs(v), 1.0)
@@ -75,13 +77,11 @@ def _format_rows_bytes(v: np.ndarray, seps: np.ndarray, null: bool):
     last_nz = 8 - np.argmax(digits[:, ::-1] != 0, axis=1)  # index of the last non-zero digit
     np.add(digits, 48, out=digits)
 
-    # untrimmed text at bytes 1.. of each row ('-' at byte 0 when negative), then the separator;
-    # [cut0, cut1) are the trailing zeros (and a bare dot) to drop
+    # text at bytes 1.. of each row ('-' at byte 0 when negative), trailing zeros (and a bare
+    # dot) cut by ending the row early: `end` is the byte of the separator
     out = np.empty((n, _W + 2), dtype=np.uint8)
     out[:, 0] = ord("-")
-    sep_at = np.empty(n, dtype=np.int8)  # int8: the byte masks below compare small integers
-    cut0 = np.zeros(n, dtype=np.int8)
-    cut1 = np.zeros(n, dtype=np.int8)
+    end = np.empty(n, dtype=np.intp)
     fixed = (e >= -4) & (e < 9) & ~special
     for ee in range(-4, 9):
         r = _rows(fixed & (e == ee))
@@ -90,39 +90,34 @@ def _format_rows_bytes(v: np.ndarray, seps: np.ndarray, null: bool):
         d, lz = digits[r], last_nz[r]
         if ee == 8:  # ddddddddd
             out[r, 1:10] = d
-            sep_at[r] = 10
+            end[r] = 10
         elif ee >= 0:  # d..d.d..d
             out[r, 1:2 + ee] = d[:, :ee + 1]
             out[r, 2 + ee] = ord(".")
             out[r, 3 + ee:11] = d[:, ee + 1:]
-            sep_at[r] = 11
-            cut0[r] = np.where(lz > ee, lz + 3, 2 + ee)
-            cut1[r] = 11
+            end[r] = np.where(lz > ee, lz + 3, 2 + ee)
         else:  # 0.00ddddddddd
             z = -ee - 1
             out[r, 1] = ord("0")
             out[r, 2] = ord(".")
             out[r, 3:3 + z] = ord("0")
             out[r, 3 + z:12 + z] = d
-            sep_at[r] = 12 + z
-            cut0[r] = 4 + z + lz
-            cut1[r] = 12 + z
-    r = _rows(~fixed & ~special)
-    if r is not None:  # d.dddddddde+XX
+            end[r] = 4 + z + lz
+    r = np.flatnonzero(~fixed & ~special)
+    if r.size:  # d.dddddddde+XX: the exponent follows the trimmed mantissa
         d, lz, er = digits[r], last_nz[r], e[r]
         ae = np.abs(er)
         out[r, 1] = d[:, 0]
         out[r, 2] = ord(".")
         out[r, 3:11] = d[:, 1:]
-        out[r, 11] = ord("e")
-        out[r, 12] = np.where(er < 0, ord("-"), ord("+"))
+        at = np.where(lz > 0, lz + 3, 2)
         three = ae >= 100
-        out[r, 13] = np.where(three, 48 + ae // 100, 48 + ae // 10 % 10)
-        out[r, 14] = np.where(three, 48 + ae // 10 % 10, 48 + ae % 10)
-        out[r, 15] = 48 + ae % 10
-        sep_at[r] = np.where(three, 16, 15)
-        cut0[r] = np.where(lz > 0, lz + 3, 2)
-        cut1[r] = 11
+        out[r, at] = ord("e")
+        out[r, at + 1] = np.where(er < 0, ord("-"), ord("+"))
+        out[r, at + 2] = np.where(three, 48 + ae // 100, 48 + ae // 10 % 10)
+        out[r, at + 3] = np.where(three, 48 + ae // 10 % 10, 48 + ae % 10)
+        out[r, at + 4] = 48 + ae % 10  # overwritten by the separator when two digits
+        end[r] = at + 4 + three
     if special.any():
         texts = ((zero, b"0"), (~finite, b"null")) if null else \
             ((zero, b"0"), (np.isnan(v), b"nan"), (np.isinf(v), b"inf"))
@@ -130,23 +125,20 @@ def _format_rows_bytes(v: np.ndarray, seps: np.ndarray, null: bool):
             r = _rows(mask)
             if r is not None:
                 out[r, 1:1 + len(text)] = np.frombuffer(text, dtype=np.uint8)
-                sep_at[r] = 1 + len(text)
+                end[r] = 1 + len(text)
     neg = np.signbit(v) & ~np.isnan(v)
     if null:
         neg &= finite
-    start = (~neg).astype(np.int8)
-    out[np.arange(n), sep_at] = seps
-    cols = np.arange(_W + 2, dtype=np.int8)[None, :]
-    keep = (cols >= start[:, None]) & (cols <= sep_at[:, None])
-    keep &= (cols < cut0[:, None]) | (cols >= cut1[:, None])
-    return out, keep, slow
+    out[np.arange(n), end] = seps
+    return out, np.where(neg, 0, _W + 2) + end, slow
 
 
 def _format_block(v: np.ndarray, seps: np.ndarray, null: bool) -> bytes:
-    """Text of values v (N,) each followed by its separator byte.  Zeros (often most of a face's
-    curves) come from template rows; the other values are formatted in the order of their layout
-    (decimal exponent), so that each layout's rows are one slice; then one gather of rows puts
-    everything in order."""
+    """Text of values v (N,) each followed by its separator byte.  The other values than zeros
+    are formatted in the order of their layout (decimal exponent), so that each layout's rows
+    are one slice, then put back in place as whole rows (one row scatter); zeros (often most
+    of a face's curves) are three byte stores each ('-', '0', the separator) into the same
+    fixed-width rows; one boolean selection of the used bytes makes the text."""
     n = v.size
     is_zero = v == 0
     nz = np.flatnonzero(~is_zero)  # NaN != 0: formatted with the others
@@ -154,29 +146,25 @@ def _format_block(v: np.ndarray, seps: np.ndarray, null: bool) -> bytes:
         key = np.floor(np.log10(np.abs(v[nz])))
     key = np.where(np.isfinite(key), np.clip(key, -6, 9), 10).astype(np.int8)
     order = nz[np.argsort(key, kind="stable")]
-    # templates: "0" and "-0" before each distinct separator byte
-    sep_values = dsp.unique(seps)
-    n_t = 2 * sep_values.size
-    t_out = np.zeros((n_t, _W + 2), dtype=np.uint8)
-    t_keep = np.zeros((n_t, _W + 2), dtype=bool)
-    t_out[:, 0], t_out[:, 1] = ord("-"), ord("0")
-    t_out[:, 2] = np.repeat(sep_values, 2)
-    t_keep[:, 1:3] = True
-    t_keep[1::2, 0] = True
-    out_s, keep_s, slow_s = _format_rows_bytes(v[order], seps[order], null)
-    idx = np.empty(n, dtype=np.int64)
-    zi = np.flatnonzero(is_zero)
-    idx[zi] = 2 * np.searchsorted(sep_values, seps[zi]) + np.signbit(v[zi])
-    idx[order] = n_t + np.arange(order.size)
+    out_s, code_s, slow_s = _format_rows_bytes(v[order], seps[order], null)
     row = np.dtype((np.void, _W + 2))
-    all_out = np.concatenate([t_out, out_s]).view(row).ravel()
-    all_keep = np.concatenate([t_keep, keep_s]).view(row).ravel()
-    out = np.take(all_out, idx).view(np.uint8).reshape(n, _W + 2)
-    keep = np.take(all_keep, idx).view(bool).reshape(n, _W + 2)
-    slow = np.concatenate([np.zeros(n_t, dtype=bool), slow_s])[idx]
+    out = np.empty((n, _W + 2), dtype=np.uint8)
+    code = np.empty(n, dtype=np.intp)
+    out.view(row).ravel()[order] = out_s.view(row).ravel()
+    code[order] = code_s
+    zi = np.flatnonzero(is_zero)
+    out[zi, 0] = ord("-")
+    out[zi, 1] = ord("0")
+    out[zi, 2] = seps[zi]
+    code[zi] = np.where(np.signbit(v[zi]), 0, _W + 2) + 2
+    # the used bytes of a row depend only on (start, end): rows of a small table
+    keep = np.take(_KEEP.view(row).ravel(), code).view(bool).reshape(n, _W + 2)  # whole rows: fast copies
     text = out[keep].tobytes()
-    if slow.any():
-        text = _patch_slow(text, v, seps, slow, np.count_nonzero(keep, axis=1))
+    if slow_s.any():
+        slow = np.zeros(n, dtype=bool)
+        slow[order[slow_s]] = True
+        start, end = np.divmod(code, _W + 2)  # start: byte 0 with a '-', else 1
+        text = _patch_slow(text, v, seps, slow, end - start + 1)
     return text
 
 
