@@ -7,10 +7,14 @@ of the format (docs/formats.md).  Here, per value:
 
 1. the decimal exponent e and the 9-digit mantissa M = rint(|v| 10**(8 - e)) in float64,
    corrected by one where log10 or the rounding crosses a power of ten;
-2. M's digits as bytes by numpy's integer-to-string cast, and the characters of ``%.9g``
-   (fixed notation for -4 <= e < 9, else d.dddddddde+XX; trailing zeros and a bare dot removed;
-   nan, inf, -inf, -0) placed by index arithmetic in a fixed-width byte matrix, then the used
-   bytes of every row and the separators kept in one boolean selection.
+2. M's digits (nine divisions by ten), and the characters of ``%.9g`` (fixed notation for
+   -4 <= e < 9, else d.dddddddde+XX; nan, inf, -inf, -0) placed by index arithmetic in a
+   fixed-width byte row per value; trailing zeros (and a bare dot) are cut by writing the
+   separator (or the exponent) where they begin, so each row's text is the bytes start..end
+   (start: after the sign byte unless negative); the mask of those bytes is one row of a
+   2 x 18 table per value, and one boolean selection of the whole block makes the text.
+   Zeros (59 % of a face's values) are three byte stores each.  bench/writers.py: about 2x
+   Python's %-formatting and numpy.savetxt on a session's curves.
 
 The product |v| 10**(8 - e) carries a rounding error of about 1e-16 relative; where it lands
 within 1e-6 of a half (a possible tie of the 10th digit, about 2 in a million values) or the
