@@ -358,3 +358,71 @@ def test_animate_writes_cues_on_request_only(tmp_path):
                         "--format", "csv,cues", "-q"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert {p.name for p in (tmp_path / "b").iterdir()} == {"winded.csv", "winded.cues.json"}
+
+
+def test_glb_carries_breathing_on_the_clip_s_own_bones(tmp_path):
+    """The glb of a session animated on a clip has the clip's skeleton as nodes and a `breathing`
+    animation whose rotations follow the chest-extension and clavicle curves and, applied in the
+    animated body, tilt the chest back and lift both shoulders.  Directions come from the moving
+    body's feet (toes point forward) and world up, not from the code under test."""
+    import pygltflib
+    from scipy.spatial.transform import Rotation
+
+    from winded.breath import breath_body_curves, breath_cues
+    from winded.character import Character
+    from winded.export import write_all
+    from winded.export.heads.gltf import _accessor, _gltf_blob
+    from winded.pipeline import ClipSpec, animate
+
+    session = animate([ClipSpec(path=RUN, loop=100, rest_after_s=10.0)], Character.from_flat({"training_level": 3.0}))
+    write_all(session, tmp_path, ["glb"])
+    doc = pygltflib.GLTF2().load(str(tmp_path / "winded.glb"))
+    blob = _gltf_blob(doc, tmp_path / "winded.glb")
+    assert [a.name for a in doc.animations] == ["winded", "breathing"]
+    sk = session.placements[0].motion.skeleton
+    names = [n.name for n in doc.nodes[1:]]
+    assert names == [n for n, e in zip(sk.names, sk.is_end_site) if not e]
+    by = {n.name: i for i, n in enumerate(doc.nodes)}
+    anim = doc.animations[1]
+    rot = {}
+    for ch in anim.channels:
+        smp = anim.samplers[ch.sampler]
+        key_t = np.asarray(_accessor(doc, blob, smp.input, tmp_path), float).reshape(-1)
+        rot[ch.target.node] = (key_t, np.asarray(_accessor(doc, blob, smp.output, tmp_path), float).reshape(-1, 4))
+    assert {doc.nodes[j].name for j in rot} == {"CC_Base_Spine01", "CC_Base_Spine02", "CC_Base_L_Clavicle",
+                                                 "CC_Base_R_Clavicle"}
+    table = session.table()
+    curves = breath_body_curves(table, breath_cues(table))
+    times = np.linspace(5.0, table.time_s[-1] - 1.0, 300)
+
+    def at(name, t):
+        kt, q = rot[by[name]]
+        return Rotation.from_quat([np.interp(t, kt, q[:, c]) for c in range(4)])
+
+    # amplitudes: the two chest bones turn about one axis by the chest curve in all; each clavicle by its curve
+    chest_seen = [(at("CC_Base_Spine01", t) * at("CC_Base_Spine02", t)).magnitude() for t in times]
+    clav_seen = [[at(f"CC_Base_{s}_Clavicle", t).magnitude() for s in "LR"] for t in times]
+    chest_want = np.interp(times, table.time_s, curves["breath_chest_deg"])
+    clav_want = np.interp(times, table.time_s, curves["breath_clavicle_deg"])
+    assert chest_want.max() > 1.0 and clav_want.max() > 0.5  # the run breathes hard enough to show both
+    np.testing.assert_allclose(np.degrees(chest_seen), chest_want, atol=0.01)
+    np.testing.assert_allclose(np.degrees(clav_seen), np.stack([clav_want, clav_want], axis=1), atol=0.01)
+    # directions, in the animated body mid-run (world Y up): applied in each bone's own frame, the
+    # rotation tilts the chest back (the head moves against the way the toes point) and lifts
+    # both shoulders
+    motion = session.placements[0].motion
+    f = motion.n_frames // 2
+    P = motion.positions_m[f]
+    I = sk.names.index
+    forward = P[I("CC_Base_L_ToeBase")] - P[I("CC_Base_L_Foot")]
+    forward[1] = 0.0
+    t_hard = times[int(np.argmax(clav_want))]
+    for bone in ("CC_Base_Spine01", "CC_Base_Spine02"):
+        R = Rotation.from_quat(motion.rotations_xyzw[f, I(bone)])
+        moved = (R * at(bone, t_hard) * R.inv()).apply(P[I("CC_Base_Head")] - P[I(bone)]) - (P[I("CC_Base_Head")] - P[I(bone)])
+        assert moved @ forward < 0, bone
+    for side in "LR":
+        R = Rotation.from_quat(motion.rotations_xyzw[f, I(f"CC_Base_{side}_Clavicle")])
+        v = P[I(f"CC_Base_{side}_Upperarm")] - P[I(f"CC_Base_{side}_Clavicle")]
+        assert ((R * at(f"CC_Base_{side}_Clavicle", t_hard) * R.inv()).apply(v) - v)[1] > 0, side
+

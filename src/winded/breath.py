@@ -226,6 +226,72 @@ def breath_body_curves(table, cues=None) -> dict:
             "breath_belly": v * (1.0 - 0.6 * nhr)}
 
 
+@dataclass
+class BreathBones:
+    """Breathing as local rotations of a skeleton's own bones, additive to its rest pose.
+
+    names, parents, offsets_m : the skeleton's joints (End Sites left out), rest offsets, metres
+    time_s : (F,) key times
+    rotations : {joint index: (F, 4) xyzw} the breathing rotation of each animated joint
+    """
+
+    names: tuple
+    parents: np.ndarray
+    offsets_m: np.ndarray
+    time_s: np.ndarray
+    rotations: dict
+
+
+def _axis_angle_xyzw(axis, angle_deg) -> np.ndarray:
+    half = 0.5 * np.radians(np.asarray(angle_deg, float))
+    return np.concatenate([np.sin(half)[:, None] * np.asarray(axis, float)[None, :], np.cos(half)[:, None]], axis=1)
+
+
+def breath_bones(skeleton, curves: dict, time_s, *, fps: float = 30.0) -> BreathBones | None:
+    """The breathing of `breath_body_curves` on a skeleton's humanoid bones (rest pose = every
+    local rotation identity, as BVH has it), or None when its chest cannot be found.
+
+    Axes from the rest pose itself, so any rig orientation works (iClone's Z-up insides too):
+    up = hips to head, left = right to left upper leg made square to up, forward = left x up.
+    Chest extension (the chest tilts back) is a rotation about -left, split evenly over the
+    chest bones (chest and upper chest, or the spine when there are none); clavicle elevation
+    rotates the left clavicle about +forward and the right one about -forward (both tips rise).
+    The belly has no bone in a humanoid: it stays a curve (`breath_belly`)."""
+    from winded.errors import InputError
+    from winded.humanoid import map_humanoid
+
+    try:
+        hmap = map_humanoid(skeleton)
+    except InputError:
+        return None
+    idx = hmap.index
+    keep = [j for j in range(skeleton.n_joints) if not skeleton.is_end_site[j]]
+    new = {j: k for k, j in enumerate(keep)}
+    parents = np.array([new.get(int(skeleton.parents[j]), -1) for j in keep])
+    rest = np.zeros((skeleton.n_joints, 3))
+    for j in range(skeleton.n_joints):  # parents[j] < j
+        p = int(skeleton.parents[j])
+        rest[j] = skeleton.offsets_m[j] + (rest[p] if p >= 0 else 0.0)
+    up = rest[idx["head"]] - rest[idx["hips"]]
+    up /= np.linalg.norm(up)
+    left = rest[idx["leftUpperLeg"]] - rest[idx["rightUpperLeg"]]
+    left -= up * (left @ up)
+    if np.linalg.norm(left) < 1e-6:
+        return None
+    left /= np.linalg.norm(left)
+    forward = np.cross(left, up)
+    t = np.asarray(time_s, float)
+    tf = np.arange(t[0], t[-1] + 1e-9, 1.0 / fps)
+    chest = np.interp(tf, t, curves["breath_chest_deg"])
+    clav = np.interp(tf, t, curves["breath_clavicle_deg"])
+    chest_bones = [idx[b] for b in ("chest", "upperChest") if b in idx] or [idx["spine"]]
+    rot = {new[j]: _axis_angle_xyzw(-left, chest / len(chest_bones)) for j in chest_bones}
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        if f"{side}Shoulder" in idx:
+            rot[new[idx[f"{side}Shoulder"]]] = _axis_angle_xyzw(sign * forward, clav)
+    return BreathBones(tuple(skeleton.names[j] for j in keep), parents, skeleton.offsets_m[keep], tf, rot)
+
+
 # a minimal Mixamo-named chain (offsets in cm, an adult of about 1.75 m): what a retargeter needs
 _BVH_JOINTS = (("Hips", None, (0.0, 100.0, 0.0)), ("Spine", "Hips", (0.0, 10.0, 0.0)),
                ("Spine1", "Spine", (0.0, 12.0, 0.0)), ("Spine2", "Spine1", (0.0, 12.0, 0.0)),

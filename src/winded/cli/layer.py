@@ -72,8 +72,11 @@ def register(app: typer.Typer) -> None:
             effort_table = read_json(effort) if effort.suffix.lower() == ".json" else read_csv(effort)
         else:
             from winded.pipeline import animate
-            effort_table = animate(clip_specs(clip, loop, rest), char).table()
+            effort_session = animate(clip_specs(clip, loop, rest), char)
+            effort_table = effort_session.table()
         take = layer(perf, effort_table, weights=lw, offset_s=offset, audio=sound, grow_pauses=not keep_timing)
+        if effort is None:
+            take.skeleton = effort_session.placements[0].motion.skeleton
         added_s = take.meta["layer"]["added_s"]
         if single is not None:
             EXPORTERS[fmts[0]].write(take, single, head=head_model)

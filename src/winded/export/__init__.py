@@ -37,11 +37,24 @@ def _write_json(session, path, **_):
     write_json(path, session.table())
 
 
+def _skeleton(session):
+    """The skeleton a session was animated on (its first clip's), or None (curves read back)."""
+    sk = getattr(session, "skeleton", None)
+    placements = getattr(session, "placements", None)
+    return sk if sk is not None or not placements else placements[0].motion.skeleton
+
+
 def _write_glb(session, path, *, head=None, key_tolerance=DEFAULT_TOLERANCE, **_):
     from winded.export.gltf import write_glb
     from winded.export.heads.procedural import procedural_head
+    bones = None
+    skeleton = _skeleton(session)
+    if skeleton is not None:  # breathing on the body's own bones (winded.breath.breath_bones)
+        from winded.breath import breath_body_curves, breath_bones
+        table = session.table()
+        bones = breath_bones(skeleton, breath_body_curves(table, _cues(session)), table.time_s)
     return write_glb(path, head if head is not None else procedural_head(), list(session.arkit_names),
-                     session.time_s, session.arkit_weights, key_tolerance=key_tolerance)
+                     session.time_s, session.arkit_weights, key_tolerance=key_tolerance, bones=bones)
 
 
 def _write_livelink(session, path, *, livelink_fps=60, **_):

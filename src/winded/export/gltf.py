@@ -10,7 +10,12 @@ Layout (docs/formats.md):
   = keyframe times (s, float32), output = keyframes x targets float32, frame-major; with a key
   tolerance, only the frames linear interpolation needs (shared by every target: one channel);
 * weights for names the head lacks are dropped; head targets with no curve stay at 0;
-* ``asset.extras`` records the winded version and the names that were dropped.
+* ``asset.extras`` records the winded version and the names that were dropped;
+* with breathing bones (`winded.breath.BreathBones`, when the session has a skeleton): the
+  skeleton's joints as a node hierarchy in its rest pose (translations = rest offsets, no skin),
+  and a second animation ``breathing`` with one LINEAR ``rotation`` channel per breathing bone
+  (chest extension, clavicle elevation), rotations relative to the rest pose, so an engine can
+  play it additively or retarget it by bone name.
 """
 from __future__ import annotations
 
@@ -26,13 +31,16 @@ _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 
 
 def glb_bytes(head, arkit_names, time_s, weights, *, name: str = "winded", morph_normals: bool = True,
-              key_tolerance: float = 0.0) -> bytes:
+              key_tolerance: float = 0.0, bones=None) -> bytes:
     """The .glb file as bytes; see `write_glb`."""
     return _glb(head, arkit_names, time_s, weights, name=name, morph_normals=morph_normals,
-                key_tolerance=key_tolerance)[0]
+                key_tolerance=key_tolerance, bones=bones)[0]
 
 
-def _glb(head, arkit_names, time_s, weights, *, name, morph_normals, key_tolerance):
+BONE_KEY_TOLERANCE = 1e-5  # quaternion component: about 0.001 degree
+
+
+def _glb(head, arkit_names, time_s, weights, *, name, morph_normals, key_tolerance, bones=None):
     """(the .glb as bytes, the KeyReduction of its weights channel)."""
     import pygltflib as g
     from winded import __version__
@@ -112,6 +120,29 @@ def _glb(head, arkit_names, time_s, weights, *, name, morph_normals, key_toleran
         targets.append(attrs_t)
     t_acc = add(key_t, "SCALAR", minmax=True)
     w_acc = add(key_w.reshape(-1), "SCALAR")
+    nodes = [g.Node(name=head.name, mesh=0)]
+    scene_nodes = [0]
+    animations = []
+    if bones is not None:
+        first = len(nodes)
+        for k, nm in enumerate(bones.names):
+            nodes.append(g.Node(name=str(nm), translation=[float(x) for x in bones.offsets_m[k]]))
+        for k, p in enumerate(bones.parents):
+            if p >= 0:
+                nodes[first + int(p)].children.append(first + k)
+            else:
+                scene_nodes.append(first + k)
+        order = sorted(bones.rotations)
+        quats = np.concatenate([bones.rotations[j] for j in order], axis=1)
+        kept_b = keep_mask(bones.time_s, quats, BONE_KEY_TOLERANCE)
+        bt_acc = add(bones.time_s[kept_b].astype(np.float32), "SCALAR", minmax=True)
+        samplers, channels = [], []
+        for j in order:
+            samplers.append(g.AnimationSampler(input=bt_acc, output=add(bones.rotations[j][kept_b].astype(np.float32), "VEC4"),
+                                               interpolation="LINEAR"))
+            channels.append(g.AnimationChannel(sampler=len(samplers) - 1,
+                                               target=g.AnimationChannelTarget(node=first + j, path="rotation")))
+        animations.append(g.Animation(name="breathing", samplers=samplers, channels=channels))
     blob = b"".join(chunks)
 
     # double-sided: through the mouth and eye openings one sees the inside of the face shell
@@ -124,18 +155,19 @@ def _glb(head, arkit_names, time_s, weights, *, name, morph_normals, key_toleran
     anim = g.Animation(name=name,
                        samplers=[g.AnimationSampler(input=t_acc, output=w_acc, interpolation="LINEAR")],
                        channels=[g.AnimationChannel(sampler=0, target=g.AnimationChannelTarget(node=0, path="weights"))])
+    animations.insert(0, anim)
     gltf = g.GLTF2(
         asset=g.Asset(version="2.0", generator=f"winded {__version__}",
                       extras={"winded_version": __version__, "head_source": head.source, "dropped_curves": dropped}),
-        scene=0, scenes=[g.Scene(nodes=[0])], nodes=[g.Node(name=head.name, mesh=0)],
+        scene=0, scenes=[g.Scene(nodes=scene_nodes)], nodes=nodes,
         meshes=[mesh], materials=[material], accessors=accessors, bufferViews=views,
-        buffers=[g.Buffer(byteLength=len(blob))], animations=[anim])
+        buffers=[g.Buffer(byteLength=len(blob))], animations=animations)
     gltf.set_binary_blob(blob)
     return b"".join(gltf.save_to_bytes()), reduction
 
 
 def write_glb(path, head, arkit_names, time_s, weights, *, name: str = "winded", morph_normals: bool = True,
-              key_tolerance: float = 0.0):
+              key_tolerance: float = 0.0, bones=None):
     """Write a .glb with `head` and the animation of its morph-target weights, atomically.
 
     head : winded.export.heads.Head.
@@ -147,10 +179,12 @@ def write_glb(path, head, arkit_names, time_s, weights, *, name: str = "winded",
         minus the neutral's), so lighting follows the shapes.
     key_tolerance : drop the frames that linear interpolation reproduces within this weight for
         every target (winded.export.keys; 0 keeps every frame).
+    bones : optional winded.breath.BreathBones: the skeleton as nodes and its ``breathing``
+        animation (module docstring).
     Returns the KeyReduction (keys kept, the largest error against the full curves).
     """
     data, reduction = _glb(head, arkit_names, time_s, weights, name=name, morph_normals=morph_normals,
-                           key_tolerance=key_tolerance)
+                           key_tolerance=key_tolerance, bones=bones)
     atomic_write_bytes(path, data)
     return reduction
 

@@ -267,6 +267,8 @@ class LayeredTake:
     performance_time_s: np.ndarray | None = None
     audio: tuple | None = None
     """The performance's audio on the output's timeline (warped when pauses grew), or None."""
+    skeleton: object = None
+    """The effort clip's skeleton when the effort was computed here (glb breathing bones)."""
 
     @property
     def arkit_names(self):
