@@ -8,8 +8,11 @@ and bench/blender_import.py.
 """
 from __future__ import annotations
 
+import json
 import os
 import re
+import subprocess
+import textwrap
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -31,3 +34,15 @@ def bpy_candidates() -> list[Path]:
 def find_bpy_python() -> Path | None:
     """The first candidate that exists, or None."""
     return next((p for p in bpy_candidates() if p.is_file()), None)
+
+
+def run_in_blender(py: str, tmp_path: Path, body: str, *, env: dict | None = None, timeout: float = 240) -> dict:
+    """Run `body` (dedented) in Blender's Python with `bpy, json, sys, runpy` imported and OUT the
+    path of a JSON file it writes; returns that JSON.  A failure shows Blender's output."""
+    script = tmp_path / "in_blender.py"
+    out = tmp_path / "result.json"
+    script.write_text("import bpy, json, sys, runpy\nOUT = %r\n" % str(out) + textwrap.dedent(body))
+    proc = subprocess.run([py, str(script)], capture_output=True, text=True, timeout=timeout,
+                          env=None if env is None else {**os.environ, **env})
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return json.loads(out.read_text())

@@ -31,3 +31,14 @@ def shared_data() -> Path:
 @pytest.fixture
 def rng():
     return np.random.default_rng(20261213)
+
+
+@pytest.fixture(scope="session")
+def bpy_python() -> str:
+    """The interpreter with Blender's bpy (tests/bpy_env.py: install.sh --test makes it)."""
+    from bpy_env import bpy_candidates, find_bpy_python
+
+    py = find_bpy_python()
+    assert py is not None, (f"no Blender Python at {' or '.join(map(str, bpy_candidates()))}: run ./install.sh --test "
+                            "(it installs bpy from PyPI) or set WINDED_BPY_PYTHON")
+    return str(py)

@@ -7,36 +7,19 @@ default under ~/.cache/winded/; tests/bpy_env.py finds it); Blender runs in a su
 interpreter.  WINDED_BPY_PYTHON overrides the interpreter."""
 from __future__ import annotations
 
-import json
 import subprocess
 import textwrap
-from pathlib import Path
 
 import numpy as np
-import pytest
 
-from bpy_env import bpy_candidates, find_bpy_python
+from bpy_env import run_in_blender
 from winded.export.blender import write_blender_script
 from winded.export.curves import CurveTable
 from winded.export.gltf import write_glb
 from winded.export.heads import procedural_head
 
 
-@pytest.fixture(scope="module")
-def bpy_python() -> str:
-    py = find_bpy_python()
-    assert py is not None, (f"no Blender Python at {' or '.join(map(str, bpy_candidates()))}: run ./install.sh --test "
-                            "(it installs bpy from PyPI) or set WINDED_BPY_PYTHON")
-    return str(py)
-
-
-def _run(py: str, tmp_path: Path, body: str) -> dict:
-    script = tmp_path / "in_blender.py"
-    out = tmp_path / "result.json"
-    script.write_text("import bpy, json, sys, runpy\nOUT = %r\n" % str(out) + textwrap.dedent(body))
-    proc = subprocess.run([py, str(script)], capture_output=True, text=True, timeout=240)
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
-    return json.loads(out.read_text())
+_run = run_in_blender
 
 
 def _fcurves_dump():

@@ -9,8 +9,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from winded.body import Loads
+from winded.character_help import FIELD_HELP  # noqa: F401  (re-exported)
 from winded.errors import InputError, ParameterError, check_range
-from winded.physiology.person import Person
+from winded.physiology.person import SEXES, Person
 
 HEART_MODELS = ("improved", "paper")
 EXPRESSIVENESS_RANGE = (0, 5)  # 1 = as predicted; 5x is already a caricature
@@ -84,6 +85,24 @@ class Character:
 
 FLAT_KEYS = ("age", "sex", "height", "mass", "training_level", "hr_rest", "hr_max", "vo2max",
              "expressiveness", "load_left", "load_right", "load_back", "heart_model", "engine", "seed")
+
+# What each field means (FIELD_HELP, winded.character_help: the CLI's --help and the Blender
+# add-on's tooltips), its valid range and its choices: one place for every interface that asks
+# for a character.
+def _field_ranges() -> dict:
+    from winded.body import LOAD_KG_RANGE
+    from winded.physiology import person as p
+
+    return {"age": p.AGE_YEARS_RANGE, "height": p.HEIGHT_M_RANGE, "mass": p.MASS_KG_RANGE,
+            "training_level": p.TRAINING_LEVEL_RANGE, "hr_rest": p.HR_REST_BPM_RANGE,
+            "hr_max": p.HR_MAX_BPM_RANGE, "vo2max": p.VO2MAX_ML_KG_MIN_RANGE,
+            "expressiveness": EXPRESSIVENESS_RANGE, "load_left": LOAD_KG_RANGE,
+            "load_right": LOAD_KG_RANGE, "load_back": LOAD_KG_RANGE, "seed": (0, SEED_MAX)}
+
+
+FIELD_RANGES = _field_ranges()
+"""Valid range of each numeric field (the checks of Person, Loads and Character use the same)."""
+FIELD_CHOICES = {"sex": SEXES, "heart_model": HEART_MODELS}
 
 
 def _opt_float(v):

@@ -10,6 +10,7 @@ from typing import Annotated, Optional
 
 import typer
 
+from winded.character_help import FIELD_HELP  # text only (winded.character needs numpy)
 from winded.export import DEFAULT_TOLERANCE  # a number (winded.export imports nothing heavy)
 
 KeyTolerance = Annotated[float, typer.Option(
@@ -19,21 +20,21 @@ KeyTolerance = Annotated[float, typer.Option(
 P = "Character"  # help panel
 
 CharacterFile = Annotated[Optional[Path], typer.Option("--character", help="Character file (TOML or JSON) with the same keys as these options.", rich_help_panel=P)]
-Age = Annotated[Optional[float], typer.Option("--age", help="Age, years [10-100]. Default 30.", rich_help_panel=P)]
-Sex = Annotated[Optional[str], typer.Option("--sex", help="female, male or unspecified (default).", rich_help_panel=P)]
-Height = Annotated[Optional[float], typer.Option("--height", help="Height, m; rescales the motion. Default: the skeleton's.", rich_help_panel=P)]
-Mass = Annotated[Optional[float], typer.Option("--mass", help="Body mass, kg. Default 70.", rich_help_panel=P)]
-TrainingLevel = Annotated[Optional[float], typer.Option("--training-level", "--tl", help="Firstbeat activity class 0-10. Default 5.", rich_help_panel=P)]
-HrRest = Annotated[Optional[float], typer.Option("--hr-rest", help="Resting HR override, bpm.", rich_help_panel=P)]
-HrMax = Annotated[Optional[float], typer.Option("--hr-max", help="Maximal HR override, bpm.", rich_help_panel=P)]
-Vo2max = Annotated[Optional[float], typer.Option("--vo2max", help="VO2max override, ml/kg/min.", rich_help_panel=P)]
-Expressiveness = Annotated[Optional[str], typer.Option("--expressiveness", help="Four numbers 'stretch,open,squint,brows' (1 = as predicted).", rich_help_panel=P)]
-LoadLeft = Annotated[Optional[float], typer.Option("--load-left", help="Mass in the left hand, kg.", rich_help_panel=P)]
-LoadRight = Annotated[Optional[float], typer.Option("--load-right", help="Mass in the right hand, kg.", rich_help_panel=P)]
-LoadBack = Annotated[Optional[float], typer.Option("--load-back", help="Mass on the back, kg.", rich_help_panel=P)]
-HeartModel = Annotated[Optional[str], typer.Option("--heart-model", help="improved (default) or paper.", rich_help_panel=P)]
-Engine = Annotated[Optional[str], typer.Option("--engine", help="Expression engine: 'rules' (default) or a trained face-model JSON file.", rich_help_panel=P)]
-Seed = Annotated[Optional[int], typer.Option("--seed", help="Seed of the random events (puffs, gulps).", rich_help_panel=P)]
+Age = Annotated[Optional[float], typer.Option("--age", help=FIELD_HELP["age"], rich_help_panel=P)]
+Sex = Annotated[Optional[str], typer.Option("--sex", help=FIELD_HELP["sex"], rich_help_panel=P)]
+Height = Annotated[Optional[float], typer.Option("--height", help=FIELD_HELP["height"], rich_help_panel=P)]
+Mass = Annotated[Optional[float], typer.Option("--mass", help=FIELD_HELP["mass"], rich_help_panel=P)]
+TrainingLevel = Annotated[Optional[float], typer.Option("--training-level", "--tl", help=FIELD_HELP["training_level"], rich_help_panel=P)]
+HrRest = Annotated[Optional[float], typer.Option("--hr-rest", help=FIELD_HELP["hr_rest"], rich_help_panel=P)]
+HrMax = Annotated[Optional[float], typer.Option("--hr-max", help=FIELD_HELP["hr_max"], rich_help_panel=P)]
+Vo2max = Annotated[Optional[float], typer.Option("--vo2max", help=FIELD_HELP["vo2max"], rich_help_panel=P)]
+Expressiveness = Annotated[Optional[str], typer.Option("--expressiveness", help=FIELD_HELP["expressiveness"], rich_help_panel=P)]
+LoadLeft = Annotated[Optional[float], typer.Option("--load-left", help=FIELD_HELP["load_left"], rich_help_panel=P)]
+LoadRight = Annotated[Optional[float], typer.Option("--load-right", help=FIELD_HELP["load_right"], rich_help_panel=P)]
+LoadBack = Annotated[Optional[float], typer.Option("--load-back", help=FIELD_HELP["load_back"], rich_help_panel=P)]
+HeartModel = Annotated[Optional[str], typer.Option("--heart-model", help=FIELD_HELP["heart_model"], rich_help_panel=P)]
+Engine = Annotated[Optional[str], typer.Option("--engine", help=FIELD_HELP["engine"], rich_help_panel=P)]
+Seed = Annotated[Optional[int], typer.Option("--seed", help=FIELD_HELP["seed"], rich_help_panel=P)]
 
 
 def parse_expressiveness(text: str | None):

@@ -30,6 +30,9 @@ AGE_YEARS_RANGE = (10, 100)
 HEIGHT_M_RANGE = (1.0, 2.5)
 MASS_KG_RANGE = (20, 300)
 TRAINING_LEVEL_RANGE = (0, 10)  # Firstbeat activity class
+HR_REST_BPM_RANGE = (25, 120)
+HR_MAX_BPM_RANGE = (100, 240)
+VO2MAX_ML_KG_MIN_RANGE = (10, 95)
 
 # NetFit resting-HR chart, ages 18-25 (DESIGN.md section 4): class -> (men range, women range), bpm.
 # "poor" is open-ended (82+ / 85+): its representative value is taken 2 bpm above the bound.
@@ -97,13 +100,13 @@ class Person:
         check_range("mass", self.mass_kg, *MASS_KG_RANGE, unit="kg")
         check_range("training level", self.training_level, *TRAINING_LEVEL_RANGE)
         if self.hr_rest_bpm is not None:
-            check_range("resting HR", self.hr_rest_bpm, 25, 120, unit="bpm")
+            check_range("resting HR", self.hr_rest_bpm, *HR_REST_BPM_RANGE, unit="bpm")
         if self.hr_max_bpm is not None:
-            check_range("maximal HR", self.hr_max_bpm, 100, 240, unit="bpm")
+            check_range("maximal HR", self.hr_max_bpm, *HR_MAX_BPM_RANGE, unit="bpm")
         if self.hr_rest_bpm is not None and self.hr_max_bpm is not None and self.hr_max_bpm <= self.hr_rest_bpm + 20:
             raise ParameterError(f"maximal HR ({self.hr_max_bpm}) must exceed resting HR ({self.hr_rest_bpm}) by more than 20 bpm")
         if self.vo2max_ml_kg_min is not None:
-            check_range("VO2max", self.vo2max_ml_kg_min, 10, 95, unit="ml/kg/min")
+            check_range("VO2max", self.vo2max_ml_kg_min, *VO2MAX_ML_KG_MIN_RANGE, unit="ml/kg/min")
         if self.hr_max() <= self.hr_rest() + 20:
             raise ParameterError(f"maximal HR ({self.hr_max():.0f} bpm) must exceed resting HR "
                                  f"({self.hr_rest():.0f} bpm) by more than 20 bpm; set --hr-rest/--hr-max")
