@@ -40,7 +40,7 @@ def register(app: typer.Typer) -> None:
         from winded.errors import InputError, ParameterError
         from winded.export import EXPORTERS, write_all
         from winded.export.atomic import atomic_folder
-        from winded.layer import LayerWeights, layer
+        from winded.layer import LayerWeights, layer, parse_weights
         from winded.layer.performance import read_performance
 
         if (effort is None) == (not clip):
@@ -50,17 +50,7 @@ def register(app: typer.Typer) -> None:
         bad = [f for f in fmts if f not in LAYER_FORMATS]
         if bad:
             raise ParameterError(f"--format: {', '.join(bad)} cannot be layered; expected some of {', '.join(LAYER_FORMATS)}")
-        w = {}
-        for part in (weights or "").split(","):
-            if part.strip():
-                k, sep, v = part.partition("=")
-                try:
-                    w[k.strip()] = float(v)
-                except ValueError:
-                    raise ParameterError(f"--weights must look like breath=1,brows=1.5, got {part!r}") from None
-                if not sep or k.strip() not in LayerWeights.__dataclass_fields__:
-                    raise ParameterError(f"--weights: unknown group {k.strip()!r}; expected breath, brows, squint, nose")
-        lw = LayerWeights(**w)
+        lw = LayerWeights(**parse_weights(weights))
         perf = read_performance(performance)
         sound = None
         if audio is not None:

@@ -26,13 +26,15 @@ def register(app: typer.Typer) -> None:
     @app.command("live")
     @o.with_character
     def live_cmd(
-        inp: Annotated[Optional[List[str]], typer.Option("--in", help="Pose input: vmc://HOST:PORT (VMC bones over UDP) or ws://HOST:PORT (JSON over WebSocket); default vmc://127.0.0.1:39539. Also, beside it: livelink://HOST:PORT, a performer's Live Link Face stream, relayed to the livelink:// outputs. Binds to HOST (loopback by default).", rich_help_panel=NET)] = None,
+        inp: Annotated[Optional[List[str]], typer.Option("--in", help="Pose input: vmc://HOST:PORT (VMC bones over UDP) or ws://HOST:PORT (JSON over WebSocket); default vmc://127.0.0.1:39539. Also, beside it: livelink://HOST:PORT, a performer's Live Link Face stream, relayed to the livelink:// outputs (or, with --layer, layered under the effort). Binds to HOST (loopback by default).", rich_help_panel=NET)] = None,
         out: Annotated[Optional[List[str]], typer.Option("--out", help="Output, repeatable: vmc://HOST:PORT (VMC blend shapes), osc://HOST:PORT (/avatar/parameters), ws://HOST:PORT (JSON feed server), livelink://HOST[:PORT] (Live Link Face packets for Unreal, port 11111 by default). Default vmc://127.0.0.1:39540.", rich_help_panel=NET)] = None,
         subject: Annotated[str, typer.Option("--subject", help="Live Link subject name of the livelink:// output (the name to pick in Unreal).", rich_help_panel=NET)] = "winded",
         device_id: Annotated[Optional[str], typer.Option("--device-id", help="Live Link device id of the livelink:// output (default: a UUID stable for this machine).", rich_help_panel=NET)] = None,
         record: Annotated[Optional[Path], typer.Option("--record", help="Also write every output frame to this CSV file (written when the session stops).", rich_help_panel=NET)] = None,
         param_names: Annotated[Optional[str], typer.Option("--param-names", help="OSC parameter names, KEY=NAME comma list; keys mouth_stretch, mouth_open, eye_squint, brows, nhr, hr (defaults WindedMouthStretch ... WindedHR).", rich_help_panel=NET)] = None,
         blend_names: Annotated[str, typer.Option("--blend-names", help="VMC blend-shape names: pascal (Perfect Sync clip names, JawOpen) or arkit (jawOpen).", rich_help_panel=NET)] = "pascal",
+        layer: Annotated[bool, typer.Option("--layer", help="Layer winded's effort over the performer's face (a livelink:// face input, or blend shapes in the vmc:// input) instead of sending winded's face alone.", rich_help_panel=NET)] = False,
+        layer_weights: Annotated[Optional[str], typer.Option("--layer-weights", help="With --layer: per-group effort weights, e.g. breath=1,brows=1.5,squint=1,nose=0.5 (0-3).", rich_help_panel=NET)] = None,
         forward_bones: Annotated[bool, typer.Option("--forward-bones", help="Relay the incoming VMC bone packets to the vmc:// outputs too (one receiver port gets body and face).", rich_help_panel=NET)] = False,
         gap: Annotated[float, typer.Option("--gap", help="Seconds without frames after which the body rests and idle frames are sent.", rich_help_panel=NET)] = 0.5,
         clock: Annotated[str, typer.Option("--clock", help="auto: the sender's /VMC/Ext/T (or t_s) when usable, else arrival time; receive: arrival time only.", rich_help_panel=NET)] = "auto",
@@ -61,7 +63,8 @@ def register(app: typer.Typer) -> None:
                          outputs=tuple(out) if out else ("vmc://127.0.0.1:39540",),
                          record_path=record, param_names=parse_param_names(param_names),
                          blend_names=blend_names, gap_s=gap, clock=clock,
-                         forward_bones=forward_bones, allow_origins=tuple(allow_origin or ()))
+                         forward_bones=forward_bones, allow_origins=tuple(allow_origin or ()),
+                         layer=layer, layer_weights=_layer_weights(layer_weights))
 
         def notice(text: str) -> None:
             if not quiet:
@@ -103,6 +106,11 @@ def register(app: typer.Typer) -> None:
         sys.stderr.write(format_summary(s) + "\n")
         if summary_json is not None:
             atomic_write_text(summary_json, json.dumps(s, indent=2) + "\n")
+
+
+def _layer_weights(text):
+    from winded.layer import parse_weights
+    return parse_weights(text, "--layer-weights")
 
 
 def _engine_factory(runtime: str, char, cfg, notice):

@@ -83,6 +83,22 @@ class LayerWeights:
                 raise ParameterError(f"layer weight {k} must be a number from 0 to 3, got {v!r}")
 
 
+def parse_weights(text: str | None, what: str = "--weights") -> dict:
+    """'breath=1,brows=1.5' -> {'breath': 1.0, 'brows': 1.5}; ParameterError names the option."""
+    w = {}
+    for part in (text or "").split(","):
+        if part.strip():
+            k, sep, v = part.partition("=")
+            try:
+                w[k.strip()] = float(v)
+            except ValueError:
+                raise ParameterError(f"{what} must look like breath=1,brows=1.5, got {part!r}") from None
+            if not sep or k.strip() not in LayerWeights.__dataclass_fields__:
+                raise ParameterError(f"{what}: unknown group {k.strip()!r}; expected breath, brows, squint, nose")
+    LayerWeights(**w)
+    return w
+
+
 def _bridge(active: np.ndarray, dt: float, gap_s: float) -> np.ndarray:
     """Fill runs of False shorter than gap_s between True runs."""
     a = active.copy()
@@ -253,6 +269,41 @@ def lengthen_pauses(perf, rr_at, tidal_at, audio=None):
     return warped, audio, t_perf, out_times
 
 
+def gasp_jaw(intensity, x):
+    """jawOpen of an inhalation gasp of `intensity` (0..1) at x (0..1) of its duration."""
+    return (GASP_JAW[0] + (GASP_JAW[1] - GASP_JAW[0]) * intensity) * np.sin(np.pi * np.asarray(x, float))
+
+
+def combine(speech, effort, a, gasp, weights: LayerWeights) -> np.ndarray:
+    """The rules of the module docstring on frames (F, 52) of speech and effort (ARKIT_NAMES
+    order), speech weight a (F,) and gasp jaw (F,); one code path offline and live."""
+    from winded.retarget import ARKIT_INDEX
+
+    a = np.asarray(a, float)[:, None]
+    out = np.array(speech, dtype=float)
+    mouth = _arkit_idx(MOUTH_SHAPES)
+    out[:, mouth] = a * speech[:, mouth] + (1 - a) * weights.breath * effort[:, mouth]
+    group_w = {n: weights.brows for n in UPPER_SHAPES if n.startswith("brow")}
+    group_w.update({n: weights.squint for n in UPPER_SHAPES if "Squint" in n})
+    group_w.update({n: weights.nose for n in UPPER_SHAPES if n.startswith("nose")})
+    for n, w in group_w.items():
+        j = ARKIT_INDEX[n]
+        out[:, j] = speech[:, j] + w * effort[:, j]
+    g = np.asarray(gasp, float) * weights.breath * (1 - a[:, 0])
+    j = ARKIT_INDEX["jawOpen"]
+    out[:, j] = np.maximum(out[:, j], g)
+    for n in ("mouthLowerDownLeft", "mouthLowerDownRight"):
+        out[:, ARKIT_INDEX[n]] = np.maximum(out[:, ARKIT_INDEX[n]], 0.4 * g)
+    jc = ARKIT_INDEX["mouthClose"]
+    out[:, jc] = np.minimum(out[:, jc], out[:, j])  # ARKit: mouthClose <= jawOpen
+    return np.clip(out, 0.0, 1.0)
+
+
+def _arkit_idx(names):
+    from winded.retarget import ARKIT_INDEX
+    return [ARKIT_INDEX[n] for n in names]
+
+
 @dataclass
 class LayeredTake:
     """The layered result, in the shape winded's exporters take (`table()`, `time_s`,
@@ -295,7 +346,7 @@ EFFORT_COLUMNS = ("hr_bpm", "nhr", "respiration_rate_bpm", "ventilation_l_min", 
 def layer(perf, effort, *, weights: LayerWeights = LayerWeights(), offset_s: float = 0.0, audio=None,
           grow_pauses: bool = True) -> LayeredTake:
     """Layer the effort session's face over the performance (rules in the module docstring)."""
-    from winded.retarget import ARKIT_INDEX, ARKIT_NAMES
+    from winded.retarget import ARKIT_NAMES
 
     te = np.asarray(effort.time_s, float) - float(offset_s)
     missing = [c for c in EFFORT_COLUMNS + tuple(f"arkit_{n}" for n in ARKIT_NAMES) if c not in effort.columns]
@@ -316,15 +367,6 @@ def layer(perf, effort, *, weights: LayerWeights = LayerWeights(), offset_s: flo
     eff = np.stack([res(f"arkit_{n}") for n in ARKIT_NAMES], axis=1)
     speech = perf.weights
     active, a = speech_activity(perf, audio)
-    out = speech.copy()
-    mouth = [ARKIT_INDEX[n] for n in MOUTH_SHAPES]
-    out[:, mouth] = a[:, None] * speech[:, mouth] + (1 - a[:, None]) * weights.breath * eff[:, mouth]
-    group_w = {n: weights.brows for n in UPPER_SHAPES if n.startswith("brow")}
-    group_w.update({n: weights.squint for n in UPPER_SHAPES if "Squint" in n})
-    group_w.update({n: weights.nose for n in UPPER_SHAPES if n.startswith("nose")})
-    for n, w in group_w.items():
-        j = ARKIT_INDEX[n]
-        out[:, j] = speech[:, j] + w * eff[:, j]
     rr, nhr, ve = res("respiration_rate_bpm"), res("nhr"), res("ventilation_l_min")
     gaps = silences(active, t)
     cues = place_breaths(gaps, t, rr, nhr, ve / np.maximum(rr, 1e-6))
@@ -334,17 +376,8 @@ def layer(perf, effort, *, weights: LayerWeights = LayerWeights(), offset_s: flo
     for c in cues:
         if c.kind == "inhale":
             m = (t >= c.start_s) & (t < c.start_s + c.duration_s)
-            x = (t[m] - c.start_s) / c.duration_s
-            amp = GASP_JAW[0] + (GASP_JAW[1] - GASP_JAW[0]) * c.intensity
-            gasp[m] = np.maximum(gasp[m], amp * np.sin(np.pi * x))
-    gasp *= weights.breath * (1 - a)
-    j = ARKIT_INDEX["jawOpen"]
-    out[:, j] = np.maximum(out[:, j], gasp)
-    for n in ("mouthLowerDownLeft", "mouthLowerDownRight"):
-        out[:, ARKIT_INDEX[n]] = np.maximum(out[:, ARKIT_INDEX[n]], 0.4 * gasp)
-    jc = ARKIT_INDEX["mouthClose"]
-    out[:, jc] = np.minimum(out[:, jc], out[:, j])  # ARKit: mouthClose <= jawOpen
-    out = np.clip(out, 0.0, 1.0)
+            gasp[m] = np.maximum(gasp[m], gasp_jaw(c.intensity, (t[m] - c.start_s) / c.duration_s))
+    out = combine(speech, eff, a, gasp, weights)
     effort_cols = {c: (res(c), u) for c, u in (("hr_bpm", "1/min"), ("nhr", "1"), ("respiration_rate_bpm", "breaths/min"),
                                                ("fatigue", "1"), ("brows", "1 (-1 raised .. 1 lowered)"),
                                                ("eye_squint", "1"))}

@@ -105,6 +105,8 @@ class LiveFrame:
     at_rest: bool = False
     epoc_ml_kg: float = float("nan")
     joints_m: np.ndarray | None = None
+    ventilation_l_min: float = float("nan")
+    """Minute ventilation, l/min (NaN from pipelines that do not report it: the native one)."""
     head_ypr: tuple | None = None
     """The head's (yaw, pitch, roll), radians, relative to the upper body, as the Live Link Face
     app reports them (winded.live.livelink.head_angles); None when the stream has no head and
@@ -462,7 +464,8 @@ class StreamingPipeline:
                                        power_w_per_kg=float(mech.power_w_per_kg),
                                        respiration_rate_bpm=float(pf.respiration_rate_bpm[0]),
                                        fatigue=float(pf.fatigue[0]), events=prev.events, at_rest=False,
-                                       epoc_ml_kg=float(pf.epoc_ml_kg[0]))
+                                       epoc_ml_kg=float(pf.epoc_ml_kg[0]),
+                                       ventilation_l_min=float(pf.ventilation_l_min[0]))
             return self._last_out
         dt_face = t - (self._t_face if self._t_face is not None else self.t_last_s)
         ef = self._expr.push(mech, {"nhr": float(pf.nhr[0]), "respiration_rate_bpm": float(pf.respiration_rate_bpm[0]),
@@ -484,4 +487,4 @@ class StreamingPipeline:
                          power_w_per_kg=float(mech.power_w_per_kg),
                          respiration_rate_bpm=float(pf.respiration_rate_bpm[0]),
                          fatigue=float(pf.fatigue[0]), events=dict(events), at_rest=at_rest,
-                         epoc_ml_kg=float(pf.epoc_ml_kg[0]))
+                         epoc_ml_kg=float(pf.epoc_ml_kg[0]), ventilation_l_min=float(pf.ventilation_l_min[0]))

@@ -36,6 +36,7 @@ import math
 import socket
 import struct
 import threading
+import time
 import uuid
 from dataclasses import dataclass
 
@@ -256,6 +257,8 @@ class FaceInput:
         self.relayed = 0
         self.subjects: dict[str, int] = {}
         self.latest: LiveLinkPacket | None = None
+        self.latest_recv_s: float | None = None
+        """time.perf_counter() when `latest` arrived."""
         self._reasons: set[str] = set()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="livelink-in", daemon=True)
@@ -285,6 +288,7 @@ class FaceInput:
                     continue
                 self.on_notice(f"livelink input: subject {pkt.subject!r} (device {pkt.device_id})")
             self.subjects[pkt.subject] = self.subjects.get(pkt.subject, 0) + 1
+            self.latest_recv_s = time.perf_counter()
             self.latest = pkt
             if self.relay is not None:
                 self.relay(data)

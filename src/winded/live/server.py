@@ -28,7 +28,9 @@ summary paths share its counters and clocks; the per-protocol codecs already liv
 """
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import os
 import queue
 import socket
@@ -53,6 +55,8 @@ BLEND_NAME_STYLES = ("pascal", "arkit")
 VSeeFace); arkit: Apple's camelCase 'jawOpen'."""
 
 LATENCY_RING = 1 << 16
+FACE_STALE_S = 0.5
+"""--layer: a performer's face older than this is gone (winded's own face is sent again)."""
 
 
 def parse_param_names(text: str | None) -> dict[str, str]:
@@ -112,6 +116,12 @@ class LiveConfig:
     face_input_url: str | None = None
     """livelink://HOST:PORT: a performer's Live Link Face stream, relayed unchanged to the
     livelink:// outputs beside winded's own subject (docs/live.md)."""
+    layer: bool = False
+    """Layer winded's effort over the performer's face (the livelink:// face input, or blend
+    shapes in the vmc:// pose input) instead of sending winded's face alone
+    (winded.layer.live; docs/live.md).  The face input is then layered, not relayed."""
+    layer_weights: dict = field(default_factory=dict)
+    """Per-group effort weights of the layer (winded.layer.LayerWeights fields)."""
     subject: str = "winded"
     """Live Link subject name of winded's packets."""
     device_id: str | None = None
@@ -127,6 +137,13 @@ class LiveConfig:
             raise ParameterError(f"--blend-names must be one of {', '.join(BLEND_NAME_STYLES)}, got {self.blend_names!r}")
         if self.clock not in ("auto", "receive"):
             raise ParameterError(f"--clock must be auto or receive, got {self.clock!r}")
+        if self.layer:
+            from winded.layer import LayerWeights
+
+            LayerWeights(**self.layer_weights)  # checks the groups' weights
+            if self.face_input_url is None and not self.input_url.lower().startswith("vmc://"):
+                raise ParameterError("--layer needs the performer's face: --in livelink://HOST:PORT beside the pose "
+                                     "input, or blend shapes in a vmc:// pose input")
         for origin in self.allow_origins:
             parts = urlsplit(origin)
             if origin != "*" and (parts.scheme not in ("http", "https") or not parts.netloc
@@ -191,6 +208,7 @@ class LiveServer:
         self.livelink_dests: list[tuple] = []
         self._livelink = None
         self.face_input = None
+        self._layer = None
         self._last_head = None
         self.recorder = None
         self.parser = None
@@ -267,9 +285,14 @@ class LiveServer:
                 from winded.live.livelink import FaceInput
 
                 host, port = parse_livelink_url(cfg.face_input_url, "--in")
-                self.face_input = FaceInput(host, port, relay=self._relay_face if self.livelink_dests else None,
-                                            on_notice=self._face_notice)
+                relay = self._relay_face if self.livelink_dests and not cfg.layer else None
+                self.face_input = FaceInput(host, port, relay=relay, on_notice=self._face_notice)
                 self.face_input.start()
+            if cfg.layer:
+                from winded.layer import LayerWeights
+                from winded.layer.live import LiveLayer
+
+                self._layer = LiveLayer(LayerWeights(**cfg.layer_weights))
             if cfg.record_path is not None:
                 from winded.expression import COMPONENTS
                 from winded.live.recorder import CsvRecorder
@@ -566,7 +589,35 @@ class LiveServer:
         self._emit(out, echo + (t - t_frame))
         self.idle_frames_out += 1
 
+    def _performer_face(self):
+        """The performer's latest face (52,) for `--layer`, or None when none has come within
+        FACE_STALE_S (then winded's own face goes out, as without --layer)."""
+        fi = self.face_input
+        if fi is not None and fi.latest is not None:
+            face, t = fi.latest.arkit(), fi.latest_recv_s
+        elif isinstance(self.parser, VmcParser) and self.parser.face is not None:
+            face, t = self.parser.face, self.parser.face_recv_s
+        else:
+            return None
+        return face if time.perf_counter() - t <= FACE_STALE_S else None
+
+    def _layered(self, out):
+        face = self._performer_face()
+        if face is None:
+            return out
+        rr = out.respiration_rate_bpm
+        if math.isfinite(out.ventilation_l_min):
+            tidal = out.ventilation_l_min / max(rr, 1e-6)
+        else:  # the native pipeline reports no ventilation: tidal volume from NHR, rest to full
+            from winded.breath import TIDAL_FULL_L
+            from winded.layer import TIDAL_REST_L
+            tidal = TIDAL_REST_L + float(np.clip(out.nhr, 0, 1)) * (TIDAL_FULL_L - TIDAL_REST_L)
+        arkit = self._layer.step(out.t_s, face, out.arkit, rr_bpm=rr, nhr=out.nhr, tidal_l=tidal)
+        return dataclasses.replace(out, arkit=arkit)
+
     def _emit(self, out, t_echo: float) -> None:
+        if self._layer is not None:
+            out = self._layered(out)
         send = self._udp_out.sendto
         if self.vmc_dests:
             data = self._blend.encode(out.arkit, t_echo)
@@ -655,6 +706,9 @@ class LiveServer:
             "rss_peak_mb": self.rss_peak / 2**20,
             "recorded_rows": self.recorder.rows if self.recorder is not None else 0,
             "ws_origins_refused": sum(srv.origins_refused for srv in self._ws_servers.values()),
+            **({"layer": {"speech_frames": self._layer.speech_frames, "inhalations": self._layer.inhalations,
+                          "faces_in_vmc": self.parser.stats.blend_frames if isinstance(self.parser, VmcParser) else 0}}
+               if self._layer is not None else {}),
             **({"livelink_in": {"packets": self.face_input.packets, "malformed": self.face_input.malformed,
                                 "relayed": self.face_input.relayed, "subjects": dict(self.face_input.subjects)}}
                if self.face_input is not None else {}),

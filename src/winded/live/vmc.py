@@ -139,6 +139,8 @@ class ParseStats:
     unknown_addresses: int = 0
     unknown_bones: int = 0
     frames: int = 0
+    blend_frames: int = 0
+    """`/VMC/Ext/Blend/Apply` received after blend values: faces in the stream (for `--layer`)."""
 
     def bad(self, reason: str) -> None:
         self.malformed += 1
@@ -172,8 +174,10 @@ class PoseFrame:
 _BONE_POS = "/VMC/Ext/Bone/Pos"
 _ROOT_POS = "/VMC/Ext/Root/Pos"
 _TIME = "/VMC/Ext/T"
+_BLEND_VAL = "/VMC/Ext/Blend/Val"
+_BLEND_APPLY = "/VMC/Ext/Blend/Apply"
 # Addresses a performer may send that winded does not need: accepted silently.
-_IGNORED = frozenset({"/VMC/Ext/OK", "/VMC/Ext/Blend/Val", "/VMC/Ext/Blend/Apply",
+_IGNORED = frozenset({"/VMC/Ext/OK",
                       "/VMC/Ext/Cam", "/VMC/Ext/Hmd/Pos", "/VMC/Ext/Con/Pos", "/VMC/Ext/Tra/Pos",
                       "/VMC/Ext/Hmd/Pos/Local", "/VMC/Ext/Con/Pos/Local", "/VMC/Ext/Tra/Pos/Local",
                       "/VMC/Ext/Con", "/VMC/Ext/Key", "/VMC/Ext/Midi/Note", "/VMC/Ext/Midi/CC/Val",
@@ -280,6 +284,13 @@ class VmcParser:
         self._noticed: set[str] = set()
         self._on_notice = on_notice or (lambda text: None)
         self.unknown_bone_names: list[str] = []
+        # blend shapes in the stream (a performer's face beside the body, for `winded live --layer`):
+        # values persist like the pose; a face is complete at /VMC/Ext/Blend/Apply
+        self._blend_vals = np.zeros(52)
+        self._blend_seen = False
+        self.face: np.ndarray | None = None
+        """The latest complete face (52,) in ARKIT_NAMES order, or None."""
+        self.face_recv_s: float | None = None
 
     def _notice(self, key: str, text: str) -> None:
         if key not in self._noticed and len(self._noticed) < 1000:  # bounded
@@ -325,6 +336,13 @@ class VmcParser:
                     self._seen_time = True
                 else:
                     st.bad("/VMC/Ext/T: expected f time")
+            elif addr == _BLEND_VAL:
+                self._blend_value(args)
+            elif addr == _BLEND_APPLY:
+                if self._blend_seen:
+                    self.face = self._blend_vals.copy()
+                    self.face_recv_s = t_recv_s
+                    st.blend_frames += 1
             elif addr in _IGNORED:
                 pass
             else:
@@ -338,6 +356,19 @@ class VmcParser:
         return PoseFrame(np.array(self._pos), np.array(self._rot), np.array(self._present),
                          np.array(self._root_pos), np.array(self._root_rot),
                          self._t_sender if had_time else None, t_recv_s)
+
+    def _blend_value(self, args) -> None:
+        from winded.retarget import ARKIT_INDEX, canonical_arkit_name
+
+        if len(args) < 2 or type(args[0]) is not str or type(args[1]) is not float or not math.isfinite(args[1]):
+            self.stats.bad("/VMC/Ext/Blend/Val: expected s name, f value")
+            return
+        name = canonical_arkit_name(args[0])  # JawOpen, jawOpen, jaw_open: any ARKit spelling
+        if name is None:
+            self._notice("blend:" + args[0][:80], f"ignoring blend shape {args[0][:80]!r} (not an ARKit name)")
+            return
+        self._blend_vals[ARKIT_INDEX[name]] = min(max(args[1], 0.0), 1.0)
+        self._blend_seen = True
 
     def _pose_values(self, args, what: str):
         """(x, y, z, qx, qy, qz, qw) in winded space from [name, 7 floats], or None (counted)."""
