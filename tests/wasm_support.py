@@ -56,16 +56,12 @@ def built_wasm() -> Path:
 
 def world_clip(path, n_frames=None):
     """(Unity bone names, world positions F x B x 3) of a clip's humanoid bones: what a host
-    hands the library in world mode (winded.native.write_poses's selection)."""
-    from winded.humanoid import map_humanoid
-    from winded.live.vmc import UNITY_BONES, canonical_to_unity
+    hands the library in world mode."""
     from winded.motion import load_bvh
 
     m = load_bvh(path)
-    by = {canonical_to_unity(c): j for c, j in map_humanoid(m.skeleton, source=m.source).index.items()}
-    names = [b for b in UNITY_BONES if b in by]
-    pos = m.positions_m[:n_frames, [by[b] for b in names]]
-    return names, pos
+    names, joints = native.humanoid_columns(m)
+    return names, m.positions_m[:n_frames, joints]
 
 
 def option_values(character, *, gap_s: float = 0.5) -> list[float]:

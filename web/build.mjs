@@ -34,6 +34,15 @@ for (const [src, dst] of copies) {
   mkdirSync(dirname(join(vendor, dst)), { recursive: true });
   cpSync(s, join(vendor, dst), { recursive: true });
 }
+// libwinded as WebAssembly (runtime/wasm/build.sh) for the page's "compute: in page" mode;
+// without it the page computes on the server only (and says so when asked to compute itself)
+const wasmDir = join(here, "..", "runtime", "wasm");
+if (existsSync(join(wasmDir, "winded-runtime.wasm"))) {
+  mkdirSync(join(vendor, "winded"), { recursive: true });
+  for (const f of ["winded-runtime.mjs", "winded-runtime.wasm"]) cpSync(join(wasmDir, f), join(vendor, "winded", f));
+} else {
+  console.log("build: runtime/wasm/winded-runtime.wasm is not built (runtime/wasm/build.sh): no in-page runtime");
+}
 // page sources: replace the previous copies (but never touch vendor/)
 const srcDir = join(here, "src");
 if (existsSync(srcDir)) {

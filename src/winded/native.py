@@ -511,17 +511,36 @@ class NativeHeart(_Handle):
         return self.frame
 
 
-def write_poses(motion, path) -> int:
-    """The humanoid bones of a Motion as the text poses the C example reads
-    (runtime/examples/bvh_character.c): `winded-poses 1 B F FPS`, the B Unity bone names,
-    then per frame B world positions (x y z, m) and B world rotations (x y z w).  Returns B."""
-    from winded.export.atomic import atomic_write_text
+def humanoid_columns(motion) -> tuple[list[str], np.ndarray]:
+    """(Unity bone names in the library's order, the Motion's joint index of each): the
+    humanoid bones a host hands the library in world mode."""
     from winded.humanoid import map_humanoid
     from winded.live.vmc import UNITY_BONES, canonical_to_unity
 
     by = {canonical_to_unity(c): j for c, j in map_humanoid(motion.skeleton, source=motion.source).index.items()}
     names = [b for b in UNITY_BONES if b in by]
-    joints = np.array([by[b] for b in names])
+    return names, np.array([by[b] for b in names])
+
+
+def option_dict(character, *, gap_s: float = 0.5) -> dict:
+    """The library's options of a Character by winded_options' names (the JavaScript API's
+    `options`, runtime/wasm/winded-runtime.mjs); None where the library takes its default."""
+    o = options_for(character, gap_s=gap_s)
+    out = {}
+    for name, _ in Options._fields_:
+        v = getattr(o, name)
+        v = list(v) if name == "expressiveness" else v
+        out[name] = None if isinstance(v, float) and math.isnan(v) else v
+    return out
+
+
+def write_poses(motion, path) -> int:
+    """The humanoid bones of a Motion as the text poses the C example reads
+    (runtime/examples/bvh_character.c): `winded-poses 1 B F FPS`, the B Unity bone names,
+    then per frame B world positions (x y z, m) and B world rotations (x y z w).  Returns B."""
+    from winded.export.atomic import atomic_write_text
+
+    names, joints = humanoid_columns(motion)
     pos = motion.positions_m[:, joints].reshape(motion.n_frames, -1)
     rot = motion.rotations_xyzw[:, joints].reshape(motion.n_frames, -1)
     rows = np.concatenate([pos, rot], axis=1)

@@ -3,6 +3,10 @@
 // components plotted under them and controls that recompute the character on the server.
 // Live mode (?live=ws://..., `winded preview --live`): the same views fed by a running
 // `winded live --out ws://...` (see the "live mode" section below).
+// Compute "in page" (?compute=page or the selector): the page's own copy of libwinded
+// (WebAssembly, runtime/wasm) computes the face from the clip's poses (GET /api/poses) or
+// from the live feed's joints, instead of showing the server's curves (the "in-page runtime"
+// section below).
 //
 // Rendering choices, measured in this machine's headless Chromium (SwiftShader, no GPU):
 // * one WebGL canvas, two viewports (scissor): one context, one frame pipeline;
@@ -750,6 +754,8 @@ $('export').addEventListener('click', () => {
 
 async function applySession(s) {
   const first = !state.session;
+  inpage.server = s;
+  if (inpage.on) s = await pageSession(s);  // the character changed: new options, same poses
   state.session = s;
   if (!state.body || state.body.key !== s.doc.body_key) await fetchBody(s.doc.body_key);
   $('status').dataset.generation = String(s.generation);
@@ -759,6 +765,152 @@ async function applySession(s) {
   $('clip-name').textContent = s.doc.clips.map((c) => c.name).join(' → ');
   $('summary').textContent = `${s.duration.toFixed(1)} s · ` + summaryText(s.doc.summary);
 }
+
+// ------------------------------------------------------------------ in-page runtime
+//
+// "compute: in page": libwinded compiled to WebAssembly (vendor/winded/winded-runtime.mjs,
+// copied there by web/build.mjs when runtime/wasm/build.sh has built it) runs the live
+// pipeline in the page.  Session mode: GET /api/poses gives the session as a pose stream
+// (per session frame a clip pose or a rest) and the character's options; the page pushes the
+// poses up to the playhead as it plays (a seek backwards starts the character again from the
+// first frame: the pipeline is causal) and plots and shows what it computed, no server work
+// per frame.  These are the live pipeline's curves (winded live's; tests hold them to the
+// Python StreamingPipeline within 1e-6), not the offline session's zero-phase ones.  Live
+// mode: each feed frame's joints (joints_m, world positions) go to an in-page character
+// (world mode, swing from positions) and the face, HR and curves shown are the page's.
+
+const inpage = { on: params.get('compute') === 'page', rt: null, ch: null, S: null, k: 0, server: null, lastPlot: 0,
+  live: null, liveErrors: 0, liveOut: [] };
+const PAGE_SERIES = { power_w_per_kg: 'power_w_per_kg', hr_bpm: 'hr_bpm', nhr: 'nhr',
+  respiration_rate_bpm: 'respiration_rate_bpm', epoc_ml_kg: 'epoc_ml_kg' };
+const COMPONENT_KEYS = ['mouth_stretch', 'mouth_open', 'eye_squint', 'brows'];
+
+function decodeAny(a) {
+  if (!a.dtype || a.dtype === '<f4') return decode(a);
+  const bin = atob(a.b64), bytes = new Uint8Array(bin.length);
+  for (let i = 0; i < bin.length; i++) bytes[i] = bin.charCodeAt(i);
+  return new Float64Array(bytes.buffer);
+}
+
+async function pageRuntime() {
+  if (!inpage.rt) {
+    let mod;
+    try { mod = await import('./vendor/winded/winded-runtime.mjs'); } catch {
+      throw new Error('the in-page runtime is not built: run runtime/wasm/build.sh, then npm --prefix web run build (install.sh does both when clang, lld and wasi-libc are there)');
+    }
+    inpage.rt = await mod.load();
+  }
+  return inpage.rt;
+}
+
+// a session object like ingest()'s, filled by the page's runtime as it computes
+async function pageSession(server) {
+  const rt = await pageRuntime();
+  const doc = await (await fetch(api('poses'))).json();
+  const t = decodeAny(doc.t_s), N = t.length, B = doc.bones.length;
+  inpage.S = { doc, t, poseOf: decodeAny(doc.pose_of), pos: decodeAny(doc.positions), rot: decodeAny(doc.rotations), B, N };
+  const s = {
+    doc: server.doc, generation: server.generation, duration: server.duration, character: server.character,
+    pageFps: doc.fps, time: Float32Array.from(t), F: N, arkitNames: rt.arkitNames, K: rt.arkitNames.length,
+    arkit: new Float32Array(N * rt.arkitNames.length), series: {}, computed: 0, inPage: true,
+    // the exact (float64) outputs, for tests and tools
+    exact: { arkit: new Float64Array(N * rt.arkitNames.length), components: new Float64Array(N * 4) },
+  };
+  for (const [key, ser] of Object.entries(server.series)) s.series[key] = { ...ser, data: new Float32Array(N) };
+  for (const key of Object.keys(PAGE_SERIES)) s.exact[key] = new Float64Array(N);
+  pageRestart();
+  return s;
+}
+
+function pageRestart() {
+  const S = inpage.S;
+  inpage.ch?.destroy();
+  const p0 = S.poseOf.findIndex((p) => p >= 0);
+  inpage.ch = inpage.rt.createCharacter({ bones: S.doc.bones, rest: S.pos.subarray(3 * S.B * S.poseOf[p0], 3 * S.B * (S.poseOf[p0] + 1)),
+    mode: 'world', options: S.doc.options });
+  inpage.k = 0;
+  inpage.pushed = false;
+}
+
+function pageStep(i) {
+  const S = inpage.S, s = state.session, p = S.poseOf[i], t = S.t[i], B = S.B;
+  if (p < 0 && !inpage.pushed) return;  // nothing to rest from yet
+  const f = p < 0 ? inpage.ch.idle(t)
+    : inpage.ch.pushWorld(S.pos.subarray(3 * B * p, 3 * B * (p + 1)), S.rot.subarray(4 * B * p, 4 * B * (p + 1)), t);
+  inpage.pushed = true;
+  s.arkit.set(f.arkit, i * s.K);
+  s.exact.arkit.set(f.arkit, i * s.K);
+  s.exact.components.set(f.componentValues, 4 * i);
+  for (const key of Object.keys(PAGE_SERIES)) { s.exact[key][i] = f[key]; if (s.series[key]) s.series[key].data[i] = f[key]; }
+  COMPONENT_KEYS.forEach((c, j) => { if (s.series[c]) s.series[c].data[i] = f.componentValues[j]; });
+  s.computed = Math.max(s.computed, i + 1);
+}
+
+// compute the stream through time t (and one frame more: the face interpolates towards it)
+function pageAdvance(t) {
+  const s = state.session, S = inpage.S;
+  if (!s || !s.inPage || !S) return;
+  const target = Math.min(S.N, Math.floor(t * s.pageFps + 1e-6) + 2);
+  if (target < inpage.k - 2) pageRestart();  // a seek backwards (or the loop): the pipeline is causal
+  while (inpage.k < target) pageStep(inpage.k++);
+}
+
+async function setCompute(mode) {
+  const sel = $('compute');
+  try {
+    if (mode === 'page') {
+      inpage.on = true;
+      state.session = await pageSession(inpage.server);
+      pageAdvance(state.t);
+    } else {
+      inpage.on = false;
+      inpage.ch?.destroy(); inpage.ch = null; inpage.S = null;
+      inpage.live?.ch?.destroy(); inpage.live = null;
+      state.session = inpage.server;
+    }
+    if (state.mode !== 'live') { updatePlotData(); mapFaceColumns(); }
+    message(inpage.on ? `computing in the page (libwinded ${inpage.rt.version}, WebAssembly): the live pipeline from the clip's poses` : '');
+  } catch (err) {
+    inpage.on = false;
+    state.session = inpage.server;
+    message(String(err.message || err), true);
+  }
+  sel.value = inpage.on ? 'page' : 'server';
+  document.body.dataset.compute = inpage.on ? 'page' : 'server';
+  lastDrawn = '';
+}
+
+// live mode, in page: the feed frame's joints through the page's own character
+function pageLive(m) {
+  const rt = inpage.rt;
+  if (!rt) return m;
+  let L = inpage.live;
+  const joints = Array.isArray(m.joints_m) ? m.joints_m : null;
+  const bones = m.skeleton && Array.isArray(m.skeleton.bones) ? m.skeleton.bones : (L && L.bones);
+  try {
+    if (joints && bones && (!L || L.bones.join() !== bones.join() || m.t_s <= L.t)) {
+      L?.ch?.destroy();  // first frame, another skeleton or a restarted feed: a new character
+      const options = inpage.S ? inpage.S.doc.options : {};
+      L = inpage.live = { bones, t: -Infinity, ch: rt.createCharacter({ bones, rest: joints, mode: 'world', options }) };
+    }
+    if (!L) return m;
+    const f = joints ? L.ch.pushWorld(joints, null, m.t_s) : L.ch.idle(m.t_s);
+    L.t = m.t_s;
+    const out = { ...m, server: { arkit: m.arkit, hr_bpm: m.hr_bpm, nhr: m.nhr, components: m.components },
+      arkit: f.weights(), components: f.components, hr_bpm: f.hr_bpm, nhr: f.nhr, power_w_per_kg: f.power_w_per_kg,
+      respiration_rate_bpm: f.respiration_rate_bpm, epoc_ml_kg: f.epoc_ml_kg, fatigue: f.fatigue, at_rest: f.at_rest };
+    inpage.liveOut.push({ t_s: m.t_s, pose: !!joints, arkit: Array.from(f.arkit), components: Array.from(f.componentValues),
+      hr_bpm: f.hr_bpm, nhr: f.nhr, power_w_per_kg: f.power_w_per_kg });
+    if (inpage.liveOut.length > 20000) inpage.liveOut.splice(0, 10000);
+    return out;
+  } catch (err) {
+    inpage.liveErrors++;
+    if (inpage.liveErrors === 1) message(`in-page runtime: ${err.message} (showing the feed's values)`, true);
+    return m;
+  }
+}
+
+$('compute').addEventListener('change', (e) => setCompute(e.target.value));
 
 // ------------------------------------------------------------------ live mode
 //
@@ -903,6 +1055,7 @@ function onLiveMessage(text) {
   let m;
   try { m = JSON.parse(text); } catch { live.malformed++; return; }
   if (!m || m.type !== 'frame' || typeof m.t_s !== 'number' || !m.arkit || !m.components) { live.malformed++; return; }
+  if (inpage.on) m = pageLive(m);
   const now = performance.now();
   live.frames++;
   live.framesThisConnection++;
@@ -1079,6 +1232,10 @@ function frame(now) {
     }
   }
   const isLive = state.mode === 'live';
+  if (!isLive && s.inPage) {
+    pageAdvance(state.t);
+    if (now - inpage.lastPlot >= 500) { inpage.lastPlot = now; updatePlotData(); }
+  }
   const p0 = performance.now();
   let bodyShown = true;
   if (isLive) bodyShown = updateLiveBody();
@@ -1165,6 +1322,7 @@ async function start() {
     layout();
     new ResizeObserver(layout).observe($('views'));
     setPlaying(state.playing);
+    if (inpage.on) await setCompute('page');
     setStatus('ok', `ready (pipeline ${(doc.timing.compute_s * 1000).toFixed(0)} ms)`);
     // live mode only for an address the user gave: ?live=ws://... or `winded preview --live`
     const liveUrl = params.has('live') ? params.get('live') : status.live;
@@ -1191,7 +1349,18 @@ window.winded = {
     get joints() { return live.joints; }, xRange() { const x = plots[0] && plots[0].u.scales.x; return x ? [x.min, x.max] : null; }, get bodyShown() { return !$('body-note').hidden ? false : !!(live.skeleton && live.joints); },
     start: startLive, stop: () => stopLive(true),
   },
-  setTime, setPlaying,
+  setTime, setPlaying, setCompute,
+  inPage: {
+    get on() { return inpage.on; }, get computed() { return state.session && state.session.inPage ? state.session.computed : 0; },
+    get version() { return inpage.rt && inpage.rt.version; }, get liveErrors() { return inpage.liveErrors; },
+    liveOut(from = 0) { return inpage.liveOut.slice(from); },
+    exact(key, i0, i1) {
+      const s = state.session; if (!s || !s.inPage) return null;
+      const a = s.exact[key], w = key === 'arkit' ? s.K : key === 'components' ? 4 : 1;
+      return Array.from(a.subarray(i0 * w, i1 * w));
+    },
+    get arkitNames() { return inpage.rt && inpage.rt.arkitNames; },
+  },
   headWeights() { return face.mesh ? Object.fromEntries(face.targetNames.map((n, k) => [n, face.mesh.morphTargetInfluences[k]])) : null; },
   plotSeries(key) { const s = state.session; return s && s.series[key] ? Array.from(s.series[key].data) : null; },
   plottedTime() { return plots[0] ? Array.from(plots[0].u.data[0]) : null; },

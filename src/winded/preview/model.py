@@ -50,15 +50,19 @@ SERIES = (
 )
 
 
-def b64_array(a) -> dict:
-    """{"b64": base64 of float32 little-endian bytes, "shape": [...]} of an array."""
-    a = np.ascontiguousarray(np.asarray(a, dtype="<f4"))
-    return {"b64": base64.b64encode(a.tobytes()).decode("ascii"), "shape": list(a.shape)}
+def b64_array(a, dtype: str = "<f4") -> dict:
+    """{"b64": base64 of float32 (or `dtype`) little-endian bytes, "shape": [...]} of an array;
+    "dtype" is added when it is not float32."""
+    a = np.ascontiguousarray(np.asarray(a, dtype=dtype))
+    d = {"b64": base64.b64encode(a.tobytes()).decode("ascii"), "shape": list(a.shape)}
+    if dtype != "<f4":
+        d["dtype"] = dtype
+    return d
 
 
 def decode_b64_array(d: dict) -> np.ndarray:
     """Inverse of `b64_array` (for tests and tools)."""
-    return np.frombuffer(base64.b64decode(d["b64"]), dtype="<f4").reshape(d["shape"])
+    return np.frombuffer(base64.b64decode(d["b64"]), dtype=d.get("dtype", "<f4")).reshape(d["shape"])
 
 
 def body_key(session) -> str:
@@ -201,6 +205,43 @@ class PreviewModel:
                 "positions": b64_array(pos),
             })
         doc = {"body_key": body_key(session), "clips": out}
+        return json.dumps(doc, separators=(",", ":"), allow_nan=False).encode("utf-8")
+
+    @staticmethod
+    def poses(session, character: Character) -> bytes:
+        """GET /api/poses: the session as the pose stream the page's own runtime computes from
+        (runtime/wasm, the page's "compute: in page" mode): per session frame its time and either
+        a pose (the humanoid bones' world positions and rotations of the clip frame playing
+        then, looped as the session loops it) or nothing (a rest: the runtime's idle step), and
+        the library's options of the character.  The clips are already height-scaled, so the
+        options say height_given 0 (no second rescale in the page)."""
+        from dataclasses import replace
+
+        from winded.native import humanoid_columns, option_dict
+
+        t = np.asarray(session.time_s, dtype=np.float64)
+        pose_of = np.full(len(t), -1, dtype=np.int64)  # row of the stream's poses, -1 = idle
+        positions, rotations, bones, n = [], [], None, 0
+        for pl in session.placements:
+            m = pl.motion
+            names, joints = humanoid_columns(m)
+            if bones is None:
+                bones = names
+            elif names != bones:
+                raise ParameterError(f"clip {pl.name}: its humanoid bones differ from the first clip's; "
+                                     "the page's runtime takes one skeleton per session")
+            sel = np.flatnonzero((t >= pl.start_s) & (t < pl.end_s))
+            k = np.minimum(np.rint(np.mod(t[sel] - pl.start_s, pl.clip_duration_s) / m.dt_s).astype(int), m.n_frames - 1)
+            positions.append(m.positions_m[k][:, joints])
+            rotations.append(m.rotations_xyzw[k][:, joints])
+            pose_of[sel] = n + np.arange(len(sel))
+            n += len(sel)
+        doc = {
+            "bones": bones, "mode": "world", "fps": float(1.0 / (session.dt_s or 1.0)),
+            "options": option_dict(replace(character, height_given=False)),
+            "t_s": b64_array(t, dtype="<f8"), "pose_of": b64_array(pose_of, dtype="<f8"),
+            "positions": b64_array(np.concatenate(positions)), "rotations": b64_array(np.concatenate(rotations)),
+        }
         return json.dumps(doc, separators=(",", ":"), allow_nan=False).encode("utf-8")
 
     # ------------------------------------------------------------------ files

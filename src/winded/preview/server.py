@@ -6,6 +6,8 @@ Routes (docs/preview.md has the details):
     GET  /api/session           the current result: curves, ARKit weights, body, summary (JSON)
     GET  /api/body              the skeleton and its joint positions for the body view (JSON)
     GET  /api/head.glb          the head with its morph targets
+    GET  /api/poses             the session as a pose stream + the character's runtime options,
+                                for the page's own runtime (WebAssembly; model.PreviewModel.poses)
     POST /api/character         recompute for new character values (JSON object of flat keys)
     GET  /api/character.toml    the current character as a file `winded animate --character` reads
     GET  /api/character.json    the same, JSON
@@ -303,6 +305,12 @@ def _make_handler(app: PreviewServer):
                 session = app.current.session
             self._send(200, app.model.body_payload(session), "application/json")
 
+        def _GET_poses(self, url):
+            self._no_query(url)
+            with app._lock:
+                cur = app.current
+            self._send(200, app.model.poses(cur.session, cur.character), "application/json")
+
         def _GET_head(self, url):
             self._no_query(url)
             self._send(200, app.model.head_glb(), "model/gltf-binary")
@@ -391,6 +399,7 @@ def _make_handler(app: PreviewServer):
 _ROUTES = {
     "/api/session": "session",
     "/api/body": "body",
+    "/api/poses": "poses",
     "/api/head.glb": "head",
     "/api/status": "status",
     "/api/export": "export",
