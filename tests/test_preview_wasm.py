@@ -4,7 +4,9 @@ CMU clip (looped, then a rest).  The page takes the session's poses (GET /api/po
 computes HR, NHR, power, components and the 52 ARKit weights as it plays, with no request to
 the server per frame; they equal the Python live pipeline (StreamingPipeline) on the same
 stream within 1e-6, and the head shows them.  In live mode the page runs the WebSocket feed's
-joints through its own character: equal to StreamingPipeline on the same joints."""
+joints through its own character: equal to StreamingPipeline on the same joints.  And the
+three.js example (runtime/wasm/examples/three_face.html, served by the preview): the head
+animated from a shared BVH clip in real time, weights equal to the reference."""
 from __future__ import annotations
 
 import json
@@ -17,9 +19,10 @@ import pytest
 
 from conftest import MOCAP
 from test_preview_browser import CHROMIUM_ARGS
-from wasm_support import built_wasm, wasm_tools
+from wasm_support import WASM_DIR, built_wasm, wasm_tools
 
 CLIP = MOCAP / "cmu_max" / "131_03.bvh"  # hops, 9.2 s at 120 fps
+EXAMPLE_CLIP = MOCAP / "cmu_mb" / "13_29.bvh"  # jumping jacks, MotionBuilder names, CMU units
 LONG_MS = 120_000  # deadline of a wait for the page: generous, the machine may be busy
 TOL = 1e-6
 
@@ -35,6 +38,8 @@ def static_dir(tmp_path_factory):
     (d / "vendor" / "winded").mkdir(parents=True, exist_ok=True)
     for f in ("winded-runtime.mjs", "winded-runtime.wasm"):
         shutil.copy2(built_wasm() / f, d / "vendor" / "winded" / f)
+    shutil.copytree(WASM_DIR / "examples", d / "examples", dirs_exist_ok=True)  # this checkout's example
+    shutil.copy2(EXAMPLE_CLIP, d / "clip.bvh")  # read from the shared data at run time
     return d
 
 
@@ -111,6 +116,16 @@ def _open(browser, url):
     pg.on("request", lambda r: pg.api_requests.append(r.url) if "/api/" in r.url else None)
     pg.goto(url)
     pg.wait_for_selector("body[data-ready='1']", timeout=LONG_MS)
+    return pg
+
+
+def _open_example(browser, url):
+    pg = browser.new_page(viewport={"width": 960, "height": 600})
+    pg.console_errors = []
+    pg.on("console", lambda m: pg.console_errors.append(f"{m.type}: {m.text}")
+          if m.type == "error" or (m.type == "warning" and "GL Driver Message" not in m.text) else None)
+    pg.on("pageerror", lambda e: pg.console_errors.append(f"pageerror: {e}"))
+    pg.goto(url)
     return pg
 
 
@@ -220,5 +235,49 @@ def test_live_view_computes_the_feed_joints_in_the_page(server, browser, feed):
     # the head shows the page's weights (the feed's are all 0)
     pg.wait_for_function("Object.values(window.winded.headWeights()).some((v) => v > 1e-3)", timeout=LONG_MS)
     print(f"\nlive in page: {n} feed frames, largest difference {worst:.3g}")
+    assert pg.console_errors == []
+    pg.close()
+
+
+def test_three_example_animates_the_head_from_a_bvh_clip(server, browser):
+    from winded.live.engine import StreamingPipeline
+    from winded.character import Character
+    from winded.motion import load_bvh
+    from winded.physiology.person import Person
+
+    pg = _open_example(browser, server.url + "examples/three_face.html?bvh=../clip.bvh")
+    pg.wait_for_function("window.example.ready && window.example.frames >= 120 || window.example.error", timeout=LONG_MS)
+    ex = pg.evaluate("({error: window.example.error, bones: window.example.bones, joints: window.example.bvhJoints, "
+                     "unit: window.example.unit_m, log: window.example.log.slice(0, 120), frames: window.example.frames})")
+    assert ex["error"] is None and len(ex["bones"]) >= 15
+    # frames advance in real time
+    pg.wait_for_function(f"window.example.frames > {ex['frames'] + 30}", timeout=LONG_MS)
+    # the poses are the clip's: the same joints' distances as winded's BVH reader gives (metres)
+    m = load_bvh(EXAMPLE_CLIP)
+    cols = [m.skeleton.names.index(j) for j in ex["joints"]]
+    P_py = m.positions_m[0][cols]
+    P_js = np.array(ex["log"][0]["pos"]).reshape(-1, 3)
+    dist = lambda P: np.linalg.norm(P[:, None] - P[None], axis=2)  # noqa: E731
+    assert np.max(np.abs(dist(P_js) - dist(P_py))) < 1e-3, f"unit {ex['unit']}"
+    # the weights: the Python live pipeline on the poses the page pushed
+    ch = Character(person=Person(age_years=30, training_level=4), seed=1)
+    log = ex["log"]
+    B = len(ex["bones"])
+    py = StreamingPipeline.from_first_frame(ch, _pose_frame(ex["bones"], np.array(log[0]["pos"]).reshape(B, 3)))
+    worst = 0.0
+    for k, e in enumerate(log):
+        f = py.push(_pose_frame(ex["bones"], np.array(e["pos"]).reshape(B, 3)), e["t_s"])
+        if k % 10 == 0 or k == len(log) - 1:  # sampled times
+            d = max(float(np.max(np.abs(np.array(e["arkit"]) - f.arkit))), abs(e["hr_bpm"] - f.hr_bpm))
+            assert d <= TOL, f"example frame {k} at {e['t_s']:.3f} s differs by {d:.3g}"
+            worst = max(worst, d)
+    assert max(max(e["arkit"]) for e in log) > 0.01  # the face moves
+    # the head's morph influences are the last frame's weights, target by target
+    n_cols, off = pg.evaluate("""() => { const e = window.example, w = e.head.morphTargetInfluences;
+        return [e.columns.length, Math.max(...e.columns.map(([k, i]) => Math.abs(w[k] - e.last.arkit[i])))]; }""")
+    assert n_cols >= 20 and off == 0.0  # the procedural head has 23 ARKit targets
+    fps = pg.evaluate("window.example.fps")
+    print(f"\nthree.js example: {len(ex['bones'])} bones, unit {ex['unit']:.4g} m, {fps:.0f} fps in headless Chromium; "
+          f"largest difference {worst:.3g}")
     assert pg.console_errors == []
     pg.close()

@@ -20,6 +20,8 @@ const copies = [
   ["three/examples/jsm/utils/BufferGeometryUtils.js", "three/examples/jsm/utils/BufferGeometryUtils.js"],
   ["three/examples/jsm/utils/SkeletonUtils.js", "three/examples/jsm/utils/SkeletonUtils.js"],
   ["three/examples/jsm/controls/OrbitControls.js", "three/examples/jsm/controls/OrbitControls.js"],
+  // runtime/wasm/examples/three_face.mjs (a BVH clip in three.js)
+  ["three/examples/jsm/loaders/BVHLoader.js", "three/examples/jsm/loaders/BVHLoader.js"],
   ["three/LICENSE", "three/LICENSE"],
   // the page simplifies the head's index buffer for display (vertices and morph targets kept)
   ["meshoptimizer/meshopt_simplifier.js", "meshoptimizer/meshopt_simplifier.js"],
@@ -51,4 +53,7 @@ if (existsSync(srcDir)) {
   }
   cpSync(srcDir, out, { recursive: true });
 }
+// the three.js example (served by winded preview at /examples/three_face.html)
+const examples = join(wasmDir, "examples");
+if (existsSync(examples)) cpSync(examples, join(out, "examples"), { recursive: true });
 console.log(`build: vendor scripts and page sources copied to ${out}`);

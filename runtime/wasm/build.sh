@@ -6,10 +6,10 @@
 #
 #   runtime/wasm/build.sh [OUT_DIR]
 #
-# Flags (docs/runtime.md, "WebAssembly"): -O2 (measured against -O3 and -Oz by bench/wasm_browser.py),
+# Flags (docs/runtime.md, "JavaScript"): -O2 (WASM_OPT=-O3 / -Oz to compare: bench/wasm_browser.py --opts),
 # -ffp-contract=off as the native build (no fused multiply-adds: the Python reference's rounding),
 # a WASI "reactor" (no main; _initialize runs the C library's constructors), every WINDED_API
-# function exported, debug names stripped (118 kB -> see the size the script prints).
+# function exported, debug names stripped.
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 out_dir=${1:-$here}
@@ -20,7 +20,7 @@ sysroot=()
 mkdir -p "$out_dir"
 tmp="$out_dir/.winded-runtime.wasm.$$"
 trap 'rm -f "$tmp"' EXIT
-"$cc" --target=wasm32-wasi "${sysroot[@]}" -std=c11 -O2 -ffp-contract=off -Wall -Wextra \
+"$cc" --target=wasm32-wasi "${sysroot[@]}" -std=c11 "${WASM_OPT:--O2}" -ffp-contract=off -Wall -Wextra \
   -I"$here/../include" -mexec-model=reactor -Wl,--export-dynamic -Wl,--strip-all \
   -o "$tmp" "$here"/../src/*.c \
   "$here/wd_wasm.c"
