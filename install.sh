@@ -5,7 +5,8 @@
 #
 #   ./install.sh            winded and its dependencies in .venv
 #   ./install.sh --test     + pytest, Playwright, bvhio in .venv; Debian's chromium (apt) for the
-#                           browser tests; Blender as a Python module (bpy, about 1 GB) in its own
+#                           browser tests, Mono (mono-mcs, mono-runtime) for the Unity binding's;
+#                           Blender as a Python module (bpy, about 1 GB) in its own
 #                           environment under ${XDG_CACHE_HOME:-~/.cache}/winded/ (bpy pins
 #                           numpy < 2 and Python 3.11); tests find it there
 #   --bpy-dir DIR           put the Blender environment in DIR instead (e.g. --bpy-dir .venv-bpy
@@ -23,7 +24,7 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --test) test_deps=1 ;;
     --bpy-dir) [ $# -ge 2 ] || { echo "install: --bpy-dir needs a folder" >&2; exit 2; }; bpy_dir="$2"; shift ;;
-    -h|--help) sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "install: unknown option $1 (expected --test, --bpy-dir DIR)" >&2; exit 2 ;;
   esac
   shift
@@ -56,6 +57,8 @@ if [ "$test_deps" = 1 ]; then
      || ! ls /usr/lib/llvm-*/lib/clang/*/lib/linux/libclang_rt.fuzzer-*.a >/dev/null 2>&1; then
     apt_packages+=(clang libclang-rt-dev valgrind cmake)
   fi
+  # the Unity package's C# binding, compiled and run against libwinded (tests/test_unity_binding.py)
+  command -v mcs >/dev/null 2>&1 && command -v mono >/dev/null 2>&1 || apt_packages+=(mono-mcs mono-runtime)
   # the shared libraries bpy's module links (X11 and GL client libraries, no display needed),
   # and libatomic1 for the node binary in Playwright's driver (not in a minimal Debian 12)
   if command -v dpkg-query >/dev/null 2>&1; then
@@ -117,6 +120,8 @@ if command -v cmake >/dev/null 2>&1 && { command -v cc >/dev/null 2>&1 || comman
   say "native runtime (runtime/ -> runtime/build/libwinded.so)"
   cmake -S runtime -B runtime/build -DCMAKE_BUILD_TYPE=Release >/dev/null
   cmake --build runtime/build -j2 >/dev/null
+  # the same library as the Unity package's Linux plugin (engines/unity/Plugins/, docs/runtime.md)
+  if [ "$(uname -s)" = Linux ]; then engines/unity/build-plugin.sh --build-dir runtime/build >/dev/null; fi
 else
   say "no C compiler or CMake: the native runtime (libwinded) is not built; winded runs on Python alone"
 fi

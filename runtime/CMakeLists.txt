@@ -12,7 +12,15 @@ option(WINDED_FUZZ "Build the libFuzzer harness (clang)" OFF)
 
 # -ffp-contract=off: no fused multiply-adds, so results match the Python reference (numpy does
 # not fuse) on every architecture
-set(WINDED_FLAGS -Wall -Wextra -ffp-contract=off -fvisibility=hidden)
+if(MSVC)
+  # MSVC (the Unity plugin on Windows, engines/unity/README.md): /fp:precise does not contract
+  # into fused multiply-adds (Visual Studio 2022); the C runtime has the math functions (no libm)
+  set(WINDED_FLAGS /W3 /fp:precise)
+  set(WINDED_LIBM)
+else()
+  set(WINDED_FLAGS -Wall -Wextra -ffp-contract=off -fvisibility=hidden)
+  set(WINDED_LIBM m)
+endif()
 if(WINDED_SANITIZE)
   list(APPEND WINDED_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
@@ -23,12 +31,12 @@ add_library(winded SHARED ${WINDED_SOURCES})
 target_include_directories(winded PUBLIC include)
 target_compile_options(winded PRIVATE ${WINDED_FLAGS})
 target_compile_definitions(winded PRIVATE WINDED_BUILD_SHARED)
-target_link_libraries(winded PRIVATE m)
+target_link_libraries(winded PRIVATE ${WINDED_LIBM})
 
 add_library(winded_static STATIC ${WINDED_SOURCES})
 target_include_directories(winded_static PUBLIC include)
 target_compile_options(winded_static PRIVATE ${WINDED_FLAGS})
-target_link_libraries(winded_static PUBLIC m)
+target_link_libraries(winded_static PUBLIC ${WINDED_LIBM})
 
 enable_testing()
 add_executable(test_winded tests/test_winded.c)
