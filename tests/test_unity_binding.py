@@ -111,8 +111,19 @@ def run_script(tmp_path: Path, lines: list[str]) -> list[list[str]]:
     return [ln.split(" ") for ln in out.read_text().splitlines()]
 
 
+def hx(v) -> str:
+    """A double as the hex of its bits, which the C# program reads exactly (its decimal parser is
+    not correctly rounded: 73 of 300,000 random values came back one ulp off)."""
+    return "h" + np.float64(v).view(np.uint64).item().to_bytes(8, "big").hex()
+
+
 def fmt(a) -> str:
-    return " ".join(repr(float(v)) if np.isfinite(v) else "nan" for v in np.ravel(a))
+    h = np.ascontiguousarray(np.ravel(np.asarray(a, float)), ">f8").tobytes().hex()
+    return " ".join("h" + h[i:i + 16] for i in range(0, len(h), 16))
+
+
+def num(tok: str) -> float:
+    return float(np.frombuffer(bytes.fromhex(tok[1:]), ">f8")[0]) if tok[0] == "h" else float(tok)
 
 
 def options_line(o: native.Options, tag="options") -> str:
@@ -120,9 +131,9 @@ def options_line(o: native.Options, tag="options") -> str:
     for name, _ in native.Options._fields_:
         v = getattr(o, name)
         if name == "expressiveness":
-            parts.append("expressiveness=" + ",".join(repr(float(x)) for x in v))
+            parts.append("expressiveness=" + ",".join(hx(x) for x in v))
         elif isinstance(v, float):
-            parts.append(f"{name}={'nan' if math.isnan(v) else repr(v)}")
+            parts.append(f"{name}={hx(v)}")
         else:
             parts.append(f"{name}={v}")
     return tag + " " + " ".join(parts)
@@ -135,7 +146,13 @@ def c_row(f: native.Frame) -> np.ndarray:
 
 
 def cs_rows(out, tag="frame") -> np.ndarray:
-    return np.array([[float(v) for v in row[1:]] for row in out if row[0] == tag])
+    rows = [row[1:] for row in out if row[0] == tag]
+    flat = [tok for row in rows for tok in row]
+    is_hex = np.array([tok[0] == "h" for tok in flat], bool)
+    vals = np.zeros(len(flat))
+    vals[is_hex] = np.frombuffer(bytes.fromhex("".join(tok[1:] for tok in flat if tok[0] == "h")), ">f8")
+    vals[~is_hex] = [float(tok) for tok in flat if tok[0] != "h"]
+    return vals.reshape(len(rows), -1)
 
 
 def worst(a: np.ndarray, b: np.ndarray) -> float:
@@ -339,33 +356,33 @@ def test_rig_in_unity_space_equals_c_and_python_frame_by_frame(tmp_path):
         if k == 400:
             for _ in range(20):
                 t += 1 / 30
-                lines.append(f"idle {t!r}")
+                lines.append(f"idle {hx(t)}")
                 py_out.append(py.idle(t))
                 nat.idle(t)
                 c_out.append(c_row(nat._frame))
             t += 1 / 30
         vals = np.concatenate([u_pos[f][order], u_rot[f][order]], axis=1)
-        lines.append(f"pose {t!r} {fmt(vals)}")
+        lines.append(f"pose {hx(t)} {fmt(vals)}")
         frame = pose_frame(names, pos[f], rot[f])
         py_out.append(py.push(frame, t))
         nat.push(frame, t)
         c_out.append(c_row(nat._frame))
         if k == 100:
-            lines.append(f"pose {t!r} {fmt(vals)}")  # the same time again: skipped
+            lines.append(f"pose {hx(t)} {fmt(vals)}")  # the same time again: skipped
         t += dt * (1.0 + 0.25 * rng.uniform(-1, 1))
     lines += ["joints", "info"]
     out = run_script(tmp_path, lines)
     assert sum(r[0] == "skipped" for r in out) == 1
     rows = cs_rows(out)
     d_c = worst(rows, np.array(c_out))
-    assert d_c <= TOL, f"C# vs C: {d_c:.3g}"
+    assert d_c == 0.0, f"C# vs C: {d_c:.3g}"  # the same library on the same bits: bit for bit
     compare_python(py_out, rows, "rig")
     joints = cs_rows(out, "joints")[0].reshape(-1, 3)
-    assert worst(joints, nat._joints()) <= TOL and worst(joints, py_out[-1].joints_m) <= TOL
+    assert worst(joints, nat._joints()) == 0.0 and worst(joints, py_out[-1].joints_m) <= TOL
     info = [r for r in out if r[0] == "info"][0]
     i = nat.info()
     assert (int(info[1]), int(info[7]), int(info[8]), int(info[9])) == (i["n_bones"], i["frames"], i["gaps"], i["rejected_frames"])
-    assert float(info[6]) == i["displaced_mass_kg"] and i["gaps"] >= 1 and i["rejected_frames"] == py.mechanics.rejected_frames
+    assert num(info[6]) == i["displaced_mass_kg"] and i["gaps"] >= 1 and i["rejected_frames"] == py.mechanics.rejected_frames
     # the face moved: the comparison is not one of zeros
     assert rows[:, 5:57].max() > 0.05 and rows[:, FRAME_FIELDS.index("hr_bpm")].max() > 90
 
@@ -385,14 +402,14 @@ def test_rig_120fps_paper_heart_height_rescale_and_run_time_changes(tmp_path):
     changes = {150: ("set_expressiveness 2 2 0.5 3", lambda: nat.set_expressiveness([2, 2, 0.5, 3])),
                250: ("set_loads 10 10 0", lambda: nat.set_loads(10, 10, 0)),
                350: ("set_measured_hr 150", lambda: nat.set_measured_hr(150.0)),
-               450: ("set_nhr_target 0.2 4", lambda: nat.set_nhr_target(0.2, 4.0)),
+               450: (f"set_nhr_target {hx(0.2)} 4", lambda: nat.set_nhr_target(0.2, 4.0)),
                550: ("set_measured_hr nan", lambda: nat.set_measured_hr(None))}
     for k in range(650):
         if k in changes:
             lines.append(changes[k][0])
             changes[k][1]()
         vals = np.concatenate([u_pos[k], u_rot[k]], axis=1)
-        lines.append(f"pose {k * dt!r} {fmt(vals)}")
+        lines.append(f"pose {hx(k * dt)} {fmt(vals)}")
         frame = pose_frame(names, pos[k], rot[k])
         if k < 150:
             py_out.append(py.push(frame, k * dt))
@@ -401,11 +418,11 @@ def test_rig_120fps_paper_heart_height_rescale_and_run_time_changes(tmp_path):
     lines.append("facs")
     out = run_script(tmp_path, lines)
     rows = cs_rows(out)
-    assert worst(rows, np.array(c_out)) <= TOL
+    assert worst(rows, np.array(c_out)) == 0.0
     compare_python(py_out, rows[:150], "rig 120 fps")
     hr = rows[:, FRAME_FIELDS.index("hr_bpm")]
     assert abs(hr[400] - 150.0) < 1e-9 and abs(hr[600] - 150.0) > 1.0  # measured, then the model again
-    assert worst(cs_rows(out, "facs")[0], np.array(list(nat.facs().values()))) <= TOL
+    assert worst(cs_rows(out, "facs")[0], np.array(list(nat.facs().values()))) == 0.0
 
 
 @pytest.mark.parametrize("kind", ["world-no-rotations-30fps", "local-120fps"])
@@ -437,16 +454,16 @@ def test_character_world_without_rotations_and_local_poses_equal_c_and_python(tm
     for k in range(220):
         f, t = frames[k % len(frames)], k * dt
         if py.mode == "local":
-            lines.append(f"local {t!r} -1 {fmt(f.local_positions_m[idx])} {fmt(f.local_rotations_xyzw[idx])} "
+            lines.append(f"local {hx(t)} -1 {fmt(f.local_positions_m[idx])} {fmt(f.local_rotations_xyzw[idx])} "
                          f"{fmt(f.root_position_m)} {fmt(f.root_rotation_xyzw)}")
         else:
-            lines.append(f"world {t!r} -1 {fmt(f.local_positions_m[idx])} -")
+            lines.append(f"world {hx(t)} -1 {fmt(f.local_positions_m[idx])} -")
         py_out.append(py.push(f, t))
         nat.push(f, t)
         c_out.append(c_row(nat._frame))
     out = run_script(tmp_path, lines)
     rows = cs_rows(out)
-    assert worst(rows, np.array(c_out)) <= TOL
+    assert worst(rows, np.array(c_out)) == 0.0
     compare_python(py_out, rows, kind)
     assert rows[:, FRAME_FIELDS.index("power_w_per_kg")].max() > 1.0
 
@@ -467,7 +484,7 @@ def test_crowd_equals_the_c_crowd_and_members_are_borrowed(tmp_path, lib):
         # each member a little apart in time along the clip, as a crowd would be
         p = np.ascontiguousarray(np.stack([pos[(k + 40 * m) % len(pos)] for m in range(3)]))
         r = np.ascontiguousarray(np.stack([rot[(k + 40 * m) % len(pos)] for m in range(3)]))
-        lines.append(f"crowd_world {k * dt!r} {fmt(p)} {fmt(r)}")
+        lines.append(f"crowd_world {hx(k * dt)} {fmt(p)} {fmt(r)}")
         assert lib.winded_crowd_push_world(h, p.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
                                            r.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), k * dt, frames) == 0
         c_out += [c_row(frames[m]) for m in range(3)]
@@ -475,24 +492,28 @@ def test_crowd_equals_the_c_crowd_and_members_are_borrowed(tmp_path, lib):
     out = run_script(tmp_path, lines)
     lib.winded_crowd_destroy(h)
     rows = cs_rows(out)
-    assert worst(rows, np.array(c_out)) <= TOL
+    assert worst(rows, np.array(c_out)) == 0.0
     hr = rows[:, FRAME_FIELDS.index("hr_bpm")].reshape(-1, 3)
     assert np.ptp(hr[-1]) > 1.0  # three different people
     member = [r for r in out if r[0] == "member"][0]
-    assert int(member[1]) == 240 and float(member[3]) > float(member[2])  # the 20 kg back load
+    assert int(member[1]) == 240 and num(member[3]) > num(member[2])  # the 20 kg back load
     assert ["member", "disposed"] in out
 
 
 def test_face_and_heart_stages_face_model_mapping_and_facs_equal_c(tmp_path, lib):
     """The stages alone on random inputs, the learned engine (predict and a face run), a custom
     mapping table and FACS, C# against the C library through ctypes."""
-    from test_face_model import small_model
+    from winded.expression.learned import COMPONENTS, ComponentSVR, FaceModel
 
     rng = np.random.default_rng(11)
     ch = character(seed=4)
     lines = [options_line(native.options_for(ch))]
     model_path = tmp_path / "face.wdface"
-    model = small_model()
+    # an RBF-SVR model of the trained layout with random support vectors: the file, the loader
+    # and the evaluation are what is compared (fitting one, test_face_model, takes ~10 s)
+    model = FaceModel(feature_mean=np.array([80.0, 300.0, 0.4, 5.0]), feature_scale=np.array([60.0, 250.0, 0.25, 4.0]),
+                      components={c: ComponentSVR(rng.normal(0, 1, (60, 4)), rng.normal(0, 0.05, 60), 0.1 * i, 0.3 + 0.1 * i,
+                                                  10.0, 0.01) for i, c in enumerate(COMPONENTS)})
     native.write_face_model(model, model_path)
     nm = native.NativeFaceModel(model_path.read_bytes())
     feats = np.column_stack([rng.uniform(0, 300, 40), rng.uniform(0, 900, 40), rng.uniform(0, 1, 40), rng.uniform(0, 20, 40)])
@@ -503,13 +524,13 @@ def test_face_and_heart_stages_face_model_mapping_and_facs_equal_c(tmp_path, lib
     for use_model in (False, True):
         face = native.NativeFace(ch, body_mass_kg=75.0, displaced_mass_kg=75.0, dt_nominal_s=1 / 30,
                                  face_model=nm if use_model else None)
-        lines.append("face_create 75 75 0.03333333333333333" + (" model" if use_model else ""))
+        lines.append(f"face_create 75 75 {hx(1 / 30)}" + (" model" if use_model else ""))
         for i in range(900):
             power = float(rng.choice([0.0, 150.0, 600.0])) * rng.uniform(0.5, 1.5)
             reg = rng.dirichlet(np.ones(4)) * power
             work, nhr, rr, epoc = power * 0.8, min(1.0, i / 600), 12 + 30 * min(1.0, i / 600), i / 90
             d = 1 / 30 * rng.uniform(0.7, 1.3)
-            lines.append(f"face_push {power!r} {fmt(reg)} {work!r} {nhr!r} {rr!r} {epoc!r} {d!r}")
+            lines.append(f"face_push {hx(power)} {fmt(reg)} {hx(work)} {hx(nhr)} {hx(rr)} {hx(epoc)} {hx(d)}")
             c_face.append(c_row(face.push(power, reg, work, nhr, rr, epoc, d)))
     heart = native.NativeHeart(ch)
     lines.append("heart_create")
@@ -518,11 +539,11 @@ def test_face_and_heart_stages_face_model_mapping_and_facs_equal_c(tmp_path, lib
         power, dt = float(rng.choice([0.0, 3.0, 12.0, 25.0])), float(rng.uniform(0.005, 2.0))
         obs, gain = (float(rng.uniform(0.2, 0.9)), math.nan) if 200 <= i < 300 else \
             (0.7, -math.expm1(-dt / 5.0)) if 300 <= i < 400 else (math.nan, math.nan)
-        lines.append(f"heart_step {power!r} {dt!r} {fmt([obs])} {fmt([gain])}")
+        lines.append(f"heart_step {hx(power)} {hx(dt)} {fmt([obs])} {fmt([gain])}")
         c_heart.append(c_row(heart.step(power, dt, obs, gain)))
     # a mapping table on the last heart frame (its components are the face's, zero here) and on a face frame
     src, tgt, w = [0, 1, 1, 3, 5, 6, 8], [0, 1, 2, 2, 3, 0, 1], [1.0, 0.7, 0.5, 1.0, 2.0, 0.6, 1.0]
-    lines.append("mapping 4 0.9 " + " ".join(f"{s}:{t}:{x!r}" for s, t, x in zip(src, tgt, w)))
+    lines.append(f"mapping 4 {hx(0.9)} " + " ".join(f"{s}:{t}:{hx(x)}" for s, t, x in zip(src, tgt, w)))
     mh = ctypes.c_void_p()
     P = ctypes.POINTER
     assert lib.winded_mapping_create(7, (ctypes.c_int * 7)(*src), (ctypes.c_int * 7)(*tgt), (ctypes.c_double * 7)(*w), 4, 0.9,
@@ -533,11 +554,11 @@ def test_face_and_heart_stages_face_model_mapping_and_facs_equal_c(tmp_path, lib
     lib.winded_mapping_destroy(mh)
     lines.append("dispose_all")
     out = run_script(tmp_path, lines)
-    assert worst(cs_rows(out, "predict"), predicted) <= TOL
+    assert worst(cs_rows(out, "predict"), predicted) == 0.0
     rows = cs_rows(out)
-    assert worst(rows[:1800], np.array(c_face)) <= TOL
-    assert worst(rows[1800:], np.array(c_heart)) <= TOL
-    assert worst(cs_rows(out, "mapped")[0], c_mapped) <= TOL
+    assert worst(rows[:1800], np.array(c_face)) == 0.0
+    assert worst(rows[1800:], np.array(c_heart)) == 0.0
+    assert worst(cs_rows(out, "mapped")[0], c_mapped) == 0.0
     fired = rows[:1800, FRAME_FIELDS.index("fired")]
     assert rows[:1800, 1:5].max() > 0.2 and out[-1] == ["disposed"]
     assert np.array_equal(fired, np.array(c_face)[:, FRAME_FIELDS.index("fired")])

@@ -96,8 +96,12 @@ static class WindedConformance
         string[] rigNames;
         WindedFrame last;
 
+        // numbers travel as the hex of their bits ("h3ff0000000000000"): Mono's double.Parse and
+        // ToString("R") are off by one ulp for about 1 value in 4,000 (measured), which the
+        // bit-for-bit comparison with the C library would see
         static double D(string s)
         {
+            if (s[0] == 'h') return BitConverter.Int64BitsToDouble(long.Parse(s.Substring(1), NumberStyles.HexNumber, Inv));
             if (s == "nan") return double.NaN;
             return double.Parse(s, NumberStyles.Float, Inv);
         }
@@ -110,7 +114,7 @@ static class WindedConformance
             return a;
         }
 
-        static string R(double v) { return double.IsNaN(v) ? "nan" : v.ToString("R", Inv); }
+        static string R(double v) { return "h" + BitConverter.DoubleToInt64Bits(v).ToString("x16", Inv); }
 
         void Frame(string tag, WindedFrame f)
         {
