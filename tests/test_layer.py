@@ -16,28 +16,9 @@ RUN = MOCAP / "cmu_iclone" / "002_03.bvh"
 
 
 def speech_performance(duration_s=20.0, fps=60.0, seed=1):
-    """A talking face: phrases of 1.4-2.6 s (syllables moving the jaw at ~4.4 per second, some
-    lip rounding, a slight smile, brow emphasis) separated by pauses of 0.45-0.9 s; blinks."""
-    from winded.retarget import ARKIT_INDEX
-
-    rng = np.random.default_rng(seed)
-    t = np.arange(0, duration_s, 1 / fps)
-    w = np.zeros((t.size, 52))
-    phrases, s = [], 0.5
-    while s < duration_s - 1:
-        length = rng.uniform(1.4, 2.6)
-        phrases.append((s, min(s + length, duration_s - 0.3)))
-        s += length + rng.uniform(0.45, 0.9)
-    talking = np.zeros(t.size, bool)
-    for a, b in phrases:
-        talking |= (t >= a) & (t < b)
-    syllables = np.abs(np.sin(2 * np.pi * 2.2 * t + 0.7))
-    w[:, ARKIT_INDEX["jawOpen"]] = talking * (0.08 + 0.3 * syllables)
-    w[:, ARKIT_INDEX["mouthFunnel"]] = talking * 0.2 * np.clip(np.sin(2 * np.pi * 0.9 * t), 0, 1)
-    w[:, ARKIT_INDEX["mouthSmileLeft"]] = w[:, ARKIT_INDEX["mouthSmileRight"]] = talking * 0.1
-    w[:, ARKIT_INDEX["browInnerUp"]] = talking * 0.1 * np.clip(np.sin(2 * np.pi * 0.3 * t), 0, 1)
-    w[:, ARKIT_INDEX["eyeBlinkLeft"]] = w[:, ARKIT_INDEX["eyeBlinkRight"]] = (np.mod(t, 3.7) < 0.12) * 1.0
-    return t, w, phrases, talking
+    """A talking face (winded.layer.synth): phrases of 1.4-2.6 s separated by pauses of 0.45-0.9 s."""
+    from winded.layer.synth import talking_face
+    return talking_face(duration_s, fps, seed)
 
 
 @pytest.fixture(scope="module")
@@ -55,9 +36,10 @@ def sessions(tmp_path_factory):
     return {"run": run, "rest": rest, "run_json": d / "run.json", "end_of_run_s": float(run.time_s[-1] - 60.0)}
 
 
-def _layer(perf, effort, offset_s):
+def _layer(perf, effort, offset_s, **kw):
+    """Layered on the performance's own timing (pause growth has its own test)."""
     from winded.layer import layer
-    return layer(perf, effort, offset_s=offset_s)
+    return layer(perf, effort, offset_s=offset_s, **{"grow_pauses": False, **kw})
 
 
 def test_live_link_face_csv_speech_is_kept_where_spoken_and_effort_shows_throughout(tmp_path, sessions):
@@ -125,6 +107,64 @@ def _a2f_json(path, t, w, fps):
     path.write_text(json.dumps(doc))
 
 
+def _voice(t_end, phrases, sr=16000):
+    ts = np.arange(int(t_end * sr)) / sr
+    voice = 0.002 * np.sin(2 * np.pi * 50 * ts)  # the room's hum in the pauses
+    for a, b in phrases:
+        m = (ts >= a) & (ts < b)
+        voice[m] = 0.5 * np.sin(2 * np.pi * 180 * ts[m]) * (0.6 + 0.4 * np.sin(2 * np.pi * 4.4 * ts[m]))
+    return voice, sr
+
+
+def test_pauses_grow_out_of_breath_and_the_voice_is_warped_with_them(tmp_path, sessions):
+    from winded.layer import MAX_PAUSE_GROWTH_S, layer
+    from winded.layer.performance import Performance
+    from winded.retarget import ARKIT_INDEX
+
+    t, w, phrases, talking = speech_performance()
+    perf = Performance(t, w, "synthetic", "test")
+    voice, sr = _voice(t[-1] + 1 / 60, phrases)
+    hard = layer(perf, sessions["run"], offset_s=sessions["end_of_run_s"] + 2.0, audio=(voice, sr))
+    calm = layer(perf, sessions["rest"], offset_s=0.0)
+    info = hard.meta["layer"]
+    # at rest the performance keeps its timing; right after the run its pauses grow
+    assert calm.meta["layer"]["added_s"] == 0 and calm.time_s.size == t.size
+    assert info["added_s"] > 0.1 * len(phrases) and len(info["pauses_grown"]) >= len(phrases) // 2
+    assert all(0 < g["added_s"] <= MAX_PAUSE_GROWTH_S + 1e-9 for g in info["pauses_grown"])
+    assert hard.time_s[-1] == pytest.approx(t[-1] + info["added_s"], abs=1e-9)
+    # every output frame is the performance at performance_time_s: speech intact, phrases whole
+    tp = hard.performance_time_s
+    assert np.all(np.diff(tp) >= -1e-12) and tp[-1] == pytest.approx(t[-1])
+    j = ARKIT_INDEX["jawOpen"]
+    inner = np.zeros(tp.size, bool)
+    for a, b in phrases:
+        inner |= (tp >= a + 0.15) & (tp < b - 0.15)
+    np.testing.assert_allclose(hard.arkit_weights[inner, j], np.interp(tp[inner], t, w[:, j]), atol=1e-6)
+    for a, b in phrases:  # a phrase lasts as long as it did: time is added only in pauses
+        held = np.flatnonzero((tp >= a) & (tp < b))
+        assert (held[-1] - held[0]) == pytest.approx(np.count_nonzero((t >= a) & (t < b)) - 1, abs=1)
+    # the pauses that grew take longer breaths than the same pauses on the original timing
+    kept = layer(perf, sessions["run"], offset_s=sessions["end_of_run_s"] + 2.0, grow_pauses=False)
+    in_grown = [c.duration_s for c in hard.cues if c.kind == "inhale"
+                and any(g["at_s"] - 1.0 < c.start_s < g["at_s"] + g["added_s"] for g in info["pauses_grown"])]
+    as_kept = [c.duration_s for c in kept.cues if c.kind == "inhale"]
+    assert len(in_grown) == len(info["pauses_grown"])
+    assert min(in_grown) > min(as_kept) + 0.05 and np.mean(in_grown) > np.mean(as_kept) + 0.02
+    # the voice: longer by the added time, its speech where the warped performance speaks
+    samples, sr2 = hard.audio
+    assert sr2 == sr and samples.size == pytest.approx(voice.size + info["added_s"] * sr, abs=len(phrases) * 2)
+    hop = sr // 50
+    rms = np.sqrt(np.mean(samples[: samples.size // hop * hop].reshape(-1, hop) ** 2, axis=1))
+    tc = (np.arange(rms.size) + 0.5) / 50
+    spoken = np.interp(tc, hard.time_s, inner.astype(float)) > 0.99
+    assert rms[spoken].min() > 0.05  # the voice (>= 0.07 RMS) where the warped performance speaks
+    assert np.median(rms[~spoken & (np.interp(tc, hard.time_s, hard.speech_weight) < 0.01)]) < 0.01
+    # inserted time is room tone, not digital silence
+    for g in info["pauses_grown"]:
+        seg = samples[int((g["at_s"] + 0.2 * g["added_s"]) * sr): int((g["at_s"] + 0.8 * g["added_s"]) * sr)]
+        assert 0.0005 < np.sqrt(np.mean(seg ** 2)) < 0.01
+
+
 def test_audio2face_json_and_csv_and_rhubarb_read_as_performances(tmp_path):
     from winded.layer.performance import read_performance
     from winded.retarget import ARKIT_INDEX, ARKIT_NAMES
@@ -175,7 +215,8 @@ def test_audio_energy_places_the_breaths_in_the_sound_s_silences(tmp_path, sessi
     # a performance whose mouth never rests (constant jaw): only the audio can tell the pauses
     w2 = w.copy()
     w2[:, 17] = np.maximum(w2[:, 17], 0.2)
-    take = layer(Performance(t, w2, "x", "test"), sessions["run"], offset_s=sessions["end_of_run_s"] - 5, audio=audio)
+    take = layer(Performance(t, w2, "x", "test"), sessions["run"], offset_s=sessions["end_of_run_s"] - 5, audio=audio,
+                 grow_pauses=False)
     inhales = [c for c in take.cues if c.kind == "inhale"]
     assert len(inhales) >= len(phrases) - 1
     for c in inhales:
@@ -242,19 +283,33 @@ def test_body_curves_and_the_additive_bvh(tmp_path, sessions):
 def test_layer_command_end_to_end_and_bad_inputs(tmp_path, sessions):
     from winded.export.livelink import read_livelink_csv, write_livelink_csv
 
-    t, w, _, _ = speech_performance(duration_s=8.0)
+    from winded.breath import write_wav
+    from winded.export.curves import read_csv
+    from winded.layer.audio import read_wav
+
+    t, w, phrases, _ = speech_performance(duration_s=8.0)
     write_livelink_csv(tmp_path / "talk.csv", t, w, fps=60)
+    write_wav(tmp_path / "voice.wav", *_voice(t[-1], phrases))
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "winded", "layer", tmp_path / "talk.csv", "--effort", sessions["run_json"],
                         "--offset", "100", "-o", out, "--format", "csv,json,livelink,cues,cues_csv,breath_bvh",
-                        "--breath-audio", tmp_path / "breath.wav", "--weights", "brows=1.5"],
+                        "--breath-audio", tmp_path / "breath.wav", "--weights", "brows=1.5", "--audio", tmp_path / "voice.wav"],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert "breaths placed" in r.stdout
+    assert "breaths placed" in r.stdout and "pauses lengthened by" in r.stdout
     assert {p.name for p in out.iterdir()} == {"winded.csv", "winded.json", "winded.livelink.csv", "winded.cues.json",
-                                               "winded.cues.csv", "winded.breath.bvh"}
+                                               "winded.cues.csv", "winded.breath.bvh", "winded.voice.wav"}
+    curves = read_csv(out / "winded.csv")
+    added = curves.time_s[-1] - t[-1]
+    assert added > 0.2 and curves.columns["performance_time_s"][-1] == pytest.approx(t[-1], abs=1e-6)
+    voice, sr = read_wav(out / "winded.voice.wav")
+    assert voice.size / sr == pytest.approx(t[-1] + added, abs=0.05)
     take = read_livelink_csv(out / "winded.livelink.csv")
-    assert take.weights.shape[1] == 52 and abs(take.time_s[-1] - t[-1]) < 0.05
+    assert take.weights.shape[1] == 52 and abs(take.time_s[-1] - curves.time_s[-1]) < 0.05
+    r = subprocess.run([sys.executable, "-m", "winded", "layer", tmp_path / "talk.csv", "--effort", sessions["run_json"],
+                        "--offset", "100", "-o", tmp_path / "kept.csv", "--keep-timing"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and "lengthened" not in r.stdout, r.stderr
+    assert read_csv(tmp_path / "kept.csv").time_s[-1] == pytest.approx(t[-1])
     cues = json.loads((out / "winded.cues.json").read_text())
     assert cues["format"] == "winded-breath-cues 1" and any(c["kind"] == "inhale" for c in cues["cues"])
     assert (tmp_path / "breath.wav").stat().st_size > 1000
@@ -284,3 +339,71 @@ def test_animate_writes_cues_on_request_only(tmp_path):
                         "--format", "csv,cues", "-q"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert {p.name for p in (tmp_path / "b").iterdir()} == {"winded.csv", "winded.cues.json"}
+
+
+def test_glb_carries_breathing_on_the_clip_s_own_bones(tmp_path):
+    """The glb of a session animated on a clip has the clip's skeleton as nodes and a `breathing`
+    animation whose rotations follow the chest-extension and clavicle curves and, applied in the
+    animated body, tilt the chest back and lift both shoulders.  Directions come from the moving
+    body's feet (toes point forward) and world up, not from the code under test."""
+    import pygltflib
+    from scipy.spatial.transform import Rotation
+
+    from winded.breath import breath_body_curves, breath_cues
+    from winded.character import Character
+    from winded.export import write_all
+    from winded.export.heads.gltf import _accessor, _gltf_blob
+    from winded.pipeline import ClipSpec, animate
+
+    session = animate([ClipSpec(path=RUN, loop=100, rest_after_s=10.0)], Character.from_flat({"training_level": 3.0}))
+    write_all(session, tmp_path, ["glb"])
+    doc = pygltflib.GLTF2().load(str(tmp_path / "winded.glb"))
+    blob = _gltf_blob(doc, tmp_path / "winded.glb")
+    assert [a.name for a in doc.animations] == ["winded", "breathing"]
+    sk = session.placements[0].motion.skeleton
+    names = [n.name for n in doc.nodes[1:]]
+    assert names == [n for n, e in zip(sk.names, sk.is_end_site) if not e]
+    by = {n.name: i for i, n in enumerate(doc.nodes)}
+    anim = doc.animations[1]
+    rot = {}
+    for ch in anim.channels:
+        smp = anim.samplers[ch.sampler]
+        key_t = np.asarray(_accessor(doc, blob, smp.input, tmp_path), float).reshape(-1)
+        rot[ch.target.node] = (key_t, np.asarray(_accessor(doc, blob, smp.output, tmp_path), float).reshape(-1, 4))
+    assert {doc.nodes[j].name for j in rot} == {"CC_Base_Spine01", "CC_Base_Spine02", "CC_Base_L_Clavicle",
+                                                 "CC_Base_R_Clavicle"}
+    table = session.table()
+    curves = breath_body_curves(table, breath_cues(table))
+    times = np.linspace(5.0, table.time_s[-1] - 1.0, 300)
+
+    def at(name, t):
+        kt, q = rot[by[name]]
+        return Rotation.from_quat([np.interp(t, kt, q[:, c]) for c in range(4)])
+
+    # amplitudes: the two chest bones turn about one axis by the chest curve in all; each clavicle by its curve
+    chest_seen = [(at("CC_Base_Spine01", t) * at("CC_Base_Spine02", t)).magnitude() for t in times]
+    clav_seen = [[at(f"CC_Base_{s}_Clavicle", t).magnitude() for s in "LR"] for t in times]
+    chest_want = np.interp(times, table.time_s, curves["breath_chest_deg"])
+    clav_want = np.interp(times, table.time_s, curves["breath_clavicle_deg"])
+    assert chest_want.max() > 1.0 and clav_want.max() > 0.5  # the run breathes hard enough to show both
+    np.testing.assert_allclose(np.degrees(chest_seen), chest_want, atol=0.01)
+    np.testing.assert_allclose(np.degrees(clav_seen), np.stack([clav_want, clav_want], axis=1), atol=0.01)
+    # directions, in the animated body mid-run (world Y up): applied in each bone's own frame, the
+    # rotation tilts the chest back (the head moves against the way the toes point) and lifts
+    # both shoulders
+    motion = session.placements[0].motion
+    f = motion.n_frames // 2
+    P = motion.positions_m[f]
+    I = sk.names.index
+    forward = P[I("CC_Base_L_ToeBase")] - P[I("CC_Base_L_Foot")]
+    forward[1] = 0.0
+    t_hard = times[int(np.argmax(clav_want))]
+    for bone in ("CC_Base_Spine01", "CC_Base_Spine02"):
+        R = Rotation.from_quat(motion.rotations_xyzw[f, I(bone)])
+        moved = (R * at(bone, t_hard) * R.inv()).apply(P[I("CC_Base_Head")] - P[I(bone)]) - (P[I("CC_Base_Head")] - P[I(bone)])
+        assert moved @ forward < 0, bone
+    for side in "LR":
+        R = Rotation.from_quat(motion.rotations_xyzw[f, I(f"CC_Base_{side}_Clavicle")])
+        v = P[I(f"CC_Base_{side}_Upperarm")] - P[I(f"CC_Base_{side}_Clavicle")]
+        assert ((R * at(f"CC_Base_{side}_Clavicle", t_hard) * R.inv()).apply(v) - v)[1] > 0, side
+
