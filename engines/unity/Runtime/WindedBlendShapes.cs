@@ -2,7 +2,7 @@
 // (winded.retarget.canonical_arkit_name and winded.export.heads.types.match_arkit_names; the tests
 // compare the two on the same names), plus one for Unity: FBX files from Maya name their shapes
 // "<deformer>.<shape>" ("blendShape1.jawOpen"), so a name that does not match is tried again
-// without its prefix up to the last '.'.  No UnityEngine here.
+// without its prefix up to the last '.'.  No UnityEngine here (the names come from libwinded).
 using System;
 using System.Collections.Generic;
 using System.Text;
@@ -11,19 +11,8 @@ namespace Winded
 {
     public static class WindedBlendShapes
     {
-        /// <summary>Apple's 52 ARKit names in their order (= libwinded's winded_arkit_name).</summary>
-        public static readonly string[] Arkit =
-        {
-            "eyeBlinkLeft", "eyeLookDownLeft", "eyeLookInLeft", "eyeLookOutLeft", "eyeLookUpLeft", "eyeSquintLeft",
-            "eyeWideLeft", "eyeBlinkRight", "eyeLookDownRight", "eyeLookInRight", "eyeLookOutRight", "eyeLookUpRight",
-            "eyeSquintRight", "eyeWideRight", "jawForward", "jawLeft", "jawRight", "jawOpen", "mouthClose", "mouthFunnel",
-            "mouthPucker", "mouthLeft", "mouthRight", "mouthSmileLeft", "mouthSmileRight", "mouthFrownLeft",
-            "mouthFrownRight", "mouthDimpleLeft", "mouthDimpleRight", "mouthStretchLeft", "mouthStretchRight",
-            "mouthRollLower", "mouthRollUpper", "mouthShrugLower", "mouthShrugUpper", "mouthPressLeft", "mouthPressRight",
-            "mouthLowerDownLeft", "mouthLowerDownRight", "mouthUpperUpLeft", "mouthUpperUpRight", "browDownLeft",
-            "browDownRight", "browInnerUp", "browOuterUpLeft", "browOuterUpRight", "cheekPuff", "cheekSquintLeft",
-            "cheekSquintRight", "noseSneerLeft", "noseSneerRight", "tongueOut",
-        };
+        /// <summary>Apple's 52 ARKit names in their order (winded_arkit_name).</summary>
+        public static string[] Arkit { get { return WindedNames.Arkit; } }
 
         static Dictionary<string, int> keys;
 

@@ -9,21 +9,9 @@ namespace Winded
     /// <summary>winded's 55 canonical bones and Unity's HumanBodyBones, one to one.</summary>
     public static class WindedBones
     {
-        /// <summary>Bone names by winded id (libwinded's order: parents first, Hips = 0).  They are
-        /// Unity's HumanBodyBones names, which winded's canonical bones are.</summary>
-        public static readonly string[] Names =
-        {
-            "Hips", "Spine", "LeftUpperLeg", "RightUpperLeg", "Chest", "LeftLowerLeg", "RightLowerLeg", "UpperChest",
-            "LeftFoot", "RightFoot", "Neck", "LeftToes", "LeftShoulder", "RightToes", "RightShoulder", "Head",
-            "LeftUpperArm", "RightUpperArm", "LeftEye", "RightEye", "Jaw", "LeftLowerArm", "RightLowerArm", "LeftHand",
-            "RightHand", "LeftThumbProximal", "LeftIndexProximal", "LeftMiddleProximal", "LeftRingProximal",
-            "LeftLittleProximal", "RightThumbProximal", "RightIndexProximal", "RightMiddleProximal", "RightRingProximal",
-            "RightLittleProximal", "LeftThumbIntermediate", "LeftIndexIntermediate", "LeftMiddleIntermediate",
-            "LeftRingIntermediate", "LeftLittleIntermediate", "RightThumbIntermediate", "RightIndexIntermediate",
-            "RightMiddleIntermediate", "RightRingIntermediate", "RightLittleIntermediate", "LeftThumbDistal",
-            "LeftIndexDistal", "LeftMiddleDistal", "LeftRingDistal", "LeftLittleDistal", "RightThumbDistal",
-            "RightIndexDistal", "RightMiddleDistal", "RightRingDistal", "RightLittleDistal",
-        };
+        /// <summary>Bone names by winded id (libwinded's order: parents first, Hips = 0): Unity's
+        /// HumanBodyBones names, which winded's canonical bones are (winded_bone_name).</summary>
+        public static string[] Names { get { return WindedNames.Bones; } }
 
         /// <summary>(int)HumanBodyBones of each winded id: winded id i is Unity's bone ToUnity[i].
         /// Unity's enum (UnityEngine.HumanBodyBones): Hips 0, Left/RightUpperLeg 1-2, Left/RightLowerLeg
@@ -50,8 +38,8 @@ namespace Winded
             "LeftUpperLeg", "RightUpperLeg", "LeftLowerLeg", "RightLowerLeg", "LeftFoot", "RightFoot",
         };
 
-        /// <summary>winded id of a name (exact, as Names), -1 if none.</summary>
-        public static int Id(string name) { return Array.IndexOf(Names, name); }
+        /// <summary>winded id of a name (case-insensitive), -1 if none.</summary>
+        public static int Id(string name) { return WindedNames.BoneId(name); }
 
         static int[] Invert(int[] t)
         {

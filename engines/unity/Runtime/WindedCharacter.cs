@@ -92,28 +92,8 @@ namespace Winded
         {
             if (bones == null) throw new ArgumentNullException("bones");
             WindedException.Need(restM, 3 * bones.Length, "restM", false);
-            var err = new byte[Native.ERROR_LEN];
-            IntPtr m = IntPtr.Zero;
-            bool added = false;
-            if (model != null)
-            {
-                model.Handle.DangerousAddRef(ref added);
-                m = model.Handle.DangerousGetHandle();
-            }
-            CharacterHandle h;
-            int rc = Native.winded_character_create(ref options, bones.Length, bones, restM, (int)mode, m, out h, err,
-                                                    (UIntPtr)err.Length);
-            if (rc != 0)
-            {
-                if (added) model.Handle.DangerousRelease();
-                WindedException.Throw(rc, Native.Text(err));
-            }
-            if (added)
-            {
-                h.Model = model.Handle;
-                h.ModelRef = true;
-            }
-            handle = h;
+            handle = ModelReaderHandle.Make(model, (IntPtr m, out CharacterHandle h, byte[] err, UIntPtr n) =>
+                Native.winded_character_create(ref options, bones.Length, bones, restM, (int)mode, m, out h, err, n));
             BoneCount = bones.Length;
             Mode = mode;
         }
@@ -374,28 +354,8 @@ namespace Winded
         public WindedFaceStage(WindedOptions options, double bodyMassKg, double displacedMassKg, double dtNominalS,
                                WindedFaceModel model = null)
         {
-            var err = new byte[Native.ERROR_LEN];
-            IntPtr m = IntPtr.Zero;
-            bool added = false;
-            if (model != null)
-            {
-                model.Handle.DangerousAddRef(ref added);
-                m = model.Handle.DangerousGetHandle();
-            }
-            FaceHandle h;
-            int rc = Native.winded_face_create(ref options, bodyMassKg, displacedMassKg, dtNominalS, m, out h, err,
-                                               (UIntPtr)err.Length);
-            if (rc != 0)
-            {
-                if (added) model.Handle.DangerousRelease();
-                WindedException.Throw(rc, Native.Text(err));
-            }
-            if (added)
-            {
-                h.Model = model.Handle;
-                h.ModelRef = true;
-            }
-            handle = h;
+            handle = ModelReaderHandle.Make(model, (IntPtr m, out FaceHandle h, byte[] err, UIntPtr n) =>
+                Native.winded_face_create(ref options, bodyMassKg, displacedMassKg, dtNominalS, m, out h, err, n));
         }
 
         /// <summary>Mechanics (W; by region head, trunk, arms, legs W; work over the last second J) and
