@@ -7,6 +7,7 @@
 //   mono WindedConformance.exe tables            bone, ARKit and FACS tables (package vs library)
 //   mono WindedConformance.exe match NAMES OUT   blend-shape name matching, one name a line
 //   mono WindedConformance.exe run SCRIPT OUT    a script (commands below), one output line each
+//   mono WindedConformance.exe bench POSES N     per-frame cost of the three C# paths (bench/unity_binding.py)
 using System;
 using System.Collections.Generic;
 using System.Globalization;
@@ -29,6 +30,7 @@ static class WindedConformance
                 case "tables": Tables(); return 0;
                 case "match": Match(args[1], args[2]); return 0;
                 case "run": return new Runner().Run(args[1], args[2]);
+                case "bench": Bench(args[1], int.Parse(args[2], Inv)); return 0;
             }
             Console.Error.WriteLine("usage: WindedConformance.exe layout | tables | match NAMES OUT | run SCRIPT OUT");
             return 2;
@@ -78,6 +80,80 @@ static class WindedConformance
             sb.Append(a < 0 ? "-" : WindedBlendShapes.Arkit[a]).Append('\n');
         }
         File.WriteAllText(outPath, sb.ToString());
+    }
+
+    // A clip's world poses (winded-poses text, winded.native.write_poses) pushed N times, looped,
+    // through: the raw P/Invoke call, WindedCharacter.PushWorld, and WindedRig (Unity-space floats
+    // per bone, as WindedFace reads them from Transforms, converted and stepped).  Times after a
+    // warm-up (JIT, the filter's first frames); one JSON object per path.
+    static void Bench(string posesPath, int steps)
+    {
+        string[] lines = File.ReadAllLines(posesPath);
+        string[] head = lines[0].Split(' ');
+        int n = int.Parse(head[2], Inv), frames = int.Parse(head[3], Inv);
+        double fps = double.Parse(head[4], Inv);
+        string[] names = lines[1].Split(' ');
+        var pos = new double[frames][];
+        var rot = new double[frames][];
+        var unity = new float[frames][];  // per bone x y z qx qy qz qw, Unity's space
+        for (int k = 0; k < frames; k++)
+        {
+            string[] v = lines[2 + k].Split(' ');
+            pos[k] = new double[3 * n];
+            rot[k] = new double[4 * n];
+            for (int i = 0; i < 3 * n; i++) pos[k][i] = double.Parse(v[i], Inv);
+            for (int i = 0; i < 4 * n; i++) rot[k][i] = double.Parse(v[3 * n + i], Inv);
+            unity[k] = new float[7 * n];
+            for (int b = 0; b < n; b++)
+            {
+                float[] u = unity[k];
+                u[7 * b] = (float)-pos[k][3 * b]; u[7 * b + 1] = (float)pos[k][3 * b + 1]; u[7 * b + 2] = (float)pos[k][3 * b + 2];
+                u[7 * b + 3] = (float)rot[k][4 * b]; u[7 * b + 4] = (float)-rot[k][4 * b + 1];
+                u[7 * b + 5] = (float)-rot[k][4 * b + 2]; u[7 * b + 6] = (float)rot[k][4 * b + 3];
+            }
+        }
+        var ids = new int[n];
+        var unityBones = new List<int>();
+        for (int i = 0; i < n; i++)
+        {
+            ids[i] = WindedBones.Id(names[i]);
+            unityBones.Add(WindedBones.ToUnity[ids[i]]);
+        }
+        const int warm = 300;
+        var o = WindedOptions.Defaults();
+        var sw = new System.Diagnostics.Stopwatch();
+        double hr = 0;
+        for (int path = 0; path < 3; path++)
+        {
+            var ch = new WindedCharacter(o, ids, pos[0], WindedPoseMode.World);
+            var rig = new WindedRig(unityBones, o);
+            WindedFrame f = new WindedFrame();
+            for (int k = 0; k < warm + steps; k++)
+            {
+                if (k == warm) sw.Restart();
+                int fk = k % frames;
+                double t = k / fps;
+                if (path == 0)
+                {
+                    if (Native.winded_character_push_world(ch.Handle, pos[fk], rot[fk], t, -1, out f) != 0) throw new Exception(ch.LastError);
+                }
+                else if (path == 1) f = ch.PushWorld(pos[fk], rot[fk], t);
+                else
+                {
+                    float[] u = unity[fk];
+                    for (int b = 0; b < n; b++)
+                        rig.SetBone(b, u[7 * b], u[7 * b + 1], u[7 * b + 2], u[7 * b + 3], u[7 * b + 4], u[7 * b + 5], u[7 * b + 6]);
+                    rig.Step(t, out f);
+                }
+            }
+            sw.Stop();
+            hr = f.hr_bpm;
+            string name = path == 0 ? "Native.winded_character_push_world" : path == 1 ? "WindedCharacter.PushWorld" : "WindedRig.SetBone+Step";
+            Console.WriteLine("{\"path\": \"" + name + "\", \"frames\": " + steps + ", \"us_per_frame\": " +
+                              (1e6 * sw.Elapsed.TotalSeconds / steps).ToString("F4", Inv) + ", \"last_hr_bpm\": " + hr.ToString("F4", Inv) + "}");
+            ch.Dispose();
+            rig.Dispose();
+        }
     }
 
     sealed class Runner
