@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import List, Optional, get_args, get_origin
 
+from winded.character_help import FIELD_HELP  # text only (winded.character needs numpy)
 from winded.export import DEFAULT_TOLERANCE  # a number (winded.export imports nothing heavy)
 
 REQUIRED = ...  # the default of an option or argument without one
@@ -41,21 +42,21 @@ class Opt:
 P = "Character"  # help panel
 CHARACTER = (
     Opt("character", ["--character"], Optional[Path], help="Character file (TOML or JSON) with the same keys as these options.", panel=P),
-    Opt("age", ["--age"], Optional[float], help="Age, years [10-100]. Default 30.", panel=P),
-    Opt("sex", ["--sex"], Optional[str], help="female, male or unspecified (default).", panel=P),
-    Opt("height", ["--height"], Optional[float], help="Height, m; rescales the motion. Default: the skeleton's.", panel=P),
-    Opt("mass", ["--mass"], Optional[float], help="Body mass, kg. Default 70.", panel=P),
-    Opt("training_level", ["--training-level", "--tl"], Optional[float], help="Firstbeat activity class 0-10. Default 5.", panel=P),
-    Opt("hr_rest", ["--hr-rest"], Optional[float], help="Resting HR override, bpm.", panel=P),
-    Opt("hr_max", ["--hr-max"], Optional[float], help="Maximal HR override, bpm.", panel=P),
-    Opt("vo2max", ["--vo2max"], Optional[float], help="VO2max override, ml/kg/min.", panel=P),
-    Opt("expressiveness", ["--expressiveness"], Optional[str], help="Four numbers 'stretch,open,squint,brows' (1 = as predicted).", panel=P),
-    Opt("load_left", ["--load-left"], Optional[float], help="Mass in the left hand, kg.", panel=P),
-    Opt("load_right", ["--load-right"], Optional[float], help="Mass in the right hand, kg.", panel=P),
-    Opt("load_back", ["--load-back"], Optional[float], help="Mass on the back, kg.", panel=P),
-    Opt("heart_model", ["--heart-model"], Optional[str], help="improved (default) or paper.", panel=P),
-    Opt("engine", ["--engine"], Optional[str], help="Expression engine: 'rules' (default) or a trained face-model JSON file.", panel=P),
-    Opt("seed", ["--seed"], Optional[int], help="Seed of the random events (puffs, gulps).", panel=P),
+    Opt("age", ["--age"], Optional[float], help=FIELD_HELP["age"], panel=P),
+    Opt("sex", ["--sex"], Optional[str], help=FIELD_HELP["sex"], panel=P),
+    Opt("height", ["--height"], Optional[float], help=FIELD_HELP["height"], panel=P),
+    Opt("mass", ["--mass"], Optional[float], help=FIELD_HELP["mass"], panel=P),
+    Opt("training_level", ["--training-level", "--tl"], Optional[float], help=FIELD_HELP["training_level"], panel=P),
+    Opt("hr_rest", ["--hr-rest"], Optional[float], help=FIELD_HELP["hr_rest"], panel=P),
+    Opt("hr_max", ["--hr-max"], Optional[float], help=FIELD_HELP["hr_max"], panel=P),
+    Opt("vo2max", ["--vo2max"], Optional[float], help=FIELD_HELP["vo2max"], panel=P),
+    Opt("expressiveness", ["--expressiveness"], Optional[str], help=FIELD_HELP["expressiveness"], panel=P),
+    Opt("load_left", ["--load-left"], Optional[float], help=FIELD_HELP["load_left"], panel=P),
+    Opt("load_right", ["--load-right"], Optional[float], help=FIELD_HELP["load_right"], panel=P),
+    Opt("load_back", ["--load-back"], Optional[float], help=FIELD_HELP["load_back"], panel=P),
+    Opt("heart_model", ["--heart-model"], Optional[str], help=FIELD_HELP["heart_model"], panel=P),
+    Opt("engine", ["--engine"], Optional[str], help=FIELD_HELP["engine"], panel=P),
+    Opt("seed", ["--seed"], Optional[int], help=FIELD_HELP["seed"], panel=P),
 )
 
 KEY_TOLERANCE = Opt("key_tolerance", ["--key-tolerance"], float, default=DEFAULT_TOLERANCE, panel="Output",
