@@ -149,3 +149,42 @@ def test_save_character_file(page, tmp_path):
     character = load_character(path)
     assert character.to_flat() == page.evaluate("window.winded.session.character")
     assert page.console_errors == []
+
+
+def test_body_view_breathes_with_the_session(page):
+    """At the session's deepest breath the body view's chest tilts back (the head moves against
+    the way the toes point) by the chest-extension curve, and both shoulders rise; with
+    breathing off the pose is the clip's own.  Curves and joints from the server (/api/session,
+    /api/body), directions from the drawn pose itself."""
+    import json
+    import urllib.request
+
+    srv = page.evaluate("location.origin")
+    doc = json.loads(urllib.request.urlopen(srv + "/api/session", timeout=60).read())
+    from winded.preview.model import decode_b64_array
+    t = decode_b64_array(doc["time_s"])
+    chest = decode_b64_array(doc["breath"]["chest_deg"])
+    clav = decode_b64_array(doc["breath"]["clavicle_deg"])
+    k = int(np.argmax(chest + clav))
+    assert chest[k] > 1.0 and clav[k] > 0.3  # the workout's sprint breathes deeply
+    body = json.loads(urllib.request.urlopen(srv + "/api/body", timeout=60).read())
+    clip = body["clips"][0]
+    names = clip["joints"]
+    on = np.array(page.evaluate(f"window.winded.bodyPose({t[k]}, true)")).reshape(-1, 3)
+    off = np.array(page.evaluate(f"window.winded.bodyPose({t[k]}, false)")).reshape(-1, 3)
+    I = names.index
+    forward = off[I("LeftToeBase")] - off[I("LeftFoot")]
+    forward[1] = 0
+    forward /= np.linalg.norm(forward)
+    moved = on[I("Head")] - off[I("Head")]
+    assert moved @ forward < -0.001  # tilted back
+    # the size: the chest bones' extension turns the head about them by the curve's angle in all
+    pivot = off[I(names[clip["breath_joints"]["chest"][0]])]
+    reach = np.linalg.norm(off[I("Head")] - pivot)
+    assert np.linalg.norm(moved) == pytest.approx(np.radians(chest[k]) * reach, rel=0.35)
+    for arm in ("LeftArm", "RightArm"):
+        assert on[I(arm)][1] - off[I(arm)][1] > 0  # shoulders rise
+    # legs and hips do not breathe
+    for j in ("Hips", "LeftUpLeg", "RightFoot"):
+        np.testing.assert_allclose(on[I(j)], off[I(j)], atol=1e-6)
+    assert page.console_errors == []

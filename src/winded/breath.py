@@ -247,6 +247,16 @@ def _axis_angle_xyzw(axis, angle_deg) -> np.ndarray:
     return np.concatenate([np.sin(half)[:, None] * np.asarray(axis, float)[None, :], np.cos(half)[:, None]], axis=1)
 
 
+def breath_joints(hmap) -> dict:
+    """The joints breathing moves, by index into the skeleton: {"chest": [bones sharing the chest
+    extension], "clavicles": [left, right] (-1 when absent), "thighs": [left, right] (the lateral
+    axis)}.  One choice for the glb's bones and the preview's body view."""
+    idx = hmap.index
+    return {"chest": [idx[b] for b in ("chest", "upperChest") if b in idx] or [idx["spine"]],
+            "clavicles": [idx.get("leftShoulder", -1), idx.get("rightShoulder", -1)],
+            "thighs": [idx["leftUpperLeg"], idx["rightUpperLeg"]]}
+
+
 def breath_bones(skeleton, curves: dict, time_s, *, fps: float = 30.0) -> BreathBones | None:
     """The breathing of `breath_body_curves` on a skeleton's humanoid bones (rest pose = every
     local rotation identity, as BVH has it), or None when its chest cannot be found.
@@ -274,7 +284,7 @@ def breath_bones(skeleton, curves: dict, time_s, *, fps: float = 30.0) -> Breath
         rest[j] = skeleton.offsets_m[j] + (rest[p] if p >= 0 else 0.0)
     up = rest[idx["head"]] - rest[idx["hips"]]
     up /= np.linalg.norm(up)
-    left = rest[idx["leftUpperLeg"]] - rest[idx["rightUpperLeg"]]
+    left = rest[idx["leftUpperLeg"]] - rest[idx["rightUpperLeg"]]  # breath_joints' "thighs"
     left -= up * (left @ up)
     if np.linalg.norm(left) < 1e-6:
         return None
@@ -284,11 +294,11 @@ def breath_bones(skeleton, curves: dict, time_s, *, fps: float = 30.0) -> Breath
     tf = np.arange(t[0], t[-1] + 1e-9, 1.0 / fps)
     chest = np.interp(tf, t, curves["breath_chest_deg"])
     clav = np.interp(tf, t, curves["breath_clavicle_deg"])
-    chest_bones = [idx[b] for b in ("chest", "upperChest") if b in idx] or [idx["spine"]]
-    rot = {new[j]: _axis_angle_xyzw(-left, chest / len(chest_bones)) for j in chest_bones}
-    for side, sign in (("left", 1.0), ("right", -1.0)):
-        if f"{side}Shoulder" in idx:
-            rot[new[idx[f"{side}Shoulder"]]] = _axis_angle_xyzw(sign * forward, clav)
+    joints = breath_joints(hmap)
+    rot = {new[j]: _axis_angle_xyzw(-left, chest / len(joints["chest"])) for j in joints["chest"]}
+    for j, sign in zip(joints["clavicles"], (1.0, -1.0)):
+        if j >= 0:
+            rot[new[j]] = _axis_angle_xyzw(sign * forward, clav)
     return BreathBones(tuple(skeleton.names[j] for j in keep), parents, skeleton.offsets_m[keep], tf, rot)
 
 

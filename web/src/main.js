@@ -46,6 +46,8 @@ function ingest(doc) {
   };
   s.F = s.time.length;
   for (const ser of doc.series) s.series[ser.key] = { ...ser, data: decode(ser.data) };
+  // breathing in the body view (winded.breath): chest extension, clavicle elevation, degrees
+  s.breath = doc.breath ? { chest: decode(doc.breath.chest_deg), clav: decode(doc.breath.clavicle_deg) } : null;
   return s;
 }
 
@@ -64,7 +66,7 @@ async function fetchBody(key) {
 
 const state = {
   session: null, body: null, t: 0, mode: 'session', playing: params.get('paused') === null, speed: 1, loop: true,
-  fields: null, exportFormats: [], renderScale: 1, fpsHistory: [], drawnHistory: [], prof: { body: 0, face: 0, ui: 0, render: 0, n: 0 },
+  breathing: true, fields: null, exportFormats: [], renderScale: 1, fpsHistory: [], drawnHistory: [], prof: { body: 0, face: 0, ui: 0, render: 0, n: 0 },
 };
 
 // ------------------------------------------------------------------ renderer and views
@@ -197,7 +199,64 @@ function buildBody(clip) {
   for (const m of body.loadMeshes) { m.visible = false; bodyScene.add(m); }
   body.loads = body.loadMeshes;
   body.pose = new Float32Array(clip.J * 3);
+  body.breath = breathRig(clip);
   body.key = clip;
+}
+
+// ------------------------------------------------------------------ breathing in the body view
+// The server names the joints breathing moves (winded.breath.breath_joints: the chest bones, the
+// clavicles, the thighs for the lateral axis); each turns its descendants about its own joint:
+// the chest tilts back (about -left) by the chest curve, split over the chest bones, then each
+// clavicle lifts its arm (about +-forward) by the clavicle curve, as the glb's `breathing` does.
+function descendants(parents, j) {
+  const out = [], inSet = new Uint8Array(parents.length);
+  inSet[j] = 1;
+  for (let k = j + 1; k < parents.length; k++) if (parents[k] >= 0 && inSet[parents[k]]) { inSet[k] = 1; out.push(k); }
+  return out;
+}
+
+function breathRig(clip) {
+  const bj = clip.breath_joints;
+  if (!bj) return null;
+  return {
+    chest: bj.chest.map((j) => ({ j, kids: descendants(clip.parents, j) })),
+    clavicles: bj.clavicles.map((j, side) => (j >= 0 ? { j, sign: side === 0 ? 1 : -1, kids: descendants(clip.parents, j) } : null)).filter(Boolean),
+    thighs: bj.thighs,
+  };
+}
+
+const _bq = new THREE.Quaternion(), _bl = new THREE.Vector3(), _bf = new THREE.Vector3(), _ba = new THREE.Vector3(), _bv = new THREE.Vector3(), _bp = new THREE.Vector3();
+
+function turnAbout(P, pivotJ, kids, axis, deg) {
+  if (!deg) return;
+  _bq.setFromAxisAngle(axis, deg * Math.PI / 180);
+  _bp.fromArray(P, pivotJ * 3);
+  for (const k of kids) {
+    _bv.fromArray(P, k * 3).sub(_bp).applyQuaternion(_bq).add(_bp);
+    _bv.toArray(P, k * 3);
+  }
+}
+
+function breathAt(t) {
+  const s = state.session;
+  if (!s || !s.breath || !s.breath.chest.length) return { chest: 0, clav: 0 };
+  const x = Math.max(0, Math.min(s.breath.chest.length - 1, (t - s.time[0]) * s.pageFps));
+  const i = Math.floor(x), i1 = Math.min(i + 1, s.breath.chest.length - 1), a = x - i;
+  return { chest: s.breath.chest[i] * (1 - a) + s.breath.chest[i1] * a, clav: s.breath.clav[i] * (1 - a) + s.breath.clav[i1] * a };
+}
+
+function applyBreath(P, t) {
+  const rig = body.breath;
+  if (!rig || !state.breathing) return;
+  const b = breathAt(t);
+  const [l, r] = rig.thighs;
+  _bl.set(P[l * 3] - P[r * 3], 0, P[l * 3 + 2] - P[r * 3 + 2]);  // left, square to world up
+  if (_bl.lengthSq() < 1e-8) return;
+  _bl.normalize();
+  _bf.crossVectors(_bl, _Y);  // forward = left x up
+  _bl.negate();               // extension: about -left
+  for (const c of rig.chest) turnAbout(P, c.j, c.kids, _bl, b.chest / rig.chest.length);
+  for (const c of rig.clavicles) turnAbout(P, c.j, c.kids, _ba.copy(_bf).multiplyScalar(c.sign), b.clav);
 }
 
 const _m = new THREE.Matrix4(), _q = new THREE.Quaternion(), _s = new THREE.Vector3(), _p = new THREE.Vector3();
@@ -224,6 +283,7 @@ function updateBody(t) {
   const clip = clipAt(t);
   if (body.key !== clip) buildBody(clip);
   samplePose(clip, t, body.pose);
+  applyBreath(body.pose, t);
   drawPose(body.pose, state.session.character);
 }
 
@@ -1350,6 +1410,12 @@ window.winded = {
     start: startLive, stop: () => stopLive(true),
   },
   setTime, setPlaying, setCompute,
+  // the body view's joint positions at time t (flat x y z ...), with or without breathing
+  bodyPose(t, breathing = true) {
+    const was = state.breathing; state.breathing = breathing;
+    try { updateBody(t); return Array.from(body.pose); } finally { state.breathing = was; }
+  },
+  breathAt,
   inPage: {
     get on() { return inpage.on; }, get computed() { return state.session && state.session.inPage ? state.session.computed : 0; },
     get version() { return inpage.rt && inpage.rt.version; }, get liveErrors() { return inpage.liveErrors; },

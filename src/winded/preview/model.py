@@ -65,6 +65,26 @@ def decode_b64_array(d: dict) -> np.ndarray:
     return np.frombuffer(base64.b64decode(d["b64"]), dtype=d.get("dtype", "<f4")).reshape(d["shape"])
 
 
+def _breath_curves(session) -> dict:
+    """{"chest_deg", "clavicle_deg"} (F,) of the session (winded.breath.breath_body_curves)."""
+    from winded.breath import breath_body_curves, breath_cues
+
+    table = session.table()
+    c = breath_body_curves(table, breath_cues(table))
+    return {"chest_deg": c["breath_chest_deg"], "clavicle_deg": c["breath_clavicle_deg"]}
+
+
+def _breath_joints(skeleton) -> dict | None:
+    from winded.breath import breath_joints
+    from winded.errors import InputError
+    from winded.humanoid import map_humanoid
+
+    try:
+        return breath_joints(map_humanoid(skeleton))
+    except InputError:
+        return None
+
+
 def body_key(session) -> str:
     """Identifies the body motion of a session (it changes with the character's height only)."""
     return ";".join(f"{pl.name}:{pl.motion.info.get('height_scale', 1.0):.6f}" for pl in session.placements)
@@ -163,6 +183,8 @@ class PreviewModel:
             "arkit": {"names": [session.arkit_names[k] for k in moving],
                       "weights": b64_array(session.arkit_weights[sel][:, moving])},
             "events": {k: [float(x) for x in v] for k, v in session.expression.event_times.items()},
+            # breathing in the body view: chest extension and clavicle elevation, degrees (winded.breath)
+            "breath": {k: b64_array(v[sel]) for k, v in _breath_curves(session).items()},
             "clips": [{"name": pl.name, "start_s": float(pl.start_s), "end_s": float(pl.end_s)}
                       for pl in session.placements],
             "body_key": body_key(session),
@@ -203,6 +225,7 @@ class PreviewModel:
                 "joints": list(sk.names), "parents": [int(x) for x in sk.parents],
                 "end_site": [bool(x) for x in sk.is_end_site],
                 "positions": b64_array(pos),
+                "breath_joints": _breath_joints(sk),
             })
         doc = {"body_key": body_key(session), "clips": out}
         return json.dumps(doc, separators=(",", ":"), allow_nan=False).encode("utf-8")
