@@ -12,11 +12,20 @@ option(WINDED_FUZZ "Build the libFuzzer harness (clang)" OFF)
 option(WINDED_FLOAT32 "Mechanics state and arithmetic in float (docs/runtime.md states the bound against the double reference)" OFF)
 
 # -ffp-contract=off: no fused multiply-adds, so results match the Python reference (numpy does
-# not fuse) on every architecture.  -fno-math-errno: sqrt becomes one instruction the vectorizer
-# can use (the library never reads errno; results are the same, sqrt is correctly rounded).
-# -fno-trapping-math: selects in the lane loops may evaluate both arms (no FP traps are enabled;
-# it allows no reassociation, the values do not change; clang's default).
-set(WINDED_FLAGS -Wall -Wextra -ffp-contract=off -fno-math-errno -fno-trapping-math -fvisibility=hidden)
+# not fuse) on every architecture
+if(MSVC)
+  # MSVC (the Unity plugin on Windows, engines/unity/README.md): /fp:precise does not contract
+  # into fused multiply-adds (Visual Studio 2022); the C runtime has the math functions (no libm)
+  set(WINDED_FLAGS /W3 /fp:precise)
+  set(WINDED_LIBM)
+else()
+  # -fno-math-errno: sqrt becomes one instruction the vectorizer can use (the library never reads
+  # errno; results are the same, sqrt is correctly rounded).  -fno-trapping-math: the lane loops
+  # may compute values they then drop (no FP traps are enabled; it allows no reassociation, the
+  # values do not change; clang's default).
+  set(WINDED_FLAGS -Wall -Wextra -ffp-contract=off -fno-math-errno -fno-trapping-math -fvisibility=hidden)
+  set(WINDED_LIBM m)
+endif()
 if(WINDED_FLOAT32)
   add_compile_definitions(WINDED_FLOAT32)
 endif()
@@ -30,12 +39,12 @@ add_library(winded SHARED ${WINDED_SOURCES})
 target_include_directories(winded PUBLIC include)
 target_compile_options(winded PRIVATE ${WINDED_FLAGS})
 target_compile_definitions(winded PRIVATE WINDED_BUILD_SHARED)
-target_link_libraries(winded PRIVATE m)
+target_link_libraries(winded PRIVATE ${WINDED_LIBM})
 
 add_library(winded_static STATIC ${WINDED_SOURCES})
 target_include_directories(winded_static PUBLIC include)
 target_compile_options(winded_static PRIVATE ${WINDED_FLAGS})
-target_link_libraries(winded_static PUBLIC m)
+target_link_libraries(winded_static PUBLIC ${WINDED_LIBM})
 
 enable_testing()
 add_executable(test_winded tests/test_winded.c)

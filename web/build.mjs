@@ -20,6 +20,8 @@ const copies = [
   ["three/examples/jsm/utils/BufferGeometryUtils.js", "three/examples/jsm/utils/BufferGeometryUtils.js"],
   ["three/examples/jsm/utils/SkeletonUtils.js", "three/examples/jsm/utils/SkeletonUtils.js"],
   ["three/examples/jsm/controls/OrbitControls.js", "three/examples/jsm/controls/OrbitControls.js"],
+  // runtime/wasm/examples/three_face.mjs (a BVH clip in three.js)
+  ["three/examples/jsm/loaders/BVHLoader.js", "three/examples/jsm/loaders/BVHLoader.js"],
   ["three/LICENSE", "three/LICENSE"],
   // the page simplifies the head's index buffer for display (vertices and morph targets kept)
   ["meshoptimizer/meshopt_simplifier.js", "meshoptimizer/meshopt_simplifier.js"],
@@ -34,6 +36,15 @@ for (const [src, dst] of copies) {
   mkdirSync(dirname(join(vendor, dst)), { recursive: true });
   cpSync(s, join(vendor, dst), { recursive: true });
 }
+// libwinded as WebAssembly (runtime/wasm/build.sh) for the page's "compute: in page" mode;
+// without it the page computes on the server only (and says so when asked to compute itself)
+const wasmDir = join(here, "..", "runtime", "wasm");
+if (existsSync(join(wasmDir, "winded-runtime.wasm"))) {
+  mkdirSync(join(vendor, "winded"), { recursive: true });
+  for (const f of ["winded-runtime.mjs", "winded-runtime.wasm"]) cpSync(join(wasmDir, f), join(vendor, "winded", f));
+} else {
+  console.log("build: runtime/wasm/winded-runtime.wasm is not built (runtime/wasm/build.sh): no in-page runtime");
+}
 // page sources: replace the previous copies (but never touch vendor/)
 const srcDir = join(here, "src");
 if (existsSync(srcDir)) {
@@ -42,4 +53,7 @@ if (existsSync(srcDir)) {
   }
   cpSync(srcDir, out, { recursive: true });
 }
+// the three.js example (served by winded preview at /examples/three_face.html)
+const examples = join(wasmDir, "examples");
+if (existsSync(examples)) cpSync(examples, join(out, "examples"), { recursive: true });
 console.log(`build: vendor scripts and page sources copied to ${out}`);

@@ -256,8 +256,15 @@ def _client(scheduler: str | None, n_workers: int | None):
     n = n_workers or max(1, os.cpu_count() or 1)
     if not 1 <= n <= 1024:
         raise ParameterError(f"--workers must be from 1 to 1024, got {n}")
+    import dask
+
+    # A heartbeat that misses its deadline on a saturated machine is logged by the workers as an
+    # ERROR with two tracebacks, then retried and recovered (seen in bench/batch.py at load 18):
+    # longer comm deadlines, and worker logs only when critical, since winded itself reports every
+    # item that fails (index.csv, the exit status) and Dask retries the tasks of dead workers.
+    dask.config.set({"distributed.comm.timeouts.connect": "120s", "distributed.comm.timeouts.tcp": "120s"})
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR)
+                           silence_logs=logging.CRITICAL)
     return Client(cluster), cluster
 
 
@@ -334,6 +341,25 @@ def write_index(out: Path, rows: list[dict]) -> list[Path]:
 
 
 # ---------------------------------------------------------------- crowds on a cluster
+
+def merge_item_parquets(out: Path, rows: list[dict]) -> Path | None:
+    """OUT/curves.parquet: the curves of every item that has them (done now or before: its own
+    `<character>/<clip>.parquet`), in index order; each member's metadata names its character,
+    clip and `index_row` (its row of index.parquet; a failed item has no member)."""
+    from winded.export.parquet import merge_parquet
+
+    out = Path(out)
+    files, extra = [], []
+    for i, r in enumerate(rows):
+        for f in (r["outputs"] or "").split(";") if r["status"] in ("done", "skipped") else ():
+            if f.endswith(".parquet"):
+                files.append(out / f)
+                extra.append({"batch": {"character": r["character"], "clip": r["clip"], "index_row": i}})
+    if not files:
+        return None
+    merge_parquet(out / "curves.parquet", files, extra)
+    return out / "curves.parquet"
+
 
 def crowd_task(chunk: tuple, specs, fps, stage: str, formats, head_path, livelink_fps) -> list[dict]:
     """Members [start, start + n) of a crowd: animate them, write their files into `stage`."""
