@@ -1,17 +1,25 @@
 """libwinded (runtime/) against the Python reference on the same frames, in one run.
 
-    python3 bench/runtime.py [--frames 600] [--crowd 1,100,10000,100000]
+    python3 bench/runtime.py [--frames 300] [--crowd 1,100,10000,100000] [--no-float32] [--no-offline]
 
-Prints: Python `StreamingPipeline.push_world` per frame and the library per frame (one
-character) on a shared clip's world poses at 60 fps, their ratio; the crowd handle stepping N
-characters (character-frames per second); memory per character; callgrind instructions per
-character-frame (load-independent) and the estimated floating-point work per character-frame,
-so the distance to the goals (<= 1 us per character-frame, >= 2 M character-frames/s per core)
-is visible.  Conformance is not measured here: tests/test_runtime_conformance.py.
+Prints, on a shared clip's world poses at 60 fps (looped; each crowd member at its own point):
+- callgrind instructions per character-frame (load-independent): the library for one character
+  and per member of a crowd (lanes of 8), the double and the float32 build, and the Python
+  `StreamingPipeline` per frame, side by side;
+- the estimated floating-point work per character-frame;
+- times: Python `StreamingPipeline.push_world` per frame, the library per frame (one
+  character), the crowd handle for N = 1, 100, 10,000, 100,000 members (character-frames per
+  second and us per character-frame), both builds; memory per character;
+- `winded crowd`'s offline Python path (animate_crowd, vectorized over members) on the same
+  clip, character-frames per second, for the comparison in docs/runtime.md;
+- the load average before and after.  Goals: <= 1 us per character-frame for one character,
+  >= 2 M character-frames/s per core for a crowd.  Conformance is not measured here:
+  tests/test_runtime_conformance.py, tests/test_runtime_crowd.py.
 """
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import shutil
 import subprocess
@@ -23,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conditions import load_line, machine_line, verdict  # noqa: E402
+from conditions import callgrind_instructions, load_line, machine_line, verdict  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 CLIP = REPO.parent / "shared" / "data" / "mocap" / "cmu_iclone" / "002_03.bvh"
@@ -32,19 +40,42 @@ CLIP = REPO.parent / "shared" / "data" / "mocap" / "cmu_iclone" / "002_03.bvh"
 def flops_per_frame(segments: int, ticks_per_frame: float) -> dict:
     """Floating-point operations of one character-frame, counted from the code (wd_body.c,
     wd_core.c): per mechanics tick and segment 7 channels x (resample 3 + biquad 8), the
-    quaternion normalisation 12, velocities 6, relative rotation 28, rotation vector ~20 plus one
-    atan2, energies 14, power 9; per frame and segment the segment state ~45 and the glitch check
-    9; per frame ~120 for physiology, ~150 for rules, filters and events, 60 for ARKit.  libm
-    calls (atan2, exp, log, cos: ~20-60 instructions each) are counted as one."""
+    quaternion normalisation 12, velocities 6, relative rotation 28, rotation angle ~20 (a
+    series), energies 14, power 9; per frame and segment the segment state ~45 and the glitch
+    check 9; per frame ~120 for physiology, ~150 for rules, filters and events, 60 for ARKit.
+    libm calls (exp, log, cos: ~20-60 instructions each) are counted as one."""
     per_tick = segments * (7 * 11 + 12 + 6 + 28 + 21 + 14 + 9)
     per_frame = segments * (45 + 9) + 120 + 150 + 60
     return {"per_tick": per_tick, "per_frame_fixed": per_frame, "total": per_frame + ticks_per_frame * per_tick}
 
 
+def callgrind_count(cmd) -> int | None:
+    if shutil.which("valgrind") is None:
+        return None
+    with tempfile.TemporaryDirectory() as cd:
+        out = Path(cd) / "cg.out"
+        subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", *map(str, cmd)],
+                       capture_output=True, text=True, timeout=3600)
+        if not out.exists():
+            return None
+        return next(int(ln.split()[1]) for ln in out.read_text().splitlines() if ln.startswith(("summary:", "totals:")))
+
+
+def native_instructions(bench: Path, poses: Path, members: int, frames=(100, 300)) -> float | None:
+    """Instructions per character-frame: the difference of two runs (setup and the clip's
+    reading cancel)."""
+    counts = [callgrind_count([bench, poses, f * members, members]) for f in frames]
+    if None in counts:
+        return None
+    return (counts[1] - counts[0]) / ((frames[1] - frames[0]) * members)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=600, help="Python frames (the library runs 100x more)")
+    ap.add_argument("--frames", type=int, default=300, help="Python frames timed (the library runs many more)")
     ap.add_argument("--crowd", default="1,100,10000,100000")
+    ap.add_argument("--no-float32", action="store_true", help="skip the float32 build")
+    ap.add_argument("--no-offline", action="store_true", help="skip the offline crowd (animate_crowd)")
     a = ap.parse_args(argv)
     from winded import native
     from winded.character import Character
@@ -53,9 +84,14 @@ def main(argv=None) -> int:
     from winded.motion import load_bvh
 
     print(machine_line())
-    build = Path(tempfile.gettempdir()) / "winded-bench-runtime"
-    lib_path = native.build(build)
-    native.use(lib_path)
+    # one build folder per checkout (CMake refuses a folder configured from another one)
+    key = hashlib.sha256(str(native.RUNTIME_DIR.resolve()).encode()).hexdigest()[:10]
+    builds = {"double": Path(tempfile.gettempdir()) / f"winded-bench-runtime-{key}"}
+    if not a.no_float32:
+        builds["float32"] = Path(tempfile.gettempdir()) / f"winded-bench-runtime-f32-{key}"
+    for kind, d in builds.items():
+        native.build(d, extra=("-DWINDED_FLOAT32=ON",) if kind == "float32" else ("-DWINDED_FLOAT32=OFF",),
+                     targets=("winded", "bench_winded"))
     with tempfile.TemporaryDirectory() as d:
         poses = Path(d) / "clip.poses"
         motion = load_bvh(CLIP)
@@ -68,8 +104,7 @@ def main(argv=None) -> int:
         par = present_parents(names)
         local = world0.copy()
         local[par >= 0] = world0[par >= 0] - world0[par[par >= 0]]
-        ch = Character()
-        py = StreamingPipeline(ch, names, local, mode="world", rest_world_positions_m=world0)
+        py = StreamingPipeline(Character(), names, local, mode="world", rest_world_positions_m=world0)
         P = [r[:3 * B].reshape(B, 3) for r in rows]
         R = [r[3 * B:].reshape(B, 4) for r in rows]
         for k in range(3):
@@ -78,46 +113,85 @@ def main(argv=None) -> int:
         for k in range(3, 3 + a.frames):
             py.push_world(P[k % len(P)], R[k % len(R)], k / fps)
         py_us = (time.perf_counter() - t0) / a.frames * 1e6
-        print(f"clip: {CLIP.name}, {B} bones, {fps:g} fps, looped; {py.body.n_segments} segments")
-        bench = build / "bench_winded"
-        res = []
-        for n in [int(x) for x in a.crowd.split(",")]:
-            steps = max(100 * a.frames, 5 * n) if n == 1 else max(200_000, 5 * n)
-            r = subprocess.run([str(bench), str(poses), str(steps), str(n)], capture_output=True, text=True, timeout=3600)
-            if r.returncode:
-                print(f"bench_winded failed for N={n}: {r.stderr.strip()}")
-                return 1
-            res.append(json.loads(r.stdout.strip().splitlines()[-1]))
-        one = res[0]
+        print(f"clip: {CLIP.name}, {B} bones, {fps:g} fps, {len(P)} frames looped (each member at its own point); "
+              f"{py.body.n_segments} segments, {120.0 / fps:g} mechanics ticks (120 Hz) per frame")
+
+        # ---------------------------------------------------------------- instructions
+        py_ipf = None
+        if shutil.which("valgrind"):
+            npz = Path(d) / "clip.npz"
+            np.savez(npz, P=np.array(P), R=np.array(R), world0=world0, local=local)
+            code = f"""
+import numpy as np
+from winded.character import Character
+from winded.live.engine import StreamingPipeline
+z = np.load({str(npz)!r})
+names = {names!r}
+py = StreamingPipeline(Character(), names, z["local"], mode="world", rest_world_positions_m=z["world0"])
+for k in range(N):
+    py.push_world(z["P"][k % len(z["P"])], z["R"][k % len(z["R"])], k / {fps!r})
+"""
+            c = [callgrind_instructions(code.replace("range(N)", f"range({n})")) for n in (4, 16)]
+            py_ipf = None if None in c else (c[1] - c[0]) / 12
+        ipf = {kind: (native_instructions(bd / "bench_winded", poses, 1),
+                      native_instructions(bd / "bench_winded", poses, 64, frames=(20, 60)))
+               for kind, bd in builds.items()}
+        fl = flops_per_frame(py.body.n_segments, 120.0 / fps)
+        if py_ipf is not None:
+            print(f"callgrind, Python StreamingPipeline: {py_ipf:12,.0f} instructions per frame (difference of 16 and 4 frames)")
+        for kind, (one, crowd) in ipf.items():
+            if one is None:
+                print("callgrind: valgrind not installed, no instruction counts")
+                break
+            ratio = f"; python / native = {py_ipf / one:,.0f}x" if py_ipf else ""
+            print(f"callgrind, libwinded {kind:7s}: {one:12,.0f} instructions per character-frame alone, "
+                  f"{crowd:,.0f} per member of a crowd of 64{ratio}")
+        print(f"estimated floating-point work: {fl['total']:,.0f} flops per character-frame "
+              f"({fl['per_tick']:,} per 120 Hz mechanics tick x {120.0 / fps:g} ticks + {fl['per_frame_fixed']:,}); "
+              f"at 1 us per frame a 3 GHz core executes ~3,000-6,000 instructions")
+
+        # ---------------------------------------------------------------- times
+        res = {}
+        for kind, bd in builds.items():
+            res[kind] = []
+            for n in [int(x) for x in a.crowd.split(",")]:
+                steps = max(30_000, 5 * n) if n == 1 else max(200_000, 5 * n)
+                r = subprocess.run([str(bd / "bench_winded"), str(poses), str(steps), str(n)], capture_output=True,
+                                   text=True, timeout=3600)
+                if r.returncode:
+                    print(f"bench_winded failed for N={n}: {r.stderr.strip()}")
+                    return 1
+                res[kind].append(json.loads(r.stdout.strip().splitlines()[-1]))
+        one = res["double"][0]
         print(f"python StreamingPipeline.push_world: {py_us:9.1f} us per frame ({a.frames} frames)")
         print(f"libwinded push_world (1 character):  {one['us_per_character_frame']:9.3f} us per frame "
               f"({one['frames_per_member']} frames); python / native = {py_us / one['us_per_character_frame']:.0f}x "
               f"(same clip, same machine, this run)")
         print(f"goal <= 1 us per character-frame: {verdict(one['us_per_character_frame'] <= 1.0)}")
-        for x in res:
-            print(f"crowd N={x['members']:>7}: {x['character_frames_per_s'] / 1e6:7.3f} M character-frames/s, "
-                  f"{x['us_per_character_frame']:8.3f} us per character-frame ({x['frames_per_member']} frames each)")
-        best = max(x["character_frames_per_s"] for x in res)
+        for kind, rs in res.items():
+            for x in rs:
+                print(f"crowd {kind:7s} N={x['members']:>7}: {x['character_frames_per_s'] / 1e6:7.3f} M character-frames/s, "
+                      f"{x['us_per_character_frame']:8.3f} us per character-frame ({x['frames_per_member']} frames each)")
+        best = max(x["character_frames_per_s"] for rs in res.values() for x in rs)
         print(f"goal >= 2 M character-frames/s per core: {verdict(best >= 2e6)} (one thread; best {best / 1e6:.3f} M)")
-        print(f"memory per character: {one['bytes_per_character']} bytes (one handle, no other allocation)")
-        if shutil.which("valgrind"):
-            counts = []
-            for steps in (1000, 3000):
-                with tempfile.TemporaryDirectory() as cd:
-                    out = Path(cd) / "cg.out"
-                    subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", str(bench), str(poses),
-                                    str(steps), "1"], capture_output=True, text=True, timeout=3600)
-                    counts.append(next(int(ln.split()[1]) for ln in out.read_text().splitlines()
-                                       if ln.startswith(("summary:", "totals:"))))
-            ipf = (counts[1] - counts[0]) / 2000
-            fl = flops_per_frame(py.body.n_segments, 120.0 / fps)
-            print(f"callgrind: {ipf:,.0f} instructions per character-frame (difference of 3000- and 1000-frame runs)")
-            print(f"estimated floating-point work: {fl['total']:,.0f} flops per character-frame "
-                  f"({fl['per_tick']:,} per 120 Hz mechanics tick x {120.0 / fps:g} ticks + {fl['per_frame_fixed']:,}); "
-                  f"{ipf / fl['total']:.1f} instructions per flop; at 1 us per frame a 3 GHz core executes ~3,000-6,000 "
-                  f"instructions")
-        else:
-            print("callgrind: valgrind not installed, no instruction counts")
+        print(f"memory per character: {one['bytes_per_character']} bytes alone, "
+              f"{res['double'][-1]['bytes_per_character']} bytes as a crowd member (its share of the lanes included)")
+
+        # ---------------------------------------------------------------- winded crowd's offline path
+        if not a.no_offline:
+            from winded.crowd import CrowdSpec, animate_crowd, sample_characters, sample_offsets
+            from winded.pipeline import ClipSpec, prepare
+
+            prepared = prepare([ClipSpec(path=CLIP, loop=20)])
+            for n in (100, 1000):
+                spec = CrowdSpec(count=n, ranges={"mass": (55.0, 95.0), "age": (20.0, 60.0)}, seed=1, offset_max_s=5.0)
+                chars = sample_characters(Character(), spec)
+                t0 = time.perf_counter()
+                crowd = animate_crowd(prepared, chars, offsets_s=sample_offsets(spec))
+                s = time.perf_counter() - t0
+                frames = len(crowd.sessions[0].mechanics.time_s)
+                print(f"winded crowd offline (animate_crowd, Python) N={n:>5}: {n * frames / s / 1e6:7.3f} M character-frames/s "
+                      f"({frames} frames each, {s:.1f} s, all stages and ARKit)")
     print(load_line())
     return 0
 
