@@ -5,7 +5,7 @@
 #
 #   ./install.sh            winded and its dependencies in .venv
 #   ./install.sh --test     + pytest, Playwright, bvhio in .venv; Debian's chromium (apt) for the
-#                           browser tests; Blender as a Python module (bpy, about 1 GB) in its own
+#                           browser tests and assimp-utils for an ASCII FBX; Blender as a Python module (bpy, about 1 GB) in its own
 #                           environment under ${XDG_CACHE_HOME:-~/.cache}/winded/ (bpy pins
 #                           numpy < 2 and Python 3.11); tests find it there
 #   --bpy-dir DIR           put the Blender environment in DIR instead (e.g. --bpy-dir .venv-bpy
@@ -50,6 +50,8 @@ fi
 bpy_python="" bpy_wanted=0
 if [ "$test_deps" = 1 ]; then
   command -v chromium >/dev/null 2>&1 || apt_packages+=(chromium)
+  # Assimp's command line: the ASCII FBX of tests/test_readers.py (a real exporter's file)
+  command -v assimp >/dev/null 2>&1 || apt_packages+=(assimp-utils)
   # the native runtime's checks (tests/test_runtime_safety.py): clang with its sanitizer and
   # libFuzzer runtimes, valgrind, and CMake to build it
   if ! command -v clang >/dev/null 2>&1 || ! command -v valgrind >/dev/null 2>&1 || ! command -v cmake >/dev/null 2>&1 \

@@ -233,6 +233,49 @@ CONVENTIONS["daz"] = convention(
      ("{S}Shin", "{S}ThighTwist", "{side}LowerLeg"), ("{S}Foot", "{S}Shin", "{side}Foot"),
      ("{S}Toe", "{S}Foot", "{side}Toes")])
 
+# DAZ Genesis 1 / Poser: one abdomen and one chest bone, Shldr/ForeArm without Bend/Twist
+CONVENTIONS["daz_genesis1"] = convention(
+    [("hip", None, "hips"), ("pelvis", "hip", None), ("abdomen", "hip", "spine"), ("chest", "abdomen", "chest"),
+     ("neck", "chest", "neck"), ("head", "neck", "head")],
+    {"left": "l", "right": "r"},
+    [("{S}Collar", "chest", "{side}Shoulder"), ("{S}Shldr", "{S}Collar", "{side}UpperArm"),
+     ("{S}ForeArm", "{S}Shldr", "{side}LowerArm"), ("{S}Hand", "{S}ForeArm", "{side}Hand"),
+     ("{S}Thigh", "pelvis", "{side}UpperLeg"), ("{S}Shin", "{S}Thigh", "{side}LowerLeg"),
+     ("{S}Foot", "{S}Shin", "{side}Foot"), ("{S}Toe", "{S}Foot", "{side}Toes")])
+# Xsens MVN (its FBX / MVNX segment names): the trunk is named by vertebrae
+CONVENTIONS["xsens_mvn"] = convention(
+    [("Pelvis", None, "hips"), ("L5", "Pelvis", "spine"), ("L3", "L5", "chest"), ("T12", "L3", None),
+     ("T8", "T12", "upperChest"), ("Neck", "T8", "neck"), ("Head", "Neck", "head")],
+    LR,
+    [("{S}Shoulder", "T8", "{side}Shoulder"), ("{S}UpperArm", "{S}Shoulder", "{side}UpperArm"),
+     ("{S}ForeArm", "{S}UpperArm", "{side}LowerArm"), ("{S}Hand", "{S}ForeArm", "{side}Hand"),
+     ("{S}UpperLeg", "Pelvis", "{side}UpperLeg"), ("{S}LowerLeg", "{S}UpperLeg", "{side}LowerLeg"),
+     ("{S}Foot", "{S}LowerLeg", "{side}Foot"), ("{S}Toe", "{S}Foot", "{side}Toes")])
+# Xsens MVN Analyze's BVH export: Collar is the clavicle, Shoulder the upper arm
+CONVENTIONS["xsens_bvh"] = convention(
+    [("Hips", None, "hips"), ("Chest", "Hips", "spine"), ("Chest2", "Chest", "chest"), ("Chest3", "Chest2", None),
+     ("Chest4", "Chest3", "upperChest"), ("Neck", "Chest4", "neck"), ("Head", "Neck", "head")],
+    LR,
+    [("{S}Collar", "Chest4", "{side}Shoulder"), ("{S}Shoulder", "{S}Collar", "{side}UpperArm"),
+     ("{S}Elbow", "{S}Shoulder", "{side}LowerArm"), ("{S}Wrist", "{S}Elbow", "{side}Hand"),
+     ("{S}Hip", "Hips", "{side}UpperLeg"), ("{S}Knee", "{S}Hip", "{side}LowerLeg"),
+     ("{S}Ankle", "{S}Knee", "{side}Foot"), ("{S}Toe", "{S}Ankle", "{side}Toes")])
+# MakeHuman's default skeleton: root is the pelvis, spine05 (lowest) .. spine01, two-part limbs,
+# clavicle.L -> shoulder01.L -> upperarm01.L (the clavicle is the shoulder, not shoulder01)
+CONVENTIONS["makehuman"] = convention(
+    [("root", None, "hips"), ("spine05", "root", "spine"), ("spine04", "spine05", None),
+     ("spine03", "spine04", "chest"), ("spine02", "spine03", None), ("spine01", "spine02", "upperChest"),
+     ("neck01", "spine01", "neck"), ("neck02", "neck01", None), ("neck03", "neck02", None), ("head", "neck03", "head")],
+    {"left": "L", "right": "R"},
+    [("clavicle.{S}", "spine01", "{side}Shoulder"), ("shoulder01.{S}", "clavicle.{S}", None),
+     ("upperarm01.{S}", "shoulder01.{S}", "{side}UpperArm"), ("upperarm02.{S}", "upperarm01.{S}", None),
+     ("lowerarm01.{S}", "upperarm02.{S}", "{side}LowerArm"), ("lowerarm02.{S}", "lowerarm01.{S}", None),
+     ("wrist.{S}", "lowerarm02.{S}", "{side}Hand"), ("metacarpal1.{S}", "wrist.{S}", None),
+     ("pelvis.{S}", "root", None), ("upperleg01.{S}", "pelvis.{S}", "{side}UpperLeg"),
+     ("upperleg02.{S}", "upperleg01.{S}", None), ("lowerleg01.{S}", "upperleg02.{S}", "{side}LowerLeg"),
+     ("lowerleg02.{S}", "lowerleg01.{S}", None), ("foot.{S}", "lowerleg02.{S}", "{side}Foot"),
+     ("toe1-1.{S}", "foot.{S}", "{side}Toes")])
+
 
 @pytest.mark.parametrize("name", sorted(CONVENTIONS))
 def test_convention_maps_every_bone(name):
@@ -404,3 +447,16 @@ def test_real_clip_with_bone_map_round_trip(tmp_path):
     p = tmp_path / "map.json"
     p.write_text(json.dumps(auto.as_dict()))
     assert map_humanoid(m.skeleton, bone_map=load_bone_map(p)).index == auto.index
+
+
+def test_file_humanoid_map_is_used_exactly():
+    # a skeleton carrying its file's humanoid map (VRM): those joints, whatever the names say
+    sk, expected = CONVENTIONS["plain"]
+    swapped = {**expected, "leftHand": "RightHand", "rightHand": "LeftHand"}
+    del swapped["upperChest"]
+    from dataclasses import replace
+    hm = map_humanoid(replace(sk, humanoid=swapped))
+    assert hm.as_dict() == swapped              # no rule fills in the upper chest either
+    assert "upperChest" in hm.missing
+    with pytest.raises(InputError, match=r"own humanoid bone map lacks the required bone\(s\) head"):
+        map_humanoid(replace(sk, humanoid={k: v for k, v in expected.items() if k != "head"}), source="a.vrma")

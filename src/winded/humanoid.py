@@ -6,7 +6,11 @@ the three CMU conversions in the shared data (MotionBuilder-friendly, 3dsMax-fri
 Character Creator), Mixamo (`mixamorig:`, `mixamorig1:` and mangled `mixamorig_` forms),
 Unity / VRM, VRoid (`J_Bip_`), SMPL / SMPL-X, UE mannequin (UE4 and UE5), 3ds Max Biped
 (`Bip001 L Thigh`), Rokoko, Rigify (`DEF-upper_arm.L`), Character Creator (`CC_Base_`), MotionBuilder
-HumanIK (`Character1_`) and DAZ / Poser (`lShldr`).
+HumanIK (`Character1_`), DAZ / Poser (`lShldr`, Genesis `lShldrBend`), Xsens MVN (`Pelvis`, `L5`..`T8`,
+`RightUpperArm`; its BVH export's `RightCollar`/`RightShoulder`), MakeHuman (`spine05`..`spine01`,
+`upperarm01.L`).  A skeleton that carries its own humanoid map (`Skeleton.humanoid`: VRM and
+VRMA files name their bones in the `VRMC_vrm` / `VRM` / `VRMC_vrm_animation` extension) is mapped
+exactly by it, with no name rule applied.
 
 How (written by hand: no library maps humanoid rigs outside a game engine):
 1. Each name is normalized: namespace and rig prefixes stripped, split into words (camelCase,
@@ -15,7 +19,8 @@ How (written by hand: no library maps humanoid rigs outside a game engine):
 2. Limbs are found from the hand (foot) up: the hand is the most proximal bone named
    hand/wrist on that side; the lower arm is its nearest ancestor named forearm/lowerarm/elbow;
    the upper arm the next ancestor named upperarm/arm/shoulder/shldr; the clavicle the next
-   named clavicle/collar/shoulder.  That is how "Shoulder" is resolved by the hierarchy: it is
+   named clavicle/collar/shoulder (clavicle/collar first when both are there, as MakeHuman's
+   clavicle.L -> shoulder01.L).  That is how "Shoulder" is resolved by the hierarchy: it is
    the upper arm when it is the nearest upper-arm-like ancestor of the elbow (CMU 3dsMax,
    SMPL), and the clavicle when another upper arm (LeftArm, UpperArm) sits below it (Mixamo,
    Unity, CMU MotionBuilder).  A run of bones with the same name (Rigify's `.001` segments)
@@ -77,11 +82,16 @@ _HELPER_WORDS = {"twist", "share", "roll", "helper", "ik", "pole", "target", "nu
                  "control", "jiggle", "corrective", "adjust", "aux", "dummy", "mch", "sharebone",
                  "prop", "weapon", "root", "ref", "ik_", "offset", "tip", "top"}
 _WORD_RE = re.compile(r"[A-Z]+(?![a-z])|[A-Z]?[a-z]+|\d+")
+# a vertebra label (Xsens MVN: Pelvis, L5, L3, T12, T8, Neck): cervical, thoracic, lumbar, sacral
+_VERTEBRA_RE = re.compile(r"^[CTLS](\d{1,2})$")
 
 HAND_WORDS = {"hand", "wrist"}
 LOWER_ARM_WORDS = {"forearm", "lowerarm", "elbow", "forearmbend", "lowarm"}
 UPPER_ARM_WORDS = {"upperarm", "arm", "shoulder", "shldr", "shldrbend", "uparm", "humerus"}
 CLAVICLE_WORDS = {"clavicle", "collar", "shoulder", "clav"}
+# words that name only a clavicle: preferred over "shoulder" when both are ancestors of the upper
+# arm (MakeHuman: clavicle.L -> shoulder01.L -> upperarm01.L)
+STRICT_CLAVICLE_WORDS = {"clavicle", "collar", "clav"}
 FOOT_WORDS = {"foot", "ankle"}
 LOWER_LEG_WORDS = {"lowerleg", "leg", "calf", "shin", "knee", "lowleg", "shank"}
 UPPER_LEG_WORDS = {"upperleg", "upleg", "thigh", "hip", "thighbend", "femur"}
@@ -107,6 +117,9 @@ def normalize_name(name: str) -> BoneName:
     """Split a joint name into side, core word and number (see the module docstring)."""
     s = name.strip()
     s = re.split(r"[:|]", s)[-1]  # namespaces: "mixamorig:Hips", "Armature|Hips"
+    v = _VERTEBRA_RE.match(s)
+    if v:  # Xsens MVN's trunk: "L5", "L3", "T12", "T8" are vertebrae, not a left-side bone "5"
+        return BoneName(side="C", core="vertebra", number=int(v.group(1)), helper=False)
     changed = True
     while changed:
         changed = False
@@ -293,6 +306,9 @@ def _limbs(f: _Finder, found: dict[str, int]) -> None:
         for bone, words in (("Hand", HAND_WORDS), ("LowerArm", LOWER_ARM_WORDS),
                             ("UpperArm", UPPER_ARM_WORDS), ("Shoulder", CLAVICLE_WORDS)):
             j = f.most_proximal(words, side) if prev is None else f.nearest_ancestor(prev, words, side)
+            if bone == "Shoulder" and prev is not None:
+                strict = f.nearest_ancestor(prev, STRICT_CLAVICLE_WORDS, side)
+                j = strict if strict is not None else j
             if j is not None:
                 found[f"{side_name}{bone}"] = j
                 prev = j
@@ -371,10 +387,18 @@ def map_humanoid(skeleton: Skeleton, *, bone_map=None, source: str = "") -> Huma
     """
     if isinstance(bone_map, (str, Path)):
         bone_map = load_bone_map(bone_map)
-    f = _Finder(skeleton)
     found: dict[str, int] = {}
-    _limbs(f, found)
-    _trunk(f, found)
+    file_map = skeleton.humanoid
+    if file_map:  # the file names its humanoid bones (VRM, VRMA): exactly those, no guessing
+        at = {n: j for j, n in enumerate(skeleton.names)}
+        for k, v in file_map.items():
+            ck = _canonical_key(str(k))
+            if ck is not None and v in at:
+                found[ck] = at[v]
+    else:
+        f = _Finder(skeleton)
+        _limbs(f, found)
+        _trunk(f, found)
     by_user: list[str] = []
     if bone_map:
         where = getattr(bone_map, "path", "bone map")
@@ -394,6 +418,10 @@ def map_humanoid(skeleton: Skeleton, *, bone_map=None, source: str = "") -> Huma
     missing_required = [b for b in REQUIRED_BONES if b not in found]
     if missing_required:
         hint = " (check the bone map)" if bone_map else ""
+        if file_map:
+            raise InputError(f"{source or 'skeleton'}: the file's own humanoid bone map lacks the required bone(s) "
+                             f"{', '.join(missing_required)}; expected a VRM humanoid with all of "
+                             f"{', '.join(REQUIRED_BONES)}, or pass --bone-map FILE.json for the missing ones")
         raise InputError(
             f"{source or 'skeleton'}: humanoid bones not found{hint}: {', '.join(missing_required)}; "
             f"names seen: {_names_seen(skeleton)}; expected Mixamo, Unity/VRM, CMU, SMPL, UE, Biped, Rokoko, "

@@ -33,13 +33,15 @@ def _no_progress(stage: str, fraction: float) -> None:
 
 @dataclass(frozen=True)
 class ClipSpec:
-    """One clip of a session: a BVH path or an in-memory Motion, looped, then rest."""
+    """One clip of a session: a motion file (BVH, FBX, glTF/GLB, VRM, VRMA) or an in-memory
+    Motion, looped, then rest; `take` picks the file's animation (None: ReadOptions.take)."""
 
     path: Path | None = None
     motion: Motion | None = None
     loop: int = 1
     rest_after_s: float = 0.0
     label: str = ""
+    take: str | None = None
 
     def __post_init__(self):
         if (self.path is None) == (self.motion is None):
@@ -57,12 +59,16 @@ class ClipSpec:
 
 @dataclass(frozen=True)
 class ReadOptions:
-    """How BVH files are read (see winded.motion.bvh.load_bvh)."""
+    """How motion files are read (see winded.motion.load.load_motion): `fps` overrides a BVH
+    header's frame rate, `sample_fps` is the sampling rate of FBX and glTF animations, `take`
+    their animation (stack) by name."""
 
     unit: str | float | None = None
     fps: float | None = None
     skip_frames: int | str | None = "auto"
     bone_map: dict | None = None
+    take: str | None = None
+    sample_fps: float | None = None
 
 
 @dataclass(frozen=True)
@@ -82,7 +88,7 @@ def prepare(clips: Sequence[ClipSpec], *, read: ReadOptions = ReadOptions(),
             progress: Progress = _no_progress) -> Prepared:
     """Read and map every clip (the part of the work that does not depend on the character)."""
     from winded.humanoid import map_humanoid
-    from winded.motion.bvh import load_bvh
+    from winded.motion.load import load_motion
 
     if not clips:
         raise ParameterError("a session needs at least one clip")
@@ -92,7 +98,8 @@ def prepare(clips: Sequence[ClipSpec], *, read: ReadOptions = ReadOptions(),
         if spec.motion is not None:
             motion = spec.motion
         else:
-            motion = load_bvh(spec.path, unit=read.unit, fps=read.fps, skip_frames=read.skip_frames)
+            motion = load_motion(spec.path, unit=read.unit, fps=read.fps, skip_frames=read.skip_frames,
+                                 take=spec.take if spec.take is not None else read.take, sample_fps=read.sample_fps)
         hmap = map_humanoid(motion.skeleton, bone_map=read.bone_map, source=str(spec.path or motion.source))
         out.append(PreparedClip(spec, motion, hmap))
     progress("reading", 1.0)

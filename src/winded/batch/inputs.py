@@ -11,18 +11,21 @@ from typing import Sequence
 from winded.character import FLAT_KEYS, Character, load_character, normalize_keys
 from winded.errors import InputError, ParameterError
 
-CLIP_SUFFIXES = (".bvh",)
-MANIFEST_COLUMNS = ("clip", "loop", "rest_s", "name")
+from winded.motion.load import MOTION_SUFFIXES as CLIP_SUFFIXES  # BVH, FBX, glTF/GLB, VRM, VRMA
+
+MANIFEST_COLUMNS = ("clip", "loop", "rest_s", "name", "take")
 
 
 @dataclass(frozen=True)
 class BatchClip:
-    """One clip of the library: a BVH file, looped, then rest; `name` is its output stem."""
+    """One clip of the library: a motion file, looped, then rest; `name` is its output stem, `take`
+    the file's animation (FBX stack, glTF animation; None: the only one)."""
 
     path: Path
     loop: int = 1
     rest_s: float = 0.0
     name: str = ""
+    take: str | None = None
 
 
 @dataclass(frozen=True)
@@ -65,15 +68,15 @@ def _number_field(text: str, where: str, what: str, lo: float, hi: float, kind=f
 
 
 def read_manifest(path: Path) -> list[BatchClip]:
-    """A CSV with a header naming `clip` and optionally `loop`, `rest_s`, `name`; relative clip
-    paths are taken from the manifest's folder."""
+    """A CSV with a header naming `clip` and optionally `loop`, `rest_s`, `name`, `take` (the
+    animation of an FBX/glTF clip); relative clip paths are taken from the manifest's folder."""
     from winded.textfile import read_text_file
 
     path = Path(path)
     text = read_text_file(path, what="batch manifest (CSV: clip,loop,rest_s,name)")
     rows = list(csv.reader(text.splitlines()))
     if not rows or "clip" not in [c.strip() for c in rows[0]]:
-        raise InputError(f"{path}:1: expected a header naming the column 'clip' (and optionally loop, rest_s, name)")
+        raise InputError(f"{path}:1: expected a header naming the column 'clip' (and optionally loop, rest_s, name, take)")
     header = [c.strip() for c in rows[0]]
     unknown = [c for c in header if c not in MANIFEST_COLUMNS]
     if unknown:
@@ -93,14 +96,14 @@ def read_manifest(path: Path) -> list[BatchClip]:
             raise InputError(f"{where}: clip {rec['clip']!r} not found (looked at {clip_path})")
         loop = _number_field(rec.get("loop") or "1", where, "loop", 1, 10000, kind=int)
         rest = _number_field(rec.get("rest_s") or "0", where, "rest_s", 0.0, 24 * 3600.0)
-        clips.append(BatchClip(clip_path, loop, rest, rec.get("name") or ""))
+        clips.append(BatchClip(clip_path, loop, rest, rec.get("name") or "", rec.get("take") or None))
     if not clips:
         raise InputError(f"{path}: no clips listed")
     return clips
 
 
 def find_clips(paths: Sequence[Path], *, loop: int = 1, rest_s: float = 0.0) -> list[BatchClip]:
-    """Clips from files, folders (searched recursively for .bvh) and manifest CSVs; output names
+    """Clips from files, folders (searched recursively for motion files) and manifest CSVs; output names
     are the file stems (folder-relative paths joined by '_' when stems repeat), made unique."""
     clips: list[BatchClip] = []
     for p in map(Path, paths):

@@ -72,7 +72,8 @@ def _config_view(config: BatchConfig) -> dict:
     return {"formats": list(config.formats), "fps": config.fps, "method": config.method,
             "cutoff_hz": config.cutoff_hz, "livelink_fps": config.livelink_fps,
             "read": None if read is None else {"unit": read.unit, "fps": read.fps,
-                                               "skip_frames": read.skip_frames, "bone_map": read.bone_map},
+                                               "skip_frames": read.skip_frames, "bone_map": read.bone_map,
+                                               "take": read.take, "sample_fps": read.sample_fps},
             "head": str(config.head_path) if config.head_path else None}
 
 
@@ -83,7 +84,7 @@ def item_hash(clip: BatchClip, member: BatchCharacter, config: BatchConfig, dige
 
     flat = member.character.to_flat()
     engine_digest = None if flat["engine"] == "rules" else _file_digest(Path(flat["engine"]), digests)
-    doc = {"clip": _file_digest(clip.path, digests), "loop": clip.loop, "rest_s": clip.rest_s,
+    doc = {"clip": _file_digest(clip.path, digests), "loop": clip.loop, "rest_s": clip.rest_s, "take": clip.take,
            "character": flat, "engine_file": engine_digest, "config": _config_view(config),
            "winded": __version__}
     if config.head_path is not None and Path(config.head_path).is_file():
@@ -153,7 +154,8 @@ def _prepared(clip: BatchClip, read):
     if key in _PREPARED:
         _PREPARED[key] = _PREPARED.pop(key)  # most recent last
         return _PREPARED[key]
-    prep = prepare([ClipSpec(path=clip.path, loop=clip.loop, rest_after_s=clip.rest_s)], read=read or ReadOptions())
+    prep = prepare([ClipSpec(path=clip.path, loop=clip.loop, rest_after_s=clip.rest_s, take=clip.take)],
+                   read=read or ReadOptions())
     _PREPARED[key] = prep
     while len(_PREPARED) > _PREPARED_MAX:
         _PREPARED.pop(next(iter(_PREPARED)))
@@ -335,13 +337,13 @@ def write_index(out: Path, rows: list[dict]) -> list[Path]:
 
 # ---------------------------------------------------------------- crowds on a cluster
 
-def crowd_task(chunk: tuple, specs, fps, stage: str, formats, head_path, livelink_fps) -> list[dict]:
+def crowd_task(chunk: tuple, specs, fps, stage: str, formats, head_path, livelink_fps, read=None) -> list[dict]:
     """Members [start, start + n) of a crowd: animate them, write their files into `stage`."""
     from winded.crowd import animate_crowd
     from winded.export import write_all
 
     start, characters, offsets = chunk
-    crowd = animate_crowd(specs, characters, fps=fps, offsets_s=offsets, first_index=start)
+    crowd = animate_crowd(specs, characters, fps=fps, offsets_s=offsets, read=read, first_index=start)
     head = _head(BatchConfig(head_path=head_path)) if "glb" in formats else None
     rows = crowd.summary_rows()
     for k, session in enumerate(crowd):
@@ -353,7 +355,8 @@ def crowd_task(chunk: tuple, specs, fps, stage: str, formats, head_path, livelin
 
 def run_crowd_on_cluster(specs, characters, offsets, *, stage: Path, formats, fps=None, head_path=None,
                          livelink_fps=60, scheduler=None, n_workers=None, progress=None,
-                         per_task: int | None = None, worker_peak_rss_mb: dict | None = None) -> list[dict]:
+                         per_task: int | None = None, worker_peak_rss_mb: dict | None = None,
+                         read=None) -> list[dict]:
     """`winded crowd --scheduler`: the crowd's members cut into tasks of `per_task`; each member is
     computed exactly as in a local run (members of `animate_crowd` do not depend on each other).
     Default `per_task`: about 8 tasks, at most 256 members each (a task's mechanics is shared only
@@ -365,7 +368,7 @@ def run_crowd_on_cluster(specs, characters, offsets, *, stage: Path, formats, fp
     def lost(chunk, msg):
         raise WindedError(f"crowd members {chunk[0]}-{chunk[0] + len(chunk[1]) - 1}: {msg}")
 
-    rows = run_on_cluster(crowd_task, chunks, (specs, fps, str(stage), list(formats), head_path, livelink_fps),
+    rows = run_on_cluster(crowd_task, chunks, (specs, fps, str(stage), list(formats), head_path, livelink_fps, read),
                           scheduler=scheduler, n_workers=n_workers, progress=progress, on_lost=lost,
                           worker_peak_rss_mb=worker_peak_rss_mb)
     return sorted(rows, key=lambda r: r["index"])

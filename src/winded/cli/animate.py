@@ -17,7 +17,7 @@ def register(app: typer.Typer) -> None:
     @app.command("animate")
     @o.with_character
     def animate_cmd(
-        clips: Annotated[List[Path], typer.Argument(help="BVH clips, chained into one session in this order.")],
+        clips: Annotated[List[Path], typer.Argument(help="Motion clips (BVH, FBX, glTF/GLB, VRM, VRMA), chained into one session in this order.")],
         output: Annotated[Path, typer.Option("-o", "--output", help="A folder (every format, or --format) or one file: .csv .json .glb .livelink.csv .blender.py .png", rich_help_panel=OUT)],
         formats: Annotated[Optional[str], typer.Option("--format", help="Comma list of: csv,json,glb,livelink,blender,plot.", rich_help_panel=OUT)] = None,
         loop: Annotated[Optional[List[int]], typer.Option("--loop", help="Times to play each clip (once for all, or once per clip).", rich_help_panel=R)] = None,
@@ -32,6 +32,8 @@ def register(app: typer.Typer) -> None:
         bvh_fps: Annotated[Optional[float], typer.Option("--bvh-fps", help="Override the BVH header's frame rate.", rich_help_panel=R)] = None,
         skip_frames: Annotated[Optional[str], typer.Option("--skip-frames", help="Frames to drop at the start, or 'auto' (default: detect a T-pose).", rich_help_panel=R)] = "auto",
         bone_map: Annotated[Optional[Path], typer.Option("--bone-map", help="JSON {canonical bone: name in the file}.", rich_help_panel=R)] = None,
+        take: o.Take = None,
+        sample_fps: o.SampleFps = None,
         method: Annotated[str, typer.Option("--method", help="Mechanical work method: segments, com, upper_lower, within_segment, between_segments.", rich_help_panel=R)] = "segments",
         cutoff_hz: Annotated[float, typer.Option("--cutoff-hz", help="Low-pass cut-off before differentiation, Hz.", rich_help_panel=R)] = 6.0,
         hr_recording: Annotated[Optional[Path], typer.Option("--hr-recording", help="Measured HR (FIT, TCX or CSV) replacing the heart model.", rich_help_panel=H)] = None,
@@ -45,14 +47,15 @@ def register(app: typer.Typer) -> None:
     ):
         """Animate the face of effort for a session of motion clips."""
         from winded.cli.common import bone_map_option, clip_specs, parse_nhr_keys, run_session, skip_option, unit_option
+        from winded.motion.scene import check_sample_fps
         from winded.pipeline import HeartInputs, ReadOptions
 
-        specs = clip_specs(clips, loop, rest)
+        specs = clip_specs(clips, loop, rest, take)
         if heart_fit is not None:  # check before the long work
             from winded.physiology.fitted import fitted_params
             fitted_params(heart_fit, char.person, char.heart_model, recording=heart_fit_recording)
         read = ReadOptions(unit=unit_option(unit), fps=bvh_fps, skip_frames=skip_option(skip_frames),
-                           bone_map=bone_map_option(bone_map))
+                           bone_map=bone_map_option(bone_map), take=take, sample_fps=check_sample_fps(sample_fps))
         heart = HeartInputs(recording_path=hr_recording, recording_offset_s=hr_offset,
                             nhr_keyframes=parse_nhr_keys(nhr_key, nhr_keys), fit_path=heart_fit,
                             fit_recording=heart_fit_recording)

@@ -38,6 +38,8 @@ def register(app: typer.Typer) -> None:
         formats: Annotated[Optional[str], typer.Option("--format", help="Comma list of: csv,json,glb,livelink,blender,plot (default csv,json).", rich_help_panel=OUT)] = "csv,json",
         fps: Annotated[Optional[float], typer.Option("--fps", help="Output frame rate, Hz (default: each clip's).", rich_help_panel=OUT)] = None,
         head: Annotated[Optional[Path], typer.Option("--head", help="Head for glb output (GLB/glTF or OBJ folder).", rich_help_panel=OUT)] = None,
+        take: o.Take = None,
+        sample_fps: o.SampleFps = None,
         quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress or summary.")] = False,
         char: Character = None,
     ):
@@ -45,6 +47,7 @@ def register(app: typer.Typer) -> None:
         from winded.batch import BatchConfig, crowd_cast, find_clips, plan_batch, read_cast, run_batch, write_index
         from winded.cli.common import head_option, parse_sex_mix, parse_vary, progress_sink, stderr
         from winded.errors import ParameterError, WindedError
+        from winded.motion.scene import check_sample_fps
         from winded.pipeline import ReadOptions
 
         if (cast is None) == (count is None):
@@ -64,7 +67,7 @@ def register(app: typer.Typer) -> None:
         found = find_clips(clips, loop=loop, rest_s=rest)
         head_option(head)  # a bad head fails here, not on every worker
         config = BatchConfig(formats=tuple(f.strip() for f in (formats or "").split(",") if f.strip()), fps=fps,
-                             read=ReadOptions(), head_path=head)
+                             read=ReadOptions(take=take, sample_fps=check_sample_fps(sample_fps)), head_path=head)
         plan = plan_batch(found, members, output, config, force=force)
         n_items = len(plan.todo) + len(plan.done)
         if not quiet:

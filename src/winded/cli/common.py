@@ -59,9 +59,9 @@ def wrote_line(path, reduction=None) -> str:
     return text + (f"; {reduction.describe()})" if reduction is not None else ")")
 
 
-def clip_specs(clips, loop, rest):
+def clip_specs(clips, loop, rest, take=None):
     """ClipSpecs of the command line's clips with their --loop / --rest (once for all, or once per
-    clip); missing files are refused before any work."""
+    clip) and --take; missing files are refused before any work."""
     from winded.errors import InputError
     from winded.pipeline import ClipSpec
 
@@ -70,7 +70,7 @@ def clip_specs(clips, loop, rest):
             raise InputError(f"{c}: no such clip file")
     loops = per_clip(loop, len(clips), "--loop", 1)
     rests = per_clip(rest, len(clips), "--rest", 0.0)
-    return [ClipSpec(path=c, loop=n, rest_after_s=r) for c, n, r in zip(clips, loops, rests)]
+    return [ClipSpec(path=c, loop=n, rest_after_s=r, take=take) for c, n, r in zip(clips, loops, rests)]
 
 
 def workout_specs(character, fps: float):

@@ -38,7 +38,7 @@ def register(app: typer.Typer) -> None:
     @app.command("crowd")
     @o.with_character
     def crowd_cmd(
-        clips: Annotated[Optional[List[Path]], typer.Argument(help="BVH clips chained into one session (default: the built-in workout).")] = None,
+        clips: Annotated[Optional[List[Path]], typer.Argument(help="Motion clips (BVH, FBX, glTF/GLB, VRM, VRMA) chained into one session (default: the built-in workout).")] = None,
         output: Annotated[Path, typer.Option("-o", "--output", help="Folder for character_NNN.* files and crowd.csv.", rich_help_panel=OUT)] = Path("crowd_out"),
         count: Annotated[int, typer.Option("--count", "-n", help="Number of characters.", rich_help_panel=C)] = 10,
         vary: Annotated[Optional[List[str]], typer.Option("--vary", help="FIELD=LO:HI drawn uniformly per character (repeatable): age, mass, height, training_level, expressiveness (one scale of all four), mouth_stretch, mouth_open, eye_squint, brows, load_left, load_right, load_back.", rich_help_panel=C)] = None,
@@ -52,6 +52,8 @@ def register(app: typer.Typer) -> None:
         head: Annotated[Optional[Path], typer.Option("--head", help="Head for glb output (GLB/glTF or OBJ folder).", rich_help_panel=OUT)] = None,
         scheduler: Annotated[Optional[str], typer.Option("--scheduler", help="Split the crowd across a running Dask cluster (tcp://HOST:8786 or a scheduler JSON file); results equal a local run.", rich_help_panel=C)] = None,
         workers: Annotated[Optional[int], typer.Option("--workers", help="Split the crowd across N local worker processes (a local Dask cluster).", rich_help_panel=C)] = None,
+        take: o.Take = None,
+        sample_fps: o.SampleFps = None,
         quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress or summary.")] = False,
         char: Character = None,
     ):
@@ -76,8 +78,11 @@ def register(app: typer.Typer) -> None:
                          offset_max_s=offset_max)
         characters = sample_characters(char, spec)
         offsets = sample_offsets(spec)
+        from winded.motion.scene import check_sample_fps
+        from winded.pipeline import ReadOptions
+        read = ReadOptions(sample_fps=check_sample_fps(sample_fps))
         if clips:
-            specs = clip_specs(clips, loop, rest)
+            specs = clip_specs(clips, loop, rest, take)
         else:
             fps = 30.0 if fps is None else fps
             specs = workout_specs(char, fps)
@@ -92,14 +97,14 @@ def register(app: typer.Typer) -> None:
                 with atomic_folder(output) as stage:
                     rows = run_crowd_on_cluster(specs, characters, offsets, stage=stage, formats=fmts, fps=fps,
                                                 head_path=head, scheduler=scheduler, n_workers=workers,
-                                                progress=progress)
+                                                progress=progress, read=read)
                     write_crowd_csv(stage / "crowd.csv", rows)
             if not quiet:
                 stderr.print(f"crowd of {len(rows)} computed on the cluster; wrote {len(rows) * len(fmts)} character "
                              f"files and {output / 'crowd.csv'}")
             return
         with progress_sink(not quiet) as progress:
-            crowd = animate_crowd(specs, characters, fps=fps, offsets_s=offsets, progress=progress)
+            crowd = animate_crowd(specs, characters, fps=fps, offsets_s=offsets, read=read, progress=progress)
             rows = crowd.summary_rows()
             staged = []
             with atomic_folder(output) as stage:  # every file of the crowd, or none

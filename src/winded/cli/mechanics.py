@@ -68,7 +68,7 @@ def summary_lines(mech, motion) -> list[str]:
 def register(app: typer.Typer) -> None:
     @app.command("mechanics")
     def mechanics_cmd(
-        clip: Annotated[Optional[Path], typer.Argument(help="BVH clip (omit with --demo).")] = None,
+        clip: Annotated[Optional[Path], typer.Argument(help="Motion clip: BVH, FBX, glTF/GLB, VRM or VRMA (omit with --demo).")] = None,
         output: Annotated[Path, typer.Option("-o", "--output", help="CSV file to write (winded-curves format).")] = Path("mechanics.csv"),
         demo: Annotated[bool, typer.Option("--demo", help="Use the built-in procedural workout instead of a clip.")] = False,
         mass: o.Mass = None, sex: o.Sex = None, height: o.Height = None,
@@ -81,6 +81,8 @@ def register(app: typer.Typer) -> None:
         fps: Annotated[Optional[float], typer.Option("--fps", help="Override the BVH header's frame rate (with --demo: the generated rate, default 30).", rich_help_panel=R)] = None,
         skip_frames: Annotated[Optional[str], typer.Option("--skip-frames", help="Frames to drop at the start, or 'auto' (default: detect a T-pose).", rich_help_panel=R)] = "auto",
         bone_map: Annotated[Optional[Path], typer.Option("--bone-map", help="JSON {canonical bone: name in the file}.", rich_help_panel=R)] = None,
+        take: o.Take = None,
+        sample_fps: o.SampleFps = None,
         quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No summary.")] = False,
     ):
         """Segment energies, mechanical power (W, W/kg) and work of a clip, per frame, as CSV."""
@@ -119,11 +121,13 @@ def register(app: typer.Typer) -> None:
             motion = workout(fps=30.0 if fps is None else fps,
                              height_m=1.75 if height is None else height)
         else:
-            from winded.motion.bvh import load_bvh
+            from winded.motion.load import load_motion
+            from winded.motion.scene import check_sample_fps
 
             if not clip.is_file():
                 raise InputError(f"{clip}: no such clip file")
-            motion = load_bvh(clip, unit=unit_option(unit), fps=fps, skip_frames=skip_option(skip_frames))
+            motion = load_motion(clip, unit=unit_option(unit), fps=fps, skip_frames=skip_option(skip_frames),
+                                 take=take, sample_fps=check_sample_fps(sample_fps))
             if height is not None:
                 standing = motion.info.get("standing_height_m")
                 if not standing:

@@ -18,6 +18,10 @@ KeyTolerance = Annotated[float, typer.Option(
 
 P = "Character"  # help panel
 
+# reading FBX / glTF / VRM motion files (winded.motion.load.load_motion)
+Take = Annotated[Optional[str], typer.Option("--take", help="FBX animation stack / glTF animation to read, by name (or #N); a file with several needs it (the error lists them).", rich_help_panel="Reading motion")]
+SampleFps = Annotated[Optional[float], typer.Option("--sample-fps", help="FBX/glTF/VRMA sampling rate, Hz (default: the file's frame rate, or the key times when uniform at 20 Hz+, else 60).", rich_help_panel="Reading motion")]
+
 CharacterFile = Annotated[Optional[Path], typer.Option("--character", help="Character file (TOML or JSON) with the same keys as these options.", rich_help_panel=P)]
 Age = Annotated[Optional[float], typer.Option("--age", help="Age, years [10-100]. Default 30.", rich_help_panel=P)]
 Sex = Annotated[Optional[str], typer.Option("--sex", help="female, male or unspecified (default).", rich_help_panel=P)]

@@ -78,6 +78,8 @@ def register(app: typer.Typer) -> None:
         char: Character = None,
         unit: Annotated[Optional[str], typer.Option("--unit", help="BVH length unit: cmu, cm, m, inch, mm or metres per unit.", rich_help_panel=R)] = None,
         fps: Annotated[Optional[float], typer.Option("--fps", help="Override the BVH header's frame rate.", rich_help_panel=R)] = None,
+        take: o.Take = None,
+        sample_fps: o.SampleFps = None,
         quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No summary.")] = False,
     ):
         """Heart rate, VO2, breathing, energy, EPOC and fatigue of a clip, per frame, as CSV."""
@@ -114,7 +116,9 @@ def register(app: typer.Typer) -> None:
             spec = ClipSpec(motion=workout(fps=30.0 if fps is None else fps), loop=loop, rest_after_s=rest_after)
         else:
             spec = ClipSpec(path=clip, loop=loop, rest_after_s=rest_after)
-        prepared = prepare([spec], read=ReadOptions(unit=unit_option(unit), fps=fps if not demo else None))
+        from winded.motion.scene import check_sample_fps
+        prepared = prepare([spec], read=ReadOptions(unit=unit_option(unit), fps=fps if not demo else None, take=take,
+                                                    sample_fps=check_sample_fps(sample_fps)))
         mech, _ = session_mechanics(prepared, char)
         steer = Steer.keyframes(keys[:, 0], keys[:, 1]) if keys is not None else None
         phys = simulate(mech.power_w_per_kg, mech.time_s, char.person, model=char.heart_model, steer=steer,

@@ -29,7 +29,7 @@ def register(app: typer.Typer) -> None:
     @app.command("preview")
     @o.with_character
     def preview_cmd(
-        clips: Annotated[Optional[List[Path]], typer.Argument(help="BVH clips chained into one session (default: the built-in workout).")] = None,
+        clips: Annotated[Optional[List[Path]], typer.Argument(help="Motion clips (BVH, FBX, glTF/GLB, VRM, VRMA) chained into one session (default: the built-in workout).")] = None,
         loop: Annotated[Optional[List[int]], typer.Option("--loop", help="Times to play each clip (once for all, or once per clip).", rich_help_panel=R)] = None,
         rest: Annotated[Optional[List[float]], typer.Option("--rest", help="Seconds of rest after each clip (once for all, or once per clip).", rich_help_panel=R)] = None,
         fps: Annotated[Optional[float], typer.Option("--fps", help="Session frame rate, Hz (default: the first clip's; 30 for the workout).", rich_help_panel=R)] = None,
@@ -37,6 +37,8 @@ def register(app: typer.Typer) -> None:
         port: Annotated[int, typer.Option("--port", help="TCP port (0: any free port).", rich_help_panel=S)] = 8765,
         host: Annotated[str, typer.Option("--host", help="Interface to listen on; the default is this machine only.", rich_help_panel=S)] = "127.0.0.1",
         live: Annotated[Optional[str], typer.Option("--live", help="Show a running `winded live --out ws://HOST:PORT` feed live: the head, the scrolling curves and the streamed skeleton.", rich_help_panel=S)] = None,
+        take: o.Take = None,
+        sample_fps: o.SampleFps = None,
         open_browser: Annotated[bool, typer.Option("--open/--no-open", help="Open the page in a browser (when a desktop is there).", rich_help_panel=S)] = True,
         char: Character = None,
     ):
@@ -56,12 +58,15 @@ def register(app: typer.Typer) -> None:
                 raise ParameterError(f"--live {live!r}: expected a port 1..65535")
             live = f"ws://[{lhost}]:{lport}" if ":" in lhost else f"ws://{lhost}:{lport}"
         if clips:
-            specs = clip_specs(clips, loop, rest)
+            specs = clip_specs(clips, loop, rest, take)
         else:
             fps = fps or 30.0
             specs = workout_specs(char, fps)
         stderr.print("[dim]preparing the session...[/dim]")
-        model = PreviewModel(specs, head=head, fps=fps)
+        from winded.motion.scene import check_sample_fps
+        from winded.pipeline import ReadOptions
+        model = PreviewModel(specs, head=head, fps=fps,
+                             read=ReadOptions(take=take, sample_fps=check_sample_fps(sample_fps)))
         try:
             server = PreviewServer(model, char, host=host, port=port, live_url=live)
         except OSError as e:

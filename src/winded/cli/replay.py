@@ -29,6 +29,8 @@ def register(app: typer.Typer) -> None:
         bvh_fps: Annotated[Optional[float], typer.Option("--bvh-fps", help="Override the BVH header's frame rate.")] = None,
         skip_frames: Annotated[Optional[str], typer.Option("--skip-frames", help="Frames to drop at the start, or 'auto' (default: detect a T-pose), as in `winded animate`.")] = "auto",
         bone_map: Annotated[Optional[Path], typer.Option("--bone-map", help="JSON {canonical bone: name in the file}.")] = None,
+        take: o.Take = None,
+        sample_fps: o.SampleFps = None,
         quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
         char: Character = None,
     ):
@@ -62,11 +64,13 @@ def register(app: typer.Typer) -> None:
 
             motion = workout(fps=60.0)  # VMC performers stream at 60 fps or more
         else:
-            from winded.motion.bvh import load_bvh
+            from winded.motion.load import load_motion
+            from winded.motion.scene import check_sample_fps
 
             if not clip.is_file():
                 raise InputError(f"{clip}: no such clip file")
-            motion = load_bvh(clip, unit=unit_option(unit), fps=bvh_fps, skip_frames=skip_option(skip_frames))
+            motion = load_motion(clip, unit=unit_option(unit), fps=bvh_fps, skip_frames=skip_option(skip_frames),
+                                 take=take, sample_fps=check_sample_fps(sample_fps))
         hmap = map_humanoid(motion.skeleton, bone_map=bone_map_option(bone_map), source=str(clip or motion.source))
         vclip = vmc_clip(motion, hmap)
         face = None

@@ -1,16 +1,20 @@
-"""Motion stage: the `Motion` type every later stage reads, BVH reading, forward kinematics.
+"""Motion stage: the `Motion` type every later stage reads, BVH, FBX, glTF/GLB, VRM and VRMA
+reading, forward kinematics.
 
-Public surface: `Motion`, `Skeleton`, `load_bvh`, `forward_kinematics`.
+Public surface: `Motion`, `Skeleton`, `load_motion` (any format), `load_bvh`, `forward_kinematics`.
 """
 from winded.motion.types import Motion, Skeleton
 
-__all__ = ["Motion", "Skeleton", "load_bvh", "forward_kinematics"]
+__all__ = ["Motion", "Skeleton", "load_motion", "load_bvh", "forward_kinematics"]
 
 
 def __getattr__(name):  # lazy: keep `import winded.motion` light
     if name == "load_bvh":
         from winded.motion.bvh import load_bvh
         return load_bvh
+    if name == "load_motion":
+        from winded.motion.load import load_motion
+        return load_motion
     if name == "forward_kinematics":
         from winded.motion.fk import forward_kinematics
         return forward_kinematics

@@ -628,7 +628,8 @@ def _sense(pos, dt_s, hmap, height_m, spath, info) -> None:
 
     index = hmap.index if hmap is not None else {}
     note = f" (unit {info['unit']}, {info['unit_source']})"
-    stated = "the header's Frame Time" if info["fps_source"] == "header" else "the frame time of --fps"
+    stated = info.get("fps_stated") or ("the header's Frame Time" if info["fps_source"] == "header"
+                                        else "the frame time of --fps")
     with np.errstate(all="ignore"):  # absurd but finite coordinates: inf/nan compare False
         lines = (skeleton_warnings(pos, index, height_m, spath, unit_note=note)
                  + frame_time_warnings(pos, dt_s, index, spath, stated=stated))

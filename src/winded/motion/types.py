@@ -19,12 +19,17 @@ class Skeleton:
     parents : np.ndarray[int] [shape=(J,)]  parent index, -1 for the root; parents[j] < j
     offsets_m : np.ndarray [shape=(J, 3)]  rest offset from the parent joint, metres
     is_end_site : np.ndarray[bool] [shape=(J,)]
+    humanoid : dict[str, str] | None        the file's own humanoid bone map {canonical: joint
+                                          name} (VRM/VRMA), used exactly by map_humanoid; None
+                                          when the file names no bones (they are then found by
+                                          name conventions)
     """
 
     names: tuple[str, ...]
     parents: np.ndarray
     offsets_m: np.ndarray
     is_end_site: np.ndarray
+    humanoid: dict | None = None
 
     @property
     def n_joints(self) -> int:

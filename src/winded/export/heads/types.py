@@ -143,28 +143,14 @@ def _unit_scale(positions: np.ndarray, scale) -> float:
 
 
 
-# the largest head file read: the ICT FaceKit neutral is 2.6 MB of OBJ text (shared data), a
-# GLB of 26,719 vertices with all 52 ARKit targets ~17 MB; 256 MiB is ten times a dense
-# production head and still far below the memory of the machines winded runs on
-MAX_HEAD_FILE_BYTES = 256 << 20
+from winded.gltfio import MAX_GLTF_FILE_BYTES as MAX_HEAD_FILE_BYTES  # noqa: E402 (one limit for heads and glTF)
 
 
 def check_head_file(path, *, max_bytes: int = MAX_HEAD_FILE_BYTES) -> int:
-    """The size of `path` if it is a regular file of at most `max_bytes`, else InputError (a FIFO
-    would block the reader for ever, /dev/zero would fill the memory)."""
-    import os
-    import stat
-
-    from winded.errors import InputError
-    try:
-        st = os.stat(path)
-    except OSError as e:
-        raise InputError(f"{path}: cannot read: {e.strerror or e}") from None
-    if not stat.S_ISREG(st.st_mode):
-        raise InputError(f"{path}: not a regular file; expected a head file")
-    if st.st_size > max_bytes:
-        raise InputError(f"{path}: {st.st_size} bytes; a head file of at most {max_bytes >> 20} MiB is expected")
-    return st.st_size
+    """The size of `path` if it is a regular file of at most `max_bytes`, else InputError
+    (`winded.gltfio.check_file`)."""
+    from winded.gltfio import check_file
+    return check_file(path, max_bytes=max_bytes, what="head file")
 
 
 def check_head_arrays(source, positions, indices, targets: dict, normals=None) -> None:
