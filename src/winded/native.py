@@ -276,6 +276,37 @@ def mapping_table(mapping) -> tuple[list, np.ndarray, np.ndarray, np.ndarray, fl
     return names, np.array(src, np.int32), np.array(tgt, np.int32), np.array(w, float), float(m["scale"])
 
 
+def layout_from_first_frame(character, frame, *, gap_s: float = 0.5, on_notice=None):
+    """(bones, rest, mode) of winded_character_create for a stream's first PoseFrame, by
+    StreamingPipeline's first-frame rules (present bones, world or local, default offsets):
+    rest is the local rest offsets (mode "local") or the first frame's world positions ("world")."""
+    from winded.live.engine import StreamingPipeline
+    from winded.live.vmc import UNITY_INDEX
+
+    ref = StreamingPipeline.from_first_frame(character, frame, gap_s=gap_s, on_notice=on_notice)
+    if ref.mode == "world":
+        idx = np.array([UNITY_INDEX[b] for b in ref.bones])
+        return ref.bones, np.array(frame.local_positions_m[idx], dtype=float), "world"
+    return ref.bones, np.asarray(ref.rest_local, dtype=float), "local"
+
+
+def pose_arrays(frame, idx, mode: str):
+    """The C API's arrays of a PoseFrame for the present bones idx: mode "local" -> (local
+    positions with NaN rows where not given, local rotations, root position or None, root
+    rotation or None); "world" -> (world positions, world rotations)."""
+    if mode == "local":
+        lp = np.array(frame.local_positions_m[idx], dtype=float)
+        given = getattr(frame, "positions_given", None)
+        if given is not None:
+            lp[~given[idx]] = np.nan
+        lr = np.ascontiguousarray(frame.local_rotations_xyzw[idx], dtype=float)
+        rp = None if frame.root_position_m is None else np.ascontiguousarray(frame.root_position_m, dtype=float)
+        rr = None if frame.root_rotation_xyzw is None else np.ascontiguousarray(frame.root_rotation_xyzw, dtype=float)
+        return lp, lr, rp, rr
+    return (np.ascontiguousarray(frame.local_positions_m[idx], dtype=float),
+            np.ascontiguousarray(frame.local_rotations_xyzw[idx], dtype=float))
+
+
 class NativePipeline:
     """`StreamingPipeline` on libwinded: same constructor arguments (bones, rest offsets,
     mode), same `push` / `push_world` / `idle`, `LiveFrame` results."""
@@ -315,16 +346,9 @@ class NativePipeline:
 
     @classmethod
     def from_first_frame(cls, character, frame, *, gap_s: float = 0.5, on_notice=None):
-        from winded.live.engine import StreamingPipeline
-
-        # the same first-frame rules (present bones, world or local, default offsets)
-        ref = StreamingPipeline.from_first_frame(character, frame, gap_s=gap_s, on_notice=on_notice)
-        world = None
-        if ref.mode == "world":
-            idx = np.array([__import__("winded.live.vmc", fromlist=["UNITY_INDEX"]).UNITY_INDEX[b] for b in ref.bones])
-            world = frame.local_positions_m[idx]
-        return cls(character, ref.bones, ref.rest_local, mode=ref.mode, rest_world_positions_m=world, gap_s=gap_s,
-                   on_notice=on_notice)
+        bones, rest, mode = layout_from_first_frame(character, frame, gap_s=gap_s, on_notice=on_notice)
+        return cls(character, bones, rest if mode == "local" else None, mode=mode,
+                   rest_world_positions_m=rest if mode == "world" else None, gap_s=gap_s, on_notice=on_notice)
 
     def _check(self, rc):
         if rc:
@@ -360,24 +384,16 @@ class NativePipeline:
 
         check_mode(self, frame)
         tell_late_bones(self, frame)
-        idx = self._idx
         g = -1 if gap is None else int(bool(gap))
         if self.mode == "local":
-            lp = np.array(frame.local_positions_m[idx], dtype=float)
-            given = getattr(frame, "positions_given", None)
-            if given is not None:
-                lp[~given[idx]] = np.nan
-            lr = np.ascontiguousarray(frame.local_rotations_xyzw[idx], dtype=float)
-            rp = None if frame.root_position_m is None else np.ascontiguousarray(frame.root_position_m, dtype=float)
-            rr = None if frame.root_rotation_xyzw is None else np.ascontiguousarray(frame.root_rotation_xyzw, dtype=float)
+            lp, lr, rp, rr = pose_arrays(frame, self._idx, "local")
             rc = self._lib.winded_character_push_local(self.handle, _dptr(lp), _dptr(lr),
                                                        None if rp is None else _dptr(rp),
                                                        None if rr is None else _dptr(rr), float(t_s), g,
                                                        ctypes.byref(self._frame))
             self._check(rc)
             return self._live(with_joints=self._joints())
-        pos = np.ascontiguousarray(frame.local_positions_m[idx], dtype=float)
-        rot = np.ascontiguousarray(frame.local_rotations_xyzw[idx], dtype=float)
+        pos, rot = pose_arrays(frame, self._idx, "world")
         self._check(self._lib.winded_character_push_world(self.handle, _dptr(pos), _dptr(rot), float(t_s), g,
                                                           ctypes.byref(self._frame)))
         return self._live(with_joints=self._joints())
@@ -495,17 +511,36 @@ class NativeHeart(_Handle):
         return self.frame
 
 
-def write_poses(motion, path) -> int:
-    """The humanoid bones of a Motion as the text poses the C example reads
-    (runtime/examples/bvh_character.c): `winded-poses 1 B F FPS`, the B Unity bone names,
-    then per frame B world positions (x y z, m) and B world rotations (x y z w).  Returns B."""
-    from winded.export.atomic import atomic_write_text
+def humanoid_columns(motion) -> tuple[list[str], np.ndarray]:
+    """(Unity bone names in the library's order, the Motion's joint index of each): the
+    humanoid bones a host hands the library in world mode."""
     from winded.humanoid import map_humanoid
     from winded.live.vmc import UNITY_BONES, canonical_to_unity
 
     by = {canonical_to_unity(c): j for c, j in map_humanoid(motion.skeleton, source=motion.source).index.items()}
     names = [b for b in UNITY_BONES if b in by]
-    joints = np.array([by[b] for b in names])
+    return names, np.array([by[b] for b in names])
+
+
+def option_dict(character, *, gap_s: float = 0.5) -> dict:
+    """The library's options of a Character by winded_options' names (the JavaScript API's
+    `options`, runtime/wasm/winded-runtime.mjs); None where the library takes its default."""
+    o = options_for(character, gap_s=gap_s)
+    out = {}
+    for name, _ in Options._fields_:
+        v = getattr(o, name)
+        v = list(v) if name == "expressiveness" else v
+        out[name] = None if isinstance(v, float) and math.isnan(v) else v
+    return out
+
+
+def write_poses(motion, path) -> int:
+    """The humanoid bones of a Motion as the text poses the C example reads
+    (runtime/examples/bvh_character.c): `winded-poses 1 B F FPS`, the B Unity bone names,
+    then per frame B world positions (x y z, m) and B world rotations (x y z w).  Returns B."""
+    from winded.export.atomic import atomic_write_text
+
+    names, joints = humanoid_columns(motion)
     pos = motion.positions_m[:, joints].reshape(motion.n_frames, -1)
     rot = motion.rotations_xyzw[:, joints].reshape(motion.n_frames, -1)
     rows = np.concatenate([pos, rot], axis=1)

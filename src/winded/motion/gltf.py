@@ -300,6 +300,7 @@ def load_gltf_motion(path, *, take=None, sample_fps=None, unit=None, skip_frames
         else "the sampling frame time",
         "key_time_range_s": [float(t[0]), float(t[-1])],
         "humanoid_extension": ext, "joints_from": joints_from, "unit": "m", "metres_per_unit": 1.0,
+        "file_unit_m": 1.0,
     }
     return motion_from_world(W, joint_names, parents, t, path=path, info=info, rest_world=R,
                              humanoid=humanoid or None, unit=unit, skip_frames=skip_frames)

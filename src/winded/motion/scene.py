@@ -201,12 +201,12 @@ def motion_from_world(world: np.ndarray, names: list[str], parents: np.ndarray, 
     info : what the reader decided (format, take, fps, fps_source, ...), extended here
     rest_world : (J, 4, 4) bind pose for the rest offsets (default: the first frame)
     humanoid : {canonical bone: joint name} from the file (VRM/VRMA), used exactly
-    unit : None (the file's own unit) or metres per file unit overriding it (as for BVH)
+    unit : None (the file's own unit, info["file_unit_m"] metres; glTF 1) or metres per file unit
+           overriding it (as for BVH)
     skip_frames : None, a frame count or "auto" (a converter's T-pose), as for BVH
     """
-    from winded.motion.bvh import _check_skip_type, _resolve_skip, _sense, _try_map
+    from winded.motion.arrays import _check_skip_type, world_motion
     from winded.motion.units import parse_unit
-    from winded.humanoid import estimate_standing_height
 
     spath = str(path)
     _check_skip_type(skip_frames)
@@ -216,15 +216,15 @@ def motion_from_world(world: np.ndarray, names: list[str], parents: np.ndarray, 
     scale, unit_name, unit_source = 1.0, info.pop("unit", "m"), "file"
     if unit is not None:
         unit_name, scale = parse_unit(unit)
-        scale /= info.get("metres_per_unit", 1.0)
+        scale /= info.get("file_unit_m", 1.0)  # positions are in metres: back to file units first
         unit_source = "override"
     from winded import dsp
 
-    pos = world[..., :3, 3] * scale
+    pos = world[..., :3, 3].copy()
     rest = world[0] if rest_world is None else np.asarray(rest_world, dtype=np.float64)
     if not np.all(np.isfinite(rest)):
         raise InputError(f"{spath}: the rest (bind) pose contains NaN or infinity; expected finite numbers")
-    rest_p = rest[:, :3, 3] * scale
+    rest_p = rest[:, :3, 3]
     rest_r = rotation_part(rest[:, :3, :3])
     # rotations relative to the rest pose, as BVH's are (identity in the rest pose, whatever
     # the bone axes an exporter chose), and offsets along the rest pose's world axes: forward
@@ -241,19 +241,13 @@ def motion_from_world(world: np.ndarray, names: list[str], parents: np.ndarray, 
     is_end = np.array([bool(is_leaf[j] and names[j] not in mapped and _END_RE.search(names[j])) for j in range(n_j)])
     skeleton = Skeleton(names=tuple(names), parents=np.asarray(parents, dtype=np.int64), offsets_m=offsets,
                         is_end_site=is_end, humanoid=dict(humanoid) if humanoid else None)
-    hmap = _try_map(skeleton)
     dt_s = 1.0 / snap_rate(float((len(time_s) - 1) / (time_s[-1] - time_s[0])))
-    n_skip, skip_source = _resolve_skip(skip_frames, pos, skeleton, pos.shape[0], hmap)
-    if n_skip:
-        pos, rot = pos[n_skip:], rot[n_skip:]
-    height_m, height_method = estimate_standing_height(pos, skeleton, hmap, map_if_none=False)
     info = dict(info)
-    info.update({
-        "unit": unit_name, "unit_source": unit_source, "metres_per_unit": info.get("metres_per_unit", 1.0) * scale,
-        "fps": 1.0 / dt_s, "start_time_s": float(time_s[0]),
-        "skipped_frames": n_skip, "skipped_frames_source": skip_source,
-        "standing_height_m": height_m, "standing_height_method": height_method,
-        "frames_in_file": int(world.shape[0]), "humanoid_source": "file" if humanoid else "names",
-    })
-    _sense(pos, dt_s, hmap, height_m, spath, info)
-    return Motion(skeleton=skeleton, positions_m=pos, rotations_xyzw=rot, dt_s=dt_s, source=spath, info=info)
+    file_mpu = info.get("metres_per_unit", 1.0)
+    info.update({"fps": 1.0 / dt_s, "start_time_s": float(time_s[0]), "frames_in_file": int(world.shape[0]),
+                 "humanoid_source": "file" if humanoid else "names"})
+    # positions are metres already: world_motion (load_bvh's finishing steps) scales by `scale`
+    out = world_motion(skeleton, pos, rot, dt_s, unit=(unit_name, scale), skip_frames=skip_frames, source=spath,
+                       info=info, stated=info.pop("fps_stated", "the sampling frame time"), unit_source=unit_source)
+    out.info["metres_per_unit"] = file_mpu * scale  # metres per unit of the file (1: metres)
+    return out
