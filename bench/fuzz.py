@@ -296,6 +296,15 @@ class HeadGltf(FileTarget):
             return [g.to_json().encode()]
 
 
+class MotionVrma(FileTarget):
+    """The motion reader of glTF/GLB/VRM/VRMA (winded.motion.gltf) on the shared VRMA file."""
+    name, suffix = "motion_vrma", ".vrma"
+    reader = ("winded.motion.load", "load_motion")
+
+    def seeds(self):
+        return [(SHARED / "mocap" / "vrma" / "test.vrma").read_bytes()]
+
+
 class HeadObjFolder(Target):
     name = "head_obj_folder"
 
@@ -434,7 +443,7 @@ class PreviewApi(Target):
 
 
 TARGETS = {t.name: t for t in (Bvh(), Fit(), Tcx(), Csv(), FaceModelJson(), CharacterToml(), CharacterJson(),
-                                MappingJson(), HeadGlb(), HeadGltf(), HeadObjFolder(), CaptureSession(), Vmc(),
+                                MappingJson(), HeadGlb(), HeadGltf(), MotionVrma(), HeadObjFolder(), CaptureSession(), Vmc(),
                                 WebSocketInput(), PreviewApi())}
 
 

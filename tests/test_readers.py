@@ -11,6 +11,7 @@ error (a wrong frame rate, axis or joint moves the power by whole W/kg).
 """
 from __future__ import annotations
 
+import functools
 import json
 import shutil
 import subprocess
@@ -37,6 +38,18 @@ VRMA = MOCAP / "vrma" / "test.vrma"
 POWER_TOL_W_PER_KG = 0.05
 
 
+@functools.lru_cache(maxsize=16)
+def _cached(path: str, take, sample_fps=None):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")      # no sense-check warning on a sound export
+        return load_motion(path, take=take, sample_fps=sample_fps)
+
+
+def loaded(path, take=None, sample_fps=None):
+    """load_motion, read once per run (an FBX read starts a child process)."""
+    return _cached(str(path), take, sample_fps)
+
+
 def mechanics_of(motion):
     hm = map_humanoid(motion.skeleton, source=motion.source)
     return compute_mechanics(motion, build_body(motion, hm, mass_kg=70.0, sex="unspecified"))
@@ -57,9 +70,7 @@ def bvh_mechanics():
 @pytest.mark.parametrize("kind", ["fbx", "glb"])
 def test_export_gives_the_bvh_mechanics(exports, bvh_mechanics, kind):
     bvh, mb = bvh_mechanics
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")          # no sense-check warning on a sound export
-        m = load_motion(exports[kind], take=MAIN_TAKE)
+    m = loaded(exports[kind], MAIN_TAKE)
     assert m.n_frames == bvh.n_frames and m.fps == 120.0
     assert m.info["format"] == kind and m.info["unit_source"] == "file"
     # the same joints (End Sites from the exporters' leaf bones), at the same places
@@ -88,7 +99,7 @@ def test_export_gives_the_bvh_mechanics(exports, bvh_mechanics, kind):
 
 
 def test_fbx_file_facts(exports):
-    m = load_motion(exports["fbx"], take=MAIN_TAKE)
+    m = loaded(exports["fbx"], MAIN_TAKE)
     assert m.info["fbx_version"] == 7400 and m.info["fbx_ascii"] is False
     assert m.info["file_unit_m"] == pytest.approx(0.01)   # Blender writes centimetres + a 100x armature
     assert m.info["fbx_creator"].startswith("Blender")
@@ -107,7 +118,7 @@ def test_ascii_fbx_from_assimp(tmp_path, exports):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")    # its broken timing contradicts the gait: warned about
         a = load_motion(out, take=MAIN_TAKE)
-    b = load_motion(exports["fbx"], take=MAIN_TAKE)
+    b = loaded(exports["fbx"], MAIN_TAKE)
     assert a.info["fbx_ascii"] is True and b.info["fbx_ascii"] is False and a.info["fbx_version"] == 7500
     ha, hb = map_humanoid(a.skeleton), map_humanoid(b.skeleton)
     assert ha.as_dict() == hb.as_dict()
@@ -132,15 +143,15 @@ def test_takes_are_listed_and_chosen(exports, kind):
     assert "2 animation" in msg and MAIN_TAKE in msg and EXTRA_TAKE in msg and "--take" in msg
     short = load_motion(exports[kind], take=EXTRA_TAKE)
     assert short.n_frames == EXTRA_TAKE_FRAMES
-    full = load_motion(exports[kind], take=MAIN_TAKE)
+    full = loaded(exports[kind], MAIN_TAKE)
     np.testing.assert_allclose(short.positions_m, full.positions_m[:EXTRA_TAKE_FRAMES], atol=1e-6)
     with pytest.raises(InputError, match="no animation.* named 'run'; the file has"):
         load_motion(exports[kind], take="run")
 
 
 def test_sample_fps_resamples(exports):
-    m = load_motion(exports["glb"], take=MAIN_TAKE, sample_fps=60)
-    full = load_motion(exports["glb"], take=MAIN_TAKE)
+    m = loaded(exports["glb"], MAIN_TAKE, 60.0)
+    full = loaded(exports["glb"], MAIN_TAKE)
     assert m.fps == 60 and m.info["fps_source"] == "override" and m.n_frames == (full.n_frames - 1) // 2 + 1
     # every other key: Blender's keys step by 1/120.0005 s (its scene rate), the 60 Hz grid by 1/60
     # s, 33 us apart after 8 s, under a millimetre at the joints' speeds
@@ -308,3 +319,22 @@ def test_batch_manifest_take_column(tmp_path, exports):
     prep = prepare([ClipSpec(path=c.path, take=c.take) for c in clips])
     assert prep.clips[0].motion.n_frames == EXTRA_TAKE_FRAMES and prep.clips[1].motion.info["format"] == "bvh"
     assert json.dumps(prep.clips[0].motion.info["takes"])  # plain data in the session metadata
+
+
+def test_preview_and_crowd_take_the_new_inputs(exports):
+    # the same clip as BVH and as FBX: the preview's session and a crowd's members agree
+    from winded.character import Character
+    from winded.crowd import CrowdSpec, animate_crowd, sample_characters
+    from winded.pipeline import ClipSpec, ReadOptions
+    from winded.preview.model import PreviewModel
+
+    from_fbx = PreviewModel([ClipSpec(path=exports["fbx"], loop=3)], read=ReadOptions(take=MAIN_TAKE))
+    from_bvh = PreviewModel([ClipSpec(path=CLIP, loop=3)])
+    a, b = from_fbx.compute(Character()), from_bvh.compute(Character())
+    assert a.session.duration_s == pytest.approx(b.session.duration_s, abs=0.02) and json.loads(a.payload)
+    np.testing.assert_allclose(a.session.physiology.hr_bpm, b.session.physiology.hr_bpm, atol=0.05)
+    members = sample_characters(Character(), CrowdSpec(count=2, ranges={"mass": (60.0, 90.0)}, seed=1))
+    crowd = animate_crowd([ClipSpec(path=exports["glb"], take=MAIN_TAKE)], members)
+    ref = animate_crowd([ClipSpec(path=CLIP)], members)
+    for s, r in zip(crowd, ref):
+        np.testing.assert_allclose(s.mechanics.power_w_per_kg, r.mechanics.power_w_per_kg, atol=POWER_TOL_W_PER_KG)
