@@ -278,6 +278,16 @@ def test_body_curves_and_the_additive_bvh(tmp_path, sessions):
     tf = np.arange(m.positions_m.shape[0]) * m.dt_s + t[0]
     clav = np.interp(tf, t, curves["breath_clavicle_deg"])
     assert np.corrcoef(tip, clav)[0, 1] > 0.9
+    # the same curves are in every session's CSV (recomputed here from the other columns read back)
+    from winded.breath import BODY_CURVES
+    from winded.export.curves import read_csv, write_csv
+
+    write_csv(tmp_path / "run.csv", table)
+    back = read_csv(tmp_path / "run.csv")
+    again = breath_body_curves(back)
+    for c in BODY_CURVES:
+        np.testing.assert_allclose(back.columns[c], again[c], atol=1e-6, err_msg=c)
+        np.testing.assert_allclose(back.columns[c], curves[c], atol=1e-6, err_msg=c)
 
 
 def test_layer_command_end_to_end_and_bad_inputs(tmp_path, sessions):

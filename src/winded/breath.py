@@ -196,6 +196,8 @@ def write_wav(path, samples, sample_rate: int = 22050) -> None:
 # ---------------------------------------------------------------- body
 
 BODY_CURVES = ("breath_lung_volume", "breath_chest_deg", "breath_clavicle_deg", "breath_belly")
+BODY_CURVE_UNITS = {"breath_lung_volume": "1", "breath_chest_deg": "deg", "breath_clavicle_deg": "deg",
+                    "breath_belly": "1"}
 
 
 def lung_volume(time_s, cues) -> np.ndarray:

@@ -13,6 +13,8 @@ preview can recompute a character change quickly with `animate(prepared, charact
 """
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -134,8 +136,18 @@ class Session:
     def duration_s(self) -> float:
         return float(len(self.time_s) * self.dt_s)
 
+    @functools.cached_property
+    def cues(self) -> list:
+        """The breath cues of the session (winded.breath.breath_cues), computed once."""
+        from winded.breath import breath_cues
+        return breath_cues(self._table(with_body_breath=False))
+
     def table(self):
-        """Every curve as a CurveTable (names, units, metadata) for the exporters."""
+        """Every curve as a CurveTable (names, units, metadata) for the exporters, with the
+        breathing body curves (winded.breath.BODY_CURVES) at the end."""
+        return self._table(with_body_breath=True)
+
+    def _table(self, *, with_body_breath: bool):
         from winded.export.curves import CurveTable
         from winded.expression import COMPONENTS
 
@@ -177,6 +189,12 @@ class Session:
             names, weights = apply_mapping(e.components, e.events, self.mapping, breath_cycle=e.breath_cycle)
             for k, name in enumerate(names):
                 add(f"rig_{name}", weights[:, k], "1")
+        if with_body_breath:
+            from winded.breath import BODY_CURVE_UNITS, breath_body_curves
+
+            for name, values in breath_body_curves(CurveTable(time_s=self.time_s, columns=cols, units=units),
+                                                   self.cues).items():
+                add(name, values, BODY_CURVE_UNITS[name])
         meta = {
             "character": self.character.to_flat(),
             "clips": [{"name": pl.name, "start_s": pl.start_s, "end_s": pl.end_s} for pl in self.placements],

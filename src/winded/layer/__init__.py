@@ -370,8 +370,6 @@ def layer(perf, effort, *, weights: LayerWeights = LayerWeights(), offset_s: flo
     rr, nhr, ve = res("respiration_rate_bpm"), res("nhr"), res("ventilation_l_min")
     gaps = silences(active, t)
     cues = place_breaths(gaps, t, rr, nhr, ve / np.maximum(rr, 1e-6))
-    from winded.breath import lung_volume
-
     gasp = np.zeros(t.size)
     for c in cues:
         if c.kind == "inhale":
@@ -381,7 +379,11 @@ def layer(perf, effort, *, weights: LayerWeights = LayerWeights(), offset_s: flo
     effort_cols = {c: (res(c), u) for c, u in (("hr_bpm", "1/min"), ("nhr", "1"), ("respiration_rate_bpm", "breaths/min"),
                                                ("fatigue", "1"), ("brows", "1 (-1 raised .. 1 lowered)"),
                                                ("eye_squint", "1"))}
-    effort_cols["breath_lung_volume"] = (lung_volume(t, cues), "1")
+    from winded.breath import BODY_CURVE_UNITS, breath_body_curves
+    from winded.export.curves import CurveTable
+
+    body = breath_body_curves(CurveTable(time_s=t, columns={"nhr": nhr}, units={"nhr": "1"}), cues)
+    effort_cols.update({k: (v, BODY_CURVE_UNITS[k]) for k, v in body.items()})
     meta = {"layer": {"performance": perf.source, "kind": perf.kind, "offset_s": float(offset_s),
                       "weights": weights.__dict__, "silences_s": gaps,
                       "speech_fraction": float(active.mean()),

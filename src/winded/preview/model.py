@@ -67,10 +67,7 @@ def decode_b64_array(d: dict) -> np.ndarray:
 
 def _breath_curves(session) -> dict:
     """{"chest_deg", "clavicle_deg"} (F,) of the session (winded.breath.breath_body_curves)."""
-    from winded.breath import breath_body_curves, breath_cues
-
-    table = session.table()
-    c = breath_body_curves(table, breath_cues(table))
+    c = session.table().columns
     return {"chest_deg": c["breath_chest_deg"], "clavicle_deg": c["breath_clavicle_deg"]}
 
 
