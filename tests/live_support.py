@@ -118,6 +118,27 @@ class UdpReceiver:
         self.sock.close()
 
 
+class PacketCollector(UdpReceiver):
+    """A UdpReceiver that keeps every datagram, in order, in `self.packets`."""
+
+    def __init__(self):
+        self.packets: list[bytes] = []
+        super().__init__()
+
+    def on_packet(self, data, t_s):
+        self.packets.append(data)
+
+
+def wait_until(cond, deadline_s: float = 90.0) -> bool:
+    """Poll cond() every 50 ms until it holds or the (generous) deadline passes; its last value."""
+    end = time.monotonic() + deadline_s
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.05)
+    return cond()
+
+
 def run_server_in_thread(server) -> tuple[threading.Event, threading.Thread]:
     """Start an in-process `LiveServer` and run its loop on a daemon thread; set the returned
     event to stop it, then join the thread."""

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from conftest import MOCAP
-from live_support import HOST, UdpReceiver, free_udp_port, osc_bundle, osc_message, run_server_in_thread
+from live_support import HOST, PacketCollector, free_udp_port, osc_bundle, osc_message, run_server_in_thread, wait_until
 
 RUN = MOCAP / "cmu_iclone" / "002_03.bvh"
 WALK = MOCAP / "cmu_iclone" / "007_04.bvh"
@@ -70,24 +70,6 @@ def test_live_layer_follows_the_offline_rules_causally():
     np.testing.assert_allclose(out[np.ix_(handed, upper)], offline.arkit_weights[np.ix_(handed, upper)], atol=1e-9)
 
 
-class _Collect(UdpReceiver):
-    def __init__(self):
-        self.packets = []
-        super().__init__()
-
-    def on_packet(self, data, t_s):
-        self.packets.append(data)
-
-
-def _wait(cond, deadline_s=90.0):
-    end = time.monotonic() + deadline_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.05)
-    return cond()
-
-
 @pytest.fixture(scope="module")
 def walk_clip():
     from winded.humanoid import map_humanoid
@@ -104,10 +86,16 @@ TALK = {"jawOpen": 0.3, "tongueOut": 0.77, "eyeWideLeft": 0.5, "browInnerUp": 0.
 SILENT = {"jawOpen": 0.0, "tongueOut": 0.0, "eyeWideLeft": 0.5, "browInnerUp": 0.2}
 
 
-def _stream(server, in_port, clip, send_face):
-    """The clip's bones to the VMC port at its rate; send_face(talking) beside each frame."""
+def _run_layered(config, rx, in_port, clip, send_face):
+    """Run a LiveServer on `config`, stream the clip's bones to its VMC port at the clip's rate
+    with send_face(socket, talking) beside each frame (talking for the first 60 %), and return
+    (every packet winded sent to the collector `rx`, the server's summary)."""
+    from winded.character import Character
+    from winded.live.server import LiveServer
     from winded.live.vmc import BoneEncoder
 
+    server = LiveServer(Character(), config)
+    stop, th = run_server_in_thread(server)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     enc = BoneEncoder(clip.bone_names)
     try:
@@ -116,8 +104,19 @@ def _stream(server, in_port, clip, send_face):
             tx.sendto(enc.encode(np.zeros(3), np.array([0, 0, 0, 1.0]), clip.local_positions_m[f],
                                  clip.local_rotations_xyzw[f], f * clip.dt_s), (HOST, in_port))
             time.sleep(clip.dt_s)
+        assert wait_until(lambda: server.frames_out >= 10)
+        stop.set()
+        th.join(10)
+        server.close()
+        n = server.frames_out + server.idle_frames_out  # all it sent, idle frames included, arrives
+        assert wait_until(lambda: len(rx.packets) >= n)
     finally:
+        stop.set()
+        th.join(10)
+        server.close()
         tx.close()
+        rx.close()
+    return rx.packets, server.summary()
 
 
 def _check_layered(packets, summary, decode):
@@ -138,17 +137,15 @@ def _check_layered(packets, summary, decode):
 def test_live_layers_a_live_link_face_stream_instead_of_relaying_it(walk_clip):
     from pylivelinkface import FaceBlendShape, PyLiveLinkFace
 
-    from winded.character import Character
     from winded.live.livelink import decode_packet
-    from winded.live.server import LiveConfig, LiveServer
+    from winded.live.server import LiveConfig
     from winded.retarget import ARKIT_NAMES
 
-    rx = _Collect()
+    rx = PacketCollector()
     in_port, face_port = free_udp_port(), free_udp_port()
-    server = LiveServer(Character(), LiveConfig(input_url=f"vmc://{HOST}:{in_port}", layer=True,
-                                                face_input_url=f"livelink://{HOST}:{face_port}",
-                                                outputs=(f"livelink://{HOST}:{rx.port}",)))
-    stop, th = run_server_in_thread(server)
+    cfg = LiveConfig(input_url=f"vmc://{HOST}:{in_port}", layer=True,
+                     face_input_url=f"livelink://{HOST}:{face_port}",
+                     outputs=(f"livelink://{HOST}:{rx.port}",))
     phone = PyLiveLinkFace("Performer_iPhone", fps=60)
 
     def send_face(tx, talking):
@@ -156,62 +153,34 @@ def test_live_layers_a_live_link_face_stream_instead_of_relaying_it(walk_clip):
             phone.set_blendshape(FaceBlendShape[name[0].upper() + name[1:]], v, no_filter=True)
         tx.sendto(phone.encode(), (HOST, face_port))
 
-    try:
-        _stream(server, in_port, walk_clip, send_face)
-        assert _wait(lambda: server.frames_out >= 10)
-        stop.set()
-        th.join(10)
-        server.close()
-        n = server.frames_out + server.idle_frames_out
-        assert _wait(lambda: len(rx.packets) >= n)
-    finally:
-        stop.set()
-        th.join(10)
-        server.close()
-        rx.close()
-    assert all(decode_packet(d).subject == "winded" for d in rx.packets)  # layered, not relayed
-    s = server.summary()
+    packets, s = _run_layered(cfg, rx, in_port, walk_clip, send_face)
+    assert all(decode_packet(d).subject == "winded" for d in packets)  # layered, not relayed
     assert s["livelink_in"]["relayed"] == 0 and s["livelink_in"]["packets"] > 0
-    _check_layered(rx.packets, s, lambda d: dict(zip(ARKIT_NAMES, decode_packet(d).arkit())))
+    _check_layered(packets, s, lambda d: dict(zip(ARKIT_NAMES, decode_packet(d).arkit())))
 
 
 def test_live_layers_blend_shapes_that_come_in_the_vmc_stream(walk_clip):
     from pythonosc.osc_bundle import OscBundle
 
-    from winded.character import Character
-    from winded.live.server import LiveConfig, LiveServer
+    from winded.live.server import LiveConfig
 
-    rx = _Collect()
+    rx = PacketCollector()
     in_port = free_udp_port()
-    server = LiveServer(Character(), LiveConfig(input_url=f"vmc://{HOST}:{in_port}", layer=True, blend_names="arkit",
-                                                outputs=(f"vmc://{HOST}:{rx.port}",)))
-    stop, th = run_server_in_thread(server)
+    cfg = LiveConfig(input_url=f"vmc://{HOST}:{in_port}", layer=True, blend_names="arkit",
+                     outputs=(f"vmc://{HOST}:{rx.port}",))
 
     def send_face(tx, talking):  # Perfect Sync clip names (JawOpen), as VMC senders write them
         face = TALK if talking else SILENT
         msgs = [osc_message("/VMC/Ext/Blend/Val", n[0].upper() + n[1:], v) for n, v in face.items()]
         tx.sendto(osc_bundle(*msgs, osc_message("/VMC/Ext/Blend/Apply")), (HOST, in_port))
 
-    try:
-        _stream(server, in_port, walk_clip, send_face)
-        assert _wait(lambda: server.frames_out >= 10)
-        stop.set()
-        th.join(10)
-        server.close()
-        n = server.frames_out + server.idle_frames_out
-        assert _wait(lambda: len(rx.packets) >= n)
-    finally:
-        stop.set()
-        th.join(10)
-        server.close()
-        rx.close()
-    s = server.summary()
+    packets, s = _run_layered(cfg, rx, in_port, walk_clip, send_face)
     assert s["layer"]["faces_in_vmc"] > 0 and s["malformed"] == 0
 
     def decode(d):
         return {m.params[0]: m.params[1] for m in OscBundle(d) if m.address == "/VMC/Ext/Blend/Val"}
 
-    _check_layered(rx.packets, s, decode)
+    _check_layered(packets, s, decode)
 
 
 def test_layer_options_are_checked_in_one_line():

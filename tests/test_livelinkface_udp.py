@@ -16,7 +16,8 @@ from pylivelinkface import FaceBlendShape, PyLiveLinkFace
 from scipy.spatial.transform import Rotation
 
 from conftest import MOCAP
-from live_support import HOST, UdpReceiver, free_udp_port, interrupt, kill_if_running, run_server_in_thread
+from live_support import (HOST, PacketCollector, free_udp_port, interrupt, kill_if_running, run_server_in_thread,
+                          wait_until)
 from winded.export.livelink import LIVELINK_NAMES
 from winded.live.livelink import (LiveLinkEncoder, MalformedPacket, body_basis, decode_packet, frame_time,
                                   head_angles)
@@ -143,24 +144,6 @@ def walk():
     return motion, vmc_clip(motion, hmap), clip_head_angles(motion, hmap)
 
 
-class _Collect(UdpReceiver):
-    def __init__(self):
-        self.packets = []
-        super().__init__()
-
-    def on_packet(self, data, t_s):
-        self.packets.append(data)
-
-
-def _wait(cond, deadline_s=90.0):
-    end = time.monotonic() + deadline_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.05)
-    return cond()
-
-
 def test_live_sends_one_live_link_packet_per_output_frame_with_the_vmc_face_and_the_head(walk):
     from pythonosc.osc_bundle import OscBundle
 
@@ -168,7 +151,7 @@ def test_live_sends_one_live_link_packet_per_output_frame_with_the_vmc_face_and_
     from winded.live.server import LiveConfig, LiveServer
 
     motion, clip, head = walk
-    ll, vmc = _Collect(), _Collect()
+    ll, vmc = PacketCollector(), PacketCollector()
     in_port = free_udp_port()
     server = LiveServer(Character(), LiveConfig(
         input_url=f"vmc://{HOST}:{in_port}", subject="effort",
@@ -183,13 +166,13 @@ def test_live_sends_one_live_link_packet_per_output_frame_with_the_vmc_face_and_
             tx.sendto(enc.encode(np.zeros(3), np.array([0, 0, 0, 1.0]), clip.local_positions_m[f],
                                  clip.local_rotations_xyzw[f], f * clip.dt_s), (HOST, in_port))
             time.sleep(clip.dt_s)
-        assert _wait(lambda: server.frames_out >= 10)
+        assert wait_until(lambda: server.frames_out >= 10)
         stop.set()
         th.join(10)
         server.close()
         # everything winded sent (idle frames included) is read before the receivers close
         n = server.frames_out + server.idle_frames_out
-        assert _wait(lambda: len(ll.packets) >= n and len(vmc.packets) >= n)
+        assert wait_until(lambda: len(ll.packets) >= n and len(vmc.packets) >= n)
     finally:
         stop.set()
         th.join(10)
@@ -224,7 +207,7 @@ def test_live_relays_a_phone_face_stream_beside_its_own_subject():
     from winded.character import Character
     from winded.live.server import LiveConfig, LiveServer
 
-    ll = _Collect()
+    ll = PacketCollector()
     face_port = free_udp_port()
     notices = []
     server = LiveServer(Character(), LiveConfig(
@@ -242,7 +225,7 @@ def test_live_relays_a_phone_face_stream_beside_its_own_subject():
             tx.sendto(data, (HOST, face_port))
             tx.sendto(b"\x06not a face", (HOST, face_port))
             time.sleep(0.005)
-        assert _wait(lambda: len(ll.packets) >= 20 and server.face_input.malformed >= 20)
+        assert wait_until(lambda: len(ll.packets) >= 20 and server.face_input.malformed >= 20)
     finally:
         stop.set()
         th.join(10)
@@ -260,13 +243,13 @@ def test_replay_streams_the_clip_face_as_live_link_packets(walk):
     from winded.pipeline import ClipSpec, animate
 
     motion, clip, head = walk
-    rx = _Collect()
+    rx = PacketCollector()
     proc = subprocess.Popen([sys.executable, "-m", "winded", "replay", str(CLIP), "--out", f"livelink://{HOST}:{rx.port}",
                              "--subject", "walker", "--speed", "4", "-q"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         proc.wait(timeout=300)
-        assert _wait(lambda: len(rx.packets) >= clip.n_frames, 20)
+        assert wait_until(lambda: len(rx.packets) >= clip.n_frames, 20)
     finally:
         kill_if_running(proc)
         rx.close()
