@@ -32,6 +32,8 @@ def typer_signature(opts) -> list:
 
 
 KeyTolerance = typer_annotation(spec.KEY_TOLERANCE)
+Take = typer_annotation(spec.TAKE)            # the motion readers' --take and --sample-fps,
+SampleFps = typer_annotation(spec.SAMPLE_FPS)  # for the commands that declare options one by one
 
 
 def spec_command(app: typer.Typer, name: str, opts, run, exclude: tuple[str, ...] = ()) -> None:

@@ -64,8 +64,11 @@ KEY_TOLERANCE = Opt("key_tolerance", ["--key-tolerance"], float, default=DEFAULT
                          "weight (0 = every frame); the CSV, JSON and Live Link curves stay complete.")
 
 R, H, OUT = "Reading motion", "Heart inputs", "Output"
+# reading FBX / glTF / VRM motion files (winded.motion.load.load_motion)
+TAKE = Opt("take", ["--take"], Optional[str], None, "FBX animation stack / glTF animation to read, by name (or #N); a file with several needs it (the error lists them).", R)
+SAMPLE_FPS = Opt("sample_fps", ["--sample-fps"], Optional[float], None, "FBX/glTF/VRMA sampling rate, Hz (default: the file's frame rate, or the key times when uniform at 20 Hz+, else 60).", R)
 ANIMATE = (
-    Opt("clips", [], List[Path], REQUIRED, "BVH clips, chained into one session in this order.", argument=True),
+    Opt("clips", [], List[Path], REQUIRED, "Motion clips (BVH, FBX, glTF/GLB, VRM, VRMA), chained into one session in this order.", argument=True),
     Opt("output", ["-o", "--output"], Path, REQUIRED, "A folder (every format, or --format) or one file: .csv .json .glb .livelink.csv .blender.py .png", OUT),
     Opt("formats", ["--format"], Optional[str], None, "Comma list of: csv,json,glb,livelink,blender,plot,parquet.", OUT),
     Opt("loop", ["--loop"], Optional[List[int]], None, "Times to play each clip (once for all, or once per clip).", R),
@@ -80,6 +83,8 @@ ANIMATE = (
     Opt("bvh_fps", ["--bvh-fps"], Optional[float], None, "Override the BVH header's frame rate.", R),
     Opt("skip_frames", ["--skip-frames"], Optional[str], "auto", "Frames to drop at the start, or 'auto' (default: detect a T-pose).", R),
     Opt("bone_map", ["--bone-map"], Optional[Path], None, "JSON {canonical bone: name in the file}.", R),
+    TAKE,
+    SAMPLE_FPS,
     Opt("method", ["--method"], str, "segments", "Mechanical work method: segments, com, upper_lower, within_segment, between_segments.", R),
     Opt("cutoff_hz", ["--cutoff-hz"], float, 6.0, "Low-pass cut-off before differentiation, Hz.", R),
     Opt("hr_recording", ["--hr-recording"], Optional[Path], None, "Measured HR (FIT, TCX or CSV) replacing the heart model.", H),
