@@ -468,36 +468,34 @@ WD_INLINE void lane_copy(int nx, int L, int l, wd_real *dst, const wd_real *src)
     for (int i = 0; i < nx; i++) dst[i * L + l] = src[i * L + l];
 }
 
-/* one biquad step of every channel of the lanes with act[l] != 0 (sosfilt, transposed form II) */
-WD_INLINE void lanes_filter(const wd_mech_params *p, wd_lanes *ln, const int L, const wd_real *xs,
-                            const wd_real *act, wd_real *y)
+/* one biquad step of every channel of every lane (sosfilt, transposed form II); lanes that do
+ * not tick are restored by lanes_tick, so the loop has no masks and runs in SIMD registers */
+WD_INLINE void lanes_filter(const wd_mech_params *p, wd_lanes *ln, const int L, const wd_real *xs, wd_real *y)
 {
     const wd_real b0 = (wd_real)p->b0, b1 = (wd_real)p->b1, b2 = (wd_real)p->b2, a1 = (wd_real)p->a1,
                   a2 = (wd_real)p->a2;
-    for (int i = 0; i < p->nx; i++)
-        for (int l = 0; l < L; l++) {
-            int j = i * L + l;
-            wd_real xn = xs[j], z0 = ln->zi0[j], z1 = ln->zi1[j];
-            wd_real yn = b0 * xn + z0;
-            wd_real n0 = b1 * xn - a1 * yn + z1, n1 = b2 * xn - a2 * yn;
-            ln->zi0[j] = act[l] != 0 ? n0 : z0;
-            ln->zi1[j] = act[l] != 0 ? n1 : z1;
-            y[j] = yn;
-        }
+    wd_real *restrict zi0 = ln->zi0, *restrict zi1 = ln->zi1, *restrict yo = y;
+    const wd_real *restrict xi = xs;
+    const int n = p->nx * L;
+    for (int j = 0; j < n; j++) {
+        wd_real xn = xi[j], yn = b0 * xn + zi0[j];
+        zi0[j] = b1 * xn - a1 * yn + zi1[j];
+        zi1[j] = b2 * xn - a2 * yn;
+        yo[j] = yn;
+    }
 }
 
-/* the filtered sample y of the lanes with act[l]: normalised quaternions, and where the lane has
- * a previous sample (ok[l]) velocities, angular velocities, energies; where it also has previous
- * energies (rec[l]) the power, summed into total[l] and reg[region * L + l] */
+/* the filtered sample y of every lane: normalised quaternions, velocities, angular velocities,
+ * energies and the power against the previous sample, summed into total[l] and
+ * reg[region * L + l] (meaningful where the lane has a previous sample and previous energies:
+ * member_after_tick decides); the sample and its energies become the previous ones */
 WD_INLINE void lanes_energy(const wd_mech_params *p, wd_lanes *ln, const int L, const wd_real *y, const wd_real *act,
-                            const wd_real *ok, const wd_real *rec, wd_real *total, wd_real *reg)
+                            wd_real *total, wd_real *reg)
 {
     const wd_body *b = p->body;
     const int S = p->S;
     const wd_real dt = (wd_real)p->dt, g = (wd_real)G_M_S2, half = (wd_real)0.5, zmax = (wd_real)ANGLE_SERIES_MAX;
-    /* the updates go through temporaries: `a[l] = c ? v : a[l]` would become a conditional
-     * store, which the vectorizer does not take */
-    wd_real rq[4][WD_LANES], sc[WD_LANES], zt[WD_LANES], nq4[4][WD_LANES], nc[3][WD_LANES], ne[3][WD_LANES];
+    wd_real rq[4][WD_LANES], sc[WD_LANES], zt[WD_LANES], nq4[4][WD_LANES];
     for (int l = 0; l < L; l++) total[l] = 0;
     for (int l = 0; l < 4 * L; l++) reg[l] = 0;
     for (int s = 0; s < S; s++) {
@@ -525,11 +523,7 @@ WD_INLINE void lanes_energy(const wd_mech_params *p, wd_lanes *ln, const int L, 
             zt[l] = z;
             rq[0][l] = r0, rq[1][l] = r1, rq[2][l] = r2, rq[3][l] = r3;
             /* the new sample becomes the previous one (lanes that ticked) */
-            wd_real on = act[l];
-            nq4[0][l] = on != 0 ? q0 : -ax;
-            nq4[1][l] = on != 0 ? q1 : -ay;
-            nq4[2][l] = on != 0 ? q2 : -az;
-            nq4[3][l] = on != 0 ? q3 : aw;
+            nq4[0][l] = q0, nq4[1][l] = q1, nq4[2][l] = q2, nq4[3][l] = q3;
         }
         for (int c = 0; c < 4; c++)
             for (int l = 0; l < L; l++) pq[c * L + l] = nq4[c][l];
@@ -551,21 +545,11 @@ WD_INLINE void lanes_energy(const wd_mech_params *p, wd_lanes *ln, const int L, 
             wd_real e1 = half * mass * ((vx * vx + vy * vy) + vz * vz);
             wd_real e2 = half * ((ox * ox * in[l] + oy * oy * in[L + l]) + oz * oz * in[2 * L + l]);
             wd_real ps = WD_FABS((e0 - pe[l]) / dt) + WD_FABS((e1 - pe[L + l]) / dt) + WD_FABS((e2 - pe[2 * L + l]) / dt);
-            wd_real on = act[l], good = on * ok[l], add = good * rec[l] != 0 ? ps : 0;
-            total[l] += add;
-            rg[l] += add;
-            ne[0][l] = good != 0 ? e0 : pe[l];
-            ne[1][l] = good != 0 ? e1 : pe[L + l];
-            ne[2][l] = good != 0 ? e2 : pe[2 * L + l];
-            nc[0][l] = on != 0 ? cx : pc[l];
-            nc[1][l] = on != 0 ? cy : pc[L + l];
-            nc[2][l] = on != 0 ? cz : pc[2 * L + l];
+            total[l] += ps;
+            rg[l] += ps;
+            pe[l] = e0, pe[L + l] = e1, pe[2 * L + l] = e2;
+            pc[l] = cx, pc[L + l] = cy, pc[2 * L + l] = cz;
         }
-        for (int c = 0; c < 3; c++)
-            for (int l = 0; l < L; l++) {
-                pe[c * L + l] = ne[c][l];
-                pc[c * L + l] = nc[c][l];
-            }
     }
 }
 
@@ -605,13 +589,24 @@ static void member_after_tick(const wd_mech_params *p, wd_mech_member *m, int re
 WD_INLINE void lanes_tick(const wd_mech_params *p, wd_lanes *ln, const int L, wd_mech_member *const *mem,
                           const wd_real *xs, const wd_real *act, int record, const double *tick, wd_real *y)
 {
-    wd_real ok[WD_LANES], rec[WD_LANES], total[WD_LANES], reg[4 * WD_LANES];
-    for (int l = 0; l < L; l++) {
-        ok[l] = act[l] != 0 && mem[l]->n_hist >= 1;
-        rec[l] = record && mem[l] && mem[l]->have_prev;
-    }
-    if (xs) lanes_filter(p, ln, L, xs, act, y);
-    lanes_energy(p, ln, L, y, act, ok, rec, total, reg);
+    wd_real total[WD_LANES], reg[4 * WD_LANES];
+    /* every lane is computed; the members' lanes that do not tick now get their state back */
+    enum { KEEP = 2 * WD_X_MAX + 10 * WD_MAX_SEG };
+    wd_real keep[WD_LANES][KEEP];
+    const int S = p->S, nx = p->nx;
+    wd_real *const arrs[5] = {ln->zi0, ln->zi1, ln->prev_c, ln->prev_q, ln->e_prev};
+    const int lens[5] = {nx, nx, 3 * S, 4 * S, 3 * S};
+    const int a0 = xs ? 0 : 2; /* without a filter step the filter state is not touched */
+    for (int l = 0; l < L; l++)
+        if (mem[l] && act[l] == 0)
+            for (int a = a0, o = 0; a < 5; o += lens[a], a++)
+                for (int i = 0; i < lens[a]; i++) keep[l][o + i] = arrs[a][i * L + l];
+    if (xs) lanes_filter(p, ln, L, xs, y);
+    lanes_energy(p, ln, L, y, act, total, reg);
+    for (int l = 0; l < L; l++)
+        if (mem[l] && act[l] == 0)
+            for (int a = a0, o = 0; a < 5; o += lens[a], a++)
+                for (int i = 0; i < lens[a]; i++) arrs[a][i * L + l] = keep[l][o + i];
     for (int l = 0; l < L; l++)
         if (act[l] != 0) {
             double r4[4] = {reg[l], reg[L + l], reg[2 * L + l], reg[3 * L + l]};
@@ -743,14 +738,19 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
             }
         lanes_tick(p, ln, L, mem, xs, act, 1, tick, y);
     }
+    int n_upd = 0;
     for (int l = 0; l < L; l++) {
         if (state[l] != LANE_TICK) continue;
         wd_mech_member *m = mem[l];
         if (n[l] > 0) m->tick = m->tick + p->dt * n[l];
         m->last_t = t;
-        lane_copy(nx, L, l, ln->last_x, ln->x);
         out[l] = m->frame;
+        n_upd++;
     }
+    if (n_upd == L) memcpy(ln->last_x, ln->x, (size_t)(nx * L) * sizeof(wd_real));
+    else
+        for (int l = 0; l < L; l++)
+            if (state[l] == LANE_TICK) lane_copy(nx, L, l, ln->last_x, ln->x);
 }
 
 static void push_1(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem, const double *const *pos,

@@ -286,12 +286,16 @@ static const double REGION_MASS_FRACTION[4] = {
     (2 * (0.0255 + 0.0138 + 0.0056) + 2 * (0.0271 + 0.0162 + 0.0061)) / 2,
     (2 * (0.1478 + 0.0481 + 0.0129) + 2 * (0.1416 + 0.0433 + 0.0137)) / 2};
 
-/* decay_recursion for one frame: the closed form's arithmetic, not a y0 + u */
-static double decay_sum(double a, double u, double prev)
+/* decay_recursion for one frame: the closed form's arithmetic, not a y0 + u.  The factors of
+ * a decay a, exp(-L) and exp(L), are computed once for the five sums that share it. */
+typedef struct { double up, down; } decay_factors;
+static decay_factors decay_of(double a)
 {
     double L = fmax(log(wd_clip(a, 1e-300, 1.0)), -50.0);
-    return (prev + u * exp(-L)) * exp(L);
+    decay_factors f = {exp(-L), exp(L)};
+    return f;
 }
+static double decay_sum(decay_factors f, double u, double prev) { return (prev + u * f.up) * f.down; }
 static double decay_max(double a, double u, double prev)
 {
     double L = fmax(log(wd_clip(a, 1e-300, 1.0)), -50.0);
@@ -318,8 +322,9 @@ static void rules_frame(wd_expression *x, double power_w, const double *regions,
         st->started = 1;
     }
     double a = exp(-dt / 0.35); /* exertion_smoothing_s */
-    double P_lp = decay_sum(a, (1 - a) * P, st->power_lp), R_lp[4];
-    for (int k = 0; k < 4; k++) R_lp[k] = decay_sum(a, (1 - a) * R[k], st->region_lp[k]);
+    decay_factors fa = decay_of(a);
+    double P_lp = decay_sum(fa, (1 - a) * P, st->power_lp), R_lp[4];
+    for (int k = 0; k < 4; k++) R_lp[k] = decay_sum(fa, (1 - a) * R[k], st->region_lp[k]);
     double total = ((R_lp[0] + R_lp[1]) + R_lp[2]) + R_lp[3];
     double weighted = R_lp[0] * REGION_MASS_FRACTION[0] + R_lp[1] * REGION_MASS_FRACTION[1]
                       + R_lp[2] * REGION_MASS_FRACTION[2] + R_lp[3] * REGION_MASS_FRACTION[3];
@@ -501,32 +506,31 @@ enum { A_JAW_OPEN = 17, A_MOUTH_CLOSE = 18, A_FUNNEL = 19, A_PUCKER = 20, A_STRE
 void wd_to_arkit(const double c[4], double puff, double gulp, double breath, double out[52])
 {
     double bd = fmax(c[3], 0.0), bu = fmax(-c[3], 0.0);
-    for (int i = 0; i < 52; i++) out[i] = 0.0;
-    /* DEFAULT_ARKIT_MAPPING, sources in its order */
-    out[A_STRETCH_L] = c[0] * 1.0;
-    out[A_STRETCH_R] = c[0] * 1.0;
-    out[A_UPPER_UP_L] = c[0] * 0.3;
-    out[A_UPPER_UP_R] = c[0] * 0.3;
-    out[A_JAW_OPEN] = c[1] * 1.0 + breath * 1.0;
-    out[A_EYE_SQUINT_L] = c[2] * 1.0;
-    out[A_EYE_SQUINT_R] = c[2] * 1.0;
-    out[A_CHEEK_SQUINT_L] = c[2] * 0.5;
-    out[A_CHEEK_SQUINT_R] = c[2] * 0.5;
-    out[A_EYE_BLINK_L] = c[2] * 0.3;
-    out[A_EYE_BLINK_R] = c[2] * 0.3;
-    out[A_BROW_DOWN_L] = bd * BROW_GAIN;
-    out[A_BROW_DOWN_R] = bd * BROW_GAIN;
-    out[A_NOSE_SNEER_L] = bd * 0.5;
-    out[A_NOSE_SNEER_R] = bd * 0.5;
-    out[A_BROW_INNER_UP] = bu * BROW_GAIN;
-    out[A_CHEEK_PUFF] = puff * 1.0;
-    out[A_FUNNEL] = puff * 0.6;
-    out[A_PUCKER] = puff * 0.3;
-    out[A_PRESS_L] = gulp * 0.8;
-    out[A_PRESS_R] = gulp * 0.8;
-    out[A_ROLL_LOWER] = gulp * 0.5;
-    out[A_MOUTH_CLOSE] = gulp * 0.5;
-    for (int i = 0; i < 52; i++) out[i] = wd_clip(out[i], 0.0, 1.0);
+    memset(out, 0, 52 * sizeof(double));
+    /* DEFAULT_ARKIT_MAPPING, sources in its order; each target clipped to 0..1 (the others stay 0) */
+    out[A_STRETCH_L] = wd_clip(c[0] * 1.0, 0.0, 1.0);
+    out[A_STRETCH_R] = wd_clip(c[0] * 1.0, 0.0, 1.0);
+    out[A_UPPER_UP_L] = wd_clip(c[0] * 0.3, 0.0, 1.0);
+    out[A_UPPER_UP_R] = wd_clip(c[0] * 0.3, 0.0, 1.0);
+    out[A_JAW_OPEN] = wd_clip(c[1] * 1.0 + breath * 1.0, 0.0, 1.0);
+    out[A_EYE_SQUINT_L] = wd_clip(c[2] * 1.0, 0.0, 1.0);
+    out[A_EYE_SQUINT_R] = wd_clip(c[2] * 1.0, 0.0, 1.0);
+    out[A_CHEEK_SQUINT_L] = wd_clip(c[2] * 0.5, 0.0, 1.0);
+    out[A_CHEEK_SQUINT_R] = wd_clip(c[2] * 0.5, 0.0, 1.0);
+    out[A_EYE_BLINK_L] = wd_clip(c[2] * 0.3, 0.0, 1.0);
+    out[A_EYE_BLINK_R] = wd_clip(c[2] * 0.3, 0.0, 1.0);
+    out[A_BROW_DOWN_L] = wd_clip(bd * BROW_GAIN, 0.0, 1.0);
+    out[A_BROW_DOWN_R] = wd_clip(bd * BROW_GAIN, 0.0, 1.0);
+    out[A_NOSE_SNEER_L] = wd_clip(bd * 0.5, 0.0, 1.0);
+    out[A_NOSE_SNEER_R] = wd_clip(bd * 0.5, 0.0, 1.0);
+    out[A_BROW_INNER_UP] = wd_clip(bu * BROW_GAIN, 0.0, 1.0);
+    out[A_CHEEK_PUFF] = wd_clip(puff * 1.0, 0.0, 1.0);
+    out[A_FUNNEL] = wd_clip(puff * 0.6, 0.0, 1.0);
+    out[A_PUCKER] = wd_clip(puff * 0.3, 0.0, 1.0);
+    out[A_PRESS_L] = wd_clip(gulp * 0.8, 0.0, 1.0);
+    out[A_PRESS_R] = wd_clip(gulp * 0.8, 0.0, 1.0);
+    out[A_ROLL_LOWER] = wd_clip(gulp * 0.5, 0.0, 1.0);
+    out[A_MOUTH_CLOSE] = wd_clip(gulp * 0.5, 0.0, 1.0);
     out[A_JAW_OPEN] *= 1.0 - 0.8 * wd_clip(gulp, 0.0, 1.0); /* GULP_JAW_CLOSE */
     out[A_MOUTH_CLOSE] = fmin(out[A_MOUTH_CLOSE], out[A_JAW_OPEN]);
 }

@@ -246,8 +246,8 @@ int winded_character_info(const winded_character *ch, winded_info *info)
     info->rejected_frames = ch->mm.rejected;
     info->in_gap = ch->in_gap;
     info->t_last_s = ch->have_t ? ch->t_last : NAN;
-    info->bytes = ch->lanes == &ch->own ? sizeof *ch
-                  : MEMBER_BYTES + (WD_LANE_DOUBLES + WD_LANE_REALS) * sizeof(double) + 7 * WINDED_N_BONES * sizeof(double);
+    /* a crowd member: its block without the lane of a character alone, and its lane in the crowd's block */
+    info->bytes = ch->lanes == &ch->own ? sizeof *ch : MEMBER_BYTES + (WD_LANE_DOUBLES + WD_LANE_REALS) * sizeof(double);
     return WINDED_OK;
 }
 
@@ -384,6 +384,19 @@ static int push_world_scaled(winded_character *ch, const double *pos, const doub
     return WINDED_OK;
 }
 
+/* no NaN or infinity among n values: an all-ones exponent carries into bit 63 when 1 is added
+ * to it (an OR over the values, a loop the compiler vectorizes) */
+static int all_finite(const double *v, int n)
+{
+    uint64_t bad = 0;
+    for (int i = 0; i < n; i++) {
+        uint64_t b;
+        memcpy(&b, v + i, sizeof b);
+        bad |= (b & 0x7ff0000000000000ULL) + (1ULL << 52);
+    }
+    return !(bad >> 63);
+}
+
 static int finite_rows(const double *v, int n, int w, int allow_nan_rows, int *bad)
 {
     for (int i = 0; i < n; i++) {
@@ -404,10 +417,11 @@ static int prepare_world(winded_character *ch, const double *pos, const double *
     if (ch->mode != WINDED_POSE_WORLD) return fail(ch, WINDED_ERR_STATE, "push_world on a character created for local poses (mode 0)", NULL, 0);
     int rc = check_time(ch, t_s), bad = -1;
     if (rc) return rc;
-    if (!finite_rows(pos, ch->n, 3, 0, &bad)) { wd_set_error(ch->err, sizeof ch->err, "position of bone %s is not finite", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
-    if (rot && !finite_rows(rot, ch->n, 4, 1, &bad)) { wd_set_error(ch->err, sizeof ch->err, "rotation of bone %s is not finite (a row of NaN means: not given)", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
-    int n = ch->n;
-    for (int j = 0; j < n; j++) {
+    int n = ch->n, rot_full = rot && all_finite(rot, 4 * n);
+    if (!all_finite(pos, 3 * n) && !finite_rows(pos, ch->n, 3, 0, &bad)) { wd_set_error(ch->err, sizeof ch->err, "position of bone %s is not finite", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
+    if (rot && !rot_full && !finite_rows(rot, ch->n, 4, 1, &bad)) { wd_set_error(ch->err, sizeof ch->err, "rotation of bone %s is not finite (a row of NaN means: not given)", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
+    if (rot_full) memcpy(Q, rot, (size_t)n * 4 * sizeof(double));
+    for (int j = 0; j < n && !rot_full; j++) {
         const double *r = rot ? rot + 4 * j : NULL;
         if (r && !isnan(r[0])) { memcpy(Q + 4 * j, r, 4 * sizeof(double)); continue; }
         double *q = Q + 4 * j;
@@ -435,7 +449,8 @@ static int prepare_world(winded_character *ch, const double *pos, const double *
         }
         for (int c = 0; c < 4; c++) q[c] = v[c] / nq;
     }
-    for (int i = 0; i < 3 * n; i++) P[i] = ch->scale != 1.0 ? pos[i] * ch->scale : pos[i];
+    if (ch->scale == 1.0) memcpy(P, pos, (size_t)n * 3 * sizeof(double));
+    else for (int i = 0; i < 3 * n; i++) P[i] = pos[i] * ch->scale;
     return WINDED_OK;
 }
 
