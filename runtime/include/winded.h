@@ -163,7 +163,10 @@ WINDED_API int winded_crowd_create(int n, const winded_options *opts, int n_bone
                                    const double *rest_m, int mode, winded_crowd **out, char *err, size_t err_len);
 WINDED_API void winded_crowd_destroy(winded_crowd *crowd);
 WINDED_API const char *winded_crowd_error(const winded_crowd *crowd);
-/* pos (n x n_bones x 3), rot (n x n_bones x 4 or NULL) world poses; out: n frames. */
+/* pos (n x n_bones x 3), rot (n x n_bones x 4 or NULL) world poses; out: n frames.  The members'
+ * mechanics run 8 at a time in SIMD lanes; each member's results are those of its own character.
+ * A bad member's frame returns its error (winded_crowd_error); the blocks of 8 members before its
+ * own were stepped, its own and the later ones not. */
 WINDED_API int winded_crowd_push_world(winded_crowd *crowd, const double *pos, const double *rot, double t_s,
                                        winded_frame *out);
 WINDED_API winded_character *winded_crowd_member(winded_crowd *crowd, int i);
