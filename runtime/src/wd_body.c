@@ -468,6 +468,15 @@ WD_INLINE void lane_copy(int nx, int L, int l, wd_real *dst, const wd_real *src)
     for (int i = 0; i < nx; i++) dst[i * L + l] = src[i * L + l];
 }
 
+/* the filter restarts at this frame (a first frame, a gap, the third glitch in a row) */
+WD_INLINE void lane_restart(int nx, int L, int l, wd_lanes *ln, wd_mech_member *m, double t)
+{
+    wd_mech_member_reset(m);
+    m->have_last = 1;
+    m->last_t = m->tick = t;
+    lane_copy(nx, L, l, ln->last_x, ln->x);
+}
+
 /* one biquad step of every channel of every lane (sosfilt, transposed form II); lanes that do
  * not tick are restored by lanes_tick, so the loop has no masks and runs in SIMD registers */
 WD_INLINE void lanes_filter(const wd_mech_params *p, wd_lanes *ln, const int L, const wd_real *xs, wd_real *y)
@@ -632,10 +641,7 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
         if (m->have_last && t <= m->last_t) { out[l] = m->frame; continue; }
         lane_state(p, ln, L, l, m, pos[l], rot[l]);
         if (!m->have_last || t - m->last_t > p->max_gap_s) {
-            wd_mech_member_reset(m);
-            m->have_last = 1;
-            m->last_t = m->tick = t;
-            lane_copy(nx, L, l, ln->last_x, ln->x);
+            lane_restart(nx, L, l, ln, m, t);
             out[l] = m->frame;
             continue;
         }
@@ -662,12 +668,7 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
         if (cut || jump > 0.25 + 40.0 * dt_f) { /* GLITCH_M + MAX_SEGMENT_SPEED_M_S dt */
             m->glitches++;
             m->rejected++;
-            if (m->glitches >= 3) {
-                wd_mech_member_reset(m);
-                m->have_last = 1;
-                m->last_t = m->tick = t;
-                lane_copy(nx, L, l, ln->last_x, ln->x);
-            }
+            if (m->glitches >= 3) lane_restart(nx, L, l, ln, m, t);
             out[l] = m->frame;
             continue;
         }
