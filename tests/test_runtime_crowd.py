@@ -132,3 +132,26 @@ def test_float32_build_within_its_bound():
         assert worst[f] <= bound, f"float32 {f}: {worst[f]:.3g} > {bound:.3g}"
     # float32 is not double: the bound is not vacuous
     assert worst["power_w_per_kg"] > 1e-9
+
+
+def test_crowd_members_equal_characters_alone_through_set_loads():
+    """A crowd member (lanes of 8) against the same character alone (one lane), including loads
+    picked up by one member between frames (winded_character_set_loads on winded_crowd_member):
+    the same code, so the same numbers to the last bit."""
+    names, P, _, _ = _clip()
+    chars = _characters()
+    crowd = native.NativeCrowd(chars, names, P[0])
+    alone = [native.NativePipeline(c, names, None, mode="world", rest_world_positions_m=P[0]) for c in chars]
+    lib = native.require()
+    worst = 0.0
+    for k, (t, p, r) in enumerate(_schedule()):
+        if k == 30:
+            assert lib.winded_character_set_loads(lib.winded_crowd_member(crowd.handle, 2), 3.0, 0.0, 10.0) == 0
+            alone[2].set_loads(3.0, 0.0, 10.0)
+        out = crowd.push_world(p, r, t)
+        for i, a in enumerate(alone):
+            f = a.push_world(p[i], r[i], t)
+            worst = max(worst, abs(f.power_w_per_kg - out["power_w_per_kg"][i]), abs(f.hr_bpm - out["hr_bpm"][i]),
+                        float(np.abs(f.arkit - out["arkit"][i]).max()))
+    assert worst == 0.0
+    assert crowd.info(2)["n_segments"] == 16 and crowd.info(2)["displaced_mass_kg"] == pytest.approx(chars[2].person.mass_kg + 13.0)
