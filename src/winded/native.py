@@ -11,6 +11,11 @@ as `winded.live.engine.StreamingPipeline` on top of it (`NativePipeline`).
 - `write_face_model(face_model_json, out_path)`: the learned engine's flat binary format
   (docs/runtime.md, "Face model format"), which the library loads.
 - `mapping_table(mapping)`: a mapping JSON (winded.retarget) as the library's flat table.
+- `NativeCrowd`: the crowd handle (N characters, world poses, one call a frame).
+
+Size: one module because every class here is a thin view of one C handle over the same ctypes
+declarations (`_SIGNATURES`, `Options`, `Frame`, `Info`) and the same load/build lookup; split,
+each part would import all of them from a third module without owning anything.
 
 ctypes (standard library) rather than cffi: no build step and no extra dependency; the calls
 are per frame, where ctypes' overhead (a few us) is small against Python's own frame work.
