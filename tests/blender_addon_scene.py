@@ -19,9 +19,10 @@ def install_extension(zip_path):
         raise RuntimeError(f"installing {zip_path} gave {r}; the add-on did not register")
 
 
-def import_bvh(path):
+def import_bvh(path, global_scale=1.0):
     """Blender's BVH importer (scene frame rate set to the file's); returns the armature."""
-    if bpy.ops.import_anim.bvh(filepath=str(path), update_scene_fps=True, update_scene_duration=True) != {"FINISHED"}:
+    if bpy.ops.import_anim.bvh(filepath=str(path), global_scale=global_scale, update_scene_fps=True,
+                               update_scene_duration=True) != {"FINISHED"}:
         raise RuntimeError(f"Blender did not import {path}")
     return bpy.context.active_object
 

@@ -74,11 +74,11 @@ def test_manifest_version_must_be_winded_s(tmp_path):
         build_ext.manifest_with_wheels(text, ["w.whl"], "9.9.9")
 
 
-def _animate_csv(tmp_path: Path):
+def _animate_csv(tmp_path: Path, *options: str):
     from winded.export.curves import arkit_columns, read_csv
 
     out = tmp_path / "animate.csv"
-    r = subprocess.run([sys.executable, "-m", "winded", "animate", str(CLIP), "--format", "csv", "-o", str(out)],
+    r = subprocess.run([sys.executable, "-m", "winded", "animate", str(CLIP), *options, "--format", "csv", "-o", str(out)],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     table = read_csv(out)
@@ -167,7 +167,20 @@ try:
     err = None
 except RuntimeError as e:
     r3, err = None, str(e)
-json.dump({{"result": sorted(r), "result2": sorted(r2), "keyed": keyed, "retargeted": retargeted, "slotted": slotted,
+# a character other than the default and a learned face model, through the panel's properties
+arm, head = bpy.data.objects["002_04"], bpy.data.objects["ICT_head"]
+s.armature, s.range_mode = arm, "ACTION"
+c = bpy.context.scene.winded_character
+c.age, c.sex, c.mass, c.load_back, c.seed = 50, "male", 82, 8, 7
+c.use_hr_max, c.hr_max = True, 175
+c.expressiveness = (1.2, 1.0, 0.8, 1.0)
+c.engine, c.face_model = "MODEL", {model!r}
+r4 = bpy.ops.winded.bake_effort_face()
+curves4 = scene_setup.shape_key_curves(head)
+keyed_model = {{name: [fc.evaluate(f) for f in frames] for name, fc in curves4.items()}}
+heavy_after_model = sorted(m for m in ("scipy", "sklearn") if m in sys.modules)
+json.dump({{"result4": sorted(r4), "keyed_model": keyed_model, "heavy_after_model": heavy_after_model,
+           "result": sorted(r), "result2": sorted(r2), "keyed": keyed, "retargeted": retargeted, "slotted": slotted,
            "slot": slot, "report": report, "n_keys": n_keys, "interp": interp, "from_wheels": from_wheels,
            "heavy": heavy, "winded_file": winded.__file__, "site": site, "defaults": defaults_are_winded_s,
            "fps": fps, "frames": frames, "bone_names": bone_names,
@@ -176,17 +189,50 @@ json.dump({{"result": sorted(r), "result2": sorted(r2), "keyed": keyed, "retarge
 """
 
 
+# the non-default character of the last bake, as `winded animate` options
+CHARACTER_OPTIONS = ["--age", "50", "--sex", "male", "--mass", "82", "--load-back", "8", "--seed", "7",
+                     "--hr-max", "175", "--expressiveness", "1.2,1,0.8,1"]
+
+
+def _face_model(path: Path) -> Path:
+    """A small learned face model (RBF SVRs), fitted to the rules engine on the clip itself."""
+    from winded.character import Character
+    from winded.expression import features_from
+    from winded.expression.learned import FaceDataset, fit_face
+    from winded.pipeline import ClipSpec, animate
+
+    session = animate([ClipSpec(path=CLIP)], Character())
+    X = features_from(session.mechanics, session.physiology)
+    Y = session.expression.components
+    idx = np.arange(0, len(X), 2)
+    data = FaceDataset(X[idx], Y[idx], np.where(idx < len(X) // 2, "a", "b"), np.array(["s"] * len(idx)))
+    fit_face(data, C_grid=(3.0,), gamma_grid=(0.3,), n_splits=2, max_samples=200).save(path)
+    return path
+
+
 @pytest.fixture(scope="module")
-def baked(bpy_python, extension_zip, tmp_path_factory) -> dict:
+def face_model(tmp_path_factory) -> Path:
+    return _face_model(tmp_path_factory.mktemp("face_model") / "face.json")
+
+
+@pytest.fixture(scope="module")
+def baked(bpy_python, extension_zip, face_model, tmp_path_factory) -> dict:
     tmp = tmp_path_factory.mktemp("blender_bake")
-    body = BAKE.format(tests=str(REPO / "tests"), zip=str(extension_zip), clip=str(CLIP), ict=str(ICT_HEAD))
+    body = BAKE.format(tests=str(REPO / "tests"), zip=str(extension_zip), clip=str(CLIP), ict=str(ICT_HEAD),
+                       model=str(face_model))
     # no PYTHONPATH: winded must come from the extension's wheel, not from this checkout
     env = {"BLENDER_USER_RESOURCES": str(tmp / "blender_user"), "PYTHONPATH": ""}
     return run_in_blender(bpy_python, tmp, body, env=env, timeout=420)
 
 
-def test_the_bake_keys_what_winded_animate_computes_from_the_same_bvh(baked, tmp_path):
-    time_s, animate = _animate_csv(tmp_path)
+@pytest.fixture(scope="module")
+def animate_default(tmp_path_factory):
+    """`winded animate` on the clip with the default character: (time_s, {ARKit name: weights})."""
+    return _animate_csv(tmp_path_factory.mktemp("animate"))
+
+
+def test_the_bake_keys_what_winded_animate_computes_from_the_same_bvh(baked, animate_default):
+    time_s, animate = animate_default
     assert baked["result"] == ["FINISHED"]
     assert baked["winded_file"].startswith(baked["site"])  # winded came from the bundled wheel
     frames = np.array(baked["frames"])
@@ -198,16 +244,7 @@ def test_the_bake_keys_what_winded_animate_computes_from_the_same_bvh(baked, tmp
     assert sorted(baked["keyed"]) == ict_shapes
     assert "keyed 25 shape keys over frames 1-241" in baked["report"] and "browDown_L" in baked["report"]
     assert "29 ARKit curves had no shape key" in baked["report"] and "tongueOut" in baked["report"]
-    from winded.retarget import canonical_arkit_name
-
-    worst, where, active = 0.0, "", 0
-    for shape, values in baked["keyed"].items():
-        # an unsided ARKit curve (cheekPuff) keys both halves of a split shape (cheekPuff_L, _R)
-        ref = animate[canonical_arkit_name(shape) or canonical_arkit_name(shape.rsplit("_", 1)[0])]
-        diff = np.abs(np.asarray(values) - ref)
-        if diff.max() > worst:
-            worst, where = float(diff.max()), f"{shape} at frame {frames[int(diff.argmax())]}"
-        active += ref.max() > 0.05
+    worst, where, active = _compare(baked["keyed"], animate, frames)
     print(f"Blender bake vs winded animate on {CLIP.name}, {len(frames)} frames, 25 shape keys: "
           f"max |difference| {worst:.2e} ({where})")
     assert active >= 10  # the comparison is not between zero curves
@@ -215,6 +252,36 @@ def test_the_bake_keys_what_winded_animate_computes_from_the_same_bvh(baked, tmp
     assert all(n == len(frames) for n in baked["n_keys"].values()) and baked["interp"] == ["LINEAR"]
     if baked["slotted"]:  # Blender 4.4+: a slotted action, one slot for the head's Key
         assert baked["slot"].startswith("KE")
+
+
+def _compare(keyed: dict, animate: dict, frames) -> tuple[float, str, int]:
+    """(largest |keyed - animate|, where, curves above 0.05 somewhere) over the shape keys."""
+    from winded.retarget import canonical_arkit_name
+
+    worst, where, active = 0.0, "", 0
+    for shape, values in keyed.items():
+        # an unsided ARKit curve (cheekPuff) keys both halves of a split shape (cheekPuff_L, _R)
+        ref = animate[canonical_arkit_name(shape) or canonical_arkit_name(shape.rsplit("_", 1)[0])]
+        diff = np.abs(np.asarray(values) - ref)
+        if diff.max() > worst:
+            worst, where = float(diff.max()), f"{shape} at frame {frames[int(diff.argmax())]}"
+        active += ref.max() > 0.05
+    return worst, where, active
+
+
+def test_the_character_and_a_learned_face_model_reach_winded_through_the_panel(baked, face_model, animate_default,
+                                                                             tmp_path):
+    _, animate = _animate_csv(tmp_path, *CHARACTER_OPTIONS, "--engine", str(face_model))
+    default = animate_default[1]
+    assert baked["result4"] == ["FINISHED"]
+    frames = baked["frames"]
+    worst, where, active = _compare(baked["keyed_model"], animate, frames)
+    print(f"Blender bake vs winded animate, age 50 male 82 kg + 8 kg pack, learned face model: "
+          f"max |difference| {worst:.2e} ({where})")
+    assert active >= 5 and worst <= 1e-3
+    # and it is not the default character's face
+    assert _compare(baked["keyed_model"], default, frames)[0] > 0.05
+    assert baked["heavy_after_model"] == []  # the SVRs are evaluated by winded's numpy code
 
 
 def test_the_add_on_s_defaults_are_winded_s_and_it_needs_only_winded_from_its_wheels(baked):

@@ -167,6 +167,22 @@ def test_model_file_drives_the_expression_stage_offline_and_live(tmp_path):
         express(mech, phys, ch, engine=str(bad))
 
 
+def test_a_component_fitted_to_a_flat_target_saves_and_loads(tmp_path):
+    """A target that never leaves 0 (no mouth opening in a short clip) is fitted with no
+    support vectors: the saved model loads back and predicts that constant."""
+    ch, mech, phys, X, Y = real_rows()
+    idx = np.arange(0, len(X), 8)
+    Y = Y[idx].copy()
+    Y[:, 1] = 0.0
+    data = FaceDataset(X[idx], Y, np.where(idx < len(X) // 2, "a", "b"), np.array(["s"] * len(idx)))
+    model = fit_face(data, C_grid=(3.0,), gamma_grid=(0.3,), n_splits=2, max_samples=200)
+    assert model.components["mouth_open"].support_vectors.size == 0
+    model.save(tmp_path / "flat.json")
+    back = load_face_model(tmp_path / "flat.json")
+    np.testing.assert_allclose(back.predict(X[:50]), model.predict(X[:50]), atol=1e-12)
+    assert np.ptp(back.predict(X[:50])[:, 1]) == 0.0
+
+
 def test_bad_face_model_is_refused_before_the_work(tmp_path):
     # issue #12: inputs are validated before the long work starts
     from conftest import CLIP_PER_CONVENTION

@@ -163,7 +163,9 @@ class FaceModel:
                     raise bad(f"{where}.{k} must be a number, got a list")
                 scalars.append(float(json_numbers(m[k], f"{source}: {where}.{k}", max_abs=MAX_ABS)))
             gamma, C, eps, b = scalars
-            if sv.ndim != 2 or (sv.size and sv.shape[1] != 4):
+            # no support vectors ([]) is a constant model: a target flat within epsilon (a short
+            # clip that never opens the mouth) is fitted that way, and saved as []
+            if sv.size and (sv.ndim != 2 or sv.shape[1] != 4):
                 raise bad(f"{where}.support_vectors must be a list of 4-number rows, got shape {sv.shape}")
             sv = sv.reshape(-1, 4)
             if a.shape != (sv.shape[0],):
