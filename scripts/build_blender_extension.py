@@ -11,8 +11,8 @@ extensions' site-packages before it enables the add-on (docs/blender.md).
 What is bundled: winded's own pure-Python wheel, nothing else.  The bake runs winded's
 pipeline (motion -> humanoid -> body -> mechanics -> physiology -> expression -> retarget) and
 the keying code, whose only third-party import is numpy (measured: tests/test_blender_addon.py
-lists the modules loaded after a bake), and Blender ships numpy (1.26.4 in Blender 4.2-5.0, and
-in bpy 5.0.1 from PyPI).  scipy, scikit-learn, pygltflib, matplotlib... are needed only by
+lists the modules loaded after a bake), and Blender ships numpy (bpy 5.0.1 from PyPI, the tests'
+Blender: numpy 1.26.4 on CPython 3.11).  scipy, scikit-learn, pygltflib, matplotlib... are needed only by
 commands the add-on does not run, so they are left out (Blender's extension guidelines ask not
 to bundle what Blender already has, and scipy alone is 40 MB per platform).
 

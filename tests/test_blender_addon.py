@@ -102,6 +102,24 @@ defaults_are_winded_s = ext.character_from(sc.winded_character) == Character()
 s.armature = arm
 s.meshes.add().obj = head
 s.key_tolerance = 0.0                        # a key every frame: compared frame by frame
+
+# the panel's draw(), on a layout that records what it is asked to show (no UI without a window)
+class Layout:
+    shown, missing = [], []
+    def __getattr__(self, name):             # column(), row(), box(), label(), ...: more layout
+        return lambda *a, **k: self
+    def prop(self, data, name, **k):
+        (self.shown if name in data.bl_rna.properties else self.missing).append(name)
+    def operator(self, idname, **k):
+        mod, op = idname.split(".")
+        (self.shown if hasattr(getattr(bpy.ops, mod), op) else self.missing).append(idname)
+class Panel:
+    layout = Layout()
+ext.WINDED_PT_bake.draw(Panel(), bpy.context)
+s.range_mode = "CUSTOM"; sc.winded_character.engine = "MODEL"
+ext.WINDED_PT_bake.draw(Panel(), bpy.context)
+s.range_mode = "ACTION"; sc.winded_character.engine = "RULES"
+panel = {{"shown": sorted(set(Layout.shown)), "missing": Layout.missing}}
 # Blender's UI pushes an undo step after an operator with UNDO in bl_options finishes; bpy.ops
 # calls in background mode do not, so the steps the UI would push are pushed here
 undo_flag = "UNDO" in ext.WINDED_OT_bake_effort_face.bl_options
@@ -184,7 +202,7 @@ json.dump({{"result4": sorted(r4), "keyed_model": keyed_model, "heavy_after_mode
            "slot": slot, "report": report, "n_keys": n_keys, "interp": interp, "from_wheels": from_wheels,
            "heavy": heavy, "winded_file": winded.__file__, "site": site, "defaults": defaults_are_winded_s,
            "fps": fps, "frames": frames, "bone_names": bone_names,
-           "undone": undone, "undo_flag": undo_flag, "n_actions": n_actions, "error": err, "version": bpy.app.version_string}},
+           "undone": undone, "undo_flag": undo_flag, "panel": panel, "n_actions": n_actions, "error": err, "version": bpy.app.version_string}},
           open(OUT, "w"))
 """
 
@@ -285,7 +303,15 @@ def test_the_character_and_a_learned_face_model_reach_winded_through_the_panel(b
 
 
 def test_the_add_on_s_defaults_are_winded_s_and_it_needs_only_winded_from_its_wheels(baked):
+    from winded.character import FLAT_KEYS, OPTIONAL_NUMBER_FIELDS
+
     assert baked["defaults"] is True
+    # the panel shows every character field (optional ones with their switch), the range and the button
+    panel = baked["panel"]
+    assert panel["missing"] == []
+    want = {k for k in FLAT_KEYS} | {f"use_{k}" for k in OPTIONAL_NUMBER_FIELDS} | {"face_model"}
+    want |= {"armature", "range_mode", "frame_start", "frame_end", "key_tolerance", "winded.bake_effort_face"}
+    assert want <= set(panel["shown"])
     assert baked["from_wheels"] == ["winded"]
     assert baked["heavy"] == []  # scipy, scikit-learn, matplotlib... are not bundled and not needed
 
