@@ -13,6 +13,8 @@ preview can recompute a character change quickly with `animate(prepared, charact
 """
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -33,13 +35,15 @@ def _no_progress(stage: str, fraction: float) -> None:
 
 @dataclass(frozen=True)
 class ClipSpec:
-    """One clip of a session: a BVH path or an in-memory Motion, looped, then rest."""
+    """One clip of a session: a motion file (BVH, FBX, glTF/GLB, VRM, VRMA) or an in-memory
+    Motion, looped, then rest; `take` picks the file's animation (None: ReadOptions.take)."""
 
     path: Path | None = None
     motion: Motion | None = None
     loop: int = 1
     rest_after_s: float = 0.0
     label: str = ""
+    take: str | None = None
 
     def __post_init__(self):
         if (self.path is None) == (self.motion is None):
@@ -57,12 +61,16 @@ class ClipSpec:
 
 @dataclass(frozen=True)
 class ReadOptions:
-    """How BVH files are read (see winded.motion.bvh.load_bvh)."""
+    """How motion files are read (see winded.motion.load.load_motion): `fps` overrides a BVH
+    header's frame rate, `sample_fps` is the sampling rate of FBX and glTF animations, `take`
+    their animation (stack) by name."""
 
     unit: str | float | None = None
     fps: float | None = None
     skip_frames: int | str | None = "auto"
     bone_map: dict | None = None
+    take: str | None = None
+    sample_fps: float | None = None
 
 
 @dataclass(frozen=True)
@@ -82,7 +90,7 @@ def prepare(clips: Sequence[ClipSpec], *, read: ReadOptions = ReadOptions(),
             progress: Progress = _no_progress) -> Prepared:
     """Read and map every clip (the part of the work that does not depend on the character)."""
     from winded.humanoid import map_humanoid
-    from winded.motion.bvh import load_bvh
+    from winded.motion.load import load_motion
 
     if not clips:
         raise ParameterError("a session needs at least one clip")
@@ -92,7 +100,8 @@ def prepare(clips: Sequence[ClipSpec], *, read: ReadOptions = ReadOptions(),
         if spec.motion is not None:
             motion = spec.motion
         else:
-            motion = load_bvh(spec.path, unit=read.unit, fps=read.fps, skip_frames=read.skip_frames)
+            motion = load_motion(spec.path, unit=read.unit, fps=read.fps, skip_frames=read.skip_frames,
+                                 take=spec.take if spec.take is not None else read.take, sample_fps=read.sample_fps)
         hmap = map_humanoid(motion.skeleton, bone_map=read.bone_map, source=str(spec.path or motion.source))
         out.append(PreparedClip(spec, motion, hmap))
     progress("reading", 1.0)
@@ -134,8 +143,18 @@ class Session:
     def duration_s(self) -> float:
         return float(len(self.time_s) * self.dt_s)
 
+    @functools.cached_property
+    def cues(self) -> list:
+        """The breath cues of the session (winded.breath.breath_cues), computed once."""
+        from winded.breath import breath_cues
+        return breath_cues(self._table(with_body_breath=False))
+
     def table(self):
-        """Every curve as a CurveTable (names, units, metadata) for the exporters."""
+        """Every curve as a CurveTable (names, units, metadata) for the exporters, with the
+        breathing body curves (winded.breath.BODY_CURVES) at the end."""
+        return self._table(with_body_breath=True)
+
+    def _table(self, *, with_body_breath: bool):
         from winded.export.curves import CurveTable
         from winded.expression import COMPONENTS
 
@@ -177,6 +196,12 @@ class Session:
             names, weights = apply_mapping(e.components, e.events, self.mapping, breath_cycle=e.breath_cycle)
             for k, name in enumerate(names):
                 add(f"rig_{name}", weights[:, k], "1")
+        if with_body_breath:
+            from winded.breath import BODY_CURVE_UNITS, breath_body_curves
+
+            for name, values in breath_body_curves(CurveTable(time_s=self.time_s, columns=cols, units=units),
+                                                   self.cues).items():
+                add(name, values, BODY_CURVE_UNITS[name])
         meta = {
             "character": self.character.to_flat(),
             "clips": [{"name": pl.name, "start_s": pl.start_s, "end_s": pl.end_s} for pl in self.placements],
