@@ -197,7 +197,22 @@ r4 = bpy.ops.winded.bake_effort_face()
 curves4 = scene_setup.shape_key_curves(head)
 keyed_model = {{name: [fc.evaluate(f) for f in frames] for name, fc in curves4.items()}}
 heavy_after_model = sorted(m for m in ("scipy", "sklearn") if m in sys.modules)
-json.dump({{"result4": sorted(r4), "keyed_model": keyed_model, "heavy_after_model": heavy_after_model,
+
+# the default character again, and the clip as an NLA strip instead of the active action
+for k in c.bl_rna.properties.keys():
+    if k != "rna_type":
+        c.property_unset(k)
+ad = arm.animation_data
+act = ad.action
+track = ad.nla_tracks.new()
+track.strips.new("take", int(act.frame_range[0]), act)
+ad.action = None
+s.range_mode = "NLA"
+r5 = bpy.ops.winded.bake_effort_face()
+curves5 = scene_setup.shape_key_curves(head)
+keyed_nla = {{name: [fc.evaluate(f) for f in frames] for name, fc in curves5.items()}}
+nla_report = s.last_report
+json.dump({{"result5": sorted(r5), "keyed_nla": keyed_nla, "nla_report": nla_report, "result4": sorted(r4), "keyed_model": keyed_model, "heavy_after_model": heavy_after_model,
            "result": sorted(r), "result2": sorted(r2), "keyed": keyed, "retargeted": retargeted, "slotted": slotted,
            "slot": slot, "report": report, "n_keys": n_keys, "interp": interp, "from_wheels": from_wheels,
            "heavy": heavy, "winded_file": winded.__file__, "site": site, "defaults": defaults_are_winded_s,
@@ -321,6 +336,12 @@ def test_a_retargeted_rig_bakes_the_same_face_through_its_constraints(baked):
     worst = max(np.abs(np.asarray(baked["retargeted"][k]) - np.asarray(baked["keyed"][k])).max() for k in baked["keyed"])
     print(f"retargeted (Copy Transforms) rig vs the BVH rig: max |difference| {worst:.2e}")
     assert worst <= 1e-4
+
+
+def test_nla_strips_give_the_same_bake_as_the_active_action(baked):
+    assert baked["result5"] == ["FINISHED"] and "over frames 1-241" in baked["nla_report"]
+    worst = max(np.abs(np.asarray(baked["keyed_nla"][k]) - np.asarray(baked["keyed"][k])).max() for k in baked["keyed"])
+    assert worst <= 1e-6
 
 
 def test_the_bake_is_one_undo_step_and_bad_settings_are_one_line(baked):
