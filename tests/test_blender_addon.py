@@ -10,6 +10,7 @@ from __future__ import annotations
 import base64
 import hashlib
 import io
+import os
 import subprocess
 import sys
 import tomllib
@@ -124,7 +125,10 @@ panel = {{"shown": sorted(set(Layout.shown)), "missing": Layout.missing}}
 # calls in background mode do not, so the steps the UI would push are pushed here
 undo_flag = "UNDO" in ext.WINDED_OT_bake_effort_face.bl_options
 bpy.ops.ed.undo_push(message="before the bake")
+import time
+t0 = time.perf_counter()
 r = bpy.ops.winded.bake_effort_face()
+bake_s = time.perf_counter() - t0
 bpy.ops.ed.undo_push(message="Bake effort face")
 head = bpy.data.objects["ICT_head"]
 curves = scene_setup.shape_key_curves(head)
@@ -217,7 +221,7 @@ json.dump({{"result5": sorted(r5), "keyed_nla": keyed_nla, "nla_report": nla_rep
            "slot": slot, "report": report, "n_keys": n_keys, "interp": interp, "from_wheels": from_wheels,
            "heavy": heavy, "winded_file": winded.__file__, "site": site, "defaults": defaults_are_winded_s,
            "fps": fps, "frames": frames, "bone_names": bone_names,
-           "undone": undone, "undo_flag": undo_flag, "panel": panel, "n_actions": n_actions, "error": err, "version": bpy.app.version_string}},
+           "undone": undone, "undo_flag": undo_flag, "panel": panel, "bake_s": bake_s, "n_actions": n_actions, "error": err, "version": bpy.app.version_string}},
           open(OUT, "w"))
 """
 
@@ -279,7 +283,8 @@ def test_the_bake_keys_what_winded_animate_computes_from_the_same_bvh(baked, ani
     assert "29 ARKit curves had no shape key" in baked["report"] and "tongueOut" in baked["report"]
     worst, where, active = _compare(baked["keyed"], animate, frames)
     print(f"Blender bake vs winded animate on {CLIP.name}, {len(frames)} frames, 25 shape keys: "
-          f"max |difference| {worst:.2e} ({where})")
+          f"max |difference| {worst:.2e} ({where}); the bake took {baked['bake_s']:.2f} s "
+          f"(load average {os.getloadavg()[0]:.1f})")
     assert active >= 10  # the comparison is not between zero curves
     assert worst <= 1e-3
     assert all(n == len(frames) for n in baked["n_keys"].values()) and baked["interp"] == ["LINEAR"]
