@@ -196,6 +196,8 @@ def write_wav(path, samples, sample_rate: int = 22050) -> None:
 # ---------------------------------------------------------------- body
 
 BODY_CURVES = ("breath_lung_volume", "breath_chest_deg", "breath_clavicle_deg", "breath_belly")
+BODY_CURVE_UNITS = {"breath_lung_volume": "1", "breath_chest_deg": "deg", "breath_clavicle_deg": "deg",
+                    "breath_belly": "1"}
 
 
 def lung_volume(time_s, cues) -> np.ndarray:
@@ -224,6 +226,82 @@ def breath_body_curves(table, cues=None) -> dict:
     clav = CLAVICLE_MAX_DEG * np.clip((nhr - CLAVICLE_FROM_NHR) / (1 - CLAVICLE_FROM_NHR), 0, 1)
     return {"breath_lung_volume": v, "breath_chest_deg": CHEST_MAX_DEG * v, "breath_clavicle_deg": clav * v,
             "breath_belly": v * (1.0 - 0.6 * nhr)}
+
+
+@dataclass
+class BreathBones:
+    """Breathing as local rotations of a skeleton's own bones, additive to its rest pose.
+
+    names, parents, offsets_m : the skeleton's joints (End Sites left out), rest offsets, metres
+    time_s : (F,) key times
+    rotations : {joint index: (F, 4) xyzw} the breathing rotation of each animated joint
+    """
+
+    names: tuple
+    parents: np.ndarray
+    offsets_m: np.ndarray
+    time_s: np.ndarray
+    rotations: dict
+
+
+def _axis_angle_xyzw(axis, angle_deg) -> np.ndarray:
+    half = 0.5 * np.radians(np.asarray(angle_deg, float))
+    return np.concatenate([np.sin(half)[:, None] * np.asarray(axis, float)[None, :], np.cos(half)[:, None]], axis=1)
+
+
+def breath_joints(hmap) -> dict:
+    """The joints breathing moves, by index into the skeleton: {"chest": [bones sharing the chest
+    extension], "clavicles": [left, right] (-1 when absent), "thighs": [left, right] (the lateral
+    axis)}.  One choice for the glb's bones and the preview's body view."""
+    idx = hmap.index
+    return {"chest": [idx[b] for b in ("chest", "upperChest") if b in idx] or [idx["spine"]],
+            "clavicles": [idx.get("leftShoulder", -1), idx.get("rightShoulder", -1)],
+            "thighs": [idx["leftUpperLeg"], idx["rightUpperLeg"]]}
+
+
+def breath_bones(skeleton, curves: dict, time_s, *, fps: float = 30.0) -> BreathBones | None:
+    """The breathing of `breath_body_curves` on a skeleton's humanoid bones (rest pose = every
+    local rotation identity, as BVH has it), or None when its chest cannot be found.
+
+    Axes from the rest pose itself, so any rig orientation works (iClone's Z-up insides too):
+    up = hips to head, left = right to left upper leg made square to up, forward = left x up.
+    Chest extension (the chest tilts back) is a rotation about -left, split evenly over the
+    chest bones (chest and upper chest, or the spine when there are none); clavicle elevation
+    rotates the left clavicle about +forward and the right one about -forward (both tips rise).
+    The belly has no bone in a humanoid: it stays a curve (`breath_belly`)."""
+    from winded.errors import InputError
+    from winded.humanoid import map_humanoid
+
+    try:
+        hmap = map_humanoid(skeleton)
+    except InputError:
+        return None
+    idx = hmap.index
+    keep = [j for j in range(skeleton.n_joints) if not skeleton.is_end_site[j]]
+    new = {j: k for k, j in enumerate(keep)}
+    parents = np.array([new.get(int(skeleton.parents[j]), -1) for j in keep])
+    rest = np.zeros((skeleton.n_joints, 3))
+    for j in range(skeleton.n_joints):  # parents[j] < j
+        p = int(skeleton.parents[j])
+        rest[j] = skeleton.offsets_m[j] + (rest[p] if p >= 0 else 0.0)
+    up = rest[idx["head"]] - rest[idx["hips"]]
+    up /= np.linalg.norm(up)
+    left = rest[idx["leftUpperLeg"]] - rest[idx["rightUpperLeg"]]  # breath_joints' "thighs"
+    left -= up * (left @ up)
+    if np.linalg.norm(left) < 1e-6:
+        return None
+    left /= np.linalg.norm(left)
+    forward = np.cross(left, up)
+    t = np.asarray(time_s, float)
+    tf = np.arange(t[0], t[-1] + 1e-9, 1.0 / fps)
+    chest = np.interp(tf, t, curves["breath_chest_deg"])
+    clav = np.interp(tf, t, curves["breath_clavicle_deg"])
+    joints = breath_joints(hmap)
+    rot = {new[j]: _axis_angle_xyzw(-left, chest / len(joints["chest"])) for j in joints["chest"]}
+    for j, sign in zip(joints["clavicles"], (1.0, -1.0)):
+        if j >= 0:
+            rot[new[j]] = _axis_angle_xyzw(sign * forward, clav)
+    return BreathBones(tuple(skeleton.names[j] for j in keep), parents, skeleton.offsets_m[keep], tf, rot)
 
 
 # a minimal Mixamo-named chain (offsets in cm, an adult of about 1.75 m): what a retargeter needs

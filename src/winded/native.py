@@ -11,9 +11,19 @@ as `winded.live.engine.StreamingPipeline` on top of it (`NativePipeline`).
 - `write_face_model(face_model_json, out_path)`: the learned engine's flat binary format
   (docs/runtime.md, "Face model format"), which the library loads.
 - `mapping_table(mapping)`: a mapping JSON (winded.retarget) as the library's flat table.
+- `NativeCrowd`: the crowd handle (N characters, world poses, one call a frame).
+
+Size: one module because every class here is a thin view of one C handle over the same ctypes
+declarations (`_SIGNATURES`, `Options`, `Frame`, `Info`) and the same load/build lookup; split,
+each part would import all of them from a third module without owning anything.
 
 ctypes (standard library) rather than cffi: no build step and no extra dependency; the calls
 are per frame, where ctypes' overhead (a few us) is small against Python's own frame work.
+
+Size: one module because every binding here (the pipeline, the crowd, the face and heart stages,
+the flat-file writers) stands on the one loaded library and its ctypes mirrors of winded.h's
+structures (`Options`, `Frame`, `Info`); split, the C ABI's layout would be spread over files that
+must change together.
 """
 from __future__ import annotations
 
@@ -93,6 +103,8 @@ _SIGNATURES = {
     "winded_crowd_destroy": (None, [_P]),
     "winded_crowd_error": (ctypes.c_char_p, [_P]),
     "winded_crowd_push_world": (ctypes.c_int, [_P, _D, _D, ctypes.c_double, ctypes.POINTER(Frame)]),
+    "winded_crowd_member": (_P, [_P, ctypes.c_int]),
+    "winded_real_bytes": (ctypes.c_int, []),
     "winded_face_model_load": (ctypes.c_int, [ctypes.c_char_p, ctypes.c_size_t, ctypes.POINTER(_P), ctypes.c_char_p,
                                               ctypes.c_size_t]),
     "winded_face_model_destroy": (None, [_P]),
@@ -118,6 +130,7 @@ _SIGNATURES = {
 }
 
 _LIB = None
+_SINCE_1_1 = {"winded_real_bytes"}
 
 
 def library_path(build_dir: Path | None = None) -> Path | None:
@@ -139,6 +152,8 @@ def load(path: Path | None = None):
         return None
     lib = ctypes.CDLL(str(p))
     for name, (res, args) in _SIGNATURES.items():
+        if name in _SINCE_1_1 and not hasattr(lib, name):
+            continue  # a library built before 1.1
         fn = getattr(lib, name)
         fn.restype = res
         fn.argtypes = args
@@ -225,6 +240,61 @@ def write_face_model(face_model, out_path) -> None:
     atomic_write_bytes(out_path, b"".join(parts))
 
 
+class NativeCrowd:
+    """The library's crowd handle: N characters on one skeleton, world poses, one call a frame
+    (the members' mechanics run over SIMD lanes, docs/runtime.md "Speed").  Each member's
+    results are those of its own `StreamingPipeline` in world mode (tests/test_runtime_conformance.py)."""
+
+    def __init__(self, characters, bones, rest_world_positions_m, *, gap_s: float = 0.5, lib=None):
+        from winded.live.vmc import UNITY_INDEX
+
+        self._lib = lib = lib or require()
+        self.n = len(characters)
+        self.bones = tuple(bones)
+        ids = np.ascontiguousarray([UNITY_INDEX[b] for b in self.bones], dtype=np.int32)
+        rest = np.ascontiguousarray(rest_world_positions_m, dtype=float)
+        self._opts = (Options * self.n)(*[options_for(c, gap_s=gap_s) for c in characters])
+        err = ctypes.create_string_buffer(256)
+        h = _P()
+        if lib.winded_crowd_create(self.n, self._opts, len(ids), ids.ctypes.data_as(_I), _dptr(rest), 1,
+                                   ctypes.byref(h), err, 256):
+            raise ParameterError(f"native runtime: {err.value.decode()}")
+        self.handle = h
+        self._out = (Frame * self.n)()
+        self.frames = np.ctypeslib.as_array(self._out)  # structured view of the last frames, no copy
+
+    def push_world(self, positions_m, rotations_xyzw, t_s: float) -> np.ndarray:
+        """positions_m (N, bones, 3) m, rotations_xyzw (N, bones, 4) or None -> the N frames
+        (a structured array with Frame's fields, overwritten by the next push)."""
+        pos = np.ascontiguousarray(positions_m, dtype=float)
+        rot = None if rotations_xyzw is None else np.ascontiguousarray(rotations_xyzw, dtype=float)
+        if pos.shape != (self.n, len(self.bones), 3) or (rot is not None and rot.shape != (self.n, len(self.bones), 4)):
+            raise InputError(f"crowd frame: expected positions ({self.n}, {len(self.bones)}, 3) and rotations "
+                             f"({self.n}, {len(self.bones)}, 4), got {pos.shape} and {None if rot is None else rot.shape}")
+        if self._lib.winded_crowd_push_world(self.handle, _dptr(pos), None if rot is None else _dptr(rot), float(t_s),
+                                             self._out):
+            raise InputError(f"crowd frame: {self._lib.winded_crowd_error(self.handle).decode()}")
+        return self.frames
+
+    def info(self, i: int) -> dict:
+        m = self._lib.winded_crowd_member(self.handle, int(i))
+        inf = Info()
+        self._lib.winded_character_info(m, ctypes.byref(inf))
+        return {k: getattr(inf, k) for k, _ in Info._fields_}
+
+    def __del__(self):
+        h = getattr(self, "handle", None)
+        if h:
+            self._lib.winded_crowd_destroy(h)
+            self.handle = None
+
+
+def real_bytes(lib=None) -> int:
+    """8 when the library's mechanics run in double (the default), 4 for a WINDED_FLOAT32 build."""
+    lib = lib or require()
+    return int(lib.winded_real_bytes()) if hasattr(lib, "winded_real_bytes") else 8
+
+
 class NativeFaceModel:
     """A face model loaded into the library (keep it alive while characters use it)."""
 
@@ -276,6 +346,37 @@ def mapping_table(mapping) -> tuple[list, np.ndarray, np.ndarray, np.ndarray, fl
     return names, np.array(src, np.int32), np.array(tgt, np.int32), np.array(w, float), float(m["scale"])
 
 
+def layout_from_first_frame(character, frame, *, gap_s: float = 0.5, on_notice=None):
+    """(bones, rest, mode) of winded_character_create for a stream's first PoseFrame, by
+    StreamingPipeline's first-frame rules (present bones, world or local, default offsets):
+    rest is the local rest offsets (mode "local") or the first frame's world positions ("world")."""
+    from winded.live.engine import StreamingPipeline
+    from winded.live.vmc import UNITY_INDEX
+
+    ref = StreamingPipeline.from_first_frame(character, frame, gap_s=gap_s, on_notice=on_notice)
+    if ref.mode == "world":
+        idx = np.array([UNITY_INDEX[b] for b in ref.bones])
+        return ref.bones, np.array(frame.local_positions_m[idx], dtype=float), "world"
+    return ref.bones, np.asarray(ref.rest_local, dtype=float), "local"
+
+
+def pose_arrays(frame, idx, mode: str):
+    """The C API's arrays of a PoseFrame for the present bones idx: mode "local" -> (local
+    positions with NaN rows where not given, local rotations, root position or None, root
+    rotation or None); "world" -> (world positions, world rotations)."""
+    if mode == "local":
+        lp = np.array(frame.local_positions_m[idx], dtype=float)
+        given = getattr(frame, "positions_given", None)
+        if given is not None:
+            lp[~given[idx]] = np.nan
+        lr = np.ascontiguousarray(frame.local_rotations_xyzw[idx], dtype=float)
+        rp = None if frame.root_position_m is None else np.ascontiguousarray(frame.root_position_m, dtype=float)
+        rr = None if frame.root_rotation_xyzw is None else np.ascontiguousarray(frame.root_rotation_xyzw, dtype=float)
+        return lp, lr, rp, rr
+    return (np.ascontiguousarray(frame.local_positions_m[idx], dtype=float),
+            np.ascontiguousarray(frame.local_rotations_xyzw[idx], dtype=float))
+
+
 class NativePipeline:
     """`StreamingPipeline` on libwinded: same constructor arguments (bones, rest offsets,
     mode), same `push` / `push_world` / `idle`, `LiveFrame` results."""
@@ -315,16 +416,9 @@ class NativePipeline:
 
     @classmethod
     def from_first_frame(cls, character, frame, *, gap_s: float = 0.5, on_notice=None):
-        from winded.live.engine import StreamingPipeline
-
-        # the same first-frame rules (present bones, world or local, default offsets)
-        ref = StreamingPipeline.from_first_frame(character, frame, gap_s=gap_s, on_notice=on_notice)
-        world = None
-        if ref.mode == "world":
-            idx = np.array([__import__("winded.live.vmc", fromlist=["UNITY_INDEX"]).UNITY_INDEX[b] for b in ref.bones])
-            world = frame.local_positions_m[idx]
-        return cls(character, ref.bones, ref.rest_local, mode=ref.mode, rest_world_positions_m=world, gap_s=gap_s,
-                   on_notice=on_notice)
+        bones, rest, mode = layout_from_first_frame(character, frame, gap_s=gap_s, on_notice=on_notice)
+        return cls(character, bones, rest if mode == "local" else None, mode=mode,
+                   rest_world_positions_m=rest if mode == "world" else None, gap_s=gap_s, on_notice=on_notice)
 
     def _check(self, rc):
         if rc:
@@ -360,24 +454,16 @@ class NativePipeline:
 
         check_mode(self, frame)
         tell_late_bones(self, frame)
-        idx = self._idx
         g = -1 if gap is None else int(bool(gap))
         if self.mode == "local":
-            lp = np.array(frame.local_positions_m[idx], dtype=float)
-            given = getattr(frame, "positions_given", None)
-            if given is not None:
-                lp[~given[idx]] = np.nan
-            lr = np.ascontiguousarray(frame.local_rotations_xyzw[idx], dtype=float)
-            rp = None if frame.root_position_m is None else np.ascontiguousarray(frame.root_position_m, dtype=float)
-            rr = None if frame.root_rotation_xyzw is None else np.ascontiguousarray(frame.root_rotation_xyzw, dtype=float)
+            lp, lr, rp, rr = pose_arrays(frame, self._idx, "local")
             rc = self._lib.winded_character_push_local(self.handle, _dptr(lp), _dptr(lr),
                                                        None if rp is None else _dptr(rp),
                                                        None if rr is None else _dptr(rr), float(t_s), g,
                                                        ctypes.byref(self._frame))
             self._check(rc)
             return self._live(with_joints=self._joints())
-        pos = np.ascontiguousarray(frame.local_positions_m[idx], dtype=float)
-        rot = np.ascontiguousarray(frame.local_rotations_xyzw[idx], dtype=float)
+        pos, rot = pose_arrays(frame, self._idx, "world")
         self._check(self._lib.winded_character_push_world(self.handle, _dptr(pos), _dptr(rot), float(t_s), g,
                                                           ctypes.byref(self._frame)))
         return self._live(with_joints=self._joints())
@@ -495,17 +581,36 @@ class NativeHeart(_Handle):
         return self.frame
 
 
-def write_poses(motion, path) -> int:
-    """The humanoid bones of a Motion as the text poses the C example reads
-    (runtime/examples/bvh_character.c): `winded-poses 1 B F FPS`, the B Unity bone names,
-    then per frame B world positions (x y z, m) and B world rotations (x y z w).  Returns B."""
-    from winded.export.atomic import atomic_write_text
+def humanoid_columns(motion) -> tuple[list[str], np.ndarray]:
+    """(Unity bone names in the library's order, the Motion's joint index of each): the
+    humanoid bones a host hands the library in world mode."""
     from winded.humanoid import map_humanoid
     from winded.live.vmc import UNITY_BONES, canonical_to_unity
 
     by = {canonical_to_unity(c): j for c, j in map_humanoid(motion.skeleton, source=motion.source).index.items()}
     names = [b for b in UNITY_BONES if b in by]
-    joints = np.array([by[b] for b in names])
+    return names, np.array([by[b] for b in names])
+
+
+def option_dict(character, *, gap_s: float = 0.5) -> dict:
+    """The library's options of a Character by winded_options' names (the JavaScript API's
+    `options`, runtime/wasm/winded-runtime.mjs); None where the library takes its default."""
+    o = options_for(character, gap_s=gap_s)
+    out = {}
+    for name, _ in Options._fields_:
+        v = getattr(o, name)
+        v = list(v) if name == "expressiveness" else v
+        out[name] = None if isinstance(v, float) and math.isnan(v) else v
+    return out
+
+
+def write_poses(motion, path) -> int:
+    """The humanoid bones of a Motion as the text poses the C example reads
+    (runtime/examples/bvh_character.c): `winded-poses 1 B F FPS`, the B Unity bone names,
+    then per frame B world positions (x y z, m) and B world rotations (x y z w).  Returns B."""
+    from winded.export.atomic import atomic_write_text
+
+    names, joints = humanoid_columns(motion)
     pos = motion.positions_m[:, joints].reshape(motion.n_frames, -1)
     rot = motion.rotations_xyzw[:, joints].reshape(motion.n_frames, -1)
     rows = np.concatenate([pos, rot], axis=1)
