@@ -19,7 +19,7 @@ import pytest
 
 from conftest import MOCAP
 from test_preview_browser import CHROMIUM_ARGS
-from wasm_support import WASM_DIR, built_wasm, wasm_tools
+from wasm_support import WASM_DIR, built_wasm, chromium, wasm_tools
 
 CLIP = MOCAP / "cmu_max" / "131_03.bvh"  # hops, 9.2 s at 120 fps
 EXAMPLE_CLIP = MOCAP / "cmu_mb" / "13_29.bvh"  # jumping jacks, MotionBuilder names, CMU units
@@ -99,12 +99,7 @@ def server(static_dir):
 
 @pytest.fixture(scope="module")
 def browser():
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
-        yield b
-        b.close()
+    yield from chromium(CHROMIUM_ARGS)
 
 
 def _open(browser, url):

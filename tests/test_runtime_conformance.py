@@ -133,16 +133,9 @@ def test_pipeline_frame_by_frame_equals_python(case, monkeypatch):
         assert nat.info()["scale"] == pytest.approx(py.scale, abs=1e-12) and py.scale != 1.0
 
 
-def test_measured_and_steered_heart_rate_through_the_pipeline(monkeypatch):
-    """The host's heart-rate feed: Python's step with nhr_observed (recording mode) and with a
-    steering gain (NHR keys) against the library's set_measured_hr / set_nhr_target."""
-    frames, dt = _frames(MOCAP / "cmu_iclone" / "001_01.bvh")
-    ch = _character(dict(seed=2))
-    py = StreamingPipeline.from_first_frame(ch, frames[0])
-    nat = native.NativePipeline.from_first_frame(ch, frames[0])
-    drive = {"hr": None, "nhr": None, "tau": 5.0}
-    real_step = winded.physiology.step
-
+def steered_step(drive, real_step):
+    """winded.physiology.step fed as the host feeds the library: drive["hr"] a measured heart
+    rate (recording mode), else drive["nhr"] an NHR target pulled with time constant drive["tau"]."""
     def step(state, power, dt_s, params, **kw):
         if drive["hr"] is not None:
             kw["nhr_observed"] = np.array([(drive["hr"] - params.hr_rest_bpm[0]) / (params.hr_max_bpm[0] - params.hr_rest_bpm[0])])
@@ -151,7 +144,18 @@ def test_measured_and_steered_heart_rate_through_the_pipeline(monkeypatch):
             kw["steer_gain"] = np.array([-math.expm1(-dt_s / drive["tau"])])
         return real_step(state, power, dt_s, params, **kw)
 
-    monkeypatch.setattr(winded.physiology, "step", step)
+    return step
+
+
+def test_measured_and_steered_heart_rate_through_the_pipeline(monkeypatch):
+    """The host's heart-rate feed: Python's step with nhr_observed (recording mode) and with a
+    steering gain (NHR keys) against the library's set_measured_hr / set_nhr_target."""
+    frames, dt = _frames(MOCAP / "cmu_iclone" / "001_01.bvh")
+    ch = _character(dict(seed=2))
+    py = StreamingPipeline.from_first_frame(ch, frames[0])
+    nat = native.NativePipeline.from_first_frame(ch, frames[0])
+    drive = {"hr": None, "nhr": None, "tau": 5.0}
+    monkeypatch.setattr(winded.physiology, "step", steered_step(drive, winded.physiology.step))
     hr_seen = []
     for k in range(700):
         if k == 150:
@@ -182,6 +186,19 @@ def _session(fps, loops=90, rest_s=30.0, jacks=True):
     return ch, mech, simulate(mech.power_w_per_kg, mech.time_s, ch.person)
 
 
+def face_inputs(mech, phys, dt, F):
+    """Per frame of a session: (i, StreamingExpression's mechanics dict, its physiology dict,
+    dt_s, the C face stage's arguments (power W, regions W, work J, NHR, respiration, EPOC, dt_s))."""
+    regions = np.stack([mech.power_w_by_region[r] for r in ("head", "trunk", "arms", "legs")], axis=1)
+    for i in range(F):
+        d = dt if i == 0 else mech.time_s[i] - mech.time_s[i - 1]
+        yield (i, {"power_w": mech.power_w[i], "power_w_by_region": dict(zip(("head", "trunk", "arms", "legs"), regions[i])),
+                   "work_j": mech.work_j[i]},
+               {"nhr": phys.nhr[i], "respiration_rate_bpm": phys.respiration_rate_bpm[i], "epoc_ml_kg": phys.epoc_ml_kg[i]},
+               d, (mech.power_w[i], regions[i], mech.work_j[i], phys.nhr[i], phys.respiration_rate_bpm[i],
+                   phys.epoc_ml_kg[i], d))
+
+
 def _face_run(ch, mech, phys, *, engine=None, native_model=None, dt=None, cut=None):
     from winded.expression import StreamingExpression
 
@@ -190,16 +207,10 @@ def _face_run(ch, mech, phys, *, engine=None, native_model=None, dt=None, cut=No
                              displaced_mass_kg=mech.displaced_mass_kg, dt_nominal_s=dt)
     nat = native.NativeFace(ch, body_mass_kg=mech.body_mass_kg, displaced_mass_kg=mech.displaced_mass_kg,
                             dt_nominal_s=dt, face_model=native_model)
-    regions = np.stack([mech.power_w_by_region[r] for r in ("head", "trunk", "arms", "legs")], axis=1)
     fired_py, fired_nat, worst = [], [], 0.0
-    for i in range(F):
-        d = dt if i == 0 else mech.time_s[i] - mech.time_s[i - 1]
-        a = py.push({"power_w": mech.power_w[i], "power_w_by_region": dict(zip(("head", "trunk", "arms", "legs"), regions[i])),
-                     "work_j": mech.work_j[i]},
-                    {"nhr": phys.nhr[i], "respiration_rate_bpm": phys.respiration_rate_bpm[i],
-                     "epoc_ml_kg": phys.epoc_ml_kg[i]}, d)
-        b = nat.push(mech.power_w[i], regions[i], mech.work_j[i], phys.nhr[i], phys.respiration_rate_bpm[i],
-                     phys.epoc_ml_kg[i], d)
+    for i, m_in, p_in, d, args in face_inputs(mech, phys, dt, F):
+        a = py.push(m_in, p_in, d)
+        b = nat.push(*args)
         worst = max(worst, float(np.max(np.abs(a.components - np.array(b.components[:])))),
                     abs(a.events["breath_puff"] - b.breath_puff), abs(a.events["gulp"] - b.gulp),
                     abs(a.breath_cycle - b.breath_cycle))
@@ -248,6 +259,23 @@ def test_face_model_file_errors_name_the_problem(tmp_path):
             native.NativeFaceModel(bad)
 
 
+def heart_draws(n=2000):
+    """The heart step's inputs: (i, power W/kg, dt_s, nhr_observed, steer_gain, step()'s keywords):
+    random powers and steps (a 45 s one every 97), measured NHR in 500-900, steered in 900-1300."""
+    rng = np.random.default_rng(3)
+    for i in range(n):
+        power = float(rng.choice([0.0, 3.0, 12.0, 25.0]))
+        dt = float(rng.uniform(0.005, 2.0)) if i % 97 else 45.0
+        obs, gain, kw = math.nan, math.nan, {}
+        if 500 <= i < 900:
+            obs = float(rng.uniform(0.2, 0.9))
+            kw["nhr_observed"] = np.array([obs])
+        elif 900 <= i < 1300:
+            obs, gain = 0.7, -math.expm1(-dt / 5.0)
+            kw["nhr_observed"], kw["steer_gain"] = np.array([obs]), np.array([gain])
+        yield i, power, dt, obs, gain, kw
+
+
 @pytest.mark.parametrize("model", ["improved", "paper"])
 def test_heart_step_with_measured_and_steered_nhr_equals_python(model):
     from winded.physiology import heart_params, initial_state, step
@@ -256,18 +284,7 @@ def test_heart_step_with_measured_and_steered_nhr_equals_python(model):
     p = heart_params(ch.person, model)
     s = initial_state(1)
     h = native.NativeHeart(ch)
-    rng = np.random.default_rng(3)
-    for i in range(2000):
-        power = float(rng.choice([0.0, 3.0, 12.0, 25.0]))
-        dt = float(rng.uniform(0.005, 2.0)) if i % 97 else 45.0
-        obs, gain = math.nan, math.nan
-        kw = {}
-        if 500 <= i < 900:
-            obs = float(rng.uniform(0.2, 0.9))
-            kw["nhr_observed"] = np.array([obs])
-        elif 900 <= i < 1300:
-            obs, gain = 0.7, -math.expm1(-dt / 5.0)
-            kw["nhr_observed"], kw["steer_gain"] = np.array([obs]), np.array([gain])
+    for i, power, dt, obs, gain, kw in heart_draws():
         s = step(s, np.array([power]), dt, p, **kw)
         f = h.step(power, dt, obs, gain)
         fr = winded.physiology.frame(s, p)

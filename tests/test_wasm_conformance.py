@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from conftest import MOCAP
-from wasm_support import WASM_DIR, built_wasm, vectors, wasm_tools, world_clip
+from wasm_support import WASM_DIR, built_wasm, chromium, vectors, wasm_tools, world_clip
 
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
                  "--disable-sync", "--no-first-run"]
@@ -83,12 +83,7 @@ def _serve(root: str):
 
 @pytest.fixture(scope="module")
 def browser():
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
-        yield b
-        b.close()
+    yield from chromium(CHROMIUM_ARGS)
 
 
 def test_chromium_replays_the_conformance_vectors_within_1e_6(wasm_dir, vec_files, browser, tmp_path):

@@ -34,6 +34,16 @@ OP_CREATE, OP_PUSH_LOCAL, OP_PUSH_WORLD, OP_IDLE, OP_SET_HR, OP_SET_NHR = 1, 2, 
 OP_CREATE_FACE, OP_FACE_PUSH, OP_CREATE_HEART, OP_HEART_STEP, OP_FACS, OP_PREDICT, OP_INFO = 7, 8, 9, 10, 11, 12, 13
 
 
+def chromium(args):
+    """Debian's headless chromium through Playwright (a fixture's body: yields the browser)."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path="/usr/bin/chromium", args=args)
+        yield b
+        b.close()
+
+
 def wasm_tools() -> str | None:
     """Why the WebAssembly build cannot run here, or None when clang, wasm-ld and wasi-libc are there."""
     if not shutil.which("clang"):
@@ -177,22 +187,17 @@ def _add_pipeline(vec, character, frames, steps, *, where, py_hook=None, gap_s=0
 
 def _add_face_session(vec, name, ch, mech, phys, *, dt, engine=None, model_index=-1, cut=None):
     """The face stage over a session (test_runtime_conformance._face_run), events by frame."""
+    import test_runtime_conformance as C
     from winded.expression import StreamingExpression
 
     F = len(mech.time_s) if cut is None else cut
     vec.emit(OP_CREATE_FACE, option_values(ch), mech.body_mass_kg, mech.displaced_mass_kg, dt, model_index)
     py = StreamingExpression(ch, engine=engine, body_mass_kg=mech.body_mass_kg,
                              displaced_mass_kg=mech.displaced_mass_kg, dt_nominal_s=dt)
-    regions = np.stack([mech.power_w_by_region[r] for r in ("head", "trunk", "arms", "legs")], axis=1)
     fired = vec.events.setdefault(name, [])
-    for i in range(F):
-        d = dt if i == 0 else mech.time_s[i] - mech.time_s[i - 1]
-        a = py.push({"power_w": mech.power_w[i], "power_w_by_region": dict(zip(("head", "trunk", "arms", "legs"), regions[i])),
-                     "work_j": mech.work_j[i]},
-                    {"nhr": phys.nhr[i], "respiration_rate_bpm": phys.respiration_rate_bpm[i],
-                     "epoc_ml_kg": phys.epoc_ml_kg[i]}, d)
-        vec.emit(OP_FACE_PUSH, mech.power_w[i], regions[i], mech.work_j[i], phys.nhr[i], phys.respiration_rate_bpm[i],
-                 phys.epoc_ml_kg[i], d)
+    for i, m_in, p_in, d, args in C.face_inputs(mech, phys, dt, F):
+        a = py.push(m_in, p_in, d)
+        vec.emit(OP_FACE_PUSH, *args)
         fired += [(i, e) for e in a.fired]
         ref = (np.array(a.components), a.events["breath_puff"], a.events["gulp"], a.breath_cycle,
                {"breath_puff", "gulp"} & set(a.fired))
@@ -232,14 +237,7 @@ def vectors() -> Vectors:
     frames, dt = C._frames(C.MOCAP / "cmu_iclone" / "001_01.bvh")
     drive = {"hr": None, "nhr": None, "tau": 5.0, "k": 0}
     real_step = winded.physiology.step
-
-    def steered(state, power, dt_s, params, **kw):
-        if drive["hr"] is not None:
-            kw["nhr_observed"] = np.array([(drive["hr"] - params.hr_rest_bpm[0]) / (params.hr_max_bpm[0] - params.hr_rest_bpm[0])])
-        elif drive["nhr"] is not None:
-            kw["nhr_observed"] = np.array([drive["nhr"]])
-            kw["steer_gain"] = np.array([-math.expm1(-dt_s / drive["tau"])])
-        return real_step(state, power, dt_s, params, **kw)
+    steered = C.steered_step(drive, real_step)
 
     def hook(kind, vec):
         k = drive["k"]
@@ -291,17 +289,7 @@ def vectors() -> Vectors:
         p = heart_params(ch.person, model_name)
         s = initial_state(1)
         vec.emit(OP_CREATE_HEART, option_values(ch))
-        rng = np.random.default_rng(3)
-        for i in range(2000):
-            power = float(rng.choice([0.0, 3.0, 12.0, 25.0]))
-            dt = float(rng.uniform(0.005, 2.0)) if i % 97 else 45.0
-            obs, gain, kw = math.nan, math.nan, {}
-            if 500 <= i < 900:
-                obs = float(rng.uniform(0.2, 0.9))
-                kw["nhr_observed"] = np.array([obs])
-            elif 900 <= i < 1300:
-                obs, gain = 0.7, -math.expm1(-dt / 5.0)
-                kw["nhr_observed"], kw["steer_gain"] = np.array([obs]), np.array([gain])
+        for i, power, dt, obs, gain, kw in C.heart_draws():
             s = step(s, np.array([power]), dt, p, **kw)
             fr = winded.physiology.frame(s, p)
             vec.emit(OP_HEART_STEP, power, dt, obs, gain)
