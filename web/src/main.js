@@ -873,6 +873,8 @@ async function pageSession(server) {
     doc: server.doc, generation: server.generation, duration: server.duration, character: server.character,
     pageFps: doc.fps, time: Float32Array.from(t), F: N, arkitNames: rt.arkitNames, K: rt.arkitNames.length,
     arkit: new Float32Array(N * rt.arkitNames.length), series: {}, computed: 0, inPage: true,
+    // the body view's breathing (server curves) where they share the frame rate
+    breath: server.pageFps === doc.fps ? server.breath : null,
     // the exact (float64) outputs, for tests and tools
     exact: { arkit: new Float64Array(N * rt.arkitNames.length), components: new Float64Array(N * 4) },
   };
