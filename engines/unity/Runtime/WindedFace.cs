@@ -122,17 +122,18 @@ namespace Winded
                 return;
             }
             var present = new List<int>();
-            var found = new List<Transform>();
             for (int u = 0; u < Native.N_BONES; u++)
-            {
-                Transform t = animator.GetBoneTransform((HumanBodyBones)u);
-                if (t == null) continue;
-                present.Add(u);
-                found.Add(t);
-            }
+                if (animator.GetBoneTransform((HumanBodyBones)u) != null) present.Add(u);
             try
             {
                 rig = new WindedRig(present, BuildOptions());
+            }
+            catch (DllNotFoundException)
+            {
+                Debug.LogError("WindedFace: the native plugin (libwinded) is not in the package's Plugins folder for this " +
+                               "platform; build it with engines/unity/build-plugin.sh (engines/unity/README.md)", this);
+                enabled = false;
+                return;
             }
             catch (Exception e)
             {
@@ -140,9 +141,9 @@ namespace Winded
                 enabled = false;
                 return;
             }
-            // slots follow winded's order; look each slot's transform up by its Unity bone
+            // slot k is the bone of HumanBodyBones value rig.UnityBones[k] (winded's order)
             bones = new Transform[rig.UnityBones.Length];
-            for (int k = 0; k < bones.Length; k++) bones[k] = found[present.IndexOf(rig.UnityBones[k])];
+            for (int k = 0; k < bones.Length; k++) bones[k] = animator.GetBoneTransform((HumanBodyBones)rig.UnityBones[k]);
             MatchShapes();
             sentExpr = new[] { mouthStretch, mouthOpen, eyeSquint, brows };
             sentLeft = loadLeftKg; sentRight = loadRightKg; sentBack = loadBackKg;
