@@ -101,7 +101,8 @@ typedef struct winded_face_model winded_face_model;
 typedef struct winded_mapping winded_mapping;
 
 WINDED_API const char *winded_version(void);
-/* Bones: id 0..54 in Unity HumanBodyBones order, parents first (Hips = 0).  Name lookup is
+/* Bones: id 0..54, Unity's HumanBodyBones names in an order where parents come first (Hips = 0);
+ * not the enum's values (engines/unity: WindedBones.ToUnity maps them).  Name lookup is
  * case-insensitive ("LeftUpperArm" or "leftUpperArm"); -1 if unknown. */
 WINDED_API const char *winded_bone_name(int id);
 WINDED_API int winded_bone_id(const char *name);
