@@ -60,7 +60,7 @@ static class WindedConformance
 
     static void Tables()
     {
-        Console.WriteLine("version " + WindedNames.Version);
+        Console.WriteLine("version " + WindedNames.Version + " " + WindedNames.RealBytes);
         for (int i = 0; i < Native.N_BONES; i++)
             Console.WriteLine("bone " + i + " " + WindedNames.Bones[i] + " " + WindedBones.Names[i] + " " +
                               WindedBones.ToUnity[i] + " " + WindedBones.FromUnity[WindedBones.ToUnity[i]] + " " +

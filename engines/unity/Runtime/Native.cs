@@ -161,7 +161,7 @@ namespace Winded
 #else
         public const string Library = "winded";      // libwinded.so / winded.dll / libwinded.dylib
 #endif
-        public const int VERSION_MAJOR = 1, VERSION_MINOR = 0;
+        public const int VERSION_MAJOR = 1, VERSION_MINOR = 1;
         public const int N_BONES = 55, N_COMPONENTS = 4, N_ARKIT = 52, N_FACS = 17, ERROR_LEN = 256;
         const CallingConvention CC = CallingConvention.Cdecl;
 
@@ -180,6 +180,10 @@ namespace Winded
 
         // -- names ---------------------------------------------------------------------------------
         [DllImport(Library, CallingConvention = CC)] public static extern IntPtr winded_version();
+        /// <summary>sizeof the mechanics' real type: 8 (double, the reference's), 4 in a WINDED_FLOAT32 build.</summary>
+        [DllImport(Library, CallingConvention = CC)] public static extern int winded_real_bytes();
+        /// <summary>sizeof the mechanics' real type: 8 (double), 4 in a WINDED_FLOAT32 build of the library.</summary>
+        [DllImport(Library, CallingConvention = CC)] public static extern int winded_real_bytes();
         [DllImport(Library, CallingConvention = CC)] public static extern IntPtr winded_bone_name(int id);
         [DllImport(Library, CallingConvention = CC)] public static extern int winded_bone_id([MarshalAs(UnmanagedType.LPStr)] string name);
         [DllImport(Library, CallingConvention = CC)] public static extern int winded_bone_parent(int id);
