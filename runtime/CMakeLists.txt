@@ -14,7 +14,7 @@ option(WINDED_FLOAT32 "Mechanics state and arithmetic in float (docs/runtime.md 
 # -ffp-contract=off: no fused multiply-adds, so results match the Python reference (numpy does
 # not fuse) on every architecture
 if(MSVC)
-  # MSVC (the Unity plugin on Windows, engines/unity/README.md): /fp:precise does not contract
+  # MSVC (not yet: wd_body.c uses C99 complex arithmetic, engines/unity/README.md): /fp:precise does not contract
   # into fused multiply-adds (Visual Studio 2022); the C runtime has the math functions (no libm)
   set(WINDED_FLAGS /W3 /fp:precise)
   set(WINDED_LIBM)
@@ -28,6 +28,11 @@ else()
 endif()
 if(WINDED_FLOAT32)
   add_compile_definitions(WINDED_FLOAT32)
+endif()
+# the AVX2 clones of the crowd kernel (wd_body.c, target_clones) need ELF's ifunc: not on Windows
+# (MinGW) or macOS (Mach-O), where the kernel is built once (the Unity plugins, engines/unity/)
+if(NOT CMAKE_SYSTEM_NAME STREQUAL "Linux")
+  add_compile_definitions(WD_NO_CLONES)
 endif()
 if(WINDED_SANITIZE)
   list(APPEND WINDED_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)

@@ -4,8 +4,8 @@
 #
 #   Linux (x86_64)        Plugins/Linux/x86_64/libwinded.so      gcc or clang
 #   macOS (arm64+x86_64)  Plugins/macOS/libwinded.dylib          Xcode's clang, one universal binary
-#   Windows (x86_64)      Plugins/Windows/x86_64/winded.dll      MSVC (Developer Prompt, Git Bash) or
-#                                                                 --windows: cross-built with mingw-w64
+#   Windows (x86_64)      Plugins/Windows/x86_64/winded.dll      mingw-w64 gcc: --windows from Linux, or
+#                                                                 in an MSYS2 MinGW64 shell on Windows
 #
 #   engines/unity/build-plugin.sh                   for this machine, into engines/unity/Plugins/
 #   engines/unity/build-plugin.sh --windows         Windows x86_64 from Linux (x86_64-w64-mingw32-gcc)
@@ -38,8 +38,9 @@ case "${cross:-$(uname -s)}" in
              || { echo "build-plugin: --windows needs mingw-w64 (apt-get install gcc-mingw-w64-x86-64-win32)" >&2; exit 1; }
            # -static-libgcc: the DLL then needs only Windows' own msvcrt.dll and kernel32.dll
            extra=(-DCMAKE_SYSTEM_NAME=Windows -DCMAKE_C_COMPILER=x86_64-w64-mingw32-gcc -DCMAKE_SHARED_LINKER_FLAGS=-static-libgcc) ;;
-  MINGW*|MSYS*|CYGWIN*) platform=Windows; folder=Windows/x86_64; built=Release/winded.dll; name=winded.dll
-                        extra=(-A x64) ;;
+  # MSYS2's MinGW64 shell (MSVC cannot compile wd_body.c's C99 complex arithmetic)
+  MINGW*|MSYS*) platform=Windows; folder=Windows/x86_64; built=libwinded.dll; name=winded.dll
+                extra=(-G "MSYS Makefiles" -DCMAKE_C_COMPILER=gcc -DCMAKE_SHARED_LINKER_FLAGS=-static-libgcc) ;;
   *) echo "build-plugin: no recipe for $(uname -s); see engines/unity/README.md" >&2; exit 1 ;;
 esac
 build_dir="${build_dir:-$root/build/unity-$platform}"

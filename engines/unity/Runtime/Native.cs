@@ -180,8 +180,6 @@ namespace Winded
 
         // -- names ---------------------------------------------------------------------------------
         [DllImport(Library, CallingConvention = CC)] public static extern IntPtr winded_version();
-        /// <summary>sizeof the mechanics' real type: 8 (double, the reference's), 4 in a WINDED_FLOAT32 build.</summary>
-        [DllImport(Library, CallingConvention = CC)] public static extern int winded_real_bytes();
         /// <summary>sizeof the mechanics' real type: 8 (double), 4 in a WINDED_FLOAT32 build of the library.</summary>
         [DllImport(Library, CallingConvention = CC)] public static extern int winded_real_bytes();
         [DllImport(Library, CallingConvention = CC)] public static extern IntPtr winded_bone_name(int id);
