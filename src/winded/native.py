@@ -20,10 +20,6 @@ each part would import all of them from a third module without owning anything.
 ctypes (standard library) rather than cffi: no build step and no extra dependency; the calls
 are per frame, where ctypes' overhead (a few us) is small against Python's own frame work.
 
-Size: one module because every binding here (the pipeline, the crowd, the face and heart stages,
-the flat-file writers) stands on the one loaded library and its ctypes mirrors of winded.h's
-structures (`Options`, `Frame`, `Info`); split, the C ABI's layout would be spread over files that
-must change together.
 """
 from __future__ import annotations
 
