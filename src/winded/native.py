@@ -19,7 +19,6 @@ each part would import all of them from a third module without owning anything.
 
 ctypes (standard library) rather than cffi: no build step and no extra dependency; the calls
 are per frame, where ctypes' overhead (a few us) is small against Python's own frame work.
-
 """
 from __future__ import annotations
 
