@@ -161,7 +161,7 @@ namespace Winded
 #else
         public const string Library = "winded";      // libwinded.so / winded.dll / libwinded.dylib
 #endif
-        public const int VERSION_MAJOR = 1, VERSION_MINOR = 0;
+        public const int VERSION_MAJOR = 1, VERSION_MINOR = 1;
         public const int N_BONES = 55, N_COMPONENTS = 4, N_ARKIT = 52, N_FACS = 17, ERROR_LEN = 256;
         const CallingConvention CC = CallingConvention.Cdecl;
 
