@@ -229,7 +229,7 @@ def test_binding_declares_every_function_of_the_c_api_with_its_arguments():
         name = m.group(1) or m.group(2)
         args = m.group(3).strip()
         cs.setdefault(name, set()).add(0 if not args else args.count(",") + 1)
-    assert len(c) >= 39
+    assert len(c) >= 40
     assert sorted(cs) == sorted(c), f"missing in C#: {sorted(set(c) - set(cs))}, extra: {sorted(set(cs) - set(c))}"
     for name, n in c.items():
         assert cs[name] == {n}, f"{name}: C has {n} arguments, C# {cs[name]}"
@@ -281,7 +281,7 @@ def test_struct_layouts_equal_the_c_compilers_on_linux_and_win64(tmp_path):
 
 def test_tables_bones_unity_enum_arkit_and_facs_equal_the_library(lib):
     rows = [ln.split() for ln in mono("tables").stdout.splitlines()]
-    assert rows[0] == ["version", lib.winded_version().decode()]
+    assert rows[0] == ["version", lib.winded_version().decode(), "8"]  # the double build, as the reference
     bones = [r for r in rows if r[0] == "bone"]
     assert len(bones) == 55
     for r in bones:

@@ -104,7 +104,8 @@ WINDED_API const char *winded_version(void);
 /* sizeof the mechanics' real type: 8 (double, the reference's), 4 in a WINDED_FLOAT32 build
  * (docs/runtime.md "float32 build" states its bound). */
 WINDED_API int winded_real_bytes(void);
-/* Bones: id 0..54 in Unity HumanBodyBones order, parents first (Hips = 0).  Name lookup is
+/* Bones: id 0..54, Unity's HumanBodyBones names in an order where parents come first (Hips = 0);
+ * not the enum's values (engines/unity: WindedBones.ToUnity maps them).  Name lookup is
  * case-insensitive ("LeftUpperArm" or "leftUpperArm"); -1 if unknown. */
 WINDED_API const char *winded_bone_name(int id);
 WINDED_API int winded_bone_id(const char *name);
