@@ -76,11 +76,12 @@ def test_head_weights_follow_the_curves_while_playing(page):
             const f1 = Math.min(f0 + 1, s.F - 1); return s.arkit[f0 * s.K + k] * (1 - a) + s.arkit[f1 * s.K + k] * a; };
         const hw = w.headWeights();
         return {t, head: hw, curve: Object.fromEntries(Object.keys(hw).map(n => [n, c(n)]))}; }"""
-    page.wait_for_timeout(300)
+    page.wait_for_function("window.winded.time > 120", timeout=60_000)  # it plays
     first = page.evaluate(probe)
-    page.wait_for_timeout(1200)
+    # 0.3 s further on the page's clock: how long that takes depends on the machine's load
+    page.wait_for_function(f"window.winded.time > {first['t'] + 0.3}", timeout=60_000)
     second = page.evaluate(probe)
-    assert second["t"] > first["t"] + 0.3  # playing in real time
+    assert second["t"] > first["t"] + 0.3
     # the weights move ...
     changes = [abs(second["head"][n] - first["head"][n]) for n in first["head"]]
     assert max(changes) > 1e-3

@@ -316,7 +316,9 @@ def test_feed_carries_the_skeleton_and_its_joint_positions():
             continue
         J = np.array(m["joints_m"]).reshape(-1, 3)
         assert J.shape == (len(sk["bones"]), 3)
-        f = int(round(m["t_pose_s"] / vclip.dt_s))
+        # the pose time continues across the replay's loops (on a busy machine the 60th message
+        # comes after the first loop): the clip frame is the index modulo the clip's length
+        f = int(round(m["t_pose_s"] / vclip.dt_s)) % vclip.n_frames
         # the clip's own world positions of those bones (1 mm rounding, float32 FK)
         np.testing.assert_allclose(J, motion.positions_m[f, joints], atol=2e-3)
         checked += 1
@@ -363,8 +365,10 @@ def test_a_feed_without_joint_positions_greys_the_body(server, browser):
         page.wait_for_function("window.winded.live.frames > 40", timeout=LONG_MS)
         first = page.evaluate(PROBE)
         page.wait_for_function(f"window.winded.plotted('nhr').length > {len(first['nhr']) + 20}", timeout=LONG_MS)
-        second = page.evaluate(PROBE)
-        x_range = page.evaluate("window.winded.live.xRange()")
+        # the probe and the plot's x range in one evaluate: the stream goes on between two calls
+        # (0.6 s of it between two evaluates on a machine at load 20)
+        snap = page.evaluate(f"() => ({{probe: ({PROBE})(), x: window.winded.live.xRange()}})")
+        second, x_range = snap["probe"], snap["x"]
         live_state = page.get_attribute("#live-status", "data-state")
         malformed = page.evaluate("window.winded.live.malformed")
         note = page.text_content("#body-note")
