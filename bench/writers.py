@@ -80,10 +80,12 @@ def main(argv=None):
     mb_csv, mb_json = len(csv_out) / 1e6 / t_csv, len(json_out) / 1e6 / t_json
     print(f"CSV {mb_csv:.1f} MB/s ({mb_csv / (len(py_out) / 1e6 / t_py):.2f}x Python's %.9g, "
           f"{mb_csv / (len(np_out) / 1e6 / t_np):.2f}x numpy.savetxt); goal >= {GOAL_MB_S:g} MB/s: {verdict(mb_csv >= GOAL_MB_S)}")
-    if args.callgrind:
-        callgrind(m)
     print(f"JSON {mb_json:.1f} MB/s ({mb_json / (len(jd_out) / 1e6 / t_jd):.2f}x json.dumps); "
           f"goal >= {GOAL_MB_S:g} MB/s: {verdict(mb_json >= GOAL_MB_S)}")
+    if args.callgrind:
+        callgrind(m)
+    else:
+        print("instructions (callgrind): not counted (--callgrind)")
 
 
 def callgrind(m):
