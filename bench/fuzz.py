@@ -47,6 +47,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("WINDED_SHARED_DATA", REPO.parent / "shared" / "data"))  # the corpus source
 sys.path.insert(0, str(REPO / "src"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from conditions import load_line, machine_line  # noqa: E402
+
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core per worker on a shared machine
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -638,6 +641,7 @@ def _table(rows) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    print(machine_line(), flush=True)
     ap.add_argument("-n", type=int, default=10_000, help="cases per target (default 10000)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--timeout", type=float, default=10.0, help="seconds per case before it counts as a hang")
@@ -664,7 +668,8 @@ def main(argv=None) -> int:
         print(_table([row]).splitlines()[-1], flush=True)
     print()
     print(_table(rows))
-    print(f"load average {os.getloadavg()[0]:.1f} at the end")
+    print(load_line())
+    # a traceback or a hang is a bug found, not a missed speed goal: exit 1 then
     return 1 if any(r[TRACEBACK] or r[HANG] for r in rows) else 0
 
 
