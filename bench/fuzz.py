@@ -47,9 +47,6 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("WINDED_SHARED_DATA", REPO.parent / "shared" / "data"))  # the corpus source
 sys.path.insert(0, str(REPO / "src"))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conditions import load_line, machine_line  # noqa: E402
-
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core per worker on a shared machine
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -299,6 +296,15 @@ class HeadGltf(FileTarget):
             return [g.to_json().encode()]
 
 
+class MotionVrma(FileTarget):
+    """The motion reader of glTF/GLB/VRM/VRMA (winded.motion.gltf) on the shared VRMA file."""
+    name, suffix = "motion_vrma", ".vrma"
+    reader = ("winded.motion.load", "load_motion")
+
+    def seeds(self):
+        return [(SHARED / "mocap" / "vrma" / "test.vrma").read_bytes()]
+
+
 class HeadObjFolder(Target):
     name = "head_obj_folder"
 
@@ -437,7 +443,7 @@ class PreviewApi(Target):
 
 
 TARGETS = {t.name: t for t in (Bvh(), Fit(), Tcx(), Csv(), FaceModelJson(), CharacterToml(), CharacterJson(),
-                                MappingJson(), HeadGlb(), HeadGltf(), HeadObjFolder(), CaptureSession(), Vmc(),
+                                MappingJson(), HeadGlb(), HeadGltf(), MotionVrma(), HeadObjFolder(), CaptureSession(), Vmc(),
                                 WebSocketInput(), PreviewApi())}
 
 
@@ -641,7 +647,6 @@ def _table(rows) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    print(machine_line(), flush=True)
     ap.add_argument("-n", type=int, default=10_000, help="cases per target (default 10000)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--timeout", type=float, default=10.0, help="seconds per case before it counts as a hang")
@@ -652,9 +657,11 @@ def main(argv=None) -> int:
     unknown = [t for t in names if t not in TARGETS]
     if unknown:
         ap.error(f"unknown target(s) {', '.join(unknown)}")
-    import platform
+    sys.path.insert(0, str(REPO / "bench"))
+    from conditions import load_line, machine_line  # what every bench prints beside its figures
+    print(machine_line(), flush=True)
     print(f"winded fuzz: {args.n} cases per target, seed {args.seed}, timeout {args.timeout} s per case; "
-          f"{platform.machine()}, {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at start", flush=True)
+          f"load average {os.getloadavg()[0]:.2f} at start", flush=True)
     rows = []
     for name in names:
         def progress(row, dt):
@@ -665,11 +672,10 @@ def main(argv=None) -> int:
         for outcome, data, detail in row["failures"][:3]:
             last = detail.strip().splitlines()[-1] if detail.strip() else ""
             print(f"  {name} {outcome}: {last[:160]}  (case {data[:60]!r})", flush=True)
-        print(_table([row]).splitlines()[-1], flush=True)
+        print(_table([row]).splitlines()[-1] + f"   (load average {os.getloadavg()[0]:.2f} at its end)", flush=True)
     print()
     print(_table(rows))
     print(load_line())
-    # a traceback or a hang is a bug found, not a missed speed goal: exit 1 then
     return 1 if any(r[TRACEBACK] or r[HANG] for r in rows) else 0
 
 

@@ -50,6 +50,9 @@ namespace Winded
 
         public static string Version { get { return Native.Text(Native.winded_version()); } }
 
+        /// <summary>8 for the reference build (double), 4 for a WINDED_FLOAT32 build of the plugin.</summary>
+        public static int RealBytes { get { return Native.winded_real_bytes(); } }
+
         /// <summary>The 52 ARKit names in Apple's order (the index of WindedFrame.Arkit).</summary>
         public static string[] Arkit { get { return arkit ?? (arkit = Table(Native.N_ARKIT, Native.winded_arkit_name)); } }
 

@@ -13,6 +13,7 @@ through it, so the same skeleton gives the same `Motion` whichever way it arrive
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -116,12 +117,14 @@ def _parents_first(parents: np.ndarray, names, source: str) -> np.ndarray:
 
 def world_motion(skeleton_units: Skeleton, positions_u: np.ndarray, rotations_xyzw: np.ndarray, dt_s: float, *,
                  unit: tuple[str, float] | None, skip_frames, source: str, info: dict,
-                 stated: str) -> Motion:
+                 stated: str, unit_source: str | None = None) -> Motion:
     """World transforms in the source's length unit -> `Motion` in metres (`positions_u` is
     scaled in place: load_bvh's joint-major views keep their layout).
 
     unit : (name, metres per unit) from `parse_unit`, or None to detect it from the standing
            height (all frames: both height estimates are robust to a prepended T-pose frame)
+    unit_source : how the unit was decided when `unit` is given (default "override"; the FBX
+           and glTF readers pass "file": their files state it)
     info : the reader's own fields (format, fps, fps_source, ...); unit, metres_per_unit,
            unit_source, skipped_frames, skipped_frames_source, standing_height_m and
            standing_height_method are added, and warnings when the motion contradicts its
@@ -137,10 +140,9 @@ def world_motion(skeleton_units: Skeleton, positions_u: np.ndarray, rotations_xy
                              "or give the unit explicitly (--unit)")
         (unit_name, mpu), unit_source = detect_unit(height_all_u), "detected"
     else:
-        (unit_name, mpu), unit_source = unit, "override"
+        (unit_name, mpu), unit_source = unit, unit_source or "override"
     pos *= mpu
-    skeleton = Skeleton(names=skeleton_units.names, parents=skeleton_units.parents,
-                        offsets_m=skeleton_units.offsets_m * mpu, is_end_site=skeleton_units.is_end_site)
+    skeleton = replace(skeleton_units, offsets_m=skeleton_units.offsets_m * mpu)  # keeps Skeleton.humanoid
     n_skip, skip_source = _resolve_skip(skip_frames, pos, skeleton, pos.shape[0], hmap)
     if n_skip:
         pos, wrot = pos[n_skip:], wrot[n_skip:]
