@@ -141,14 +141,25 @@ def test_local_pose_over_websocket_drives_the_feed_and_matches_the_vmc_path(clip
     from winded.live.engine import StreamingPipeline
     from winded.live.vmc import BoneEncoder, VmcParser
 
-    processed = sorted({int(round(f["t_pose_s"] / vclip.dt_s)) for f in moving})
+    # and with the live node's gaps: where the machine kept the stream silent for over gap_s
+    # (idle frames in the feed between two moving frames), the body rested and the mechanics
+    # restarted (docs/live.md): power 0 at the frame after (seen at load 15-23, busy_suite run 1)
+    processed, rested = [], False
+    for m in frames:
+        if m["at_rest"]:
+            rested = bool(processed)
+            continue
+        f = int(round(m["t_pose_s"] / vclip.dt_s))
+        if not processed or f > processed[-1][0]:
+            processed.append((f, rested))
+        rested = False
     enc, parser = BoneEncoder(vclip.bone_names), VmcParser()
     eng = None
-    for f in processed:
+    for f, gap in processed:
         fr = parser.feed(enc.encode(np.zeros(3), np.array([0, 0, 0, 1.0]), vclip.local_positions_m[f],
                                     vclip.local_rotations_xyzw[f], f * vclip.dt_s), 0.0)
         eng = eng or StreamingPipeline.from_first_frame(Character(), fr)
-        ref = eng.push(fr, f * vclip.dt_s)
+        ref = eng.push(fr, f * vclip.dt_s, gap=gap or None)
     assert last["nhr"] == pytest.approx(ref.nhr, abs=0.003)
     assert last["power_w_per_kg"] == pytest.approx(ref.power_w_per_kg, rel=0.25, abs=0.3)
 
