@@ -118,6 +118,30 @@ class UdpReceiver:
         self.sock.close()
 
 
+def udp_drops(port: int) -> int:
+    """Datagrams the kernel dropped (receive buffer full) for the UDP sockets bound to local
+    `port` now, from /proc/net/udp{,6}: a receiver that a busy machine did not read in time."""
+    total = 0
+    for path in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            with open(path) as fh:
+                next(fh)
+                for line in fh:
+                    cols = line.split()
+                    if len(cols) > 12 and int(cols[1].rsplit(":", 1)[1], 16) == port:
+                        total += int(cols[12])
+        except (OSError, StopIteration, ValueError):
+            continue
+    return total
+
+
+def in_order_subset(got: list, sent: list) -> bool:
+    """Whether `got` is `sent` with some items left out (UDP may lose datagrams, never reorders
+    them on loopback)."""
+    it = iter(sent)
+    return all(any(g == s for s in it) for g in got)
+
+
 class PacketCollector(UdpReceiver):
     """A UdpReceiver that keeps every datagram, in order, in `self.packets`."""
 

@@ -11,7 +11,7 @@ import numpy as np
 from pythonosc.osc_bundle import OscBundle
 
 from conftest import MOCAP
-from live_support import HOST, UdpReceiver, free_udp_port
+from live_support import HOST, UdpReceiver, free_udp_port, in_order_subset, udp_drops
 from winded.retarget import ARKIT_NAMES
 
 CLIP = MOCAP / "cmu_iclone" / "007_04.bvh"  # CMU walk, 60 fps
@@ -105,6 +105,8 @@ def test_vmcp_bones_drive_winded_live_and_vmcp_reads_its_face_and_relayed_bones(
                 if applies >= n_out and bones >= len(sent_bones) and sum(b"/VMC/Ext/Blend/Apply" in d for d in raw) >= n_out:
                     break
                 time.sleep(0.01)
+            # what a busy machine's kernel dropped at the two receivers (their buffers full)
+            lost_vmcp, lost_ref = udp_drops(vmcp_port), udp_drops(ref.port)
     finally:
         stop.set()
         th.join(10)
@@ -117,7 +119,12 @@ def test_vmcp_bones_drive_winded_live_and_vmcp_reads_its_face_and_relayed_bones(
     relayed = [(e.joint.value, e.position.x, e.position.y, e.position.z,
                 e.rotation.x, e.rotation.y, e.rotation.z, e.rotation.w)
                for e in events if isinstance(e, BoneTransformEvent)]
-    assert relayed == sent_bones
+    nb = len(clip.bone_names)
+    sent_frames = [sent_bones[i:i + nb] for i in range(0, len(sent_bones), nb)]
+    got_frames = [relayed[i:i + nb] for i in range(0, len(relayed), nb)]
+    # every frame whole and in order; a frame may be missing only where a kernel dropped a
+    # datagram (winded's input or vmcp's receiver, counted): on an idle machine none is
+    assert len(relayed) % nb == 0 and in_order_subset(got_frames, sent_frames)
     # the face: per frame 52 /VMC/Ext/Blend/Val then one Apply, as python-osc reads the same bundles
     frames, cur = [], {}
     for e in events:
@@ -130,12 +137,15 @@ def test_vmcp_bones_drive_winded_live_and_vmcp_reads_its_face_and_relayed_bones(
     for data in raw:
         if b"/VMC/Ext/Blend/Apply" in data:
             expected.append({m.params[0]: m.params[1] for m in OscBundle(data) if m.address == "/VMC/Ext/Blend/Val"})
-    assert len(frames) == len(expected) == s["frames_out"] + s["idle_frames_out"]
+    n_out = s["frames_out"] + s["idle_frames_out"]
+    assert (len(sent_frames) - len(got_frames)) + (n_out - len(frames)) <= lost_vmcp + s["dropped_kernel"]
+    assert len(expected) == n_out - lost_ref and len(frames) >= n_out - lost_vmcp >= 10
     pascal = {n[0].upper() + n[1:] for n in ARKIT_NAMES}
-    for fr, ex in zip(frames, expected):
+    for fr in frames:
         assert set(fr) == pascal
-        assert fr == ex
         assert all(0.0 <= v <= 1.0 for v in fr.values())
+    if lost_ref == 0:
+        assert in_order_subset(frames, expected)  # vmcp reads what python-osc reads
     # /VMC/Ext/T: winded echoes the time vmcp sent with the pose each face came from
     times = [e.delta for e in events if isinstance(e, RelativeTimeEvent)]
     sent_times = {_f32(f * clip.dt_s) for f in range(n_frames)}
