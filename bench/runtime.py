@@ -174,8 +174,8 @@ for k in range(N):
                       f"{x['us_per_character_frame']:8.3f} us per character-frame ({x['frames_per_member']} frames each)")
         best = max(x["character_frames_per_s"] for rs in res.values() for x in rs)
         print(f"goal >= 2 M character-frames/s per core: {verdict(best >= 2e6)} (one thread; best {best / 1e6:.3f} M)")
-        print(f"memory per character: {one['bytes_per_character']} bytes alone, "
-              f"{res['double'][-1]['bytes_per_character']} bytes as a crowd member (its share of the lanes included)")
+        print(f"memory per crowd member: {res['double'][-1]['bytes_per_character']} bytes (its share of the lanes "
+              f"included; a character alone: winded_info.bytes, docs/runtime.md)")
 
         # ---------------------------------------------------------------- winded crowd's offline path
         if not a.no_offline:
