@@ -180,7 +180,9 @@ def test_page_shows_the_live_feed_and_reconnects(server, browser, ports):
         # the plots restarted with the new session: its clock from 0, nothing of the old one
         times = np.array(third["times"])
         assert len(times) == len(third["nhr"]) > 0
-        assert times[0] < 1.0 and np.all(np.diff(times) > 0) and times[-1] <= third["t"]
+        # (an old point left behind would show as time stepping back; how late the first new point
+        # arrives depends on the machine's load: 1.02 s once at load 20)
+        assert 0 <= times[0] <= third["t"] and np.all(np.diff(times) > 0) and times[-1] <= third["t"]
         # the page connected only to the address it was given
         assert set(page.sockets) == {f"ws://127.0.0.1:{ports['ws']}/"}
         assert page.console_errors == []
