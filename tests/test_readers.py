@@ -20,6 +20,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from dataclasses import replace
 import pygltflib
 import pytest
 
@@ -338,3 +339,41 @@ def test_preview_and_crowd_take_the_new_inputs(exports):
     ref = animate_crowd([ClipSpec(path=CLIP)], members)
     for s, r in zip(crowd, ref):
         np.testing.assert_allclose(s.mechanics.power_w_per_kg, r.mechanics.power_w_per_kg, atol=POWER_TOL_W_PER_KG)
+
+
+@pytest.mark.parametrize("version", ["1.0", "0.x"])
+def test_vrm_humanoid_map_is_exact(tmp_path, exports, version):
+    # Blender's glb with its humanoid bones renamed to names no rule maps, and a VRM humanoid extension
+    # naming them: the reader maps exactly by the extension, and the mechanics are the glb's
+    doc = pygltflib.GLTF2().load_binary(str(exports["glb"]))
+    ref = loaded(exports["glb"], MAIN_TAKE)
+    bones = map_humanoid(ref.skeleton).as_dict()                 # canonical -> Blender bone name
+    node_of = {nd.name: i for i, nd in enumerate(doc.nodes)}
+    for n in bones.values():                  # the humanoid bones only: fingers and leaf bones keep
+        doc.nodes[node_of[n]].name = f"b{node_of[n]:02d}"   # the names body.py reads them by
+    if version == "1.0":
+        doc.extensions = {"VRMC_vrm": {"specVersion": "1.0", "humanoid": {
+            "humanBones": {c: {"node": node_of[n]} for c, n in bones.items()}}}}
+    else:
+        doc.extensions = {"VRM": {"specVersion": "0.0", "humanoid": {
+            "humanBones": [{"bone": c, "node": node_of[n], "useDefaultValues": True} for c, n in bones.items()]}}}
+    doc.extensionsUsed = list(doc.extensions)
+    p = tmp_path / "model.vrm"
+    doc.save_binary(str(p))
+    with pytest.raises(InputError):           # without the extension, no rule finds a humanoid in b00, b01...
+        map_humanoid(replace(load_motion(p, take=MAIN_TAKE).skeleton, humanoid=None))
+    m = load_motion(p, take=MAIN_TAKE)
+    assert m.info["humanoid_extension"] == ("VRMC_vrm" if version == "1.0" else "VRM")
+    hm = map_humanoid(m.skeleton)
+    assert hm.as_dict() == {c: f"b{node_of[n]:02d}" for c, n in bones.items()}
+    np.testing.assert_allclose(mechanics_of(m).power_w_per_kg, mechanics_of(ref).power_w_per_kg, atol=1e-9)
+    # a map naming a node that is not there is one line naming the extension field
+    key = "VRMC_vrm" if version == "1.0" else "VRM"
+    if version == "1.0":
+        doc.extensions[key]["humanoid"]["humanBones"]["head"] = {"node": 999}
+    else:
+        doc.extensions[key]["humanoid"]["humanBones"][0]["node"] = 999
+    doc.save_binary(str(p))
+    with pytest.raises(InputError, match=rf"{key}\.humanoid\.humanBones.*999; expected an integer") as exc:
+        load_motion(p, take=MAIN_TAKE)
+    assert "\n" not in str(exc.value)
