@@ -69,6 +69,11 @@ SCRIPT = textwrap.dedent('''
     bpy.ops.export_scene.fbx(filepath=out + ".fbx", use_selection=False, add_leaf_bones=True,
                              bake_anim=True, bake_anim_use_all_actions=True, bake_anim_use_nla_strips=False,
                              bake_anim_force_startend_keying=True, bake_anim_simplify_factor=0.0)
+    # the same scene declared Z up (GlobalSettings UpAxis Z): ufbx must turn it to Y up
+    bpy.ops.export_scene.fbx(filepath=out + "_zup.fbx", use_selection=False, add_leaf_bones=True,
+                             axis_forward="Y", axis_up="Z",
+                             bake_anim=True, bake_anim_use_all_actions=True, bake_anim_use_nla_strips=False,
+                             bake_anim_force_startend_keying=True, bake_anim_simplify_factor=0.0)
     bpy.ops.export_scene.gltf(filepath=out + ".glb", export_format="GLB", export_animations=True,
                               export_animation_mode="ACTIONS", export_force_sampling=True,
                               export_optimize_animation_size=False, export_leaf_bone=True)
@@ -82,7 +87,8 @@ def export_dir() -> Path:
 
 
 def blender_exports(bvh: Path, metres_per_unit: float) -> dict:
-    """{"fbx": Path, "glb": Path, "meta": dict} of `bvh` exported by Blender (cached)."""
+    """{"fbx": Path, "fbx_zup": Path, "glb": Path, "meta": dict} of `bvh` exported by Blender
+    (cached); fbx_zup is the same scene written with Z up."""
     py = find_bpy_python()
     assert py is not None, (f"no Blender Python at {' or '.join(map(str, bpy_candidates()))}: run ./install.sh --test "
                             "(it installs bpy from PyPI) or set WINDED_BPY_PYTHON")
@@ -103,6 +109,7 @@ def blender_exports(bvh: Path, metres_per_unit: float) -> dict:
         except OSError:  # another run made it meanwhile
             shutil.rmtree(stage, ignore_errors=True)
     return {"fbx": stem.with_suffix(".fbx"), "glb": stem.with_suffix(".glb"),
+            "fbx_zup": stem.parent / f"{stem.name}_zup.fbx",
             "meta": json.loads(stem.with_suffix(".json").read_text())}
 
 

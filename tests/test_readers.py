@@ -99,6 +99,16 @@ def test_export_gives_the_bvh_mechanics(exports, bvh_mechanics, kind):
     assert np.abs(mech.power_w_per_kg - mb.power_w_per_kg).max() < POWER_TOL_W_PER_KG
 
 
+def test_fbx_axis_system_from_the_file(exports, bvh_mechanics):
+    # Blender's FBX written Z up: ufbx turns the file's axis system to Y up, the same motion
+    z = loaded(exports["fbx_zup"], MAIN_TAKE)
+    y = loaded(exports["fbx"], MAIN_TAKE)
+    assert z.info["standing_height_m"] == pytest.approx(y.info["standing_height_m"], abs=1e-3)
+    # heights above the floor are axis-free: the same for every joint and frame
+    np.testing.assert_allclose(z.positions_m[..., 1], y.positions_m[..., 1], atol=1e-3)
+    assert np.abs(mechanics_of(z).power_w_per_kg - bvh_mechanics[1].power_w_per_kg).max() < POWER_TOL_W_PER_KG
+
+
 def test_fbx_file_facts(exports):
     m = loaded(exports["fbx"], MAIN_TAKE)
     assert m.info["fbx_version"] == 7400 and m.info["fbx_ascii"] is False
