@@ -155,7 +155,8 @@ def test_takes_are_listed_and_chosen(exports, kind):
     short = load_motion(exports[kind], take=EXTRA_TAKE)
     assert short.n_frames == EXTRA_TAKE_FRAMES
     full = loaded(exports[kind], MAIN_TAKE)
-    np.testing.assert_allclose(short.positions_m, full.positions_m[:EXTRA_TAKE_FRAMES], atol=1e-6)
+    # the same keys, exported twice (float32: 1.1 um apart at most, measured)
+    np.testing.assert_allclose(short.positions_m, full.positions_m[:EXTRA_TAKE_FRAMES], atol=1e-5)
     with pytest.raises(InputError, match="no animation.* named 'run'; the file has"):
         load_motion(exports[kind], take="run")
 
