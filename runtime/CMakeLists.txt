@@ -9,17 +9,30 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 option(WINDED_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(WINDED_FUZZ "Build the libFuzzer harness (clang)" OFF)
+option(WINDED_FLOAT32 "Mechanics state and arithmetic in float (docs/runtime.md states the bound against the double reference)" OFF)
 
 # -ffp-contract=off: no fused multiply-adds, so results match the Python reference (numpy does
 # not fuse) on every architecture
 if(MSVC)
-  # MSVC (the Unity plugin on Windows, engines/unity/README.md): /fp:precise does not contract
+  # MSVC (not yet: wd_body.c uses C99 complex arithmetic, engines/unity/README.md): /fp:precise does not contract
   # into fused multiply-adds (Visual Studio 2022); the C runtime has the math functions (no libm)
   set(WINDED_FLAGS /W3 /fp:precise)
   set(WINDED_LIBM)
 else()
-  set(WINDED_FLAGS -Wall -Wextra -ffp-contract=off -fvisibility=hidden)
+  # -fno-math-errno: sqrt becomes one instruction the vectorizer can use (the library never reads
+  # errno; results are the same, sqrt is correctly rounded).  -fno-trapping-math: the lane loops
+  # may compute values they then drop (no FP traps are enabled; it allows no reassociation, the
+  # values do not change; clang's default).
+  set(WINDED_FLAGS -Wall -Wextra -ffp-contract=off -fno-math-errno -fno-trapping-math -fvisibility=hidden)
   set(WINDED_LIBM m)
+endif()
+if(WINDED_FLOAT32)
+  add_compile_definitions(WINDED_FLOAT32)
+endif()
+# the AVX2 clones of the crowd kernel (wd_body.c, target_clones) need ELF's ifunc: not on Windows
+# (MinGW) or macOS (Mach-O), where the kernel is built once (the Unity plugins, engines/unity/)
+if(NOT CMAKE_SYSTEM_NAME STREQUAL "Linux")
+  add_compile_definitions(WD_NO_CLONES)
 endif()
 if(WINDED_SANITIZE)
   list(APPEND WINDED_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
