@@ -20,6 +20,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from dataclasses import replace
 import pygltflib
 import pytest
 
@@ -98,6 +99,16 @@ def test_export_gives_the_bvh_mechanics(exports, bvh_mechanics, kind):
     assert np.abs(mech.power_w_per_kg - mb.power_w_per_kg).max() < POWER_TOL_W_PER_KG
 
 
+def test_fbx_axis_system_from_the_file(exports, bvh_mechanics):
+    # Blender's FBX written Z up: ufbx turns the file's axis system to Y up, the same motion
+    z = loaded(exports["fbx_zup"], MAIN_TAKE)
+    y = loaded(exports["fbx"], MAIN_TAKE)
+    assert z.info["standing_height_m"] == pytest.approx(y.info["standing_height_m"], abs=1e-3)
+    # heights above the floor are axis-free: the same for every joint and frame
+    np.testing.assert_allclose(z.positions_m[..., 1], y.positions_m[..., 1], atol=1e-3)
+    assert np.abs(mechanics_of(z).power_w_per_kg - bvh_mechanics[1].power_w_per_kg).max() < POWER_TOL_W_PER_KG
+
+
 def test_fbx_file_facts(exports):
     m = loaded(exports["fbx"], MAIN_TAKE)
     assert m.info["fbx_version"] == 7400 and m.info["fbx_ascii"] is False
@@ -144,7 +155,8 @@ def test_takes_are_listed_and_chosen(exports, kind):
     short = load_motion(exports[kind], take=EXTRA_TAKE)
     assert short.n_frames == EXTRA_TAKE_FRAMES
     full = loaded(exports[kind], MAIN_TAKE)
-    np.testing.assert_allclose(short.positions_m, full.positions_m[:EXTRA_TAKE_FRAMES], atol=1e-6)
+    # the same keys, exported twice (float32: 1.1 um apart at most, measured)
+    np.testing.assert_allclose(short.positions_m, full.positions_m[:EXTRA_TAKE_FRAMES], atol=1e-5)
     with pytest.raises(InputError, match="no animation.* named 'run'; the file has"):
         load_motion(exports[kind], take="run")
 
@@ -338,3 +350,41 @@ def test_preview_and_crowd_take_the_new_inputs(exports):
     ref = animate_crowd([ClipSpec(path=CLIP)], members)
     for s, r in zip(crowd, ref):
         np.testing.assert_allclose(s.mechanics.power_w_per_kg, r.mechanics.power_w_per_kg, atol=POWER_TOL_W_PER_KG)
+
+
+@pytest.mark.parametrize("version", ["1.0", "0.x"])
+def test_vrm_humanoid_map_is_exact(tmp_path, exports, version):
+    # Blender's glb with its humanoid bones renamed to names no rule maps, and a VRM humanoid extension
+    # naming them: the reader maps exactly by the extension, and the mechanics are the glb's
+    doc = pygltflib.GLTF2().load_binary(str(exports["glb"]))
+    ref = loaded(exports["glb"], MAIN_TAKE)
+    bones = map_humanoid(ref.skeleton).as_dict()                 # canonical -> Blender bone name
+    node_of = {nd.name: i for i, nd in enumerate(doc.nodes)}
+    for n in bones.values():                  # the humanoid bones only: fingers and leaf bones keep
+        doc.nodes[node_of[n]].name = f"b{node_of[n]:02d}"   # the names body.py reads them by
+    if version == "1.0":
+        doc.extensions = {"VRMC_vrm": {"specVersion": "1.0", "humanoid": {
+            "humanBones": {c: {"node": node_of[n]} for c, n in bones.items()}}}}
+    else:
+        doc.extensions = {"VRM": {"specVersion": "0.0", "humanoid": {
+            "humanBones": [{"bone": c, "node": node_of[n], "useDefaultValues": True} for c, n in bones.items()]}}}
+    doc.extensionsUsed = list(doc.extensions)
+    p = tmp_path / "model.vrm"
+    doc.save_binary(str(p))
+    with pytest.raises(InputError):           # without the extension, no rule finds a humanoid in b00, b01...
+        map_humanoid(replace(load_motion(p, take=MAIN_TAKE).skeleton, humanoid=None))
+    m = load_motion(p, take=MAIN_TAKE)
+    assert m.info["humanoid_extension"] == ("VRMC_vrm" if version == "1.0" else "VRM")
+    hm = map_humanoid(m.skeleton)
+    assert hm.as_dict() == {c: f"b{node_of[n]:02d}" for c, n in bones.items()}
+    np.testing.assert_allclose(mechanics_of(m).power_w_per_kg, mechanics_of(ref).power_w_per_kg, atol=1e-9)
+    # a map naming a node that is not there is one line naming the extension field
+    key = "VRMC_vrm" if version == "1.0" else "VRM"
+    if version == "1.0":
+        doc.extensions[key]["humanoid"]["humanBones"]["head"] = {"node": 999}
+    else:
+        doc.extensions[key]["humanoid"]["humanBones"][0]["node"] = 999
+    doc.save_binary(str(p))
+    with pytest.raises(InputError, match=rf"{key}\.humanoid\.humanBones.*999; expected an integer") as exc:
+        load_motion(p, take=MAIN_TAKE)
+    assert "\n" not in str(exc.value)
