@@ -29,6 +29,13 @@ n1 = n_ss + (n0 - n_ss) exp(-dt / tau).
 
 The input (METs) first passes a causal first-order low-pass (tau 2 s, exact for held input)
 so that within-stride oscillations of motion power do not act through the nonlinearity.
+
+Oxygen uptake has its own kinetics (`winded.physiology.metabolic`): the state carries VO2 as a
+fraction of the VO2 reserve (`vo2r`), relaxing with tau_vo2 toward the demand (from the work,
+from the heart rate by inverting the heart's response, or both), a low-pass of NHR (`nhr_lp`)
+for that inversion and the last work demand (`demand`, held through long gaps of a recording).
+EPOC is driven by the demand's intensity (so it rises only with effort and is repaid whenever
+the demand is below the Firstbeat threshold), energy by the VO2 taken up.
 """
 from __future__ import annotations
 
@@ -38,6 +45,7 @@ import numpy as np
 
 from winded.errors import ParameterError
 from winded.physiology import epoc as _epoc
+from winded.physiology import metabolic as _met
 from winded.physiology.person import VO2_REST_ML_KG_MIN, Person
 from winded.physiology.work import DEFAULT_EFFICIENCY, MAX_METS, mets_from_mechanical
 
@@ -97,6 +105,18 @@ class HeartParams:
     """Improved: steady drift of NHR per unit %VO2R above 0.5."""
     epoc_ref_ml_kg: np.ndarray
     """EPOC that scales recovery and fatigue for this training level, ml/kg."""
+    tau_vo2_on_s: np.ndarray
+    """VO2 fast compartment's on time constant, s (winded.physiology.metabolic)."""
+    tau_vo2_off_s: np.ndarray
+    """VO2 fast compartment's off time constant, s."""
+    tau_vo2_slow_s: np.ndarray
+    """VO2 slow compartment's time constant, s."""
+    age_years: np.ndarray
+    height_m: np.ndarray
+    male: np.ndarray
+    """Sex as 1 male, 0 female, 0.5 unspecified (the lung-function equations)."""
+    lung: dict
+    """Breathing constants of each character, {name: (N,)} (winded.physiology.metabolic.lung_params)."""
 
     @property
     def n(self) -> int:
@@ -106,7 +126,10 @@ class HeartParams:
         """Copy with some fields replaced (scalars broadcast to (N,))."""
         out = {}
         for k, v in values.items():
-            out[k] = v if k == "model" else np.broadcast_to(np.asarray(v, dtype=float), (self.n,)).copy()
+            out[k] = v if k in ("model", "lung") else np.broadcast_to(np.asarray(v, dtype=float), (self.n,)).copy()
+        if "vo2max_ml_kg_min" in out and "lung" not in out:  # the breathing anchors follow VO2max
+            out["lung"] = _met.lung_params(self.age_years, self.male, self.height_m, self.mass_kg, self.training_level,
+                                           out["vo2max_ml_kg_min"])
         return replace(self, **out)
 
 
@@ -122,18 +145,23 @@ def heart_params(persons, model: str = "improved", *, efficiency=None, t_root=No
     if not persons:
         raise ParameterError("heart_params needs at least one person")
     tl = np.array([p.training_level for p in persons], dtype=float)
+    vo2max = np.array([p.vo2max() for p in persons])
+    mass = np.array([p.mass_kg for p in persons], dtype=float)
+    age = np.array([p.age_years for p in persons], dtype=float)
+    height = np.array([p.height_m for p in persons], dtype=float)
+    male = np.array([_met.male_code(p.sex) for p in persons])
     tr, ci, cd = paper_coefficients(tl)
     train = 1.0 - 0.04 * (tl - 5.0)  # +-4 %/class on the time constants (faster when trained)
 
     def arr(v, default):
         return np.broadcast_to(np.asarray(default if v is None else v, dtype=float), tl.shape).copy()
 
-    return HeartParams(
+    out = HeartParams(
         model=model,
         hr_rest_bpm=np.array([p.hr_rest() for p in persons]),
         hr_max_bpm=np.array([p.hr_max() for p in persons]),
-        vo2max_ml_kg_min=np.array([p.vo2max() for p in persons]),
-        mass_kg=np.array([p.mass_kg for p in persons], dtype=float),
+        vo2max_ml_kg_min=vo2max,
+        mass_kg=mass,
         training_level=tl,
         efficiency=arr(efficiency, DEFAULT_EFFICIENCY),
         t_root=arr(t_root, tr), c_inc=arr(c_inc, ci), c_dec=arr(c_dec, cd),
@@ -141,7 +169,12 @@ def heart_params(persons, model: str = "improved", *, efficiency=None, t_root=No
         tau_off_s=arr(tau_off_s, IMPROVED_TAU_OFF_S * train),
         drift_gain=arr(drift_gain, IMPROVED_DRIFT_GAIN * np.clip(1.0 - 0.08 * (tl - 5.0), 0.2, 2.0)),
         epoc_ref_ml_kg=_epoc.epoc_reference(tl),
+        tau_vo2_on_s=_met.TAU_FAST_ON_S * train, tau_vo2_off_s=_met.TAU_FAST_OFF_S * train,
+        tau_vo2_slow_s=_met.TAU_SLOW_S * train,
+        age_years=age, height_m=height, male=male,
+        lung=_met.lung_params(age, male, height, mass, tl, vo2max),
     )
+    return out
 
 
 @dataclass
@@ -159,6 +192,16 @@ class HeartState:
     """Energy expended since the start, kcal."""
     strain: np.ndarray
     """NHR low-passed over 60 s: the acute part of fatigue."""
+    vo2r: np.ndarray
+    """Oxygen uptake as a fraction of the VO2 reserve: VO2 = 3.5 + vo2r (VO2max - 3.5)."""
+    vo2_fast: np.ndarray
+    """Fast compartment of vo2r (winded.physiology.metabolic)."""
+    vo2_slow: np.ndarray
+    """Slow compartment of vo2r."""
+    nhr_lp: np.ndarray
+    """NHR low-passed over TAU_HR_LP_S: its difference from NHR estimates dn/dt."""
+    demand: np.ndarray
+    """Last work demand, %VO2R (held through long gaps of a recording)."""
 
     def copy(self) -> "HeartState":
         return HeartState(**{f.name: getattr(self, f.name).copy() for f in fields(self)})
@@ -180,7 +223,8 @@ def initial_state(n: int = 1, *, nhr=0.0, epoc_ml_kg=0.0) -> HeartState:
     z = np.zeros(n)
     return HeartState(time_s=z.copy(), nhr=nh, mets_filtered=np.ones(n), drift=z.copy(),
                       epoc_ml_kg=np.broadcast_to(np.asarray(epoc_ml_kg, dtype=float), (n,)).copy(),
-                      energy_kcal=z.copy(), strain=nh.copy())
+                      energy_kcal=z.copy(), strain=nh.copy(), vo2r=nh.copy(), vo2_fast=nh.copy(), vo2_slow=nh.copy(),
+                      nhr_lp=nh.copy(), demand=nh.copy())
 
 
 def _paper_nhr(n0, w, dt, p: HeartParams):
@@ -222,18 +266,25 @@ def _improved(n0, drift0, w, epoc0, dt, p: HeartParams):
 
 
 def step(state: HeartState, power_w_per_kg, dt_s, params: HeartParams, *, mets=None,
-         nhr_observed=None, steer_gain=None) -> HeartState:
+         nhr_observed=None, steer_gain=None, work_known=True, hold=None) -> HeartState:
     """Advance the state by dt_s (scalar or (N,), s, > 0) under mechanical power (N,) W/kg held
     over the step (or `mets` (N,) given directly).  Returns a new state.
 
     nhr_observed (N,) (NaN = none): a measured NHR replacing the model (recording mode);
     steer_gain (N,) in 0..1 with nhr_observed: the model is pulled that fraction toward it
-    (steering mode, see `winded.physiology.simulate.Steer`)."""
+    (steering mode, see `winded.physiology.simulate.Steer`).
+    work_known (bool or (N,)): False where the work input is unknown (a heart-rate recording
+    alone): VO2 then follows the HR-inferred demand only.
+    hold (N,) bool: the work input is replaced by the state's last demand (a long gap in a
+    recording: the model continues from the last measured state, not from the clip's motion)."""
     dt = dt_s if isinstance(dt_s, float) else np.asarray(dt_s, dtype=float)
     if not np.all(dt > 0):
         raise ParameterError(f"dt_s must be > 0 s, got {dt_s!r}")
+    reserve = params.vo2max_ml_kg_min - VO2_REST_ML_KG_MIN
     w_in = (mets_from_mechanical(power_w_per_kg, params.efficiency) if mets is None
             else np.minimum(np.asarray(mets, dtype=float), MAX_METS))
+    if hold is not None:
+        w_in = np.where(hold, 1.0 + state.demand * reserve / VO2_REST_ML_KG_MIN, w_in)
     a_in = np.exp(-dt / INPUT_TAU_S)
     w_f = w_in + (state.mets_filtered - w_in) * a_in
     w = 0.5 * (state.mets_filtered + w_f)  # mean filtered input over the step
@@ -243,6 +294,7 @@ def step(state: HeartState, power_w_per_kg, dt_s, params: HeartParams, *, mets=N
         drift1 = state.drift
     else:
         n1, drift1 = _improved(n0, state.drift, w, state.epoc_ml_kg, dt, params)
+    have = None
     if nhr_observed is not None:
         obs = np.asarray(nhr_observed, dtype=float)
         have = np.isfinite(obs)
@@ -252,10 +304,34 @@ def step(state: HeartState, power_w_per_kg, dt_s, params: HeartParams, *, mets=N
             n1 = np.where(have, n1 + np.asarray(steer_gain) * (_clip01(obs) - n1), n1)
     n1 = _clip01(n1)
     nm = 0.5 * (n0 + n1)
-    vo2 = VO2_REST_ML_KG_MIN + nm * (params.vo2max_ml_kg_min - VO2_REST_ML_KG_MIN)
-    epoc1 = _epoc.epoc_step(state.epoc_ml_kg, vo2 / params.vo2max_ml_kg_min, dt)
+    # demand (%VO2R): from the work, plus the EPOC repaid (k(I) E, the EPOC model's downslope)
+    x_work = (w - 1.0) * VO2_REST_ML_KG_MIN / reserve
+    i_now = (VO2_REST_ML_KG_MIN + n0 * reserve) / params.vo2max_ml_kg_min
+    _, k_per_min = _epoc.epoc_rates(i_now)
+    repay = k_per_min * state.epoc_ml_kg / reserve
+    x = x_work + repay
+    lp1 = n1 + (state.nhr_lp - n1) * np.exp(-dt / _met.TAU_HR_LP_S)
+    if have is not None or not np.all(work_known):
+        # the heart's response inverted: x_hr = n + tau dn/dt (metabolic module docstring)
+        tau_hr = np.where(n1 > lp1, params.tau_on_s * (TAU_ON_LOW_FRACTION + (1.0 - TAU_ON_LOW_FRACTION) * n1),
+                          params.tau_off_s)
+        x_hr = n1 + tau_hr * (n1 - lp1) / _met.TAU_HR_LP_S
+        x_both = np.where(work_known, _met.W_HR * x_hr + (1.0 - _met.W_HR) * x, x_hr)
+        x = x_both if have is None else np.where(have, x_both, x)
+        x_work = x - repay
+    v_target = _clip01(x)  # VO2 tops out at VO2max
+    tau_f = np.where(v_target > state.vo2_fast, params.tau_vo2_on_s, params.tau_vo2_off_s)
+    f1 = v_target + (state.vo2_fast - v_target) * np.exp(-dt / tau_f)
+    s1 = v_target + (state.vo2_slow - v_target) * np.exp(-dt / params.tau_vo2_slow_s)
+    v1 = (1.0 - _met.F_SLOW) * f1 + _met.F_SLOW * s1
+    vm = 0.5 * (state.vo2r + v1)
+    vo2 = VO2_REST_ML_KG_MIN + vm * reserve
+    # EPOC from the demand's intensity (capped at VO2max: the Firstbeat curves end there)
+    i_demand = (VO2_REST_ML_KG_MIN + _clip01(x_work) * reserve) / params.vo2max_ml_kg_min
+    epoc1 = _epoc.epoc_step(state.epoc_ml_kg, i_demand, dt)
     energy1 = state.energy_kcal + vo2 * params.mass_kg * 1e-3 * _epoc.KCAL_PER_L_O2 * dt / 60.0
     a_s = np.exp(-dt / _epoc.STRAIN_TAU_S)
     strain1 = nm + (state.strain - nm) * a_s
     return HeartState(time_s=state.time_s + dt, nhr=n1, mets_filtered=w_f, drift=drift1,
-                      epoc_ml_kg=epoc1, energy_kcal=energy1, strain=strain1)
+                      epoc_ml_kg=epoc1, energy_kcal=energy1, strain=strain1, vo2r=v1, vo2_fast=f1, vo2_slow=s1, nhr_lp=lp1,
+                      demand=np.maximum(x_work, 0.0))

@@ -127,3 +127,34 @@ class Person:
     @property
     def bmi(self) -> float:
         return self.mass_kg / self.height_m ** 2
+
+
+def recorded_extremes(hr_bpm) -> tuple[float, float] | None:
+    """(lowest, highest) HR of a recording, bpm, after a 5-sample running median (a single spike
+    of a strap is not a maximum); None with fewer than 5 samples."""
+    hr = np.asarray(hr_bpm, dtype=float)
+    hr = hr[np.isfinite(hr) & (hr > 0)]
+    if hr.size < 5:
+        return None
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    med = np.sort(sliding_window_view(hr, 5), axis=1)[:, 2]
+    return float(med.min()), float(med.max())
+
+
+def with_recorded_extremes(person: Person, hr_bpm) -> Person:
+    """The one rule for HRmax and HRrest wherever a recording is known (simulate, steering,
+    fit-heart, calibrate, the benches): the person's values (override or chart), raised to the
+    recording's highest HR and lowered to its lowest when the recording exceeds them.  A heart
+    cannot beat above its maximum, nor sit below its resting rate while awake, so a recording
+    outside the chart proves the chart wrong for this person."""
+    from dataclasses import replace
+
+    ext = recorded_extremes(hr_bpm)
+    if ext is None:
+        return person
+    lo, hi = ext
+    hr_max, hr_rest = max(person.hr_max(), hi), min(person.hr_rest(), max(lo, 25.0))
+    if hr_max == person.hr_max() and hr_rest == person.hr_rest():
+        return person
+    return replace(person, hr_max_bpm=hr_max, hr_rest_bpm=hr_rest)

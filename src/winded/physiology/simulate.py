@@ -19,15 +19,16 @@ by interpolation up to 10 s), and VO2, breathing, energy, EPOC and fatigue follo
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from winded import dsp
 from winded.errors import InputError, ParameterError
 from winded.physiology import epoc as _epoc
+from winded.physiology import metabolic as _met
 from winded.physiology.heart import HeartParams, HeartState, heart_params, initial_state, step
-from winded.physiology.person import VO2_REST_ML_KG_MIN, Person
+from winded.physiology.person import VO2_REST_ML_KG_MIN, Person, with_recorded_extremes
 
 BLOCK_S = 0.5
 
@@ -102,11 +103,13 @@ class PhysiologyFrame:
 def frame(state: HeartState, params: HeartParams) -> PhysiologyFrame:
     """Everything the paper derives from NHR, for a state (N,)."""
     n = state.nhr
-    vo2 = VO2_REST_ML_KG_MIN + n * (params.vo2max_ml_kg_min - VO2_REST_ML_KG_MIN)  # Swain 1997
+    vo2 = VO2_REST_ML_KG_MIN + state.vo2r * (params.vo2max_ml_kg_min - VO2_REST_ML_KG_MIN)  # own kinetics
+    ve = _met.ventilation(vo2, params.mass_kg, params.lung)
+    rr, _ = _met.breathing(ve, params.lung)
     return PhysiologyFrame(
         nhr=n, hr_bpm=params.hr_rest_bpm + n * (params.hr_max_bpm - params.hr_rest_bpm),
         vo2_ml_kg_min=vo2, vo2_pct_max=100.0 * vo2 / params.vo2max_ml_kg_min,
-        respiration_rate_bpm=_epoc.respiration_rate_bpm(n), ventilation_l_min=_epoc.ventilation_l_min(n),
+        respiration_rate_bpm=rr, ventilation_l_min=ve,
         energy_kcal_min=vo2 * params.mass_kg * 1e-3 * _epoc.KCAL_PER_L_O2, energy_kcal=state.energy_kcal,
         epoc_ml_kg=state.epoc_ml_kg, fatigue=_epoc.fatigue(state.epoc_ml_kg, state.strain, params.epoc_ref_ml_kg))
 
@@ -120,6 +123,8 @@ class Physiology(PhysiologyFrame):
     model: str = "improved"
     source: str = "model"
     """'model', 'steered' or 'recording'."""
+    hr_measured: np.ndarray | None = None
+    """With a recording: 1 where HR was measured (short dropouts interpolated), 0 where modelled."""
 
     COLUMNS = (("nhr", ""), ("hr_bpm", "bpm"), ("vo2_ml_kg_min", "ml/kg/min"), ("vo2_pct_max", "%"),
                ("respiration_rate_bpm", "breaths/min"), ("ventilation_l_min", "L/min"),
@@ -152,7 +157,8 @@ def _recording_nhr(recording, offset_s, person: Person):
 
 def simulate(power_w_per_kg, time_s, person: Person, *, model: str = "improved", steer: Steer | None = None,
              recording=None, recording_offset_s: float = 0.0, initial: HeartState | None = None,
-             mets=None, params: HeartParams | None = None) -> Physiology:
+             mets=None, params: HeartParams | None = None, work_known: bool = True,
+             work_in_gaps: bool = False) -> Physiology:
     """Physiology of one character over a clip.
 
     power_w_per_kg : (F,) mechanical power per kg of body mass (winded.mechanics), W/kg >= 0,
@@ -165,8 +171,17 @@ def simulate(power_w_per_kg, time_s, person: Person, *, model: str = "improved",
         the clip; recording time = clip time + recording_offset_s.
     initial : a `HeartState` (N=1) to continue from (default rest).
     params : fitted `HeartParams` (N=1) overriding the person's defaults.
+    work_known : False when the input is not known work (a heart-rate recording alone: VO2 then
+        follows the HR-inferred demand).
+    work_in_gaps : with a recording, where it has a gap longer than `MAX_BRIDGE_S` or has ended,
+        the model continues from the last measured state with its last demand held (default), or
+        from the work input (True: the work is itself recorded, e.g. `--work-recording`).
+    The result's `hr_measured` (F,) says, with a recording, where HR was measured (1, short
+    dropouts interpolated) and where it was modelled (0).
     """
     source = "model"
+    if recording is not None:  # one rule for HRmax/HRrest: the recording's extremes widen the chart
+        person = with_recorded_extremes(person, recording.hr_bpm if hasattr(recording, "hr_bpm") else recording[1])
     if mets is not None:
         w = np.asarray(mets, dtype=float).ravel()
         kind = "mets"
@@ -181,20 +196,23 @@ def simulate(power_w_per_kg, time_s, person: Person, *, model: str = "improved",
         bad = int(np.flatnonzero(~(np.isfinite(w) & (w >= 0)))[0])
         raise ParameterError(f"{'mets' if kind == 'mets' else 'power_w_per_kg'}[{bad}] must be finite and >= 0, got {w[bad]!r}")
     p = params if params is not None else heart_params(person, model)
+    if params is not None and recording is not None:
+        p = p.with_values(hr_rest_bpm=person.hr_rest(), hr_max_bpm=person.hr_max())
     state = initial_state(1) if initial is None else initial.copy()
     t0_state = state.time_s.copy()
     if steer is not None and not isinstance(steer, Steer):
         steer = Steer.keyframes(*steer)
 
     bounds, block_dt = _blocks(t)
-    obs = gain = None
+    obs = gain = hold = measured = None
     t_end = t[bounds[1:]]
     if recording is not None:
         rt, rn = _recording_nhr(recording, recording_offset_s, person)
-        obs = np.interp(t_end, rt, rn)
-        j = np.clip(np.searchsorted(rt, t_end), 1, rt.size - 1)
-        covered = (t_end >= rt[0]) & (t_end <= rt[-1]) & (rt[j] - rt[j - 1] <= 10.0)
-        obs = np.where(covered, obs, np.nan)
+        covered = _covered(rt, t_end)
+        obs = np.where(covered, np.interp(t_end, rt, rn), np.nan)
+        if not work_in_gaps:  # a long gap or the end: from the last measured state, not the clip
+            hold = ~covered & (t_end > rt[0])
+        measured = _covered(rt, t).astype(float)
         source = "recording"
     elif steer is not None:
         obs = steer.observed(t[bounds[:-1]] + 0.5 * block_dt)
@@ -202,9 +220,22 @@ def simulate(power_w_per_kg, time_s, person: Person, *, model: str = "improved",
         source = "steered"
     per, state = _integrate(w[None, :], t, bounds, block_dt, p, state, kind,
                             obs=None if obs is None else obs[None, :],
-                            gain=None if gain is None else gain[None, :])
-    return _physiology(t, {k: v[0] for k, v in per.items()}, _ScalarParams(p), state, p.model, source,
-                       t0_state[0])
+                            gain=None if gain is None else gain[None, :],
+                            hold=None if hold is None else hold[None, :], work_known=work_known)
+    out = _physiology(t, {k: v[0] for k, v in per.items()}, _ScalarParams(p), state, p.model, source,
+                      t0_state[0])
+    return out if measured is None else replace(out, hr_measured=measured)
+
+
+MAX_BRIDGE_S = 10.0
+"""Dropouts of a measured HR up to this long are interpolated (chest straps drop a few samples);
+longer ones are gaps where the model runs."""
+
+
+def _covered(rt, t):
+    """Where times t lie inside the recording rt with no gap longer than MAX_BRIDGE_S around them."""
+    j = np.clip(np.searchsorted(rt, t), 1, rt.size - 1)
+    return (t >= rt[0]) & (t <= rt[-1]) & (rt[j] - rt[j - 1] <= MAX_BRIDGE_S)
 
 
 def _blocks(t: np.ndarray):
@@ -218,7 +249,7 @@ def _blocks(t: np.ndarray):
     return bounds, t[bounds[1:]] - t[bounds[:-1]]
 
 
-_KEYS = ("nhr", "epoc_ml_kg", "energy_kcal", "strain", "drift", "mets_filtered")
+_KEYS = ("nhr", "epoc_ml_kg", "energy_kcal", "strain", "drift", "mets_filtered", "vo2r", "vo2_fast", "vo2_slow", "nhr_lp", "demand")
 
 
 def _interp_rows(t: np.ndarray, tb: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -237,7 +268,7 @@ def _interp_rows(t: np.ndarray, tb: np.ndarray, values: np.ndarray) -> np.ndarra
 
 
 def _integrate(w: np.ndarray, t: np.ndarray, bounds: np.ndarray, block_dt: np.ndarray, p: HeartParams,
-               state: HeartState, kind: str, *, obs=None, gain=None):
+               state: HeartState, kind: str, *, obs=None, gain=None, hold=None, work_known=True):
     """The one integration of `simulate` and crowds: N characters on one timeline.
 
     w : (N, F) power W/kg (kind 'power') or METs (kind 'mets') held from each frame to the next
@@ -261,7 +292,9 @@ def _integrate(w: np.ndarray, t: np.ndarray, bounds: np.ndarray, block_dt: np.nd
         block_w = mets_from_mechanical(block_w, p.efficiency[:, None])
     block_dt = block_dt.tolist()
     for b in range(nb):
-        kw = {}
+        kw = {"work_known": work_known}
+        if hold is not None:
+            kw["hold"] = hold[:, b]
         if obs is not None:
             kw["nhr_observed"] = obs[:, b]
             if gain is not None:
@@ -276,9 +309,7 @@ def _integrate(w: np.ndarray, t: np.ndarray, bounds: np.ndarray, block_dt: np.nd
 
 def _physiology(t, per: dict, params, final_state: HeartState, model: str, source: str,
                 t0_s: float) -> Physiology:
-    st = HeartState(time_s=t - t[0] + t0_s, nhr=per["nhr"], mets_filtered=per["mets_filtered"],
-                    drift=per["drift"], epoc_ml_kg=per["epoc_ml_kg"], energy_kcal=per["energy_kcal"],
-                    strain=per["strain"])
+    st = HeartState(time_s=t - t[0] + t0_s, **per)
     fr = frame(st, params)
     return Physiology(time_s=t, **_frame_values(fr), final_state=final_state, model=model, source=source)
 
@@ -325,6 +356,7 @@ class _ScalarParams:
     def __init__(self, p: HeartParams, i: int = 0):
         for k in ("hr_rest_bpm", "hr_max_bpm", "vo2max_ml_kg_min", "mass_kg", "epoc_ref_ml_kg"):
             setattr(self, k, float(getattr(p, k)[i]))
+        self.lung = {k: float(v[i]) for k, v in p.lung.items()}
 
 
 
@@ -334,3 +366,4 @@ class _ColumnParams:
     def __init__(self, p: HeartParams):
         for k in ("hr_rest_bpm", "hr_max_bpm", "vo2max_ml_kg_min", "mass_kg", "epoc_ref_ml_kg"):
             setattr(self, k, np.asarray(getattr(p, k), dtype=float)[:, None])
+        self.lung = {k: np.asarray(v, dtype=float)[:, None] for k, v in p.lung.items()}

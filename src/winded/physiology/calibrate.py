@@ -1,0 +1,47 @@
+"""Person calibration from one recording of heart rate with power or speed (`winded calibrate`).
+
+HRrest and HRmax: the one rule of `winded.physiology.person.with_recorded_extremes` (the
+recording's extremes widen the chart values).  VO2max: the improved heart model's steady state
+is %HRR = %VO2R of the work demand (Swain & Leutholtz 1997), so with HR and work known the
+VO2max that makes the model's NHR follow the measured NHR is the person's: one constant fitted
+by simulation least squares (`winded.physiology.fitting.fit_simulation`), the heart's time
+constants kept at winded's values (fitted on other recordings, bench/heart_accuracy.py).  No gas
+exchange is used, so the metabolic bench can score VO2 against this calibration honestly.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from winded.physiology.person import Person, with_recorded_extremes
+
+MIN_WORK_SPAN_METS = 3.0
+"""Below this span of work (METs) the recording cannot separate VO2max from the kinetics: the
+chart value is kept (documented choice)."""
+
+
+def calibrate_person(person: Person, hr_time_s, hr_bpm, work_time_s=None, mets=None) -> Person:
+    """The person with HRrest/HRmax from the recording and, when work is given (METs on
+    `work_time_s`), VO2max fitted from HR against work.  Times on one clock, s."""
+    from winded.physiology.fitting import fit_simulation, prepare
+
+    p = with_recorded_extremes(person, hr_bpm)
+    if mets is None or work_time_s is None:
+        return p
+    t = np.asarray(work_time_s, dtype=float)
+    m = np.asarray(mets, dtype=float)
+    if np.ptp(m) < MIN_WORK_SPAN_METS:
+        return p
+    ht, hr = np.asarray(hr_time_s, dtype=float), np.asarray(hr_bpm, dtype=float)
+    inside = (t >= ht[0]) & (t <= ht[-1])
+    if inside.sum() < 60:
+        return p
+    s = prepare("calibration", t[inside], np.interp(t[inside], ht, hr), m[inside], p)
+    fit = fit_simulation([s], "improved", shared=("vo2max_ml_kg_min",), start={"vo2max_ml_kg_min": p.vo2max()})
+    vo2max = float(np.clip(fit["vo2max_ml_kg_min"], 15.0, 90.0))
+    # the training level that Jackson's equation gives this VO2max (its slope: 1.921 ml/kg/min per
+    # class): fitness sets the ventilatory thresholds and time constants.  HRrest is pinned to the
+    # value the fit used, so the NHR scale does not move with the level.
+    tl = float(np.clip(p.training_level + (vo2max - p.vo2max()) / 1.921, 0.0, 10.0))
+    return replace(p, vo2max_ml_kg_min=vo2max, hr_rest_bpm=p.hr_rest(), hr_max_bpm=p.hr_max(), training_level=tl)
