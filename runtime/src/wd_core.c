@@ -82,6 +82,32 @@ int wd_heart_params_init(wd_heart_params *p, const winded_options *o, char *err,
     p->tau_off = 102.1 * train;
     p->drift_gain = 0.25 * wd_clip(1.0 - 0.08 * (tl - 5.0), 0.2, 2.0);
     p->epoc_ref = 60.6 * wd_clip(1.0 + 0.12 * (tl - 7.0), 0.3, 2.0);
+    /* winded.physiology.metabolic: VO2 compartments, lung_params (Hankinson 1999, VT1/VT2, Hey) */
+    p->tau_vo2_on = 20.0 * train;
+    p->tau_vo2_off = 8.0 * train;
+    p->tau_vo2_slow = 90.0 * train;
+    double male = o->sex == WINDED_SEX_MALE ? 1.0 : (o->sex == WINDED_SEX_FEMALE ? 0.0 : 0.5);
+    double h2 = (100.0 * o->height_m) * (100.0 * o->height_m);
+    double am = fmax(age, 20.0), af = fmax(age, 18.0);
+    double fev1_m = 0.5536 - 0.01303 * am - 0.000172 * (am * am) + 0.00014098 * h2;
+    double fvc_m = -0.1933 + 0.00064 * am - 0.000269 * (am * am) + 0.00018642 * h2;
+    double fev1_f = 0.4333 - 0.00361 * af - 0.000194 * (af * af) + 0.00011496 * h2;
+    double fvc_f = -0.3560 + 0.01870 * af - 0.000382 * (af * af) + 0.00014815 * h2;
+    double fev1 = fmax(male * fev1_m + (1 - male) * fev1_f, 0.8);
+    double fvc = fmax(male * fvc_m + (1 - male) * fvc_f, 1.0);
+    double vt1 = 0.50 + 0.02 * tl, vt2 = 0.75 + 0.014 * tl;
+    p->q_rest = VO2_REST * o->mass_kg * 1e-3;
+    p->q_max = vo2max * o->mass_kg * 1e-3;
+    p->q1 = vt1 * p->q_max;
+    p->q2 = vt2 * p->q_max;
+    p->ve_rest = 30.0 * p->q_rest;
+    p->ve_max = fmin(34.0 * p->q_max, 0.75 * (1.0 + 0.02 * (tl - 5.0)) * 40.0 * fev1);
+    p->ve1 = fmin(22.0 * p->q1, 0.55 * p->ve_max);
+    p->ve2 = fmin(fmax(25.0 * p->q2, p->ve1 + 1e-3), 0.85 * p->ve_max);
+    p->ve2 = fmax(p->ve2, p->ve1 + 1e-3);
+    p->vt_rest = p->ve_rest / 13.5;
+    p->vt_plateau = fmax(0.38 * fvc, p->vt_rest + 0.1);
+    p->ve_plateau = fmax(0.70 * p->ve_max, p->ve_rest + 1.0);
     return WINDED_OK;
 }
 
@@ -141,14 +167,40 @@ void wd_heart_step(wd_heart_state *s, double power, double dt, const wd_heart_pa
     if (!isnan(observed)) n1 = isnan(gain) ? wd_clip01(observed) : n1 + gain * (wd_clip01(observed) - n1);
     n1 = wd_clip01(n1);
     double nm = 0.5 * (n0 + n1);
-    double vo2 = VO2_REST + nm * (p->vo2max - VO2_REST);
-    s->epoc = epoc_step(s->epoc, vo2 / p->vo2max, dt);
+    /* demand (%VO2R): the work plus the EPOC repaid; with an observed NHR combined with the
+     * demand inferred from the heart (x_hr = n + tau dn/dt), winded.physiology.heart.step */
+    double reserve = p->vo2max - VO2_REST;
+    double x_work = (w - 1.0) * VO2_REST / reserve;
+    double i_now = (VO2_REST + n0 * reserve) / p->vo2max;
+    double repay = epoc_k(i_now) * s->epoc / reserve;
+    double x = x_work + repay;
+    double lp1 = n1 + (s->nhr_lp - n1) * exp(-dt / 15.0);
+    if (!isnan(observed)) {
+        double tau_hr = n1 > lp1 ? p->tau_on * (0.4 + (1.0 - 0.4) * n1) : p->tau_off;
+        double x_hr = n1 + tau_hr * (n1 - lp1) / 15.0;
+        x = 0.5 * x_hr + (1.0 - 0.5) * x;
+        x_work = x - repay;
+    }
+    double v_target = wd_clip01(x);
+    double tau_f = v_target > s->vo2_fast ? p->tau_vo2_on : p->tau_vo2_off;
+    double f1 = v_target + (s->vo2_fast - v_target) * exp(-dt / tau_f);
+    double sl1 = v_target + (s->vo2_slow - v_target) * exp(-dt / p->tau_vo2_slow);
+    double v1 = (1.0 - 0.6) * f1 + 0.6 * sl1;
+    double vm = 0.5 * (s->vo2r + v1);
+    double vo2 = VO2_REST + vm * reserve;
+    double i_demand = (VO2_REST + wd_clip01(x_work) * reserve) / p->vo2max;
+    s->epoc = epoc_step(s->epoc, i_demand, dt);
     s->energy = s->energy + vo2 * p->mass * 1e-3 * 5.0 * dt / 60.0;
     s->strain = nm + (s->strain - nm) * exp(-dt / 60.0);
     s->time_s += dt;
     s->nhr = n1;
     s->mets_filtered = w_f;
     s->drift = drift1;
+    s->vo2r = v1;
+    s->vo2_fast = f1;
+    s->vo2_slow = sl1;
+    s->nhr_lp = lp1;
+    s->demand = fmax(x_work, 0.0);
 }
 
 void wd_phys_frame_of(const wd_heart_state *s, const wd_heart_params *p, wd_phys_frame *f)
@@ -156,8 +208,19 @@ void wd_phys_frame_of(const wd_heart_state *s, const wd_heart_params *p, wd_phys
     double n = s->nhr;
     f->nhr = n;
     f->hr_bpm = p->hr_rest + n * (p->hr_max - p->hr_rest);
-    f->vo2 = VO2_REST + n * (p->vo2max - VO2_REST);
-    f->resp_bpm = 13.5 + n * (50.0 - 13.5);
+    double vo2 = VO2_REST + s->vo2r * (p->vo2max - VO2_REST);
+    f->vo2 = vo2;
+    /* winded.physiology.metabolic.ventilation and .breathing */
+    double q = vo2 * p->mass * 1e-3, ve;
+    if (q < p->q1) ve = p->ve_rest + (p->ve1 - p->ve_rest) * (q - p->q_rest) / (p->q1 - p->q_rest);
+    else if (q < p->q2) ve = p->ve1 + (p->ve2 - p->ve1) * (q - p->q1) / (p->q2 - p->q1);
+    else ve = p->ve2 + (p->ve_max - p->ve2) * (q - p->q2) / (p->q_max - p->q2);
+    ve = fmin(fmax(ve, p->ve_rest), p->ve_max);
+    double vt = fmin(p->vt_rest + (p->vt_plateau - p->vt_rest) * (ve - p->ve_rest) / (p->ve_plateau - p->ve_rest),
+                     p->vt_plateau);
+    vt = fmax(vt, p->vt_rest);
+    f->ve = ve;
+    f->resp_bpm = ve / vt;
     f->epoc = s->epoc;
     f->energy = s->energy;
     double f_epoc = 1.0 - exp(-s->epoc / (3.0 * p->epoc_ref));

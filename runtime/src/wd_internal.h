@@ -20,14 +20,17 @@ typedef struct {
     int paper;
     double hr_rest, hr_max, vo2max, mass, tl, efficiency, t_root, c_inc, c_dec, tau_on, tau_off, drift_gain,
         epoc_ref;
+    /* VO2 kinetics and breathing (winded.physiology.metabolic) */
+    double tau_vo2_on, tau_vo2_off, tau_vo2_slow;
+    double q_rest, q1, q2, q_max, ve_rest, ve1, ve2, ve_max, vt_rest, vt_plateau, ve_plateau;
 } wd_heart_params;
 
 typedef struct {
-    double time_s, nhr, mets_filtered, drift, epoc, energy, strain;
+    double time_s, nhr, mets_filtered, drift, epoc, energy, strain, vo2r, vo2_fast, vo2_slow, nhr_lp, demand;
 } wd_heart_state;
 
 typedef struct {
-    double nhr, hr_bpm, vo2, resp_bpm, fatigue, epoc, energy;
+    double nhr, hr_bpm, vo2, resp_bpm, ve, fatigue, epoc, energy;
 } wd_phys_frame;
 
 int wd_heart_params_init(wd_heart_params *p, const winded_options *o, char *err, size_t n);

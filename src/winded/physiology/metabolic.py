@@ -39,16 +39,19 @@ import numpy as np
 
 VO2_REST = 3.5  # ml/kg/min, 1 MET (ACSM)
 
-TAU_FAST_ON_S = 30.0
+TAU_FAST_ON_S = 20.0
 """VO2 is the sum of a fast and a slow compartment, each first order toward the same target:
 VO2r = (1 - F_SLOW) fast + F_SLOW slow.  The fast one is the phase II response (tau 20-45 s in
 healthy adults: Poole & Jones 2012, "Oxygen uptake kinetics", Compr Physiol 2:933) and, off, the
 prompt drop of recovery; the slow one is the slow component on and the slow phase of recovery
 (fast and slow EPOC components: Gaesser & Brooks 1984; Borsheim & Bahr 2003).  Values at training
-level 5 (+-4 %/class), chosen on the fitting file zan_gxt (its nine 5-min steps and 30-s standing
-rests; `bench/metabolic_accuracy.py --fit-kinetics` prints the grid): single exponentials fitted
-to its raw on-transients give 18-65 s (median 46 s) and VO2 drops to 40-60 % of its excess within
-15-20 s of each rest, then stays raised."""
+level 5 (+-4 %/class), chosen on a grid on the fitting file zan_gxt (its nine 5-min steps and 30-s
+standing rests, VO2max set to its peak 72; model and measurement through the same 15-breath median;
+RMSE ml/kg/min and modelled/measured VO2 25 s into the rests): F 0.3/0.45/0.6 x slow tau 60/90/150 s
+x fast on tau 20/30 s; F 0.3 5.2-5.9 and 0.62-0.68, F 0.45 4.7-5.4 and 0.74-0.83, F 0.6 with 90 s
+and 20 s 4.58 and 0.94 (60 s: 4.50, 0.87; 150 s: 5.00, 0.98).  Single exponentials fitted to its
+raw on-transients give 18-65 s (median 46 s); VO2 drops to 40-60 % of its excess within 15-20 s of
+each rest, then stays raised (the fast off tau: its raw 30-s rests fit 2-37 s, median 6 s)."""
 TAU_FAST_OFF_S = 8.0
 TAU_SLOW_S = 90.0
 F_SLOW = 0.6
