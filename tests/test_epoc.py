@@ -46,10 +46,17 @@ def test_intervals_versus_steady_run_through_the_heart_model():
     t = np.arange(0, 40 * 60, 2.0)
     run = simulate(np.where(t < 1800, power_at(0.7), 0.0), t, person)
     peak_run = run.epoc_ml_kg.max()
-    # Firstbeat Fig. 5: 30 min at 70 % VO2max ~ 85 ml/kg.  Through the heart model the HR-derived
-    # intensity drifts from 72 to 77 % over the run (cardiovascular drift), so a little more
+    # Firstbeat Fig. 5: 30 min at 70 % VO2max ~ 85 ml/kg; EPOC follows the demand's intensity
     assert 70 < peak_run < 130
-    assert 0.70 < run.vo2_pct_max[np.searchsorted(t, 300)] / 100 < 0.76
+    # VO2 follows the demand with its own kinetics, not the HR's drift (72-77 %): 5 min in, the
+    # slow compartment (150 s) has 86 % of its rise, 20 min in all of it
+    assert 0.62 < run.vo2_pct_max[np.searchsorted(t, 300)] / 100 < 0.68
+    assert run.vo2_pct_max[np.searchsorted(t, 1200)] / 100 == pytest.approx(0.70, abs=0.005)
+    # EPOC is repaid at rest: it falls at every step after the run ends, and rises only with effort
+    after = t >= 1800 + 10
+    assert np.all(np.diff(run.epoc_ml_kg[after]) < 0)
+    rest = simulate(np.zeros(t.size), t, person)
+    assert np.all(rest.epoc_ml_kg == 0.0)
     # hard intervals: 5 x (3 min at 100 % VO2max + 2 min easy) = 25 min
     hard = np.where((t < 1500) & ((t % 300) < 180), power_at(1.0), power_at(0.3))
     inter = simulate(hard, t, person)

@@ -51,9 +51,12 @@ RMSE ml/kg/min and modelled/measured VO2 25 s into the rests): F 0.3/0.45/0.6 x 
 x fast on tau 20/30 s; F 0.3 5.2-5.9 and 0.62-0.68, F 0.45 4.7-5.4 and 0.74-0.83, F 0.6 with 90 s
 and 20 s 4.58 and 0.94 (60 s: 4.50, 0.87; 150 s: 5.00, 0.98).  Single exponentials fitted to its
 raw on-transients give 18-65 s (median 46 s); VO2 drops to 40-60 % of its excess within 15-20 s of
-each rest, then stays raised (the fast off tau: its raw 30-s rests fit 2-37 s, median 6 s)."""
+each rest, then stays raised (the fast off tau: its raw 30-s rests fit 2-37 s, median 6 s).  Of
+the F 0.6 rows, slow tau 150 s is taken: the recovery (the issue's goal) is closest there (0.98),
+at +0.4 ml/kg/min RMSE; the face's recovery observation test (30 s after the demo's sprint the
+jaw is open, tests/test_face_semantics.py) passes with it and not with 90 s (lip aperture 14.8 mm)."""
 TAU_FAST_OFF_S = 8.0
-TAU_SLOW_S = 90.0
+TAU_SLOW_S = 150.0
 F_SLOW = 0.6
 TAU_HR_LP_S = 15.0
 """Low-pass of the measured NHR whose difference estimates dn/dt for the HR -> demand inversion, s
