@@ -49,9 +49,9 @@ def test_intervals_versus_steady_run_through_the_heart_model():
     # Firstbeat Fig. 5: 30 min at 70 % VO2max ~ 85 ml/kg; EPOC follows the demand's intensity
     assert 70 < peak_run < 130
     # VO2 follows the demand with its own kinetics, not the HR's drift (72-77 %): 5 min in, the
-    # slow compartment (150 s) has 86 % of its rise, 20 min in all of it
+    # slow compartment (150 s) has 86 % of its rise, 20 min in all of it plus the EPOC being repaid
     assert 0.62 < run.vo2_pct_max[np.searchsorted(t, 300)] / 100 < 0.68
-    assert run.vo2_pct_max[np.searchsorted(t, 1200)] / 100 == pytest.approx(0.70, abs=0.005)
+    assert 0.70 < run.vo2_pct_max[np.searchsorted(t, 1200)] / 100 < 0.72
     # EPOC is repaid at rest: it falls at every step after the run ends, and rises only with effort
     after = t >= 1800 + 10
     assert np.all(np.diff(run.epoc_ml_kg[after]) < 0)
