@@ -11,7 +11,7 @@ For each recording (default: the shared FIT recordings with power or speed, and 
 export) the work input is converted to METs (winded.physiology.work.recording_mets) and the
 heart rate to NHR with the person's HRrest/HRmax.  Person: what the file says (FIT
 user_profile), else the command-line values, else the assumptions printed in the header
-(age 35, male, 1.78 m, 75 kg, training level 5; HRmax = max(Tanaka, highest recorded HR)).
+(age 35, male, 1.78 m, 75 kg, training level 5; HRmax/HRrest widened by the recording's extremes: with_recorded_extremes).
 
 Scores: Pearson r and RMSE in % of the heart-rate reserve (NHR x 100), on a 2-s grid, dropouts
 masked; per recording, then 'mean over recordings' (mean of the per-recording r and RMSE) and
@@ -42,7 +42,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))
 
 from winded.physiology.fitting import GRID_S, MEASURED_SMOOTH_S, batch_simulate, fit_paper_tree, fit_simulation, prepare  # noqa: E402
-from winded.physiology.person import Person  # noqa: E402
+from winded.physiology.person import Person, with_recorded_extremes  # noqa: E402
 from winded.physiology.recordings import load_hr_recording  # noqa: E402
 from winded.physiology.work import infer_sport, recording_mets  # noqa: E402
 
@@ -69,8 +69,7 @@ def load(paths, args):
                       height_m=pick(args.height, "height_m", 1.78), mass_kg=pick(args.mass, "mass_kg", 75.0),
                       training_level=pick(args.training_level, "training_level", 5.0),
                       hr_rest_bpm=pick(args.hr_rest, "hr_rest_bpm", None), hr_max_bpm=args.hr_max)
-        if args.hr_max is None:
-            base = dataclasses.replace(base, hr_max_bpm=max(base.hr_max(), float(np.nanmax(rec.hr_bpm))))
+        base = with_recorded_extremes(base, rec.hr_bpm)  # the one rule (winded.physiology.person)
         mets, how = recording_mets(rec, base.mass_kg, args.sport)
         has_power = rec.power_w is not None and bool(np.isfinite(rec.power_w).any())
         series.append(prepare(Path(path).name, rec.time_s, rec.hr_bpm, mets, base, measured_power=has_power))

@@ -175,10 +175,12 @@ void wd_heart_step(wd_heart_state *s, double power, double dt, const wd_heart_pa
     double repay = epoc_k(i_now) * s->epoc / reserve;
     double x = x_work + repay;
     double lp1 = n1 + (s->nhr_lp - n1) * exp(-dt / 15.0);
+    double demand1 = x_work;
     if (!isnan(observed)) {
         double tau_hr = n1 > lp1 ? p->tau_on * (0.4 + (1.0 - 0.4) * n1) : p->tau_off;
         double x_hr = n1 + tau_hr * (n1 - lp1) / 15.0;
         x = 0.5 * x_hr + (1.0 - 0.5) * x;
+        demand1 = x_hr - repay;
         x_work = x - repay;
     }
     double v_target = wd_clip01(x);
@@ -200,7 +202,7 @@ void wd_heart_step(wd_heart_state *s, double power, double dt, const wd_heart_pa
     s->vo2_fast = f1;
     s->vo2_slow = sl1;
     s->nhr_lp = lp1;
-    s->demand = fmax(x_work, 0.0);
+    s->demand = fmax(demand1, 0.0);
 }
 
 void wd_phys_frame_of(const wd_heart_state *s, const wd_heart_params *p, wd_phys_frame *f)

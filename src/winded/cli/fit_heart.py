@@ -7,7 +7,7 @@ improved model's three constants (VO2max, tau_on, tau_off) by simulation least s
 Across recordings: a linear regression of t_root, c_inc, c_dec on the training level (needs
 two or more different levels).  The person of each recording: the file's athlete profile
 when it has one, else the options (defaults: 35 y, male, 1.78 m, 75 kg, training level 5;
-HRmax = max(chart, highest HR recorded)).  Writes JSON (never pickles) atomically.
+HRmax/HRrest widened by the recording's extremes, winded.physiology.person.with_recorded_extremes).  Writes JSON (never pickles) atomically.
 """
 from __future__ import annotations
 
@@ -33,7 +33,6 @@ def register(app: typer.Typer) -> None:
         quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No table.")] = False,
     ):
         """Fit t_root, c_inc, c_dec (paper) and VO2max, tau_on, tau_off (improved) per recording."""
-        import dataclasses
 
         import numpy as np
 
@@ -41,6 +40,7 @@ def register(app: typer.Typer) -> None:
         from winded.errors import ParameterError
         from winded.export.atomic import atomic_write_text
         from winded.physiology import Person, load_hr_recording
+        from winded.physiology.person import with_recorded_extremes
         from winded.physiology.fitting import (MEASURED_SMOOTH_S, batch_simulate, fit_paper_tree, fit_population, fit_simulation,
                                                prepare)
         from winded.physiology.work import recording_mets
@@ -71,8 +71,7 @@ def register(app: typer.Typer) -> None:
             person = Person(age_years=pick(age, "age_years", 35.0), sex=pick(sex, "sex", "male"),
                             height_m=pick(height, "height_m", 1.78), mass_kg=pick(mass, "mass_kg", 75.0),
                             training_level=tl, hr_rest_bpm=pick(hr_rest, "hr_rest_bpm", None), hr_max_bpm=hr_max)
-            if hr_max is None:
-                person = dataclasses.replace(person, hr_max_bpm=max(person.hr_max(), float(np.nanmax(rec.hr_bpm))))
+            person = with_recorded_extremes(person, rec.hr_bpm)  # the one rule (winded.physiology.person)
             mets, how = recording_mets(rec, person.mass_kg, sport)
             s = prepare(Path(path).name, rec.time_s, rec.hr_bpm, mets, person)
             row = {"recording": str(path), "work_input": how, "duration_s": rec.duration_s,

@@ -201,7 +201,8 @@ class HeartState:
     nhr_lp: np.ndarray
     """NHR low-passed over TAU_HR_LP_S: its difference from NHR estimates dn/dt."""
     demand: np.ndarray
-    """Last work demand, %VO2R (held through long gaps of a recording)."""
+    """Last work demand, %VO2R: inferred from the heart where NHR is observed (held through long
+    gaps of a recording)."""
 
     def copy(self) -> "HeartState":
         return HeartState(**{f.name: getattr(self, f.name).copy() for f in fields(self)})
@@ -283,11 +284,13 @@ def step(state: HeartState, power_w_per_kg, dt_s, params: HeartParams, *, mets=N
     reserve = params.vo2max_ml_kg_min - VO2_REST_ML_KG_MIN
     w_in = (mets_from_mechanical(power_w_per_kg, params.efficiency) if mets is None
             else np.minimum(np.asarray(mets, dtype=float), MAX_METS))
-    if hold is not None:
+    mf0 = state.mets_filtered
+    if hold is not None:  # the held demand replaces the input and its filter's memory of the clip
         w_in = np.where(hold, 1.0 + state.demand * reserve / VO2_REST_ML_KG_MIN, w_in)
+        mf0 = np.where(hold, w_in, mf0)
     a_in = np.exp(-dt / INPUT_TAU_S)
-    w_f = w_in + (state.mets_filtered - w_in) * a_in
-    w = 0.5 * (state.mets_filtered + w_f)  # mean filtered input over the step
+    w_f = w_in + (mf0 - w_in) * a_in
+    w = 0.5 * (mf0 + w_f)  # mean filtered input over the step
     n0 = state.nhr
     if params.model == "paper":
         n1 = _paper_nhr(n0, w, dt, params)
@@ -317,8 +320,13 @@ def step(state: HeartState, power_w_per_kg, dt_s, params: HeartParams, *, mets=N
                           params.tau_off_s)
         x_hr = n1 + tau_hr * (n1 - lp1) / _met.TAU_HR_LP_S
         x_both = np.where(work_known, _met.W_HR * x_hr + (1.0 - _met.W_HR) * x, x_hr)
-        x = x_both if have is None else np.where(have, x_both, x)
+        measured = True if have is None else have
+        x = np.where(measured, x_both, x)
+        # the demand held through a gap is the heart's alone (the last measured state, not the clip)
+        demand1 = np.where(measured, x_hr - repay, x_work)
         x_work = x - repay
+    else:
+        demand1 = x_work
     v_target = _clip01(x)  # VO2 tops out at VO2max
     tau_f = np.where(v_target > state.vo2_fast, params.tau_vo2_on_s, params.tau_vo2_off_s)
     f1 = v_target + (state.vo2_fast - v_target) * np.exp(-dt / tau_f)
@@ -334,4 +342,4 @@ def step(state: HeartState, power_w_per_kg, dt_s, params: HeartParams, *, mets=N
     strain1 = nm + (state.strain - nm) * a_s
     return HeartState(time_s=state.time_s + dt, nhr=n1, mets_filtered=w_f, drift=drift1,
                       epoc_ml_kg=epoc1, energy_kcal=energy1, strain=strain1, vo2r=v1, vo2_fast=f1, vo2_slow=s1, nhr_lp=lp1,
-                      demand=np.maximum(x_work, 0.0))
+                      demand=np.maximum(demand1 if hold is None else np.where(hold, state.demand, demand1), 0.0))
