@@ -173,9 +173,10 @@ def simulate(power_w_per_kg, time_s, person: Person, *, model: str = "improved",
     params : fitted `HeartParams` (N=1) overriding the person's defaults.
     work_known : False when the input is not known work (a heart-rate recording alone: VO2 then
         follows the HR-inferred demand).
-    work_in_gaps : with a recording, where it has a gap longer than `MAX_BRIDGE_S` or has ended,
-        the model continues from the last measured state with its last demand held (default), or
-        from the work input (True: the work is itself recorded, e.g. `--work-recording`).
+    work_in_gaps : with a recording, inside a gap longer than `MAX_BRIDGE_S` the model continues
+        from the last measured state with the heart's last demand held (default), or from the
+        work input (True: the work is itself recorded, e.g. a workout file).  Before the recording
+        starts and after it ends the work input drives the model (the clip is then all there is).
     The result's `hr_measured` (F,) says, with a recording, where HR was measured (1, short
     dropouts interpolated) and where it was modelled (0).
     """
@@ -210,8 +211,8 @@ def simulate(power_w_per_kg, time_s, person: Person, *, model: str = "improved",
         rt, rn = _recording_nhr(recording, recording_offset_s, person)
         covered = _covered(rt, t_end)
         obs = np.where(covered, np.interp(t_end, rt, rn), np.nan)
-        if not work_in_gaps:  # a long gap or the end: from the last measured state, not the clip
-            hold = ~covered & (t_end > rt[0])
+        if not work_in_gaps:  # a long gap: from the last measured state, not the clip
+            hold = ~covered & (t_end > rt[0]) & (t_end < rt[-1])
         measured = _covered(rt, t).astype(float)
         source = "recording"
     elif steer is not None:
