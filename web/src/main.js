@@ -3,6 +3,10 @@
 // components plotted under them and controls that recompute the character on the server.
 // Live mode (?live=ws://..., `winded preview --live`): the same views fed by a running
 // `winded live --out ws://...` (see the "live mode" section below).
+// Compute "in page" (?compute=page or the selector): the page's own copy of libwinded
+// (WebAssembly, runtime/wasm) computes the face from the clip's poses (GET /api/poses) or
+// from the live feed's joints, instead of showing the server's curves (the "in-page runtime"
+// section below).
 //
 // Rendering choices, measured in this machine's headless Chromium (SwiftShader, no GPU):
 // * one WebGL canvas, two viewports (scissor): one context, one frame pipeline;
@@ -42,6 +46,8 @@ function ingest(doc) {
   };
   s.F = s.time.length;
   for (const ser of doc.series) s.series[ser.key] = { ...ser, data: decode(ser.data) };
+  // breathing in the body view (winded.breath): chest extension, clavicle elevation, degrees
+  s.breath = doc.breath ? { chest: decode(doc.breath.chest_deg), clav: decode(doc.breath.clavicle_deg) } : null;
   return s;
 }
 
@@ -60,7 +66,7 @@ async function fetchBody(key) {
 
 const state = {
   session: null, body: null, t: 0, mode: 'session', playing: params.get('paused') === null, speed: 1, loop: true,
-  fields: null, exportFormats: [], renderScale: 1, fpsHistory: [], drawnHistory: [], prof: { body: 0, face: 0, ui: 0, render: 0, n: 0 },
+  breathing: true, fields: null, exportFormats: [], renderScale: 1, fpsHistory: [], drawnHistory: [], prof: { body: 0, face: 0, ui: 0, render: 0, n: 0 },
 };
 
 // ------------------------------------------------------------------ renderer and views
@@ -193,7 +199,64 @@ function buildBody(clip) {
   for (const m of body.loadMeshes) { m.visible = false; bodyScene.add(m); }
   body.loads = body.loadMeshes;
   body.pose = new Float32Array(clip.J * 3);
+  body.breath = breathRig(clip);
   body.key = clip;
+}
+
+// ------------------------------------------------------------------ breathing in the body view
+// The server names the joints breathing moves (winded.breath.breath_joints: the chest bones, the
+// clavicles, the thighs for the lateral axis); each turns its descendants about its own joint:
+// the chest tilts back (about -left) by the chest curve, split over the chest bones, then each
+// clavicle lifts its arm (about +-forward) by the clavicle curve, as the glb's `breathing` does.
+function descendants(parents, j) {
+  const out = [], inSet = new Uint8Array(parents.length);
+  inSet[j] = 1;
+  for (let k = j + 1; k < parents.length; k++) if (parents[k] >= 0 && inSet[parents[k]]) { inSet[k] = 1; out.push(k); }
+  return out;
+}
+
+function breathRig(clip) {
+  const bj = clip.breath_joints;
+  if (!bj) return null;
+  return {
+    chest: bj.chest.map((j) => ({ j, kids: descendants(clip.parents, j) })),
+    clavicles: bj.clavicles.map((j, side) => (j >= 0 ? { j, sign: side === 0 ? 1 : -1, kids: descendants(clip.parents, j) } : null)).filter(Boolean),
+    thighs: bj.thighs,
+  };
+}
+
+const _bq = new THREE.Quaternion(), _bl = new THREE.Vector3(), _bf = new THREE.Vector3(), _ba = new THREE.Vector3(), _bv = new THREE.Vector3(), _bp = new THREE.Vector3();
+
+function turnAbout(P, pivotJ, kids, axis, deg) {
+  if (!deg) return;
+  _bq.setFromAxisAngle(axis, deg * Math.PI / 180);
+  _bp.fromArray(P, pivotJ * 3);
+  for (const k of kids) {
+    _bv.fromArray(P, k * 3).sub(_bp).applyQuaternion(_bq).add(_bp);
+    _bv.toArray(P, k * 3);
+  }
+}
+
+function breathAt(t) {
+  const s = state.session;
+  if (!s || !s.breath || !s.breath.chest.length) return { chest: 0, clav: 0 };
+  const x = Math.max(0, Math.min(s.breath.chest.length - 1, (t - s.time[0]) * s.pageFps));
+  const i = Math.floor(x), i1 = Math.min(i + 1, s.breath.chest.length - 1), a = x - i;
+  return { chest: s.breath.chest[i] * (1 - a) + s.breath.chest[i1] * a, clav: s.breath.clav[i] * (1 - a) + s.breath.clav[i1] * a };
+}
+
+function applyBreath(P, t) {
+  const rig = body.breath;
+  if (!rig || !state.breathing) return;
+  const b = breathAt(t);
+  const [l, r] = rig.thighs;
+  _bl.set(P[l * 3] - P[r * 3], 0, P[l * 3 + 2] - P[r * 3 + 2]);  // left, square to world up
+  if (_bl.lengthSq() < 1e-8) return;
+  _bl.normalize();
+  _bf.crossVectors(_bl, _Y);  // forward = left x up
+  _bl.negate();               // extension: about -left
+  for (const c of rig.chest) turnAbout(P, c.j, c.kids, _bl, b.chest / rig.chest.length);
+  for (const c of rig.clavicles) turnAbout(P, c.j, c.kids, _ba.copy(_bf).multiplyScalar(c.sign), b.clav);
 }
 
 const _m = new THREE.Matrix4(), _q = new THREE.Quaternion(), _s = new THREE.Vector3(), _p = new THREE.Vector3();
@@ -220,6 +283,7 @@ function updateBody(t) {
   const clip = clipAt(t);
   if (body.key !== clip) buildBody(clip);
   samplePose(clip, t, body.pose);
+  applyBreath(body.pose, t);
   drawPose(body.pose, state.session.character);
 }
 
@@ -750,6 +814,8 @@ $('export').addEventListener('click', () => {
 
 async function applySession(s) {
   const first = !state.session;
+  inpage.server = s;
+  if (inpage.on) s = await pageSession(s);  // the character changed: new options, same poses
   state.session = s;
   if (!state.body || state.body.key !== s.doc.body_key) await fetchBody(s.doc.body_key);
   $('status').dataset.generation = String(s.generation);
@@ -759,6 +825,152 @@ async function applySession(s) {
   $('clip-name').textContent = s.doc.clips.map((c) => c.name).join(' → ');
   $('summary').textContent = `${s.duration.toFixed(1)} s · ` + summaryText(s.doc.summary);
 }
+
+// ------------------------------------------------------------------ in-page runtime
+//
+// "compute: in page": libwinded compiled to WebAssembly (vendor/winded/winded-runtime.mjs,
+// copied there by web/build.mjs when runtime/wasm/build.sh has built it) runs the live
+// pipeline in the page.  Session mode: GET /api/poses gives the session as a pose stream
+// (per session frame a clip pose or a rest) and the character's options; the page pushes the
+// poses up to the playhead as it plays (a seek backwards starts the character again from the
+// first frame: the pipeline is causal) and plots and shows what it computed, no server work
+// per frame.  These are the live pipeline's curves (winded live's; tests hold them to the
+// Python StreamingPipeline within 1e-6), not the offline session's zero-phase ones.  Live
+// mode: each feed frame's joints (joints_m, world positions) go to an in-page character
+// (world mode, swing from positions) and the face, HR and curves shown are the page's.
+
+const inpage = { on: params.get('compute') === 'page', rt: null, ch: null, S: null, k: 0, server: null, lastPlot: 0,
+  live: null, liveErrors: 0, liveOut: [] };
+const PAGE_SERIES = { power_w_per_kg: 'power_w_per_kg', hr_bpm: 'hr_bpm', nhr: 'nhr',
+  respiration_rate_bpm: 'respiration_rate_bpm', epoc_ml_kg: 'epoc_ml_kg' };
+const COMPONENT_KEYS = ['mouth_stretch', 'mouth_open', 'eye_squint', 'brows'];
+
+function decodeAny(a) {
+  if (!a.dtype || a.dtype === '<f4') return decode(a);
+  const bin = atob(a.b64), bytes = new Uint8Array(bin.length);
+  for (let i = 0; i < bin.length; i++) bytes[i] = bin.charCodeAt(i);
+  return new Float64Array(bytes.buffer);
+}
+
+async function pageRuntime() {
+  if (!inpage.rt) {
+    let mod;
+    try { mod = await import('./vendor/winded/winded-runtime.mjs'); } catch {
+      throw new Error('the in-page runtime is not built: run runtime/wasm/build.sh, then npm --prefix web run build (install.sh does both when clang, lld and wasi-libc are there)');
+    }
+    inpage.rt = await mod.load();
+  }
+  return inpage.rt;
+}
+
+// a session object like ingest()'s, filled by the page's runtime as it computes
+async function pageSession(server) {
+  const rt = await pageRuntime();
+  const doc = await (await fetch(api('poses'))).json();
+  const t = decodeAny(doc.t_s), N = t.length, B = doc.bones.length;
+  inpage.S = { doc, t, poseOf: decodeAny(doc.pose_of), pos: decodeAny(doc.positions), rot: decodeAny(doc.rotations), B, N };
+  const s = {
+    doc: server.doc, generation: server.generation, duration: server.duration, character: server.character,
+    pageFps: doc.fps, time: Float32Array.from(t), F: N, arkitNames: rt.arkitNames, K: rt.arkitNames.length,
+    arkit: new Float32Array(N * rt.arkitNames.length), series: {}, computed: 0, inPage: true,
+    // the exact (float64) outputs, for tests and tools
+    exact: { arkit: new Float64Array(N * rt.arkitNames.length), components: new Float64Array(N * 4) },
+  };
+  for (const [key, ser] of Object.entries(server.series)) s.series[key] = { ...ser, data: new Float32Array(N) };
+  for (const key of Object.keys(PAGE_SERIES)) s.exact[key] = new Float64Array(N);
+  pageRestart();
+  return s;
+}
+
+function pageRestart() {
+  const S = inpage.S;
+  inpage.ch?.destroy();
+  const p0 = S.poseOf.findIndex((p) => p >= 0);
+  inpage.ch = inpage.rt.createCharacter({ bones: S.doc.bones, rest: S.pos.subarray(3 * S.B * S.poseOf[p0], 3 * S.B * (S.poseOf[p0] + 1)),
+    mode: 'world', options: S.doc.options });
+  inpage.k = 0;
+  inpage.pushed = false;
+}
+
+function pageStep(i) {
+  const S = inpage.S, s = state.session, p = S.poseOf[i], t = S.t[i], B = S.B;
+  if (p < 0 && !inpage.pushed) return;  // nothing to rest from yet
+  const f = p < 0 ? inpage.ch.idle(t)
+    : inpage.ch.pushWorld(S.pos.subarray(3 * B * p, 3 * B * (p + 1)), S.rot.subarray(4 * B * p, 4 * B * (p + 1)), t);
+  inpage.pushed = true;
+  s.arkit.set(f.arkit, i * s.K);
+  s.exact.arkit.set(f.arkit, i * s.K);
+  s.exact.components.set(f.componentValues, 4 * i);
+  for (const key of Object.keys(PAGE_SERIES)) { s.exact[key][i] = f[key]; if (s.series[key]) s.series[key].data[i] = f[key]; }
+  COMPONENT_KEYS.forEach((c, j) => { if (s.series[c]) s.series[c].data[i] = f.componentValues[j]; });
+  s.computed = Math.max(s.computed, i + 1);
+}
+
+// compute the stream through time t (and one frame more: the face interpolates towards it)
+function pageAdvance(t) {
+  const s = state.session, S = inpage.S;
+  if (!s || !s.inPage || !S) return;
+  const target = Math.min(S.N, Math.floor(t * s.pageFps + 1e-6) + 2);
+  if (target < inpage.k - 2) pageRestart();  // a seek backwards (or the loop): the pipeline is causal
+  while (inpage.k < target) pageStep(inpage.k++);
+}
+
+async function setCompute(mode) {
+  const sel = $('compute');
+  try {
+    if (mode === 'page') {
+      inpage.on = true;
+      state.session = await pageSession(inpage.server);
+      pageAdvance(state.t);
+    } else {
+      inpage.on = false;
+      inpage.ch?.destroy(); inpage.ch = null; inpage.S = null;
+      inpage.live?.ch?.destroy(); inpage.live = null;
+      state.session = inpage.server;
+    }
+    if (state.mode !== 'live') { updatePlotData(); mapFaceColumns(); }
+    message(inpage.on ? `computing in the page (libwinded ${inpage.rt.version}, WebAssembly): the live pipeline from the clip's poses` : '');
+  } catch (err) {
+    inpage.on = false;
+    state.session = inpage.server;
+    message(String(err.message || err), true);
+  }
+  sel.value = inpage.on ? 'page' : 'server';
+  document.body.dataset.compute = inpage.on ? 'page' : 'server';
+  lastDrawn = '';
+}
+
+// live mode, in page: the feed frame's joints through the page's own character
+function pageLive(m) {
+  const rt = inpage.rt;
+  if (!rt) return m;
+  let L = inpage.live;
+  const joints = Array.isArray(m.joints_m) ? m.joints_m : null;
+  const bones = m.skeleton && Array.isArray(m.skeleton.bones) ? m.skeleton.bones : (L && L.bones);
+  try {
+    if (joints && bones && (!L || L.bones.join() !== bones.join() || m.t_s <= L.t)) {
+      L?.ch?.destroy();  // first frame, another skeleton or a restarted feed: a new character
+      const options = inpage.S ? inpage.S.doc.options : {};
+      L = inpage.live = { bones, t: -Infinity, ch: rt.createCharacter({ bones, rest: joints, mode: 'world', options }) };
+    }
+    if (!L) return m;
+    const f = joints ? L.ch.pushWorld(joints, null, m.t_s) : L.ch.idle(m.t_s);
+    L.t = m.t_s;
+    const out = { ...m, server: { arkit: m.arkit, hr_bpm: m.hr_bpm, nhr: m.nhr, components: m.components },
+      arkit: f.weights(), components: f.components, hr_bpm: f.hr_bpm, nhr: f.nhr, power_w_per_kg: f.power_w_per_kg,
+      respiration_rate_bpm: f.respiration_rate_bpm, epoc_ml_kg: f.epoc_ml_kg, fatigue: f.fatigue, at_rest: f.at_rest };
+    inpage.liveOut.push({ t_s: m.t_s, pose: !!joints, arkit: Array.from(f.arkit), components: Array.from(f.componentValues),
+      hr_bpm: f.hr_bpm, nhr: f.nhr, power_w_per_kg: f.power_w_per_kg });
+    if (inpage.liveOut.length > 20000) inpage.liveOut.splice(0, 10000);
+    return out;
+  } catch (err) {
+    inpage.liveErrors++;
+    if (inpage.liveErrors === 1) message(`in-page runtime: ${err.message} (showing the feed's values)`, true);
+    return m;
+  }
+}
+
+$('compute').addEventListener('change', (e) => setCompute(e.target.value));
 
 // ------------------------------------------------------------------ live mode
 //
@@ -903,6 +1115,7 @@ function onLiveMessage(text) {
   let m;
   try { m = JSON.parse(text); } catch { live.malformed++; return; }
   if (!m || m.type !== 'frame' || typeof m.t_s !== 'number' || !m.arkit || !m.components) { live.malformed++; return; }
+  if (inpage.on) m = pageLive(m);
   const now = performance.now();
   live.frames++;
   live.framesThisConnection++;
@@ -1079,6 +1292,10 @@ function frame(now) {
     }
   }
   const isLive = state.mode === 'live';
+  if (!isLive && s.inPage) {
+    pageAdvance(state.t);
+    if (now - inpage.lastPlot >= 500) { inpage.lastPlot = now; updatePlotData(); }
+  }
   const p0 = performance.now();
   let bodyShown = true;
   if (isLive) bodyShown = updateLiveBody();
@@ -1165,6 +1382,7 @@ async function start() {
     layout();
     new ResizeObserver(layout).observe($('views'));
     setPlaying(state.playing);
+    if (inpage.on) await setCompute('page');
     setStatus('ok', `ready (pipeline ${(doc.timing.compute_s * 1000).toFixed(0)} ms)`);
     // live mode only for an address the user gave: ?live=ws://... or `winded preview --live`
     const liveUrl = params.has('live') ? params.get('live') : status.live;
@@ -1191,7 +1409,24 @@ window.winded = {
     get joints() { return live.joints; }, xRange() { const x = plots[0] && plots[0].u.scales.x; return x ? [x.min, x.max] : null; }, get bodyShown() { return !$('body-note').hidden ? false : !!(live.skeleton && live.joints); },
     start: startLive, stop: () => stopLive(true),
   },
-  setTime, setPlaying,
+  setTime, setPlaying, setCompute,
+  // the body view's joint positions at time t (flat x y z ...), with or without breathing
+  bodyPose(t, breathing = true) {
+    const was = state.breathing; state.breathing = breathing;
+    try { updateBody(t); return Array.from(body.pose); } finally { state.breathing = was; }
+  },
+  breathAt,
+  inPage: {
+    get on() { return inpage.on; }, get computed() { return state.session && state.session.inPage ? state.session.computed : 0; },
+    get version() { return inpage.rt && inpage.rt.version; }, get liveErrors() { return inpage.liveErrors; },
+    liveOut(from = 0) { return inpage.liveOut.slice(from); },
+    exact(key, i0, i1) {
+      const s = state.session; if (!s || !s.inPage) return null;
+      const a = s.exact[key], w = key === 'arkit' ? s.K : key === 'components' ? 4 : 1;
+      return Array.from(a.subarray(i0 * w, i1 * w));
+    },
+    get arkitNames() { return inpage.rt && inpage.rt.arkitNames; },
+  },
   headWeights() { return face.mesh ? Object.fromEntries(face.targetNames.map((n, k) => [n, face.mesh.morphTargetInfluences[k]])) : null; },
   plotSeries(key) { const s = state.session; return s && s.series[key] ? Array.from(s.series[key].data) : null; },
   plottedTime() { return plots[0] ? Array.from(plots[0].u.data[0]) : null; },

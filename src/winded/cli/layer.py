@@ -40,7 +40,7 @@ def register(app: typer.Typer) -> None:
         from winded.errors import InputError, ParameterError
         from winded.export import EXPORTERS, write_all
         from winded.export.atomic import atomic_folder
-        from winded.layer import LayerWeights, layer
+        from winded.layer import LayerWeights, layer, parse_weights
         from winded.layer.performance import read_performance
 
         if (effort is None) == (not clip):
@@ -50,17 +50,7 @@ def register(app: typer.Typer) -> None:
         bad = [f for f in fmts if f not in LAYER_FORMATS]
         if bad:
             raise ParameterError(f"--format: {', '.join(bad)} cannot be layered; expected some of {', '.join(LAYER_FORMATS)}")
-        w = {}
-        for part in (weights or "").split(","):
-            if part.strip():
-                k, sep, v = part.partition("=")
-                try:
-                    w[k.strip()] = float(v)
-                except ValueError:
-                    raise ParameterError(f"--weights must look like breath=1,brows=1.5, got {part!r}") from None
-                if not sep or k.strip() not in LayerWeights.__dataclass_fields__:
-                    raise ParameterError(f"--weights: unknown group {k.strip()!r}; expected breath, brows, squint, nose")
-        lw = LayerWeights(**w)
+        lw = LayerWeights(**parse_weights(weights))
         perf = read_performance(performance)
         sound = None
         if audio is not None:
@@ -72,8 +62,11 @@ def register(app: typer.Typer) -> None:
             effort_table = read_json(effort) if effort.suffix.lower() == ".json" else read_csv(effort)
         else:
             from winded.pipeline import animate
-            effort_table = animate(clip_specs(clip, loop, rest), char).table()
+            effort_session = animate(clip_specs(clip, loop, rest), char)
+            effort_table = effort_session.table()
         take = layer(perf, effort_table, weights=lw, offset_s=offset, audio=sound, grow_pauses=not keep_timing)
+        if effort is None:
+            take.skeleton = effort_session.placements[0].motion.skeleton
         added_s = take.meta["layer"]["added_s"]
         if single is not None:
             EXPORTERS[fmts[0]].write(take, single, head=head_model)
