@@ -321,9 +321,9 @@ def draw(path, panels):
             ax = axes[i][j]
             if meas is not None:
                 ax.plot(grid, meas, "k", lw=2, label="measured (15-breath median)")
-            for r in rows:
-                if r[k] is not None:
-                    ax.plot(grid, r[k], lw=1, label=r[0].strip())
+            for ri, r in enumerate(rows):
+                if r[k] is not None:  # one colour per drive in every panel
+                    ax.plot(grid, r[k], lw=1, color=f"C{ri}", label=r[0].strip())
             ax.set_ylabel(label)
             if i == 0:
                 ax.set_title(name)

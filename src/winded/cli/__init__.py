@@ -15,7 +15,7 @@ import typer
 
 from winded.errors import WindedError
 
-COMMAND_MODULES = ("demo", "animate", "mechanics", "physiology", "fit_heart", "fit_face",
+COMMAND_MODULES = ("demo", "animate", "mechanics", "physiology", "fit_heart", "calibrate", "fit_face",
                    "export", "preview", "live", "replay", "crowd", "batch", "layer")
 
 app = typer.Typer(

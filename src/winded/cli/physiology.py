@@ -6,7 +6,11 @@ with `--rest-after S` seconds of rest), then `winded.physiology.simulate` runs t
 heart model ('improved' by default, or `--heart-model paper`).  `--hr-recording FILE` (FIT, TCX
 or CSV) replaces the model's heart rate by a measured one, aligned with `--hr-offset S`
 (recording time = clip time + S); `--nhr-key T:NHR` steers the model toward artist keyframes.
-Writes a winded-curves CSV atomically and prints a summary.
+`--work-recording FILE` (FIT, TCX or CSV with power or speed, with or without HR) runs the body
+model on a workout instead of a clip: its work (winded.physiology.work.recording_mets) drives
+VO2, breathing and EPOC, and its HR where it has one (gaps longer than 10 s modelled from the
+work; the CSV's `hr_measured` column says which).  Writes a winded-curves CSV atomically and
+prints a summary that says what was measured and what was modelled.
 """
 from __future__ import annotations
 
@@ -21,14 +25,19 @@ H = "Heart"
 R = "Reading motion"
 
 
-def physiology_table(mech, phys, character, source: str):
+def physiology_table(mech, phys, character, source: str, *, mets=None):
     from winded.export.curves import CurveTable
 
-    cols = {"power_w": mech.power_w, "power_w_per_kg": mech.power_w_per_kg, "work_j": mech.work_j}
-    units = {"power_w": "W", "power_w_per_kg": "W/kg", "work_j": "J"}
+    if mech is not None:
+        cols = {"power_w": mech.power_w, "power_w_per_kg": mech.power_w_per_kg, "work_j": mech.work_j}
+        units = {"power_w": "W", "power_w_per_kg": "W/kg", "work_j": "J"}
+    else:  # a workout file: its work input
+        cols, units = {"work_mets": mets}, {"work_mets": "METs"}
     for name, unit in phys.COLUMNS:
         cols[name] = getattr(phys, name)
         units[name] = unit or "1"
+    if phys.hr_measured is not None:
+        cols["hr_measured"], units["hr_measured"] = phys.hr_measured, "1"
     p = character.person
     meta = {"source": source, "heart_model": phys.model, "heart_source": phys.source,
             "person": {"age_years": p.age_years, "sex": p.sex, "height_m": p.height_m, "mass_kg": p.mass_kg,
@@ -37,7 +46,7 @@ def physiology_table(mech, phys, character, source: str):
     return CurveTable(time_s=phys.time_s, columns=cols, units=units, meta=meta)
 
 
-def summary_lines(mech, phys, person) -> list[str]:
+def summary_lines(mech, phys, person, *, mets=None) -> list[str]:
     import numpy as np
 
     from winded.physiology.heart import paper_coefficients
@@ -45,16 +54,31 @@ def summary_lines(mech, phys, person) -> list[str]:
 
     t = phys.time_s
     k = int(np.argmax(phys.hr_bpm))
-    mets = mets_from_mechanical(mech.power_w_per_kg)
+    if mets is None:
+        mets = mets_from_mechanical(mech.power_w_per_kg)
+        work = f"work      mean {mech.power_w_per_kg.mean():.2f} W/kg = {float(np.mean(mets)):.1f} METs "
+    else:
+        work = f"work      mean {float(np.mean(mets)):.1f} METs, peak {float(np.max(mets)):.1f} "
     t_root = float(paper_coefficients(person.training_level)[0])
+    m = phys.hr_measured
+    if m is None:
+        heart_src = ""
+        measured = []
+    else:  # say what was measured and what the model filled in
+        dt = np.diff(t, append=t[-1])
+        mod_s = float(np.sum(dt[m < 0.5]))
+        heart_src = " (measured)" if m[k] >= 0.5 else " (modelled)"
+        peak_meas = f"{float(np.max(phys.hr_bpm[m >= 0.5])):.0f} bpm" if np.any(m >= 0.5) else "none"
+        measured = [f"measured  HR measured over {t[-1] - t[0] - mod_s:.0f} s, modelled over {mod_s:.0f} s "
+                    f"(gaps, before/after the recording); peak measured HR {peak_meas}"]
     return [
         f"session   {t[-1] - t[0]:.1f} s, {t.size} frames; heart: {phys.model} model ({phys.source})",
         f"person    {person.sex}, {person.age_years:g} y, {person.mass_kg:g} kg, TL {person.training_level:g}: "
         f"HR {person.hr_rest():.0f}-{person.hr_max():.0f} bpm, VO2max {person.vo2max():.1f} ml/kg/min",
-        f"work      mean {mech.power_w_per_kg.mean():.2f} W/kg = {float(np.mean(mets)):.1f} METs "
-        f"(paper's t_root {t_root:.1f} METs; {100 * float(np.mean(mets > t_root)):.0f}% of frames above)",
-        f"heart     start {phys.hr_bpm[0]:.0f} bpm, peak {phys.hr_bpm[k]:.0f} bpm (NHR {phys.nhr[k]:.2f}) at {t[k]:.1f} s, "
-        f"end {phys.hr_bpm[-1]:.0f} bpm",
+        work + f"(paper's t_root {t_root:.1f} METs; {100 * float(np.mean(mets > t_root)):.0f}% of frames above)",
+        f"heart     start {phys.hr_bpm[0]:.0f} bpm, peak {phys.hr_bpm[k]:.0f} bpm{heart_src} (NHR {phys.nhr[k]:.2f}) "
+        f"at {t[k]:.1f} s, end {phys.hr_bpm[-1]:.0f} bpm",
+        *measured,
         f"oxygen    peak VO2 {phys.vo2_ml_kg_min.max():.1f} ml/kg/min ({phys.vo2_pct_max.max():.0f}% VO2max); "
         f"peak EPOC {phys.epoc_ml_kg.max():.1f} ml/kg",
         f"breathing peak {phys.respiration_rate_bpm.max():.0f} breaths/min, {phys.ventilation_l_min.max():.0f} L/min",
@@ -75,6 +99,7 @@ def register(app: typer.Typer) -> None:
         hr_recording: Annotated[Optional[Path], typer.Option("--hr-recording", help="Measured heart rate (FIT, TCX or CSV) replacing the model.", rich_help_panel=H)] = None,
         hr_offset: Annotated[float, typer.Option("--hr-offset", help="Recording time at the clip's start, s.", rich_help_panel=H)] = 0.0,
         nhr_key: Annotated[Optional[List[str]], typer.Option("--nhr-key", help="Steer toward an NHR keyframe TIME_S:NHR (repeatable).", rich_help_panel=H)] = None,
+        work_recording: Annotated[Optional[Path], typer.Option("--work-recording", help="A workout file (FIT, TCX or CSV) with power or speed, with or without HR, instead of a clip.", rich_help_panel=H)] = None,
         char: Character = None,
         unit: Annotated[Optional[str], typer.Option("--unit", help="BVH length unit: cmu, cm, m, inch, mm or metres per unit.", rich_help_panel=R)] = None,
         fps: Annotated[Optional[float], typer.Option("--fps", help="Override the BVH header's frame rate.", rich_help_panel=R)] = None,
@@ -94,6 +119,10 @@ def register(app: typer.Typer) -> None:
             raise ParameterError(f"-o {output}: expected a .csv file name")
         if plot is not None and plot.suffix.lower() != ".png":
             raise ParameterError(f"--plot {plot}: expected a .png file name")
+        if work_recording is not None:
+            if demo or clip is not None or hr_recording is not None or nhr_key:
+                raise ParameterError("--work-recording replaces the clip: give it without a clip, --demo, --hr-recording or --nhr-key")
+            return _from_workout(work_recording, output, plot, char, quiet)
         if demo == (clip is not None):
             raise ParameterError("give either a BVH clip or --demo")
         if clip is not None and not clip.is_file():
@@ -135,3 +164,44 @@ def register(app: typer.Typer) -> None:
             for line in summary_lines(mech, phys, char.person):
                 typer.echo(line)
             typer.echo(f"wrote     {output}" + (f" and {plot}" if plot is not None else ""))
+
+
+def _from_workout(path: Path, output: Path, plot, char, quiet: bool) -> None:
+    """`--work-recording`: the body model on a workout file, no clip."""
+    import numpy as np
+
+    from winded.export.curves import write_csv
+    from winded.physiology import load_hr_recording, simulate
+    from winded.physiology.work import recording_mets
+
+    rec = load_hr_recording(path, require_hr=False)
+    mets, how = recording_mets(rec, char.person.mass_kg)
+    have_hr = np.count_nonzero(np.isfinite(rec.hr_bpm)) >= 2
+    phys_person = char.person
+    initial = None
+    if have_hr:  # the person the simulation uses: HRmax/HRrest widened by the recording
+        from winded.physiology import initial_state
+        from winded.physiology.person import with_recorded_extremes
+
+        phys_person = with_recorded_extremes(char.person, rec.hr_bpm)
+        first = rec.hr_bpm[np.isfinite(rec.hr_bpm)][0]
+        # the workout starts where its first HR sample says, not at rest
+        initial = initial_state(1, nhr=(first - phys_person.hr_rest()) / (phys_person.hr_max() - phys_person.hr_rest()))
+    phys = simulate(None, rec.time_s, char.person, model=char.heart_model, mets=mets, initial=initial,
+                    recording=(rec.time_s, rec.hr_bpm) if have_hr else None, work_in_gaps=True)
+    write_csv(output, physiology_table(None, phys, char, Path(path).name, mets=mets))
+    if plot is not None:
+        from winded.plot import plot_timeseries
+
+        plot_timeseries(plot, phys.time_s, [
+            ("Work", {"work": mets}, "METs"),
+            ("Heart rate", {"HR": phys.hr_bpm}, "bpm"),
+            ("Oxygen uptake", {"VO2": phys.vo2_ml_kg_min}, "ml/kg/min"),
+            ("Breathing", {"rate": phys.respiration_rate_bpm, "VE": phys.ventilation_l_min}, "/min, L/min"),
+            ("EPOC", {"EPOC": phys.epoc_ml_kg}, "ml/kg"),
+        ], title=f"winded physiology: {Path(path).name} ({phys.model} model, {phys.source})")
+    if not quiet:
+        typer.echo(f"input     {how}" + ("" if have_hr else "; no heart rate in the file: all modelled"))
+        for line in summary_lines(None, phys, phys_person, mets=mets):
+            typer.echo(line)
+        typer.echo(f"wrote     {output}" + (f" and {plot}" if plot is not None else ""))

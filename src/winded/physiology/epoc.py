@@ -27,10 +27,7 @@ activity class 7 (Firstbeat TE white paper, as read in the same implementation),
 +-12 %/class (the same session tires a trained person less: "an athlete needs to reach higher
 EPOC than a beginner to achieve the same Training Effect", Firstbeat).
 
-Breathing (DESIGN.md section 4; the paper: respiration proportional to NHR):
-respiration rate = 13.5 + NHR (50 - 13.5) breaths/min (rest 12-15, max 40-60);
-tidal volume = 0.5 + NHR (3.2 - 0.5) L (rest 0.5, max 3-4), ventilation = rate x volume
-(rest 6.75 L/min, max 160 L/min, inside the 6-7.5 and 120-180 L/min ranges).
+Breathing and VO2 live in `winded.physiology.metabolic` (own kinetics, thresholds, Hey's pattern).
 Energy: 5 kcal per litre of O2 (DESIGN.md section 4).
 """
 from __future__ import annotations
@@ -47,10 +44,6 @@ EPOC_S = 0.11145
 _A_FLOOR = np.exp(EPOC_B * (0.15 - 1.0))
 
 STRAIN_TAU_S = 60.0
-RESP_REST_BPM = 13.5
-RESP_MAX_BPM = 50.0
-TIDAL_REST_L = 0.5
-TIDAL_MAX_L = 3.2
 TE3_EPOC_ML_KG_AT_CLASS7 = 60.6
 
 
@@ -89,12 +82,3 @@ def fatigue(epoc_ml_kg, strain, epoc_ref_ml_kg):
     f_epoc = 1.0 - np.exp(-np.asarray(epoc_ml_kg, dtype=float) / (3.0 * np.asarray(epoc_ref_ml_kg)))
     f_strain = 0.6 * np.clip((np.asarray(strain, dtype=float) - 0.6) / 0.4, 0.0, 1.0) ** 2
     return np.clip(1.0 - (1.0 - f_epoc) * (1.0 - f_strain), 0.0, 1.0)
-
-
-def respiration_rate_bpm(nhr):
-    return RESP_REST_BPM + np.asarray(nhr, dtype=float) * (RESP_MAX_BPM - RESP_REST_BPM)
-
-
-def ventilation_l_min(nhr):
-    n = np.asarray(nhr, dtype=float)
-    return respiration_rate_bpm(n) * (TIDAL_REST_L + n * (TIDAL_MAX_L - TIDAL_REST_L))

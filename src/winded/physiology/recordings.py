@@ -51,8 +51,10 @@ class HRRecording:
         return int(np.count_nonzero(~np.isfinite(self.hr_bpm)))
 
 
-def load_hr_recording(path) -> HRRecording:
-    """Read a FIT, TCX or CSV heart-rate recording (by suffix).  Bad files raise InputError."""
+def load_hr_recording(path, *, require_hr: bool = True) -> HRRecording:
+    """Read a FIT, TCX or CSV heart-rate recording (by suffix).  Bad files raise InputError.
+    require_hr=False: a workout file of power or speed without heart rate is accepted too (its
+    hr_bpm is then all NaN)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such heart-rate recording")
@@ -60,7 +62,7 @@ def load_hr_recording(path) -> HRRecording:
     readers = {".fit": _read_fit, ".tcx": _read_tcx, ".csv": _read_csv}
     if suffix not in readers:
         raise InputError(f"{path}: unknown recording format {suffix!r}; expected .fit, .tcx or .csv")
-    return readers[suffix](path)
+    return readers[suffix](path, require_hr)
 
 
 # A recording is one session: the longest ultra-endurance events recorded on one device run
@@ -96,7 +98,7 @@ def _check_bounds(path, t, values, label, unit, rng):
 
 
 def _finish(path, times, hr, power, speed, *, sport="", altitude=None, distance=None, cadence=None, athlete=None,
-            start="", temperature=None):
+            start="", temperature=None, require_hr=True):
     t = np.asarray(times, dtype=float)
     if t.size < 2:
         raise InputError(f"{path}: fewer than 2 samples with a time; expected a recording of heart rate over time")
@@ -117,7 +119,7 @@ def _finish(path, times, hr, power, speed, *, sport="", altitude=None, distance=
     _check_span(path, t)
     hr = np.asarray(hr, dtype=float)[idx]
     hr = np.where((hr > 0) & (hr < 260), hr, np.nan)  # 0 = strap lost contact
-    if not np.isfinite(hr).any():
+    if require_hr and not np.isfinite(hr).any():
         raise InputError(f"{path}: no heart-rate values; expected a heart_rate field")
     power, speed = col(power), col(speed)
     _check_bounds(path, t - t[0], power, "power", "W", POWER_W_RANGE)
@@ -129,7 +131,7 @@ def _finish(path, times, hr, power, speed, *, sport="", altitude=None, distance=
 
 
 # ---------------------------------------------------------------- FIT
-def _read_fit(path: Path) -> HRRecording:
+def _read_fit(path: Path, require_hr: bool = True) -> HRRecording:
     import fitparse
 
     try:
@@ -198,6 +200,7 @@ def _read_fit(path: Path) -> HRRecording:
     if not sport and np.isfinite(power).any():
         sport = "cycling"
     return _finish(path, times, hr, power, speed, sport=sport, altitude=alt, distance=dist, cadence=cad, athlete=athlete,
+                   require_hr=require_hr,
                    start=start, temperature=temp)
 
 
@@ -219,7 +222,7 @@ def _parse_iso(text: str, where: str) -> float:
     return d.timestamp()
 
 
-def _read_tcx(path: Path) -> HRRecording:
+def _read_tcx(path: Path, require_hr: bool = True) -> HRRecording:
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as e:
@@ -265,7 +268,8 @@ def _read_tcx(path: Path) -> HRRecording:
         raise InputError(f"{path}: no Trackpoint with a Time; expected a TCX activity")
     if not sport and np.isfinite(power).any():
         sport = "cycling"
-    return _finish(path, times, hr, power, speed, sport=sport, altitude=alt, distance=dist, cadence=cad)
+    return _finish(path, times, hr, power, speed, sport=sport, altitude=alt, distance=dist, cadence=cad,
+                   require_hr=require_hr)
 
 
 # ---------------------------------------------------------------- CSV
@@ -302,7 +306,7 @@ def _abs_time(text: str, where: str) -> float:
     raise InputError(f"{where}: cannot read time {text!r}; expected seconds or a date-time")
 
 
-def _read_csv(path: Path) -> HRRecording:
+def _read_csv(path: Path, require_hr: bool = True) -> HRRecording:
     from winded.textfile import read_text_file
 
     rows = list(csv.reader(read_text_file(path, what="a heart-rate CSV").splitlines()))
@@ -311,7 +315,7 @@ def _read_csv(path: Path) -> HRRecording:
     header = rows[0]
     i_hr = _pick(header, _HR)
     i_rel, i_abs = _pick(header, _TIME_REL), _pick(header, _TIME_ABS)
-    if i_hr is None:
+    if i_hr is None and require_hr:
         raise InputError(f"{path}:1: no heart-rate column; expected one of {', '.join(_HR)}")
     if i_rel is None and i_abs is None:
         raise InputError(f"{path}:1: no time column; expected one of {', '.join(_TIME_REL + _TIME_ABS)}")
@@ -342,5 +346,5 @@ def _read_csv(path: Path) -> HRRecording:
         hr.append(num(i_hr, "heart rate, bpm"))
         for k, i in cols.items():
             data[k].append(num(i, k))
-    return _finish(path, times, hr, data["p"], data["v"], altitude=data["a"], distance=data["d"],
+    return _finish(path, times, hr, data["p"], data["v"], altitude=data["a"], distance=data["d"], require_hr=require_hr,
                    cadence=data["c"], temperature=data["T"], sport="cycling" if np.isfinite(data["p"]).any() else "")
