@@ -45,18 +45,21 @@ def test_same_seed_same_face_different_seeds_differ():
 def test_puffs_and_gulps_come_more_often_with_fatigue_and_respiration():
     ch, mech, phys = run_state()
     t = mech.time_s
-    early, late = (t < 60), (t > 180) & (t < 300)
+    # breathing rises within the first half-minute of running (VO2's fast phase, Hey's pattern:
+    # winded.physiology.metabolic), so the low-fatigue, low-respiration window is the first 30 s
+    early_s = 30.0
+    early, late = (t < early_s), (t > 180) & (t < 300)
     counts = {"breath_puff": [0, 0], "gulp": [0, 0]}
     for seed in range(12):
         ex = express(mech, phys, ch, seed=seed)
         for name, times in ex.event_times.items():
             times = np.asarray(times)
-            counts[name][0] += np.sum(times < 60)
+            counts[name][0] += np.sum(times < early_s)
             counts[name][1] += np.sum((times > 180) & (times < 300))
         f, r = ex.terms["fatigue"], ex.terms["respiration"]
     assert f[late].mean() > f[early].mean() + 0.3 and r[late].mean() > r[early].mean() + 0.3
     for name, (n_early, n_late) in counts.items():
-        rate_early, rate_late = n_early / (12 * 60.0), n_late / (12 * 120.0)
+        rate_early, rate_late = n_early / (12 * early_s), n_late / (12 * 120.0)
         assert rate_late > 2.0 * rate_early, (name, rate_early, rate_late)
     # near exhaustion: roughly one puff every 10 s and a gulp every 15-20 s (EventParams docs)
     assert 3.0 < counts["breath_puff"][1] / 12 / 2 < 9.0
