@@ -34,7 +34,7 @@ extern "C" {
 #endif
 
 #define WINDED_VERSION_MAJOR 1
-#define WINDED_VERSION_MINOR 0
+#define WINDED_VERSION_MINOR 1
 #define WINDED_N_BONES 55      /* Unity HumanBodyBones (winded's canonical bones) */
 #define WINDED_N_COMPONENTS 4  /* mouth_stretch, mouth_open, eye_squint, brows */
 #define WINDED_N_ARKIT 52      /* ARKit blend shapes in Apple's order */
@@ -101,7 +101,11 @@ typedef struct winded_face_model winded_face_model;
 typedef struct winded_mapping winded_mapping;
 
 WINDED_API const char *winded_version(void);
-/* Bones: id 0..54 in Unity HumanBodyBones order, parents first (Hips = 0).  Name lookup is
+/* sizeof the mechanics' real type: 8 (double, the reference's), 4 in a WINDED_FLOAT32 build
+ * (docs/runtime.md "float32 build" states its bound). */
+WINDED_API int winded_real_bytes(void);
+/* Bones: id 0..54, Unity's HumanBodyBones names in an order where parents come first (Hips = 0);
+ * not the enum's values (engines/unity: WindedBones.ToUnity maps them).  Name lookup is
  * case-insensitive ("LeftUpperArm" or "leftUpperArm"); -1 if unknown. */
 WINDED_API const char *winded_bone_name(int id);
 WINDED_API int winded_bone_id(const char *name);
@@ -160,7 +164,10 @@ WINDED_API int winded_crowd_create(int n, const winded_options *opts, int n_bone
                                    const double *rest_m, int mode, winded_crowd **out, char *err, size_t err_len);
 WINDED_API void winded_crowd_destroy(winded_crowd *crowd);
 WINDED_API const char *winded_crowd_error(const winded_crowd *crowd);
-/* pos (n x n_bones x 3), rot (n x n_bones x 4 or NULL) world poses; out: n frames. */
+/* pos (n x n_bones x 3), rot (n x n_bones x 4 or NULL) world poses; out: n frames.  The members'
+ * mechanics run 8 at a time in SIMD lanes; each member's results are those of its own character.
+ * A bad member's frame returns its error (winded_crowd_error); the blocks of 8 members before its
+ * own were stepped, its own and the later ones not. */
 WINDED_API int winded_crowd_push_world(winded_crowd *crowd, const double *pos, const double *rot, double t_s,
                                        winded_frame *out);
 WINDED_API winded_character *winded_crowd_member(winded_crowd *crowd, int i);
