@@ -24,7 +24,7 @@ def register(app: typer.Typer) -> None:
         recording: Annotated[Path, typer.Argument(help="FIT, TCX or CSV recording with heart rate and power or speed.")],
         output: Annotated[Path, typer.Option("-o", "--output", help="Character file to write (.toml or .json).")] = Path("character.toml"),
         sport: Annotated[Optional[str], typer.Option("--sport", help="cycling, rowing or running (default: from the file).")] = None,
-        character: o.CharacterFile = None,
+        character: o.CHARACTER_OPTIONS["character"] = None,
         age: o.Age = None, sex: o.Sex = None, height: o.Height = None, mass: o.Mass = None,
         training_level: o.TrainingLevel = None,
         quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No summary.")] = False,
