@@ -42,3 +42,13 @@ def bpy_python() -> str:
     assert py is not None, (f"no Blender Python at {' or '.join(map(str, bpy_candidates()))}: run ./install.sh --test "
                             "(it installs bpy from PyPI) or set WINDED_BPY_PYTHON")
     return str(py)
+
+
+def run_cli(args, capsys):
+    """winded's CLI in this process: (exit code, stdout, stderr)."""
+    from winded.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(args)
+    out = capsys.readouterr()
+    return e.value.code, out.out, out.err

@@ -119,20 +119,10 @@ class UdpReceiver:
 
 
 def udp_drops(port: int) -> int:
-    """Datagrams the kernel dropped (receive buffer full) for the UDP sockets bound to local
-    `port` now, from /proc/net/udp{,6}: a receiver that a busy machine did not read in time."""
-    total = 0
-    for path in ("/proc/net/udp", "/proc/net/udp6"):
-        try:
-            with open(path) as fh:
-                next(fh)
-                for line in fh:
-                    cols = line.split()
-                    if len(cols) > 12 and int(cols[1].rsplit(":", 1)[1], 16) == port:
-                        total += int(cols[12])
-        except (OSError, StopIteration, ValueError):
-            continue
-    return total
+    """Datagrams the kernel dropped (receive buffer full) at the UDP sockets bound to local
+    `port` now: a receiver that a busy machine did not read in time (winded.live.server)."""
+    from winded.live.server import port_drops
+    return port_drops(port)
 
 
 def in_order_subset(got: list, sent: list) -> bool:

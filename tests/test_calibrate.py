@@ -6,9 +6,8 @@ import csv
 import numpy as np
 import pytest
 
-from conftest import HEART
+from conftest import HEART, run_cli
 from winded.character import load_character
-from winded.cli import main
 from winded.export.curves import read_csv
 from winded.physiology import load_hr_recording
 from winded.physiology.person import Person
@@ -17,16 +16,9 @@ TRAINER = HEART / "fit" / "sample-activity-indoor-trainer.fit"
 EDGE = HEART / "fit" / "garmin-edge-500-activity-records.csv"
 
 
-def run(args, capsys):
-    with pytest.raises(SystemExit) as e:
-        main(args)
-    out = capsys.readouterr()
-    return e.value.code, out.out, out.err
-
-
 def test_calibrate_writes_a_character_the_other_commands_read(tmp_path, capsys):
     me = tmp_path / "me.toml"
-    code, out, _ = run(["calibrate", str(TRAINER), "--age", "35", "--sex", "male", "--mass", "75", "-o", str(me)], capsys)
+    code, out, _ = run_cli(["calibrate", str(TRAINER), "--age", "35", "--sex", "male", "--mass", "75", "-o", str(me)], capsys)
     assert code == 0, out
     p = load_character(me).person
     chart = Person(age_years=35, sex="male", mass_kg=75)
@@ -38,7 +30,7 @@ def test_calibrate_writes_a_character_the_other_commands_read(tmp_path, capsys):
     assert abs(p.vo2max() - chart.vo2max()) > 3
     assert "VO2max" in out and "chart" in out
     csv_out = tmp_path / "w.csv"
-    code, out, _ = run(["physiology", "--work-recording", str(TRAINER), "--character", str(me), "-o", str(csv_out)], capsys)
+    code, out, _ = run_cli(["physiology", "--work-recording", str(TRAINER), "--character", str(me), "-o", str(csv_out)], capsys)
     assert code == 0, out
     table = read_csv(csv_out)
     assert table.meta["person"]["vo2max_ml_kg_min"] == pytest.approx(p.vo2max())
@@ -56,7 +48,7 @@ def test_work_recording_without_heart_rate_is_all_modelled(tmp_path, capsys):
     no_hr = tmp_path / "ride.csv"
     no_hr.write_text("\n".join(",".join(c for i, c in enumerate(r) if i != drop) for r in rows) + "\n")
     out_csv = tmp_path / "ride_phys.csv"
-    code, out, _ = run(["physiology", "--work-recording", str(no_hr), "--mass", "75", "-o", str(out_csv)], capsys)
+    code, out, _ = run_cli(["physiology", "--work-recording", str(no_hr), "--mass", "75", "-o", str(out_csv)], capsys)
     assert code == 0, out
     table = read_csv(out_csv)
     assert "hr_measured" not in table.columns and table.meta["heart_source"] == "model"
@@ -66,7 +58,7 @@ def test_work_recording_without_heart_rate_is_all_modelled(tmp_path, capsys):
 
 
 def test_work_recording_with_a_clip_is_refused(tmp_path, capsys):
-    code, _, err = run(["physiology", "--demo", "--work-recording", str(TRAINER), "-o", str(tmp_path / "x.csv")], capsys)
+    code, _, err = run_cli(["physiology", "--demo", "--work-recording", str(TRAINER), "-o", str(tmp_path / "x.csv")], capsys)
     assert code == 2 and "--work-recording" in err and "Traceback" not in err
-    code, _, err = run(["calibrate", str(TRAINER), "-o", str(tmp_path / "x.txt")], capsys)
+    code, _, err = run_cli(["calibrate", str(TRAINER), "-o", str(tmp_path / "x.txt")], capsys)
     assert code == 2 and ".toml" in err

@@ -2,23 +2,15 @@
 import numpy as np
 import pytest
 
-from conftest import HEART, MOCAP
-from winded.cli import main
+from conftest import HEART, MOCAP, run_cli
 from winded.export.curves import read_csv
 
 RUN = MOCAP / "cmu_iclone" / "002_03.bvh"
 
 
-def run(args, capsys):
-    with pytest.raises(SystemExit) as e:
-        main(args)
-    out = capsys.readouterr()
-    return e.value.code, out.out, out.err
-
-
 def test_physiology_csv_plot_and_summary(tmp_path, capsys):
     out, png = tmp_path / "run.csv", tmp_path / "run.png"
-    code, stdout, _ = run(["physiology", str(RUN), "--age", "30", "--sex", "male", "--mass", "70",
+    code, stdout, _ = run_cli(["physiology", str(RUN), "--age", "30", "--sex", "male", "--mass", "70",
                            "--training-level", "4", "--loop", "40", "-o", str(out), "--plot", str(png)], capsys)
     assert code == 0
     table = read_csv(out)
@@ -37,7 +29,7 @@ def test_physiology_csv_plot_and_summary(tmp_path, capsys):
 
 def test_physiology_with_a_recording_and_paper_model(tmp_path, capsys):
     out = tmp_path / "rec.csv"
-    code, stdout, _ = run(["physiology", str(RUN), "--loop", "20", "--heart-model", "paper",
+    code, stdout, _ = run_cli(["physiology", str(RUN), "--loop", "20", "--heart-model", "paper",
                            "--hr-recording", str(HEART / "fit" / "sample-activity-indoor-trainer.fit"),
                            "--hr-offset", "600", "-o", str(out)], capsys)
     assert code == 0
@@ -53,7 +45,7 @@ def test_physiology_with_a_recording_and_paper_model(tmp_path, capsys):
     (["--nhr-key", "abc"], "--nhr-key must look like"),
 ])
 def test_bad_options_exit_2_with_one_line(tmp_path, capsys, args, message):
-    code, _, err = run(["physiology", str(RUN), "-o", str(tmp_path / "x.csv"), *args], capsys)
+    code, _, err = run_cli(["physiology", str(RUN), "-o", str(tmp_path / "x.csv"), *args], capsys)
     assert code == 2
     assert message in err and err.count("\n") == 1
     assert not (tmp_path / "x.csv").exists()
@@ -62,5 +54,5 @@ def test_bad_options_exit_2_with_one_line(tmp_path, capsys, args, message):
 def test_bad_recording_file(tmp_path, capsys):
     bad = tmp_path / "bad.csv"
     bad.write_text("time_s,watts\n0,100\n")
-    code, _, err = run(["physiology", str(RUN), "--hr-recording", str(bad), "-o", str(tmp_path / "x.csv")], capsys)
+    code, _, err = run_cli(["physiology", str(RUN), "--hr-recording", str(bad), "-o", str(tmp_path / "x.csv")], capsys)
     assert code == 2 and "bad.csv:1: no heart-rate column" in err

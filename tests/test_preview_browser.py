@@ -188,4 +188,12 @@ def test_body_view_breathes_with_the_session(page):
     # legs and hips do not breathe
     for j in ("Hips", "LeftUpLeg", "RightFoot"):
         np.testing.assert_allclose(on[I(j)], off[I(j)], atol=1e-6)
+    # the page's breathing is the Python reference's (winded.breath.breathe_pose), joint by joint,
+    # at the angles of the session's curves at that time
+    from winded.breath import breathe_pose
+    angles = page.evaluate(f"window.winded.breathAt({t[k]})")
+    assert angles["chest"] == pytest.approx(float(np.interp(t[k], t, chest)), abs=1e-5)
+    assert angles["clav"] == pytest.approx(float(np.interp(t[k], t, clav)), abs=1e-5)
+    ref = breathe_pose(off, clip["parents"], clip["breath_joints"], angles["chest"], angles["clav"])
+    np.testing.assert_allclose(on, ref, atol=2e-5)
     assert page.console_errors == []

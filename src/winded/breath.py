@@ -111,11 +111,16 @@ def breath_cues(table) -> list[Cue]:
     phase = breath_phase(t, rr, _col(table, "breath_cycle", 0.0))
     cues = breath_cycles(t, phase, nhr, ve / np.maximum(rr, 1e-6))
     times = (table.meta or {}).get("event_times_s", {})
+    if not t.size or not any(times.get(kind) for kind in EVENT_LENGTH_S):
+        return sorted(cues, key=lambda c: (c.start_s, c.kind))
+    from winded.dsp import median  # np.median would import numpy.ma on the animate path
+
+    dt = max(median(np.diff(t)), 1e-6) if t.size > 1 else 1.0
     for kind, length in EVENT_LENGTH_S.items():
         pulse = _col(table, f"event_{kind}", 0.0)
         for s in times.get(kind, []):
             j = int(np.clip(np.searchsorted(t, s), 0, t.size - 1))
-            peak = float(pulse[j:j + max(1, int(length / max(np.median(np.diff(t)), 1e-6)))].max()) if t.size else 0.0
+            peak = float(pulse[j:j + max(1, int(length / dt))].max())
             cues.append(Cue(kind, float(s), length, float(np.clip(peak, 0.0, 1.0)) or 1.0))
     return sorted(cues, key=lambda c: (c.start_s, c.kind))
 
@@ -257,6 +262,47 @@ def breath_joints(hmap) -> dict:
     return {"chest": [idx[b] for b in ("chest", "upperChest") if b in idx] or [idx["spine"]],
             "clavicles": [idx.get("leftShoulder", -1), idx.get("rightShoulder", -1)],
             "thighs": [idx["leftUpperLeg"], idx["rightUpperLeg"]]}
+
+
+def _rotation_matrix(axis, deg: float) -> np.ndarray:
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    c, s_ = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + s_ * k + (1 - c) * (k @ k)
+
+
+def breathe_pose(positions_m, parents, joints: dict, chest_deg: float, clavicle_deg: float) -> np.ndarray:
+    """Breathing on a pose of world joint positions (J, 3), Y up: the reference of the preview's
+    body view (web/src/main.js, applyBreath; tests/test_preview_browser.py holds the two equal).
+    `joints` as `breath_joints` gives them.  Each chest bone turns its descendants about its own
+    joint by chest_deg / n about -left (left = between the thighs, square to up), then each
+    clavicle its descendants by clavicle_deg about +forward (left side) or -forward (right)."""
+    P = np.array(positions_m, dtype=float)
+    parents = np.asarray(parents)
+
+    def kids(j):
+        inside = np.zeros(parents.size, bool)
+        inside[j] = True
+        for k in range(j + 1, parents.size):
+            inside[k] = parents[k] >= 0 and inside[parents[k]]
+        inside[j] = False
+        return inside
+
+    l, r = joints["thighs"]
+    left = P[l] - P[r]
+    left[1] = 0.0
+    if left @ left < 1e-8:
+        return P
+    left /= np.linalg.norm(left)
+    forward = np.cross(left, [0.0, 1.0, 0.0])
+    for j in joints["chest"]:
+        m = kids(j)
+        P[m] = P[j] + (P[m] - P[j]) @ _rotation_matrix(-left, chest_deg / len(joints["chest"])).T
+    for j, sign in zip(joints["clavicles"], (1.0, -1.0)):
+        if j >= 0:
+            m = kids(j)
+            P[m] = P[j] + (P[m] - P[j]) @ _rotation_matrix(sign * forward, clavicle_deg).T
+    return P
 
 
 def breath_bones(skeleton, curves: dict, time_s, *, fps: float = 30.0) -> BreathBones | None:

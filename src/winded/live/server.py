@@ -166,24 +166,35 @@ def read_rss_bytes() -> int:
         return 0
 
 
-def kernel_drops(sock: socket.socket) -> int:
-    """Datagrams the kernel dropped for this socket (receive buffer full), from
-    /proc/net/udp{,6} by socket inode; 0 where unavailable."""
-    try:
-        inode = str(os.fstat(sock.fileno()).st_ino)
-    except OSError:
-        return 0
+def _udp_drops(matches) -> int:
+    """Sum of the kernel's drop counts (receive buffer full) over the rows of /proc/net/udp{,6}
+    for which matches(columns) holds; 0 where unavailable."""
+    total = 0
     for path in ("/proc/net/udp", "/proc/net/udp6"):
         try:
             with open(path) as fh:
                 next(fh)
                 for line in fh:
                     cols = line.split()
-                    if len(cols) > 12 and cols[9] == inode:
-                        return int(cols[12])
+                    if len(cols) > 12 and matches(cols):
+                        total += int(cols[12])
         except (OSError, StopIteration, ValueError):
             continue
-    return 0
+    return total
+
+
+def kernel_drops(sock: socket.socket) -> int:
+    """Datagrams the kernel dropped for this socket (receive buffer full), by socket inode."""
+    try:
+        inode = str(os.fstat(sock.fileno()).st_ino)
+    except OSError:
+        return 0
+    return _udp_drops(lambda cols: cols[9] == inode)
+
+
+def port_drops(port: int) -> int:
+    """Datagrams the kernel dropped for the UDP sockets bound to local `port` now."""
+    return _udp_drops(lambda cols: int(cols[1].rsplit(":", 1)[1], 16) == port)
 
 
 class LiveServer:
