@@ -310,7 +310,7 @@ int wd_body_build(wd_body *b, int n, const int *bones, const int *parents, const
     return WINDED_OK;
 }
 
-static void quat_rotate(const double *q, const double *v, double *o)
+static inline void quat_rotate(const double *q, const double *v, double *o)
 {
     double x = q[0], y = q[1], z = q[2], w = q[3];
     double tx = 2.0 * (y * v[2] - z * v[1]), ty = 2.0 * (z * v[0] - x * v[2]), tz = 2.0 * (x * v[1] - y * v[0]);
@@ -393,6 +393,8 @@ void wd_lanes_init(wd_lanes *ln, int L, double *buf)
     ln->cw = d, d += L * WD_MAX_SEG * WD_MAX_K;
     ln->offset = d, d += L * WD_MAX_SEG * 3;
     ln->frame_q = d, d += L * WD_MAX_SEG * 4;
+    ln->mass_w = d, d += L * WD_MAX_SEG;
+    ln->last_v = d, d += L * WD_MAX_SEG * 3;
     wd_real *r = (wd_real *)d;
     ln->mass = r, r += L * WD_MAX_SEG;
     ln->inertia = r, r += L * WD_MAX_SEG * 3;
@@ -423,7 +425,7 @@ void wd_mech_member_init(wd_mech_member *m, const wd_lanes *ln, int l, const wd_
     double total = 0.0;
     for (int s = 0; s < b->n_seg; s++) total += b->mass[s];
     for (int s = 0; s < b->n_seg; s++) {
-        m->mass_w[s] = b->mass[s] / total;
+        ln->mass_w[s * L + l] = b->mass[s] / total;
         m->n_seg_used += b->mass[s] > 0;
         for (int k = 0; k < WD_MAX_K; k++) ln->cw[(s * WD_MAX_K + k) * L + l] = k < b->nk[s] ? b->cw[s][k] : 0.0;
         for (int c = 0; c < 3; c++) ln->offset[(s * 3 + c) * L + l] = b->offset[s][c];
@@ -435,31 +437,48 @@ void wd_mech_member_init(wd_mech_member *m, const wd_lanes *ln, int l, const wd_
     wd_mech_member_reset(m);
 }
 
-/* segment CoMs and orientations of lane l (body.segment_state), into the lane's x (pack) */
-WD_INLINE void lane_state(const wd_mech_params *p, wd_lanes *ln, int L, int l, const wd_mech_member *m,
-                          const double *pos, const double *rot)
+/* segment CoMs and orientations of every lane (body.segment_state), into the lanes' x (pack).
+ * gp, gr: the lanes' joint positions and rotations, value c of joint j of lane l at
+ * [(3 j + c) L + l] and [(4 j + c) L + l] (a character alone: its arrays as they are); hl[l]:
+ * the lane has a previous frame (its quaternions take that frame's hemisphere). */
+WD_INLINE void lanes_state(const wd_mech_params *p, wd_lanes *ln, const int L, const double *restrict gp,
+                           const double *restrict gr, const double *restrict hl)
 {
     const wd_body *b = p->body;
-    int S = p->S;
+    const int S = p->S;
     for (int s = 0; s < S; s++) {
-        const double *ra = rot + 4 * b->attach[s];
-        double com[3], off[3], fq[4], r[3], q[4];
-        for (int c = 0; c < 3; c++) {
-            double acc = 0.0;
-            for (int k = 0; k < b->nk[s]; k++) acc += pos[3 * b->cidx[s][k] + c] * ln->cw[(s * WD_MAX_K + k) * L + l];
-            com[c] = acc;
-            off[c] = ln->offset[(s * 3 + c) * L + l];
+        const double *restrict ra = gr + 4 * b->attach[s] * L, *restrict cw = ln->cw + s * WD_MAX_K * L,
+                     *restrict off = ln->offset + 3 * s * L, *restrict fq = ln->frame_q + 4 * s * L;
+        const wd_real *restrict pq = ln->last_x + (3 * S + 4 * s) * L;
+        wd_real *restrict xc = ln->x + 3 * s * L, *restrict xq = ln->x + (3 * S + 4 * s) * L;
+        double com[3][WD_LANES];
+        for (int c = 0; c < 3; c++)
+            for (int l = 0; l < L; l++) com[c][l] = 0.0;
+        for (int k = 0; k < b->nk[s]; k++)
+            for (int c = 0; c < 3; c++) {
+                const double *restrict g = gp + (3 * b->cidx[s][k] + c) * L, *restrict w = cw + k * L;
+                for (int l = 0; l < L; l++) com[c][l] += g[l] * w[l];
+            }
+        for (int l = 0; l < L; l++) {
+            /* r = quat_rotate(ra, off), q = wd_quat_mul(ra, fq) */
+            double x = ra[l], y = ra[L + l], z = ra[2 * L + l], w = ra[3 * L + l];
+            double v0 = off[l], v1 = off[L + l], v2 = off[2 * L + l];
+            double tx = 2.0 * (y * v2 - z * v1), ty = 2.0 * (z * v0 - x * v2), tz = 2.0 * (x * v1 - y * v0);
+            double r0 = v0 + w * tx + (y * tz - z * ty);
+            double r1 = v1 + w * ty + (z * tx - x * tz);
+            double r2 = v2 + w * tz + (x * ty - y * tx);
+            double bx = fq[l], by = fq[L + l], bz = fq[2 * L + l], bw = fq[3 * L + l];
+            double q0 = w * bx + x * bw + y * bz - z * by;
+            double q1 = w * by - x * bz + y * bw + z * bx;
+            double q2 = w * bz + x * by - y * bx + z * bw;
+            double q3 = w * bw - x * bx - y * by - z * bz;
+            /* the hemisphere of the previous frame's quaternion */
+            double d = q0 * pq[l] + q1 * pq[L + l] + q2 * pq[2 * L + l] + q3 * pq[3 * L + l];
+            double sg = hl[l] != 0 && d < 0 ? -1.0 : 1.0;
+            xc[l] = (wd_real)(com[0][l] + r0), xc[L + l] = (wd_real)(com[1][l] + r1), xc[2 * L + l] = (wd_real)(com[2][l] + r2);
+            xq[l] = (wd_real)(sg * q0), xq[L + l] = (wd_real)(sg * q1), xq[2 * L + l] = (wd_real)(sg * q2),
+            xq[3 * L + l] = (wd_real)(sg * q3);
         }
-        for (int c = 0; c < 4; c++) fq[c] = ln->frame_q[(s * 4 + c) * L + l];
-        quat_rotate(ra, off, r);
-        wd_quat_mul(ra, fq, q);
-        if (m->have_last) { /* the hemisphere of the previous frame's quaternion */
-            const wd_real *pq = ln->last_x + (3 * S + 4 * s) * L + l;
-            double d = q[0] * pq[0] + q[1] * pq[L] + q[2] * pq[2 * L] + q[3] * pq[3 * L];
-            if (d < 0) for (int c = 0; c < 4; c++) q[c] = -q[c];
-        }
-        for (int c = 0; c < 3; c++) ln->x[(3 * s + c) * L + l] = (wd_real)(com[c] + r[c]);
-        for (int c = 0; c < 4; c++) ln->x[(3 * S + 4 * s + c) * L + l] = (wd_real)q[c];
     }
 }
 
@@ -477,89 +496,123 @@ WD_INLINE void lane_restart(int nx, int L, int l, wd_lanes *ln, wd_mech_member *
     lane_copy(nx, L, l, ln->last_x, ln->x);
 }
 
-/* one biquad step of every channel of every lane (sosfilt, transposed form II); lanes that do
- * not tick are restored by lanes_tick, so the loop has no masks and runs in SIMD registers */
-WD_INLINE void lanes_filter(const wd_mech_params *p, wd_lanes *ln, const int L, const wd_real *xs, wd_real *y)
+/* one biquad step of every channel of every lane (sosfilt, transposed form II).  masked: lanes
+ * with act[l] == 0 keep their state (a select per value, so the loop stays in SIMD registers);
+ * unmasked, every lane steps (lanes without a member hold nothing that is read) */
+WD_INLINE void lanes_filter(const wd_mech_params *p, wd_lanes *ln, const int L, const int masked,
+                            const wd_real *restrict xs, const wd_real *restrict act, wd_real *restrict y)
 {
     const wd_real b0 = (wd_real)p->b0, b1 = (wd_real)p->b1, b2 = (wd_real)p->b2, a1 = (wd_real)p->a1,
                   a2 = (wd_real)p->a2;
-    wd_real *restrict zi0 = ln->zi0, *restrict zi1 = ln->zi1, *restrict yo = y;
-    const wd_real *restrict xi = xs;
-    const int n = p->nx * L;
-    for (int j = 0; j < n; j++) {
-        wd_real xn = xi[j], yn = b0 * xn + zi0[j];
-        zi0[j] = b1 * xn - a1 * yn + zi1[j];
-        zi1[j] = b2 * xn - a2 * yn;
-        yo[j] = yn;
+    wd_real *restrict zi0 = ln->zi0, *restrict zi1 = ln->zi1;
+    const int nx = p->nx;
+    if (!masked) {
+        for (int j = 0; j < nx * L; j++) {
+            wd_real xn = xs[j], yn = b0 * xn + zi0[j];
+            zi0[j] = b1 * xn - a1 * yn + zi1[j];
+            zi1[j] = b2 * xn - a2 * yn;
+            y[j] = yn;
+        }
+        return;
     }
+    for (int i = 0; i < nx; i++)
+        for (int l = 0; l < L; l++) {
+            const int j = i * L + l;
+            wd_real xn = xs[j], z0 = zi0[j], z1 = zi1[j], yn = b0 * xn + z0;
+            wd_real n0 = b1 * xn - a1 * yn + z1, n1 = b2 * xn - a2 * yn;
+            zi0[j] = act[l] != 0 ? n0 : z0;
+            zi1[j] = act[l] != 0 ? n1 : z1;
+            y[j] = yn;
+        }
 }
 
-/* the filtered sample y of every lane: normalised quaternions, velocities, angular velocities,
- * energies and the power against the previous sample, summed into total[l] and
- * reg[region * L + l] (meaningful where the lane has a previous sample and previous energies:
- * member_after_tick decides); the sample and its energies become the previous ones */
-WD_INLINE void lanes_energy(const wd_mech_params *p, wd_lanes *ln, const int L, const wd_real *y, const wd_real *act,
-                            wd_real *total, wd_real *reg)
+/* one segment of the filtered sample of every lane: its normalised quaternion, velocity,
+ * angular velocity, energies and power against the previous sample, added to total[l] and
+ * rg[l] (meaningful where the lane has a previous sample and previous energies:
+ * member_after_tick decides); the sample and its energies become the previous ones (masked:
+ * only in lanes with act[l]).  Separate restrict pointers: the loops vectorize over the lanes. */
+WD_INLINE void seg_energy(const int L, const int masked, const wd_real dt, const wd_real *restrict yc,
+                          const wd_real *restrict yq, wd_real *restrict pc, wd_real *restrict pq,
+                          wd_real *restrict pe, const wd_real *restrict ms, const wd_real *restrict in,
+                          const wd_real *restrict act, wd_real *restrict total, wd_real *restrict rg)
 {
-    const wd_body *b = p->body;
-    const int S = p->S;
-    const wd_real dt = (wd_real)p->dt, g = (wd_real)G_M_S2, half = (wd_real)0.5, zmax = (wd_real)ANGLE_SERIES_MAX;
-    wd_real rq[4][WD_LANES], sc[WD_LANES], zt[WD_LANES], nq4[4][WD_LANES];
-    for (int l = 0; l < L; l++) total[l] = 0;
-    for (int l = 0; l < 4 * L; l++) reg[l] = 0;
-    for (int s = 0; s < S; s++) {
-        const wd_real *yq = y + (3 * S + 4 * s) * L, *yc = y + 3 * s * L;
-        wd_real *pc = ln->prev_c + 3 * s * L, *pq = ln->prev_q + 4 * s * L, *pe = ln->e_prev + 3 * s * L;
-        for (int l = 0; l < L; l++) {
-            wd_real q0 = yq[l], q1 = yq[L + l], q2 = yq[2 * L + l], q3 = yq[3 * L + l];
-            wd_real nq = WD_SQRT(((q0 * q0 + q1 * q1) + q2 * q2) + q3 * q3);
-            q0 = q0 / nq, q1 = q1 / nq, q2 = q2 / nq, q3 = q3 / nq;
-            /* r = conj(q_prev) q (wd_quat_mul's order) */
-            wd_real ax = -pq[l], ay = -pq[L + l], az = -pq[2 * L + l], aw = pq[3 * L + l];
-            wd_real r0 = aw * q0 + ax * q3 + ay * q2 - az * q1;
-            wd_real r1 = aw * q1 - ax * q2 + ay * q3 + az * q0;
-            wd_real r2 = aw * q2 + ax * q1 - ay * q0 + az * q3;
-            wd_real r3 = aw * q3 - ax * q0 - ay * q1 - az * q2;
-            wd_real sg = r3 < 0 ? (wd_real)-1 : (wd_real)1;
-            r0 *= sg, r1 *= sg, r2 *= sg, r3 *= sg;
-            wd_real sn = WD_SQRT((r0 * r0 + r1 * r1) + r2 * r2);
-            wd_real z = sn / r3, w = z * z; /* tan(angle / 2) */
-            /* atan(z) / z = 1 - z^2/3 + z^4/5 - ... */
-            wd_real at = (wd_real)1
-                         + w * ((wd_real)(-1.0 / 3) + w * ((wd_real)(1.0 / 5) + w * ((wd_real)(-1.0 / 7)
-                         + w * ((wd_real)(1.0 / 9) + w * ((wd_real)(-1.0 / 11) + w * (wd_real)(1.0 / 13))))));
-            sc[l] = (wd_real)2 / r3 * at;
-            zt[l] = z;
-            rq[0][l] = r0, rq[1][l] = r1, rq[2][l] = r2, rq[3][l] = r3;
-            /* the new sample becomes the previous one (lanes that ticked) */
-            nq4[0][l] = q0, nq4[1][l] = q1, nq4[2][l] = q2, nq4[3][l] = q3;
-        }
-        for (int c = 0; c < 4; c++)
-            for (int l = 0; l < L; l++) pq[c * L + l] = nq4[c][l];
+    const wd_real g = (wd_real)G_M_S2, half = (wd_real)0.5, zmax = (wd_real)ANGLE_SERIES_MAX;
+    wd_real rq[4][WD_LANES], sc[WD_LANES], big[WD_LANES];
+    for (int l = 0; l < L; l++) {
+        wd_real q0 = yq[l], q1 = yq[L + l], q2 = yq[2 * L + l], q3 = yq[3 * L + l];
+        wd_real nq = WD_SQRT(((q0 * q0 + q1 * q1) + q2 * q2) + q3 * q3);
+        q0 = q0 / nq, q1 = q1 / nq, q2 = q2 / nq, q3 = q3 / nq;
+        /* r = conj(q_prev) q (wd_quat_mul's order) */
+        wd_real p0 = pq[l], p1 = pq[L + l], p2 = pq[2 * L + l], p3 = pq[3 * L + l];
+        wd_real ax = -p0, ay = -p1, az = -p2, aw = p3;
+        wd_real r0 = aw * q0 + ax * q3 + ay * q2 - az * q1;
+        wd_real r1 = aw * q1 - ax * q2 + ay * q3 + az * q0;
+        wd_real r2 = aw * q2 + ax * q1 - ay * q0 + az * q3;
+        wd_real r3 = aw * q3 - ax * q0 - ay * q1 - az * q2;
+        wd_real sg = r3 < 0 ? (wd_real)-1 : (wd_real)1;
+        r0 *= sg, r1 *= sg, r2 *= sg, r3 *= sg;
+        wd_real sn = WD_SQRT((r0 * r0 + r1 * r1) + r2 * r2);
+        wd_real z = sn / r3, w = z * z; /* tan(angle / 2) */
+        /* atan(z) / z = 1 - z^2/3 + z^4/5 - ... */
+        wd_real at = (wd_real)1
+                     + w * ((wd_real)(-1.0 / 3) + w * ((wd_real)(1.0 / 5) + w * ((wd_real)(-1.0 / 7)
+                     + w * ((wd_real)(1.0 / 9) + w * ((wd_real)(-1.0 / 11) + w * (wd_real)(1.0 / 13))))));
+        sc[l] = (wd_real)2 / r3 * at;
+        big[l] = r3 > 0 && z < zmax ? (wd_real)0 : (wd_real)1; /* NaN: big */
+        rq[0][l] = r0, rq[1][l] = r1, rq[2][l] = r2, rq[3][l] = r3;
+        /* the new sample becomes the previous one */
+        if (masked) {
+            const int a = act[l] != 0;
+            pq[l] = a ? q0 : p0, pq[L + l] = a ? q1 : p1, pq[2 * L + l] = a ? q2 : p2, pq[3 * L + l] = a ? q3 : p3;
+        } else
+            pq[l] = q0, pq[L + l] = q1, pq[2 * L + l] = q2, pq[3 * L + l] = q3;
+    }
+    int any_big = 0;
+    for (int l = 0; l < L; l++) any_big |= big[l] != 0;
+    if (any_big)
         for (int l = 0; l < L; l++) { /* large rotations within one tick: the reference's formula */
-            wd_real r3 = rq[3][l];
-            if (act[l] == 0 || (r3 > 0 && zt[l] < zmax)) continue;
-            wd_real sn = WD_SQRT((rq[0][l] * rq[0][l] + rq[1][l] * rq[1][l]) + rq[2][l] * rq[2][l]);
+            if (act[l] == 0 || big[l] == 0) continue;
+            wd_real r3 = rq[3][l], sn = WD_SQRT((rq[0][l] * rq[0][l] + rq[1][l] * rq[1][l]) + rq[2][l] * rq[2][l]);
             double angle = 2.0 * atan2((double)sn, (double)r3);
             sc[l] = (wd_real)(sn > 1e-12 ? angle / fmax(sn, 1e-300) : 2.0 / fmax(r3, 1e-12));
         }
-        const wd_real *ms = ln->mass + s * L, *in = ln->inertia + 3 * s * L;
-        wd_real *rg = reg + b->region[s] * L;
-        for (int l = 0; l < L; l++) {
-            wd_real cx = yc[l], cy = yc[L + l], cz = yc[2 * L + l];
-            wd_real vx = (cx - pc[l]) / dt, vy = (cy - pc[L + l]) / dt, vz = (cz - pc[2 * L + l]) / dt;
-            wd_real ox = rq[0][l] * sc[l] / dt, oy = rq[1][l] * sc[l] / dt, oz = rq[2][l] * sc[l] / dt;
-            wd_real mass = ms[l];
-            wd_real e0 = mass * g * cy;
-            wd_real e1 = half * mass * ((vx * vx + vy * vy) + vz * vz);
-            wd_real e2 = half * ((ox * ox * in[l] + oy * oy * in[L + l]) + oz * oz * in[2 * L + l]);
-            wd_real ps = WD_FABS((e0 - pe[l]) / dt) + WD_FABS((e1 - pe[L + l]) / dt) + WD_FABS((e2 - pe[2 * L + l]) / dt);
-            total[l] += ps;
-            rg[l] += ps;
+    for (int l = 0; l < L; l++) {
+        wd_real cx = yc[l], cy = yc[L + l], cz = yc[2 * L + l];
+        wd_real px = pc[l], py = pc[L + l], pz = pc[2 * L + l];
+        wd_real vx = (cx - px) / dt, vy = (cy - py) / dt, vz = (cz - pz) / dt;
+        wd_real ox = rq[0][l] * sc[l] / dt, oy = rq[1][l] * sc[l] / dt, oz = rq[2][l] * sc[l] / dt;
+        wd_real mass = ms[l];
+        wd_real e0 = mass * g * cy;
+        wd_real e1 = half * mass * ((vx * vx + vy * vy) + vz * vz);
+        wd_real e2 = half * ((ox * ox * in[l] + oy * oy * in[L + l]) + oz * oz * in[2 * L + l]);
+        wd_real f0 = pe[l], f1 = pe[L + l], f2 = pe[2 * L + l];
+        wd_real ps = WD_FABS((e0 - f0) / dt) + WD_FABS((e1 - f1) / dt) + WD_FABS((e2 - f2) / dt);
+        total[l] += ps;
+        rg[l] += ps;
+        if (masked) {
+            const int a = act[l] != 0;
+            pe[l] = a ? e0 : f0, pe[L + l] = a ? e1 : f1, pe[2 * L + l] = a ? e2 : f2;
+            pc[l] = a ? cx : px, pc[L + l] = a ? cy : py, pc[2 * L + l] = a ? cz : pz;
+        } else {
             pe[l] = e0, pe[L + l] = e1, pe[2 * L + l] = e2;
             pc[l] = cx, pc[L + l] = cy, pc[2 * L + l] = cz;
         }
     }
+}
+
+/* the filtered sample y of every lane, segment by segment, summed into total[l] and
+ * reg[region * L + l] */
+WD_INLINE void lanes_energy(const wd_mech_params *p, wd_lanes *ln, const int L, const int masked, const wd_real *y,
+                            const wd_real *act, wd_real *total, wd_real *reg)
+{
+    const wd_body *b = p->body;
+    const int S = p->S;
+    for (int l = 0; l < L; l++) total[l] = 0;
+    for (int l = 0; l < 4 * L; l++) reg[l] = 0;
+    for (int s = 0; s < S; s++)
+        seg_energy(L, masked, (wd_real)p->dt, y + 3 * s * L, y + (3 * S + 4 * s) * L, ln->prev_c + 3 * s * L,
+                   ln->prev_q + 4 * s * L, ln->e_prev + 3 * s * L, ln->mass + s * L, ln->inertia + 3 * s * L, act,
+                   total, reg + b->region[s] * L);
 }
 
 /* after a tick of lane l: the sample counters, and the power into the work window and the frame */
@@ -594,28 +647,21 @@ static void member_after_tick(const wd_mech_params *p, wd_mech_member *m, int re
     m->frame.t_s = tick;
 }
 
-/* one tick of the lanes with act[l]: xs resampled input (NULL: y is the filtered sample already) */
+/* one tick of the lanes with act[l]: xs resampled input (NULL: y is the filtered sample already).
+ * When a member's lane does not tick now, the loops keep its state by selects (masked). */
 WD_INLINE void lanes_tick(const wd_mech_params *p, wd_lanes *ln, const int L, wd_mech_member *const *mem,
                           const wd_real *xs, const wd_real *act, int record, const double *tick, wd_real *y)
 {
     wd_real total[WD_LANES], reg[4 * WD_LANES];
-    /* every lane is computed; the members' lanes that do not tick now get their state back */
-    enum { KEEP = 2 * WD_X_MAX + 10 * WD_MAX_SEG };
-    wd_real keep[WD_LANES][KEEP];
-    const int S = p->S, nx = p->nx;
-    wd_real *const arrs[5] = {ln->zi0, ln->zi1, ln->prev_c, ln->prev_q, ln->e_prev};
-    const int lens[5] = {nx, nx, 3 * S, 4 * S, 3 * S};
-    const int a0 = xs ? 0 : 2; /* without a filter step the filter state is not touched */
-    for (int l = 0; l < L; l++)
-        if (mem[l] && act[l] == 0)
-            for (int a = a0, o = 0; a < 5; o += lens[a], a++)
-                for (int i = 0; i < lens[a]; i++) keep[l][o + i] = arrs[a][i * L + l];
-    if (xs) lanes_filter(p, ln, L, xs, y);
-    lanes_energy(p, ln, L, y, act, total, reg);
-    for (int l = 0; l < L; l++)
-        if (mem[l] && act[l] == 0)
-            for (int a = a0, o = 0; a < 5; o += lens[a], a++)
-                for (int i = 0; i < lens[a]; i++) arrs[a][i * L + l] = keep[l][o + i];
+    int masked = 0;
+    for (int l = 0; l < L; l++) masked |= mem[l] && act[l] == 0;
+    if (masked) {
+        if (xs) lanes_filter(p, ln, L, 1, xs, act, y);
+        lanes_energy(p, ln, L, 1, y, act, total, reg);
+    } else {
+        if (xs) lanes_filter(p, ln, L, 0, xs, act, y);
+        lanes_energy(p, ln, L, 0, y, act, total, reg);
+    }
     for (int l = 0; l < L; l++)
         if (act[l] != 0) {
             double r4[4] = {reg[l], reg[L + l], reg[2 * L + l], reg[3 * L + l]};
@@ -632,40 +678,73 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
     int state[WD_LANES], n[WD_LANES], kmax = 0, any_pre = 0;
     wd_real pre[WD_LANES], act[WD_LANES];
     double tick[WD_LANES] = {0};
+    /* the lanes that take this frame; the others (no member, an old frame) compute on a copy of
+     * the first one's pose and keep their state */
+    int live[WD_LANES], first = -1;
+    double hl[WD_LANES], dtf[WD_LANES], ok[WD_LANES];
     for (int l = 0; l < L; l++) {
         wd_mech_member *m = mem[l];
         state[l] = LANE_IDLE;
         pre[l] = 0;
         n[l] = 0;
-        if (!m) continue;
-        if (m->have_last && t <= m->last_t) { out[l] = m->frame; continue; }
-        lane_state(p, ln, L, l, m, pos[l], rot[l]);
+        live[l] = m && !(m->have_last && t <= m->last_t);
+        if (m && !live[l]) out[l] = m->frame;
+        if (live[l] && first < 0) first = l;
+        hl[l] = live[l] && m->have_last;
+    }
+    if (first < 0) return;
+    if (L == 1) lanes_state(p, ln, 1, pos[0], rot[0], hl);
+    else {
+        const int J = p->body->n_joints;
+        double gp[WINDED_N_BONES * 3 * WD_LANES], gr[WINDED_N_BONES * 4 * WD_LANES];
+        for (int l = 0; l < L; l++) { /* the poses transposed: joints' values with the lanes fastest */
+            const double *P = pos[live[l] ? l : first], *R = rot[live[l] ? l : first];
+            for (int i = 0; i < 3 * J; i++) gp[i * L + l] = P[i];
+            for (int i = 0; i < 4 * J; i++) gr[i * L + l] = R[i];
+        }
+        lanes_state(p, ln, L, gp, gr, hl);
+    }
+    for (int l = 0; l < L; l++) {
+        wd_mech_member *m = mem[l];
+        dtf[l] = 1.0;
+        ok[l] = 0.0;
+        if (!live[l]) continue;
         if (!m->have_last || t - m->last_t > p->max_gap_s) {
             lane_restart(nx, L, l, ln, m, t);
             out[l] = m->frame;
+            live[l] = 0;
             continue;
         }
-        double jump = 0.0, step[WD_MAX_SEG * 3], dt_f = t - m->last_t, dev_m = 0.0;
-        for (int i = 0; i < 3 * S; i++) step[i] = (double)ln->x[i * L + l] - (double)ln->last_x[i * L + l];
-        for (int s = 0; s < S; s++) {
-            const double *d = step + 3 * s;
-            double dd = sqrt((d[0] * d[0] + d[1] * d[1]) + d[2] * d[2]);
-            if (dd > jump && m->mass_w[s] > 0) jump = dd;
+        dtf[l] = t - m->last_t;
+    }
+    /* the glitch and pose-cut tests' sums over the segments, every lane at once: the largest
+     * segment step (segments with mass) and the mass-weighted deviation from the last velocity */
+    double jump[WD_LANES], acc[WD_LANES];
+    for (int l = 0; l < L; l++) jump[l] = acc[l] = 0.0;
+    for (int s = 0; s < S; s++) {
+        const wd_real *restrict xa = ln->x + 3 * s * L, *restrict xb = ln->last_x + 3 * s * L;
+        const double *restrict mw = ln->mass_w + s * L, *restrict lv = ln->last_v + 3 * s * L;
+        for (int l = 0; l < L; l++) {
+            double d0 = (double)xa[l] - (double)xb[l], d1 = (double)xa[L + l] - (double)xb[L + l],
+                   d2 = (double)xa[2 * L + l] - (double)xb[2 * L + l];
+            double dd = sqrt((d0 * d0 + d1 * d1) + d2 * d2);
+            jump[l] = dd > jump[l] && mw[l] > 0 ? dd : jump[l];
+            double e0 = d0 - lv[l] * dtf[l], e1 = d1 - lv[L + l] * dtf[l], e2 = d2 - lv[2 * L + l] * dtf[l];
+            acc[l] = ((acc[l] + e0 * e0 * mw[l]) + e1 * e1 * mw[l]) + e2 * e2 * mw[l];
         }
+    }
+    for (int l = 0; l < L; l++) {
+        wd_mech_member *m = mem[l];
+        if (!live[l]) continue;
+        double dt_f = dtf[l], dev_m = 0.0;
         int cut = 0;
         if (m->have_last_v) { /* a pose cut: a loop seam, a take change (mechanics.LIVE_CUT_M, LIVE_CUT_RATIO) */
-            double acc = 0.0;
-            for (int s = 0; s < S; s++)
-                for (int c = 0; c < 3; c++) {
-                    double dv = step[3 * s + c] - m->last_v[3 * s + c] * dt_f;
-                    acc += dv * dv * m->mass_w[s];
-                }
-            dev_m = sqrt(acc);
+            dev_m = sqrt(acc[l]);
             /* before the running mean exists (the 3rd frame after a restart) the ratio test has
              * nothing to compare with: the absolute threshold decides */
             cut = dev_m > 0.04 && (!m->have_dev_mean || dev_m > 10.0 * m->dev_mean);
         }
-        if (cut || jump > 0.25 + 40.0 * dt_f) { /* GLITCH_M + MAX_SEGMENT_SPEED_M_S dt */
+        if (cut || jump[l] > 0.25 + 40.0 * dt_f) { /* GLITCH_M + MAX_SEGMENT_SPEED_M_S dt */
             m->glitches++;
             m->rejected++;
             if (m->glitches >= 3) lane_restart(nx, L, l, ln, m, t);
@@ -678,12 +757,20 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
             m->dev_mean = m->have_dev_mean ? (1 - a) * m->dev_mean + a * dev_m : dev_m;
             m->have_dev_mean = 1;
         }
-        for (int i = 0; i < 3 * S; i++) m->last_v[i] = step[i] / dt_f;
+        ok[l] = 1.0;
         m->have_last_v = 1;
         state[l] = LANE_TICK;
         if (!m->have_zi) { pre[l] = 1; any_pre = 1; m->tick = m->last_t; }
         n[l] = (int)floor((t - m->tick) / p->dt + 1e-9);
         if (n[l] > kmax) kmax = n[l];
+    }
+    for (int i = 0; i < 3 * S; i++) { /* the accepted lanes' velocities, for the next cut test */
+        const wd_real *restrict xa = ln->x + i * L, *restrict xb = ln->last_x + i * L;
+        double *restrict lv = ln->last_v + i * L;
+        for (int l = 0; l < L; l++) {
+            double v = ((double)xa[l] - (double)xb[l]) / dtf[l];
+            lv[l] = ok[l] != 0 ? v : lv[l];
+        }
     }
     wd_real xs[WD_X_MAX * WD_LANES], y[WD_X_MAX * WD_LANES];
     if (any_pre) { /* the filter's history: the first two frames' line extended 0.5 s back (PREROLL_S) */

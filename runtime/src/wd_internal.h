@@ -152,13 +152,14 @@ typedef struct {
 typedef struct {
     int L;
     double *cw, *offset, *frame_q;            /* S*WD_MAX_K, S*3, S*4 values per lane */
+    double *mass_w, *last_v;                  /* S, S*3: the glitch and pose-cut tests */
     wd_real *mass, *inertia;                   /* S, S*3 */
     wd_real *last_x, *zi0, *zi1, *x;           /* nx each */
     wd_real *prev_c, *prev_q, *e_prev;         /* S*3, S*4, S*3: the last filtered sample and its energies */
 } wd_lanes;
 
 /* values per lane in a wd_lanes block (doubles; wd_real arrays are rounded up to doubles) */
-#define WD_LANE_DOUBLES (WD_MAX_SEG * (WD_MAX_K + 3 + 4))
+#define WD_LANE_DOUBLES (WD_MAX_SEG * (WD_MAX_K + 3 + 4 + 1 + 3))
 #define WD_LANE_REALS (WD_MAX_SEG * (1 + 3) + 4 * WD_X_MAX + WD_MAX_SEG * (3 + 4 + 3))
 
 /* The mechanics state of one member that scalar code handles (clock, gaps, glitches, the work window). */
@@ -166,7 +167,6 @@ typedef struct {
     int have_last, have_zi, have_prev, n_hist, glitches, have_last_v, have_dev_mean, n_seg_used;
     long rejected;
     double last_t, tick, dev_mean, body_mass;
-    double mass_w[WD_MAX_SEG], last_v[WD_MAX_SEG * 3];
     double work_t[WD_WORK_CAP], work_v[WD_WORK_CAP];
     int work_head, work_n;
     double work_sum;
