@@ -23,7 +23,7 @@ else()
   # errno; results are the same, sqrt is correctly rounded).  -fno-trapping-math: the lane loops
   # may compute values they then drop (no FP traps are enabled; it allows no reassociation, the
   # values do not change; clang's default).
-  set(WINDED_FLAGS -Wall -Wextra -ffp-contract=off -fno-math-errno -fno-trapping-math -fvisibility=hidden)
+  set(WINDED_FLAGS -Wall -Wextra -ffp-contract=off -fno-math-errno -fno-trapping-math -fvisibility=hidden -fopenmp-simd -DWD_OPENMP_SIMD)
   set(WINDED_LIBM m)
 endif()
 if(WINDED_FLOAT32)

@@ -459,6 +459,7 @@ WD_INLINE void lanes_state(const wd_mech_params *p, wd_lanes *ln, const int L, c
                 const double *restrict g = gp + (3 * b->cidx[s][k] + c) * L, *restrict w = cw + k * L;
                 for (int l = 0; l < L; l++) com[c][l] += g[l] * w[l];
             }
+        WD_SIMD
         for (int l = 0; l < L; l++) {
             /* r = quat_rotate(ra, off), q = wd_quat_mul(ra, fq) */
             double x = ra[l], y = ra[L + l], z = ra[2 * L + l], w = ra[3 * L + l];
@@ -516,6 +517,7 @@ WD_INLINE void lanes_filter(const wd_mech_params *p, wd_lanes *ln, const int L, 
         return;
     }
     for (int i = 0; i < nx; i++)
+        WD_SIMD
         for (int l = 0; l < L; l++) {
             const int j = i * L + l;
             wd_real xn = xs[j], z0 = zi0[j], z1 = zi1[j], yn = b0 * xn + z0;
@@ -537,7 +539,8 @@ WD_INLINE void seg_energy(const int L, const int masked, const wd_real dt, const
                           const wd_real *restrict act, wd_real *restrict total, wd_real *restrict rg)
 {
     const wd_real g = (wd_real)G_M_S2, half = (wd_real)0.5, zmax = (wd_real)ANGLE_SERIES_MAX;
-    wd_real rq[4][WD_LANES], sc[WD_LANES], big[WD_LANES];
+    wd_real rq[4][WD_LANES], sc[WD_LANES], big[WD_LANES], n_big = 0;
+    WD_SIMD_REDUCE(+ : n_big)
     for (int l = 0; l < L; l++) {
         wd_real q0 = yq[l], q1 = yq[L + l], q2 = yq[2 * L + l], q3 = yq[3 * L + l];
         wd_real nq = WD_SQRT(((q0 * q0 + q1 * q1) + q2 * q2) + q3 * q3);
@@ -559,6 +562,7 @@ WD_INLINE void seg_energy(const int L, const int masked, const wd_real dt, const
                      + w * ((wd_real)(1.0 / 9) + w * ((wd_real)(-1.0 / 11) + w * (wd_real)(1.0 / 13))))));
         sc[l] = (wd_real)2 / r3 * at;
         big[l] = r3 > 0 && z < zmax ? (wd_real)0 : (wd_real)1; /* NaN: big */
+        n_big += big[l]; /* a count: exact in any order */
         rq[0][l] = r0, rq[1][l] = r1, rq[2][l] = r2, rq[3][l] = r3;
         /* the new sample becomes the previous one */
         if (masked) {
@@ -567,15 +571,14 @@ WD_INLINE void seg_energy(const int L, const int masked, const wd_real dt, const
         } else
             pq[l] = q0, pq[L + l] = q1, pq[2 * L + l] = q2, pq[3 * L + l] = q3;
     }
-    int any_big = 0;
-    for (int l = 0; l < L; l++) any_big |= big[l] != 0;
-    if (any_big)
+    if (n_big != 0)
         for (int l = 0; l < L; l++) { /* large rotations within one tick: the reference's formula */
             if (act[l] == 0 || big[l] == 0) continue;
             wd_real r3 = rq[3][l], sn = WD_SQRT((rq[0][l] * rq[0][l] + rq[1][l] * rq[1][l]) + rq[2][l] * rq[2][l]);
             double angle = 2.0 * atan2((double)sn, (double)r3);
             sc[l] = (wd_real)(sn > 1e-12 ? angle / fmax(sn, 1e-300) : 2.0 / fmax(r3, 1e-12));
         }
+    WD_SIMD
     for (int l = 0; l < L; l++) {
         wd_real cx = yc[l], cy = yc[L + l], cz = yc[2 * L + l];
         wd_real px = pc[l], py = pc[L + l], pz = pc[2 * L + l];
@@ -724,6 +727,7 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
     for (int s = 0; s < S; s++) {
         const wd_real *restrict xa = ln->x + 3 * s * L, *restrict xb = ln->last_x + 3 * s * L;
         const double *restrict mw = ln->mass_w + s * L, *restrict lv = ln->last_v + 3 * s * L;
+        WD_SIMD
         for (int l = 0; l < L; l++) {
             double d0 = (double)xa[l] - (double)xb[l], d1 = (double)xa[L + l] - (double)xb[L + l],
                    d2 = (double)xa[2 * L + l] - (double)xb[2 * L + l];
@@ -767,6 +771,7 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
     for (int i = 0; i < 3 * S; i++) { /* the accepted lanes' velocities, for the next cut test */
         const wd_real *restrict xa = ln->x + i * L, *restrict xb = ln->last_x + i * L;
         double *restrict lv = ln->last_v + i * L;
+        WD_SIMD
         for (int l = 0; l < L; l++) {
             double v = ((double)xa[l] - (double)xb[l]) / dtf[l];
             lv[l] = ok[l] != 0 ? v : lv[l];

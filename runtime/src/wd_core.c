@@ -269,6 +269,8 @@ static const double SHAPE[2] = {2.0, 3.0};
 #define AMPLITUDE_MIN 0.6
 
 static double powk(double u, double k) { return k == 2.0 ? u * u : pow(u, k); }
+/* per frame: u^3 as two products (within an ulp of pow; it shapes a pulse's height, not when it fires) */
+static double powk_frame(double u, double k) { return k == 3.0 ? u * u * u : powk(u, k); }
 
 static double pulse_length(double peak, double k)
 {
@@ -330,7 +332,7 @@ static double events_train(wd_events *e, int i, double rate, double t, double dt
         if (t >= te && t < te + length) {
             double tau = t - te;
             double x = fmax(tau / PEAK[i], 0.0);
-            double g = tau >= 0 ? powk(x, SHAPE[i]) * exp(SHAPE[i] * (1.0 - x)) : 0.0;
+            double g = tau >= 0 ? powk_frame(x, SHAPE[i]) * exp(SHAPE[i] * (1.0 - x)) : 0.0;
             if (!(tau < length)) g = 0.0;
             out += (AMPLITUDE_MIN + (1.0 - AMPLITUDE_MIN) * uu) * g;
         }
@@ -438,6 +440,29 @@ static double median_of(const double *v, int n)
     return s[n / 2];
 }
 
+static inline double min2(double a, double b) { return a < b ? a : b; }
+static inline double max2(double a, double b) { return a > b ? a : b; }
+static inline double med3(double a, double b, double c) { return max2(min2(a, b), min2(max2(a, b), c)); }
+
+/* the median of each of the 4 columns of v (n rows): min/max networks for the windows of 3 and
+ * 5 frames (30 and 60 fps; a network picks an element, as a sort does), a sort otherwise */
+static void medians4(const double (*v)[4], int n, double med[4])
+{
+    if (n == 3)
+        for (int c = 0; c < 4; c++) med[c] = med3(v[0][c], v[1][c], v[2][c]);
+    else if (n == 5)
+        for (int c = 0; c < 4; c++) {
+            double a = v[0][c], b = v[1][c], d = v[2][c], e = v[3][c];
+            med[c] = med3(v[4][c], max2(min2(a, b), min2(d, e)), min2(max2(a, b), max2(d, e)));
+        }
+    else
+        for (int c = 0; c < 4; c++) {
+            double col[WD_MAX_HAMPEL];
+            for (int i = 0; i < n; i++) col[i] = v[i][c];
+            med[c] = median_of(col, n);
+        }
+}
+
 static void hampel_init(wd_hampel *h, int half)
 {
     memset(h, 0, sizeof *h);
@@ -449,7 +474,6 @@ static void hampel_push(wd_hampel *h, const double *x, double *out)
 {
     const double n_sigma = 3.0, min_jump = 0.1, mad_to_sigma = 1.4826;
     int size = h->size;
-    double col[WD_MAX_HAMPEL];
     int slot;
     if (h->n == 0) {
         for (int i = 0; i < size; i++) memcpy(h->buf[i], x, 4 * sizeof(double));
@@ -460,19 +484,15 @@ static void hampel_push(wd_hampel *h, const double *x, double *out)
         memcpy(h->buf[slot], x, 4 * sizeof(double));
         h->head = (h->head + 1) % size;
     }
-    double med[4], dev[4];
-    for (int c = 0; c < 4; c++) {
-        for (int i = 0; i < size; i++) col[i] = h->buf[i][c];
-        med[c] = median_of(col, size);
-        dev[c] = fabs(x[c] - med[c]);
-    }
+    double med[4], dev[4], mad[4];
+    medians4((const double (*)[4])h->buf, size, med);
+    for (int c = 0; c < 4; c++) dev[c] = fabs(x[c] - med[c]);
     if (h->n == 0) for (int i = 0; i < size; i++) memcpy(h->dev[i], dev, sizeof dev);
     else memcpy(h->dev[slot], dev, sizeof dev);
     h->n++;
+    medians4((const double (*)[4])h->dev, size, mad);
     for (int c = 0; c < 4; c++) {
-        for (int i = 0; i < size; i++) col[i] = h->dev[i][c];
-        double mad = median_of(col, size);
-        int mask = (dev[c] > n_sigma * mad_to_sigma * mad) && (dev[c] > min_jump);
+        int mask = (dev[c] > n_sigma * mad_to_sigma * mad[c]) && (dev[c] > min_jump);
         if (h->have_prev) mask = mask && fabs(x[c] - h->prev_out[c]) > min_jump;
         else mask = 0;
         out[c] = mask ? med[c] : x[c];

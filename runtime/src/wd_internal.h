@@ -186,6 +186,17 @@ void wd_mech_push(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *
                   const double *const *rot, double t, wd_mech_frame *out);
 
 /* ---------------------------------------------------------------- helpers */
+/* a loop the compiler is told to vectorize (OpenMP's simd directive; -fopenmp-simd needs no
+ * OpenMP runtime); a reduction clause only where the order cannot change the result (counts,
+ * bitwise OR).  Without the flag the loops are plain loops. */
+#define WD_PRAGMA(x) _Pragma(#x)
+#if defined(_OPENMP) || defined(WD_OPENMP_SIMD)
+#define WD_SIMD WD_PRAGMA(omp simd)
+#define WD_SIMD_REDUCE(r) WD_PRAGMA(omp simd reduction(r))
+#else
+#define WD_SIMD
+#define WD_SIMD_REDUCE(r)
+#endif
 void wd_set_error(char *buf, size_t n, const char *fmt, ...);
 static inline double wd_clip(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
 static inline double wd_clip01(double x) { return fmin(fmax(x, 0.0), 1.0); }

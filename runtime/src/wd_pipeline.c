@@ -389,6 +389,7 @@ static int push_world_scaled(winded_character *ch, const double *pos, const doub
 static int all_finite(const double *v, int n)
 {
     uint64_t bad = 0;
+    WD_SIMD_REDUCE(| : bad)
     for (int i = 0; i < n; i++) {
         uint64_t b;
         memcpy(&b, v + i, sizeof b);
@@ -410,8 +411,10 @@ static int finite_rows(const double *v, int n, int w, int allow_nan_rows, int *b
     return 1;
 }
 
-/* checks a world frame and makes its complete rotations Q and rescaled positions P; no state changes */
-static int prepare_world(winded_character *ch, const double *pos, const double *rot, double t_s, double *P, double *Q)
+/* checks a world frame and makes its complete rotations and rescaled positions: *Pu and *Qu
+ * point to them (the host's arrays when they need no change, else P and Q); no state changes */
+static int prepare_world(winded_character *ch, const double *pos, const double *rot, double t_s, double *P, double *Q,
+                         const double **Pu, const double **Qu)
 {
     if (!pos) return fail(ch, WINDED_ERR_ARGUMENT, "positions must not be NULL", NULL, 0);
     if (ch->mode != WINDED_POSE_WORLD) return fail(ch, WINDED_ERR_STATE, "push_world on a character created for local poses (mode 0)", NULL, 0);
@@ -420,7 +423,8 @@ static int prepare_world(winded_character *ch, const double *pos, const double *
     int n = ch->n, rot_full = rot && all_finite(rot, 4 * n);
     if (!all_finite(pos, 3 * n) && !finite_rows(pos, ch->n, 3, 0, &bad)) { wd_set_error(ch->err, sizeof ch->err, "position of bone %s is not finite", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
     if (rot && !rot_full && !finite_rows(rot, ch->n, 4, 1, &bad)) { wd_set_error(ch->err, sizeof ch->err, "rotation of bone %s is not finite (a row of NaN means: not given)", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
-    if (rot_full) memcpy(Q, rot, (size_t)n * 4 * sizeof(double));
+    *Qu = rot_full ? rot : Q;
+    *Pu = ch->scale == 1.0 ? pos : P;
     for (int j = 0; j < n && !rot_full; j++) {
         const double *r = rot ? rot + 4 * j : NULL;
         if (r && !isnan(r[0])) { memcpy(Q + 4 * j, r, 4 * sizeof(double)); continue; }
@@ -449,8 +453,8 @@ static int prepare_world(winded_character *ch, const double *pos, const double *
         }
         for (int c = 0; c < 4; c++) q[c] = v[c] / nq;
     }
-    if (ch->scale == 1.0) memcpy(P, pos, (size_t)n * 3 * sizeof(double));
-    else for (int i = 0; i < 3 * n; i++) P[i] = pos[i] * ch->scale;
+    if (ch->scale != 1.0)
+        for (int i = 0; i < 3 * n; i++) P[i] = pos[i] * ch->scale;
     return WINDED_OK;
 }
 
@@ -459,8 +463,9 @@ int winded_character_push_world(winded_character *ch, const double *pos, const d
 {
     if (!ch) return WINDED_ERR_ARGUMENT;
     double P[WINDED_N_BONES * 3], Q[WINDED_N_BONES * 4];
-    int rc = prepare_world(ch, pos, rot, t_s, P, Q);
-    return rc ? rc : push_world_scaled(ch, P, Q, t_s, gap, out);
+    const double *Pu, *Qu;
+    int rc = prepare_world(ch, pos, rot, t_s, P, Q, &Pu, &Qu);
+    return rc ? rc : push_world_scaled(ch, Pu, Qu, t_s, gap, out);
 }
 
 int winded_character_push_local(winded_character *ch, const double *local_pos, const double *local_rot,
@@ -687,14 +692,15 @@ int winded_crowd_push_world(winded_crowd *c, const double *pos, const double *ro
             int i = blk->member[l];
             winded_character *ch = member_at(c, i);
             double *p = c->scratch + 7 * B * l, *q = p + 3 * B;
-            int rc = prepare_world(ch, pos + 3 * B * i, rot ? rot + 4 * B * i : NULL, t_s, p, q);
+            const double *pu, *qu;
+            int rc = prepare_world(ch, pos + 3 * B * i, rot ? rot + 4 * B * i : NULL, t_s, p, q, &pu, &qu);
             if (rc) {
                 wd_set_error(c->err, sizeof c->err, "member %d: %s", i, ch->err);
                 return rc;
             }
             mem[ch->lane] = &ch->mm;
-            P[ch->lane] = p;
-            Q[ch->lane] = q;
+            P[ch->lane] = pu;
+            Q[ch->lane] = qu;
         }
         for (int l = 0; l < blk->n; l++) {
             winded_character *ch = member_at(c, blk->member[l]);
