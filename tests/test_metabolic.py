@@ -32,9 +32,27 @@ def gxt():
 def test_ramp_driven_by_measured_hr_meets_the_goals_and_beats_the_baselines(ramp, capsys):
     res = bench.evaluate(ramp, PERSON)
     vo2, rr = res["(a) measured HR + work"]
-    base_vo2, base_rr = res["    baseline %VO2R=%HRR / RR line on NHR"]
+    base_vo2, base_rr = res[bench.BASE.format("(a)")]
     assert vo2 <= 10.0 and vo2 < base_vo2
     assert rr <= 12.0 and rr < base_rr
+    # the HR-only drive runs on the same recording without the treadmill: VO2 from the heart alone
+    assert "(c) measured HR only" in res and bench.BASE.format("(c)") in res
+
+
+def test_the_watch_outlasting_the_gas_scores_the_hearts_recovery(ramp):
+    """hr_ramp.tcx runs ~80 s past the ramp's last breath: HR falls there (the runner stopped), the
+    work-only drive's HR is scored at +30/+60 s, and every drive's VO2 falls ahead of HR."""
+    drv, fine = bench.drives(ramp, PERSON)
+    rec = bench.heart_recovery(ramp, fine, drv)
+    assert sorted(rec) == [30.0, 60.0]
+    hr30, hr60 = rec[30.0][0], rec[60.0][0]
+    assert np.nanmax(ramp.hr) - 10 > hr30 > hr60 + 10
+    end = ramp.t[-1]
+    for name, (vo2, *_rest) in drv.items():
+        v0 = np.interp(end, fine, vo2)
+        excess_left = (rec[60.0][1][name][1] - 3.5) / (v0 - 3.5)
+        nhr_left = (hr60 - 70.0) / (np.interp(end, ramp.hr_t, ramp.hr) - 70.0)
+        assert excess_left < nhr_left, name  # the HR-VO2 hysteresis of recovery
 
 
 def test_vo2_falls_within_seconds_of_each_rest_and_breathing_follows(gxt):
