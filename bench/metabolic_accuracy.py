@@ -5,7 +5,8 @@
     python bench/metabolic_accuracy.py            # the shared data (../shared/data/metabolic)
 
 PATH: a breath-by-breath CSV with `time_s`, `vo2_ml_min` or `vo2_ml_kg_min`, `rr_per_min`, and
-optionally `ve_l_min`, `heart_rate_bpm`, `speed_km_h`, `grade_pct`, `power_w`; or a cart's own
+optionally `ve_l_min`, `heart_rate_bpm`, `speed_km_h`, `grade_pct`, `power_w`, `rest` (1 where the
+person rests: 1 MET whatever the ergometer formula says for 0 W); or a cart's own
 export: COSMED Excel (.xlsx), Cortex MetaLyzer Excel XML (.xml), Vyntus text (.txt)
 (bench/metabolic_carts.py).  The person comes from what the file says (the COSMED and Cortex
 headers; Vyntus only the mass), then `PATH.person.toml` (age_years, sex, height_m, mass_kg[,
@@ -153,12 +154,17 @@ def person_for(path: Path, args, from_file: dict | None = None) -> Person:
 
 
 def work_mets(cols, mass_kg):
+    """METs of the work column (power first, else speed and grade); 1 MET where a cart's phase
+    says rest (bench/metabolic_carts.py REST_PHASES)."""
+    mets = None
     if "power_w" in cols and np.isfinite(cols["power_w"]).any():
-        return mets_from_cycling_power(np.nan_to_num(cols["power_w"]), mass_kg)
-    if "speed_km_h" in cols and np.isfinite(cols["speed_km_h"]).any():
+        mets = mets_from_cycling_power(np.nan_to_num(cols["power_w"]), mass_kg)
+    elif "speed_km_h" in cols and np.isfinite(cols["speed_km_h"]).any():
         grade = cols.get("grade_pct", np.zeros_like(cols["speed_km_h"]))
-        return mets_from_running_speed(np.nan_to_num(cols["speed_km_h"]) / 3.6, np.nan_to_num(grade) / 100.0)
-    return None
+        mets = mets_from_running_speed(np.nan_to_num(cols["speed_km_h"]) / 3.6, np.nan_to_num(grade) / 100.0)
+    if mets is not None and "rest" in cols:
+        mets = np.where(cols["rest"] > 0, 1.0, mets)
+    return mets
 
 
 def load(path: Path, hr_path: Path | None, person: Person, cols: dict | None = None) -> Breaths:

@@ -1,6 +1,6 @@
 """Readers of metabolic-cart exports for bench/metabolic_accuracy.py: each returns the bench's
 columns (`time_s`, `vo2_ml_min` or `vo2_ml_kg_min`, `rr_per_min`, `ve_l_min`, `heart_rate_bpm`,
-`speed_km_h`, `grade_pct`, `power_w`; NaN where a value is missing) and what the file says of
+`speed_km_h`, `grade_pct`, `power_w`, `rest` (1 in a resting phase); NaN where a value is missing) and what the file says of
 the person (age_years, sex, height_m, mass_kg; only what it holds).
 
 Layouts as spiro reads them (R package smnnlt/spiro, R/spiro_import.R; its example files are the
@@ -115,11 +115,19 @@ def _table(names, units, rows, where, time_of):
     power = _column(names, units, rows, ("Power", "P", "WR", "Last"), where)
     if power is not None and np.isfinite(power).any():
         out["power_w"] = power
+    if "Phase" in names:  # a cart's resting phase: sitting or standing still, not unloaded pedalling
+        j = names.index("Phase")
+        out["rest"] = np.array([1.0 if str(r[j] if j < len(r) else "").strip().lower() in REST_PHASES else 0.0 for r in rows])
     ok = np.isfinite(t)
     out = {k: v[ok] for k, v in out.items()}
     if ok.sum() < 3 or np.any(np.diff(out["time_s"]) <= 0):
         fail(f"{where}: expected at least 3 rows with strictly increasing times")
     return out
+
+
+REST_PHASES = ("ruhe", "rest", "resting", "baseline")
+"""Phase labels of a resting measurement (Cortex 'Ruhe', COSMED 'REST'): the work there is rest
+(1 MET), whatever an ergometer formula gives for 0 W (ACSM's cycling equation: 2 METs unloaded)."""
 
 
 def _meta(pairs, *labels):

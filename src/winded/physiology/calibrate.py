@@ -19,6 +19,10 @@ from winded.physiology.person import Person, with_recorded_extremes
 MIN_WORK_SPAN_METS = 3.0
 """Below this span of work (METs) the recording cannot separate VO2max from the kinetics: the
 chart value is kept (documented choice)."""
+MIN_EFFORT_S = 120.0
+"""Nor with less effort (work above 1.5 METs) than this, s: the heart's time constants are
+49/102 s (IMPROVED_TAU_ON_S/OFF_S), so a shorter effort shows the kinetics, not the steady state
+that carries VO2max (the shared Cortex test: 8 s at 50 W fitted VO2max to its bound, 90)."""
 
 
 def calibrate_person(person: Person, hr_time_s, hr_bpm, work_time_s=None, mets=None) -> Person:
@@ -31,7 +35,7 @@ def calibrate_person(person: Person, hr_time_s, hr_bpm, work_time_s=None, mets=N
         return p
     t = np.asarray(work_time_s, dtype=float)
     m = np.asarray(mets, dtype=float)
-    if np.ptp(m) < MIN_WORK_SPAN_METS:
+    if np.ptp(m) < MIN_WORK_SPAN_METS or np.sum(np.diff(t)[m[:-1] > 1.5]) < MIN_EFFORT_S:
         return p
     ht, hr = np.asarray(hr_time_s, dtype=float), np.asarray(hr_bpm, dtype=float)
     inside = (t >= ht[0]) & (t <= ht[-1])
