@@ -36,12 +36,24 @@ def find_bpy_python() -> Path | None:
     return next((p for p in bpy_candidates() if p.is_file()), None)
 
 
+# bpy 4.2.0 from PyPI segfaults in its module teardown at interpreter exit once the glTF add-on
+# has imported a file (reproduced with a script that only imports a .glb: SIGSEGV after its last
+# line); the script's work is done and its JSON written by then, so on Blender < 4.3 the test
+# scripts end without the teardown.  Newer bpy exits normally and keeps the normal exit.
+EXIT = """
+if bpy.app.version < (4, 3, 0):
+    import os as _os
+    sys.stdout.flush(); sys.stderr.flush()
+    _os._exit(0)
+"""
+
+
 def run_in_blender(py: str, tmp_path: Path, body: str, *, env: dict | None = None, timeout: float = 240) -> dict:
     """Run `body` (dedented) in Blender's Python with `bpy, json, sys, runpy` imported and OUT the
     path of a JSON file it writes; returns that JSON.  A failure shows Blender's output."""
     script = tmp_path / "in_blender.py"
     out = tmp_path / "result.json"
-    script.write_text("import bpy, json, sys, runpy\nOUT = %r\n" % str(out) + textwrap.dedent(body))
+    script.write_text("import bpy, json, sys, runpy\nOUT = %r\n" % str(out) + textwrap.dedent(body) + EXIT)
     proc = subprocess.run([py, str(script)], capture_output=True, text=True, timeout=timeout,
                           env=None if env is None else {**os.environ, **env})
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]

@@ -216,7 +216,91 @@ r5 = bpy.ops.winded.bake_effort_face()
 curves5 = scene_setup.shape_key_curves(head)
 keyed_nla = {{name: [fc.evaluate(f) for f in frames] for name, fc in curves5.items()}}
 nla_report = s.last_report
-json.dump({{"result5": sorted(r5), "keyed_nla": keyed_nla, "nla_report": nla_report, "result4": sorted(r4), "keyed_model": keyed_model, "heavy_after_model": heavy_after_model,
+
+# the modal operator, as Blender's window manager drives it: background bpy has no event loop
+# (no timer events arrive, invoke() runs blocking there), so the operator's modal() is called
+# here with the events the WM would send, and the status bar's header is drawn on a recording
+# layout after each step, as the WM redraws it
+class Ev:
+    def __init__(self, type, value="NOTHING"):
+        self.type, self.value = type, value
+class Op:                                    # the operator's state modal() uses, and report()
+    def __init__(self, job):
+        self._job, self._timer, self.reports = job, None, []
+    def report(self, kind, text):
+        self.reports.append(text)
+class StatusLayout:
+    def __init__(self):
+        self.calls = []
+    def row(self, **k):
+        return self
+    def progress(self, **k):
+        self.calls.append(("progress", round(k["factor"], 6), k["text"], k.get("type")))
+    def label(self, **k):
+        self.calls.append(("label", k["text"]))
+class Header:
+    def __init__(self):
+        self.layout = StatusLayout()
+def status():
+    h = Header()
+    ext.draw_status(h, bpy.context)
+    return h.layout.calls
+def start_modal():
+    job = ext.new_job(bpy.context, threaded=True, step_s=0.0)   # one frame per step
+    ext._running["job"] = job                                     # as invoke() does
+    return job, Op(job)
+op_cls = ext.WINDED_OT_bake_effort_face
+head_action = lambda: bpy.data.objects["ICT_head"].data.shape_keys.animation_data.action.name
+progress_api = [p.identifier for p in bpy.types.UILayout.bl_rna.functions["progress"].parameters]
+status_hooked = ext.draw_status in bpy.types.STATUSBAR_HT_header._dyn_ui_initialize()
+bpy.context.scene.frame_set(17)
+action_before_modal, n_actions_before_modal = head_action(), len(bpy.data.actions)
+bpy.ops.ed.undo_push(message="before the modal bake")
+job, op = start_modal()
+seen, held = [], []
+deadline = time.monotonic() + 200
+while True:
+    held.append(sorted(op_cls.modal(op, bpy.context, Ev("MOUSEMOVE"))))
+    r6 = op_cls.modal(op, bpy.context, Ev("TIMER"))
+    seen.append(status())
+    if r6 != {{"RUNNING_MODAL"}}:
+        break
+    if job._thread is not None:              # the pipeline's thread: poll as the timer would
+        job._thread.join(0.01)
+    assert time.monotonic() < deadline, "the modal bake did not finish"
+bpy.ops.ed.undo_push(message="Bake effort face")  # what the WM does when an UNDO operator finishes
+modal_frame = bpy.context.scene.frame_current
+action_modal = head_action()
+keyed_modal = {{name: [fc.evaluate(f) for f in frames] for name, fc in scene_setup.shape_key_curves(bpy.data.objects["ICT_head"]).items()}}
+modal = {{"result": sorted(r6), "held": sorted(set(map(tuple, held))), "seen": seen, "times_s": job.times_s,
+         "frame": modal_frame, "action": action_modal, "action_before": action_before_modal,
+         "reports": op.reports}}
+bpy.ops.ed.undo()                             # one step back: the NLA bake's action again
+modal["undone_action"] = head_action()
+modal["undone_n_actions"] = len(bpy.data.actions)
+modal["n_actions_before"] = n_actions_before_modal
+
+# Esc at each stage: before sampling ends, while the pipeline's thread runs, before keying
+cancels = {{}}
+for stop_at in ("sampling", "pipeline", "keying"):
+    bpy.context.scene.frame_set(17)
+    before = (head_action(), len(bpy.data.actions))
+    job, op = start_modal()
+    steps = 0
+    while job.state != stop_at or (stop_at == "sampling" and steps < 3):
+        op_cls.modal(op, bpy.context, Ev("TIMER"))
+        steps += 1
+        if job._thread is not None:
+            job._thread.join(0.01)
+        assert time.monotonic() < deadline + 200, f"the bake did not reach {{stop_at}}"
+    r_esc = op_cls.modal(op, bpy.context, Ev("ESC", "PRESS"))
+    stopped = job.wait(60)
+    cancels[stop_at] = {{"result": sorted(r_esc), "frame": bpy.context.scene.frame_current, "same": (head_action(), len(bpy.data.actions)) == before,
+                        "status": status(), "thread_ended": stopped, "reports": op.reports, "steps": steps,
+                        "thread_outcome": None if job._outcome is None or job._outcome[0] is None
+                                          else type(job._outcome[0]).__name__, "running": ext._running["job"] is not None}}
+json.dump({{"pipeline_end": ext._bake.PIPELINE_END, "modal": modal, "keyed_modal": keyed_modal, "cancels": cancels, "progress_api": progress_api,
+           "status_hooked": status_hooked,"result5": sorted(r5), "keyed_nla": keyed_nla, "nla_report": nla_report, "result4": sorted(r4), "keyed_model": keyed_model, "heavy_after_model": heavy_after_model,
            "result": sorted(r), "result2": sorted(r2), "keyed": keyed, "retargeted": retargeted, "slotted": slotted,
            "slot": slot, "report": report, "n_keys": n_keys, "interp": interp, "from_wheels": from_wheels,
            "heavy": heavy, "winded_file": winded.__file__, "site": site, "defaults": defaults_are_winded_s,
@@ -354,3 +438,50 @@ def test_the_bake_is_one_undo_step_and_bad_settings_are_one_line(baked):
     assert baked["undo_flag"] is True
     assert baked["undone"] == [True, True, True]
     assert baked["error"] is not None and "has no active action" in baked["error"] and "\n" not in baked["error"].strip()
+
+
+def test_the_modal_bake_shows_its_stages_in_the_status_bar_and_is_one_undo_step(baked):
+    modal = baked["modal"]
+    assert modal["result"] == ["FINISHED"] and modal["held"] == [["RUNNING_MODAL"]]
+    assert baked["status_hooked"] is True  # draw_status is appended to STATUSBAR_HT_header
+    assert {"factor", "type", "text"} <= set(baked["progress_api"])  # UILayout.progress as called
+    bars = [calls[0] for calls in modal["seen"] if calls]
+    factors = [b[1] for b in bars]
+    assert all(b[0] == "progress" and b[3] == "BAR" for b in bars)
+    assert factors == sorted(factors) and factors[0] < 0.01 and factors[-1] == baked["pipeline_end"]
+    stages = [b[2] for b in bars]
+    n = len(baked["frames"])
+    sampling = [f"Effort face: sampling frame {i} of {n}" for i in range(1, n)]
+    assert stages[:n - 1] == sampling  # one frame per step (step_s=0), the last one starts the pipeline
+    pipeline = [st for st in stages[n - 1:-1]]
+    print("modal bake: stages drawn after sampling:", sorted(set(pipeline)))
+    assert pipeline and all(st.split(": ")[1].split()[0] in ("reading", "mechanics", "physiology", "expression", "done")
+                            for st in pipeline)
+    assert stages[-1] == "Effort face: keying shape keys"  # the last step drawn: keying, then the bar goes
+    assert all(["label", "Esc: cancel"] in calls for calls in modal["seen"] if calls)
+    assert modal["seen"][-1] == []  # finished: the bar is gone
+    # the same keys as the blocking bake of the same settings (the NLA one, default character)
+    worst = max(np.abs(np.asarray(baked["keyed_modal"][k]) - np.asarray(baked["keyed_nla"][k])).max()
+                for k in baked["keyed_nla"])
+    assert worst == 0.0
+    assert modal["frame"] == 17  # sampling put the scene back on its frame
+    assert modal["action"] != modal["action_before"]
+    # one undo step takes the whole bake back: the earlier action, no new one
+    assert modal["undone_action"] == modal["action_before"] and modal["undone_n_actions"] == modal["n_actions_before"]
+    times = modal["times_s"]
+    print("modal bake stage times (s): " + ", ".join(f"{k} {v:.2f}" for k, v in times.items())
+          + f" (load average {os.getloadavg()[0]:.1f})")
+
+
+def test_esc_cancels_the_modal_bake_at_any_stage_with_nothing_applied(baked):
+    cancels = baked["cancels"]
+    assert set(cancels) == {"sampling", "pipeline", "keying"}
+    for stage, c in cancels.items():
+        assert c["result"] == ["CANCELLED"], stage
+        assert c["same"] is True and c["frame"] == 17, stage  # no new action, head's action and frame as before
+        assert c["status"] == [] and c["running"] is False and c["thread_ended"] is True, stage
+        assert c["reports"] == ["winded: bake cancelled; nothing was keyed"], stage
+    assert cancels["sampling"]["steps"] == 3
+    # the pipeline's thread stopped at its next progress call, not at its end
+    assert cancels["pipeline"]["thread_outcome"] == "Cancelled"
+    assert cancels["keying"]["thread_outcome"] is None  # it had finished: Esc came before the keying step

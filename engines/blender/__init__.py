@@ -5,8 +5,10 @@ action, its NLA strips, the scene's range or a custom one), the face mesh or mes
 character (the options of `winded animate`, with the same defaults: the properties are built
 from winded.character's fields) and the face engine; "Bake effort face" samples the evaluated
 armature over the range, runs winded's pipeline on it and keys the ARKit shape keys of the
-meshes (bake.py).  Undoable (Ctrl+Z), a progress bar while it runs, and a report of which
-shape keys matched.
+meshes (bake.py).  From the panel's button it runs as a modal operator on a timer, in steps
+(bake.BakeJob), with a progress bar and its stage in Blender's status bar, Esc to cancel;
+from a script or background Blender it runs blocking.  One undo step (Ctrl+Z) and a report of
+which shape keys matched.
 """
 
 import bpy
@@ -132,39 +134,148 @@ class WINDED_PG_settings(bpy.types.PropertyGroup):
 
 # ------------------------------------------------------------------ operators
 
+# The bake running under the modal operator, if any: what the status bar draws (one at a time).
+_running = {"job": None}
+TIMER_STEP_S = 0.02  # timer period; each step then works ~BakeJob.step_s (0.05 s) before Blender redraws
+# the errors a bake reports as one line (the rest are bugs and keep their traceback)
+_USER_ERRORS = None
+
+
+def _user_errors():
+    global _USER_ERRORS
+    if _USER_ERRORS is None:
+        from winded.errors import WindedError
+        from winded.export.blender_keying import KeyingError
+
+        _USER_ERRORS = (_bake.BakeError, WindedError, KeyingError)
+    return _USER_ERRORS
+
+
+def draw_status(header, context):
+    """Appended to the status bar's header (STATUSBAR_HT_header): the running bake's progress bar
+    with its stage, and how to stop it."""
+    job = _running["job"]
+    if job is None:
+        return
+    row = header.layout.row(align=True)
+    row.ui_units_x = 16
+    row.progress(factor=job.fraction, type="BAR", text=f"Effort face: {job.stage}")
+    header.layout.label(text="Esc: cancel")
+
+
+def _redraw_status(context):
+    # the status bar is a global area, not in screen.areas; clearing the workspace's status text
+    # (as WorkSpace.status_text_set(None) does) is the API call that tags it for a redraw
+    if context.workspace is not None:
+        context.workspace.status_text_set_internal(None)
+
+
+def new_job(context, *, threaded, step_s):
+    """A BakeJob for the scene's panel settings (BakeError / winded errors when they are wrong)."""
+    return _bake.BakeJob(context, context.scene.winded, character_from(context.scene.winded_character),
+                         threaded=threaded, step_s=step_s)
+
+
+def finish(op, context, done):
+    """Report a finished bake (operator reports and the panel's last line); {"FINISHED"}."""
+    settings = context.scene.winded
+    matched = "; ".join(f"{obj}: {', '.join(sorted({k for ks in m.values() for k in ks}))}"
+                        for obj, m in done["matched"].items())
+    text = (f"winded: keyed {done['keyed']} shape keys over frames {done['first']}-{done['last']} "
+            f"at {done['fps']:g} fps ({done['keys']} of {done['full_keys']} keys kept); "
+            f"matched {matched}; {len(done['unmatched'])} ARKit curves had no shape key"
+            + (f": {', '.join(done['unmatched'])}" if done["unmatched"] else ""))
+    settings.last_report = text
+    for w in done["warnings"]:
+        op.report({"WARNING"}, f"winded: {w}")
+    op.report({"INFO"}, text)
+    return {"FINISHED"}
+
+
+def end_modal(op, context):
+    """Take the running bake off the status bar and remove the operator's timer."""
+    if op._timer is not None:
+        context.window_manager.event_timer_remove(op._timer)
+        op._timer = None
+    _running["job"] = None
+    _redraw_status(context)
+
+
+def modal_step(op, context, event):
+    """The modal operator's event handling (WINDED_OT_bake_effort_face.modal): a timer event
+    does one step of the bake, Esc cancels it (nothing keyed, the frame restored), other input
+    is held while it runs so the scene stays the one being sampled."""
+    job = op._job
+    if event.type == "ESC" and event.value == "PRESS":
+        job.cancel()
+        end_modal(op, context)
+        op.report({"WARNING"}, "winded: bake cancelled; nothing was keyed")
+        return {"CANCELLED"}
+    if event.type != "TIMER":
+        return {"RUNNING_MODAL"}
+    try:
+        finished = job.step()
+    except _user_errors() as e:
+        end_modal(op, context)
+        op.report({"ERROR"}, f"winded: {e}")
+        return {"CANCELLED"}
+    except BaseException:
+        job.cancel()
+        end_modal(op, context)
+        raise
+    _redraw_status(context)
+    if not finished:
+        return {"RUNNING_MODAL"}
+    end_modal(op, context)
+    return finish(op, context, job.result)
+
+
 class WINDED_OT_bake_effort_face(bpy.types.Operator):
     """Run winded on the armature's motion over the frame range and key the meshes' ARKit shape keys"""
     bl_idname = "winded.bake_effort_face"
     bl_label = "Bake effort face"
     bl_options = {"REGISTER", "UNDO"}
 
-    def execute(self, context):
-        from winded.errors import WindedError
-        from winded.export.blender_keying import KeyingError
+    _job = None
+    _timer = None
 
-        settings = context.scene.winded
-        wm = context.window_manager
-        wm.progress_begin(0, 1000)
+    def execute(self, context):
+        """Blocking: scripts (bpy.ops.winded.bake_effort_face()) and background Blender."""
         try:
-            character = character_from(context.scene.winded_character)
-            done = _bake.bake(context, settings, character,
-                              progress=lambda fraction, stage: wm.progress_update(int(1000 * fraction)))
-        except (_bake.BakeError, WindedError, KeyingError) as e:
+            done = new_job(context, threaded=False, step_s=None).run()
+        except _user_errors() as e:
             self.report({"ERROR"}, f"winded: {e}")
             return {"CANCELLED"}
-        finally:
-            wm.progress_end()
-        matched = "; ".join(f"{obj}: {', '.join(sorted({k for ks in m.values() for k in ks}))}"
-                            for obj, m in done["matched"].items())
-        text = (f"winded: keyed {done['keyed']} shape keys over frames {done['first']}-{done['last']} "
-                f"at {done['fps']:g} fps ({done['keys']} of {done['full_keys']} keys kept); "
-                f"matched {matched}; {len(done['unmatched'])} ARKit curves had no shape key"
-                + (f": {', '.join(done['unmatched'])}" if done["unmatched"] else ""))
-        settings.last_report = text
-        for w in done["warnings"]:
-            self.report({"WARNING"}, f"winded: {w}")
-        self.report({"INFO"}, text)
-        return {"FINISHED"}
+        return finish(self, context, done)
+
+    def invoke(self, context, event):
+        """The panel's button: modal, in steps on a timer, with a progress bar in the status bar.
+        Background Blender has no event loop to drive a modal operator: it runs blocking."""
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        if _running["job"] is not None:
+            self.report({"ERROR"}, "winded: a bake is running; wait for it or press Esc")
+            return {"CANCELLED"}
+        try:
+            self._job = new_job(context, threaded=True, step_s=_bake.STEP_S)
+        except _user_errors() as e:
+            self.report({"ERROR"}, f"winded: {e}")
+            return {"CANCELLED"}
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(TIMER_STEP_S, window=context.window)
+        wm.modal_handler_add(self)
+        _running["job"] = self._job
+        _redraw_status(context)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        return modal_step(self, context, event)
+
+    def cancel(self, context):
+        """Blender ends the operator (a file loads, Blender quits): stop the bake, key nothing."""
+        if self._job is not None:
+            self._job.cancel()
+        end_modal(self, context)
 
 
 class WINDED_OT_mesh_add(bpy.types.Operator):
@@ -281,10 +392,15 @@ def register():
         bpy.utils.register_class(cls)
     bpy.types.Scene.winded = PointerProperty(type=WINDED_PG_settings)
     bpy.types.Scene.winded_character = PointerProperty(type=_character_class)
+    bpy.types.STATUSBAR_HT_header.append(draw_status)
 
 
 def unregister():
     global _character_class
+    if _running["job"] is not None:
+        _running["job"].cancel()
+        _running["job"] = None
+    bpy.types.STATUSBAR_HT_header.remove(draw_status)
     del bpy.types.Scene.winded_character
     del bpy.types.Scene.winded
     for cls in reversed(_CLASSES):
