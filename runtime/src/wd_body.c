@@ -424,15 +424,20 @@ void wd_mech_member_init(wd_mech_member *m, const wd_lanes *ln, int l, const wd_
     memset(m, 0, sizeof *m);
     double total = 0.0;
     for (int s = 0; s < b->n_seg; s++) total += b->mass[s];
-    for (int s = 0; s < b->n_seg; s++) {
-        ln->mass_w[s * L + l] = b->mass[s] / total;
+    const int S = b->n_seg;
+    /* value r of segment s: at [(s R + r) L + l] in a block (R values per segment), at [r S + s]
+     * in a lane of its own (push_solo) */
+#define AT(R, r) (L == 1 ? (r) * S + s : (s * (R) + (r)) * L + l)
+    for (int s = 0; s < S; s++) {
+        ln->mass_w[AT(1, 0)] = b->mass[s] / total;
         m->n_seg_used += b->mass[s] > 0;
-        for (int k = 0; k < WD_MAX_K; k++) ln->cw[(s * WD_MAX_K + k) * L + l] = k < b->nk[s] ? b->cw[s][k] : 0.0;
-        for (int c = 0; c < 3; c++) ln->offset[(s * 3 + c) * L + l] = b->offset[s][c];
-        for (int c = 0; c < 4; c++) ln->frame_q[(s * 4 + c) * L + l] = b->frame_q[s][c];
-        ln->mass[s * L + l] = (wd_real)b->mass[s];
-        for (int c = 0; c < 3; c++) ln->inertia[(s * 3 + c) * L + l] = (wd_real)b->inertia[s][c];
+        for (int k = 0; k < WD_MAX_K; k++) ln->cw[AT(WD_MAX_K, k)] = k < b->nk[s] ? b->cw[s][k] : 0.0;
+        for (int c = 0; c < 3; c++) ln->offset[AT(3, c)] = b->offset[s][c];
+        for (int c = 0; c < 4; c++) ln->frame_q[AT(4, c)] = b->frame_q[s][c];
+        ln->mass[AT(1, 0)] = (wd_real)b->mass[s];
+        for (int c = 0; c < 3; c++) ln->inertia[AT(3, c)] = (wd_real)b->inertia[s][c];
     }
+#undef AT
     m->body_mass = b->body_mass;
     wd_mech_member_reset(m);
 }
@@ -508,6 +513,7 @@ WD_INLINE void lanes_filter(const wd_mech_params *p, wd_lanes *ln, const int L, 
     wd_real *restrict zi0 = ln->zi0, *restrict zi1 = ln->zi1;
     const int nx = p->nx;
     if (!masked) {
+        WD_SIMD
         for (int j = 0; j < nx * L; j++) {
             wd_real xn = xs[j], yn = b0 * xn + zi0[j];
             zi0[j] = b1 * xn - a1 * yn + zi1[j];
@@ -539,7 +545,9 @@ WD_INLINE void seg_energy(const int L, const int masked, const wd_real dt, const
                           const wd_real *restrict act, wd_real *restrict total, wd_real *restrict rg)
 {
     const wd_real g = (wd_real)G_M_S2, half = (wd_real)0.5, zmax = (wd_real)ANGLE_SERIES_MAX;
-    wd_real rq[4][WD_LANES], sc[WD_LANES], big[WD_LANES], n_big = 0;
+    /* L: the lanes of a block, or the segments of a character alone (push_solo) */
+    wd_real rq[4][WD_MAX_SEG > WD_LANES ? WD_MAX_SEG : WD_LANES], sc[WD_MAX_SEG > WD_LANES ? WD_MAX_SEG : WD_LANES],
+        big[WD_MAX_SEG > WD_LANES ? WD_MAX_SEG : WD_LANES], n_big = 0;
     WD_SIMD_REDUCE(+ : n_big)
     for (int l = 0; l < L; l++) {
         wd_real q0 = yq[l], q1 = yq[L + l], q2 = yq[2 * L + l], q3 = yq[3 * L + l];
@@ -696,8 +704,7 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
         hl[l] = live[l] && m->have_last;
     }
     if (first < 0) return;
-    if (L == 1) lanes_state(p, ln, 1, pos[0], rot[0], hl);
-    else {
+    {
         const int J = p->body->n_joints;
         double gp[WINDED_N_BONES * 3 * WD_LANES], gr[WINDED_N_BONES * 4 * WD_LANES];
         for (int l = 0; l < L; l++) { /* the poses transposed: joints' values with the lanes fastest */
@@ -846,10 +853,153 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
             if (state[l] == LANE_TICK) lane_copy(nx, L, l, ln->last_x, ln->x);
 }
 
-static void push_1(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem, const double *const *pos,
-                   const double *const *rot, double t, wd_mech_frame *out)
+/* ================================================================ a character alone
+ * A lane of its own (L = 1) is laid out with its segments as the fastest index: value r of
+ * segment s at [r S + s] (geometry and per-tick state alike), so the loops run over the
+ * segments in SIMD registers; the sums over segments (the power, the regions, the cut test)
+ * are then taken in the segments' order, the reference's. */
+WD_INLINE void solo_state(const wd_mech_params *p, wd_lanes *ln, const double *restrict pos,
+                          const double *restrict rot, int have_last)
 {
-    push_block(p, ln, 1, mem, pos, rot, t, out);
+    const wd_body *b = p->body;
+    const int S = p->S;
+    const double *restrict cw = ln->cw, *restrict off = ln->offset, *restrict fq = ln->frame_q;
+    const wd_real *restrict pq = ln->last_x + 3 * S;
+    wd_real *restrict xc = ln->x, *restrict xq = ln->x + 3 * S;
+    double com[3][WD_MAX_SEG];
+    for (int s = 0; s < S; s++) { /* the joints' weighted sum, as body.segment_state adds it */
+        for (int c = 0; c < 3; c++) {
+            double acc = 0.0;
+            for (int k = 0; k < b->nk[s]; k++) acc += pos[3 * b->cidx[s][k] + c] * cw[k * S + s];
+            com[c][s] = acc;
+        }
+    }
+    WD_SIMD
+    for (int s = 0; s < S; s++) {
+        const double *ra = rot + 4 * b->attach[s];
+        double x = ra[0], y = ra[1], z = ra[2], w = ra[3];
+        double v0 = off[s], v1 = off[S + s], v2 = off[2 * S + s];
+        double tx = 2.0 * (y * v2 - z * v1), ty = 2.0 * (z * v0 - x * v2), tz = 2.0 * (x * v1 - y * v0);
+        double r0 = v0 + w * tx + (y * tz - z * ty);
+        double r1 = v1 + w * ty + (z * tx - x * tz);
+        double r2 = v2 + w * tz + (x * ty - y * tx);
+        double bx = fq[s], by = fq[S + s], bz = fq[2 * S + s], bw = fq[3 * S + s];
+        double q0 = w * bx + x * bw + y * bz - z * by;
+        double q1 = w * by - x * bz + y * bw + z * bx;
+        double q2 = w * bz + x * by - y * bx + z * bw;
+        double q3 = w * bw - x * bx - y * by - z * bz;
+        double d = q0 * pq[s] + q1 * pq[S + s] + q2 * pq[2 * S + s] + q3 * pq[3 * S + s];
+        double sg = have_last && d < 0 ? -1.0 : 1.0;
+        xc[s] = (wd_real)(com[0][s] + r0), xc[S + s] = (wd_real)(com[1][s] + r1), xc[2 * S + s] = (wd_real)(com[2][s] + r2);
+        xq[s] = (wd_real)(sg * q0), xq[S + s] = (wd_real)(sg * q1), xq[2 * S + s] = (wd_real)(sg * q2),
+        xq[3 * S + s] = (wd_real)(sg * q3);
+    }
+}
+
+/* one tick (seg_energy with the segments as lanes, then the sums in the segments' order) */
+WD_INLINE void solo_tick(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const wd_real *xs, int record,
+                         double tick, wd_real *y)
+{
+    const int S = p->S;
+    static const wd_real one[WD_MAX_SEG] = {1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1};
+    wd_real ps[WD_MAX_SEG], zero[WD_MAX_SEG] = {0}, total = 0, reg[4] = {0, 0, 0, 0};
+    if (xs) lanes_filter(p, ln, 1, 0, xs, one, y);
+    /* seg_energy adds each segment's power into ps (from 0) */
+    for (int s = 0; s < S; s++) ps[s] = 0;
+    seg_energy(S, 0, (wd_real)p->dt, y, y + 3 * S, ln->prev_c, ln->prev_q, ln->e_prev, ln->mass, ln->inertia, one, ps,
+               zero);
+    for (int s = 0; s < S; s++) {
+        total += ps[s];
+        reg[p->body->region[s]] += ps[s];
+    }
+    double r4[4] = {reg[0], reg[1], reg[2], reg[3]};
+    member_after_tick(p, m, record, tick, total, r4);
+}
+
+WD_CLONES static void push_solo(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const double *pos,
+                                const double *rot, double t, wd_mech_frame *out)
+{
+    const int S = p->S, nx = p->nx;
+    if (m->have_last && t <= m->last_t) { *out = m->frame; return; }
+    solo_state(p, ln, pos, rot, m->have_last);
+    if (!m->have_last || t - m->last_t > p->max_gap_s) {
+        lane_restart(nx, 1, 0, ln, m, t);
+        *out = m->frame;
+        return;
+    }
+    /* the glitch and pose-cut tests: per segment over the segments, summed in their order */
+    const double dt_f = t - m->last_t;
+    const wd_real *restrict xa = ln->x, *restrict xb = ln->last_x;
+    const double *restrict mw = ln->mass_w, *restrict lv = ln->last_v;
+    double dd[WD_MAX_SEG], t0[WD_MAX_SEG], t1[WD_MAX_SEG], t2[WD_MAX_SEG];
+    WD_SIMD
+    for (int s = 0; s < S; s++) {
+        double d0 = (double)xa[s] - (double)xb[s], d1 = (double)xa[S + s] - (double)xb[S + s],
+               d2 = (double)xa[2 * S + s] - (double)xb[2 * S + s];
+        dd[s] = sqrt((d0 * d0 + d1 * d1) + d2 * d2);
+        double e0 = d0 - lv[s] * dt_f, e1 = d1 - lv[S + s] * dt_f, e2 = d2 - lv[2 * S + s] * dt_f;
+        t0[s] = e0 * e0 * mw[s], t1[s] = e1 * e1 * mw[s], t2[s] = e2 * e2 * mw[s];
+    }
+    double jump = 0.0, dev_m = 0.0;
+    for (int s = 0; s < S; s++)
+        if (dd[s] > jump && mw[s] > 0) jump = dd[s];
+    int cut = 0;
+    if (m->have_last_v) { /* a pose cut: a loop seam, a take change (mechanics.LIVE_CUT_M, LIVE_CUT_RATIO) */
+        double acc = 0.0;
+        for (int s = 0; s < S; s++) acc = ((acc + t0[s]) + t1[s]) + t2[s];
+        dev_m = sqrt(acc);
+        cut = dev_m > 0.04 && (!m->have_dev_mean || dev_m > 10.0 * m->dev_mean);
+    }
+    if (cut || jump > 0.25 + 40.0 * dt_f) { /* GLITCH_M + MAX_SEGMENT_SPEED_M_S dt */
+        m->glitches++;
+        m->rejected++;
+        if (m->glitches >= 3) lane_restart(nx, 1, 0, ln, m, t);
+        *out = m->frame;
+        return;
+    }
+    m->glitches = 0;
+    if (m->have_last_v) {
+        double a = fmin(1.0, dt_f / 1.0); /* LIVE_CUT_MEAN_S */
+        m->dev_mean = m->have_dev_mean ? (1 - a) * m->dev_mean + a * dev_m : dev_m;
+        m->have_dev_mean = 1;
+    }
+    WD_SIMD
+    for (int i = 0; i < 3 * S; i++) ln->last_v[i] = ((double)xa[i] - (double)xb[i]) / dt_f;
+    m->have_last_v = 1;
+    wd_real xs[WD_X_MAX], y[WD_X_MAX];
+    if (!m->have_zi) { /* the filter's history: the first two frames' line extended 0.5 s back (PREROLL_S) */
+        m->tick = m->last_t;
+        const double t0s = m->last_t;
+        wd_real slope[WD_X_MAX];
+        for (int j = 0; j < nx; j++) slope[j] = (ln->x[j] - ln->last_x[j]) / (wd_real)(t - t0s);
+        for (int k = 0; k < 3; k++) {
+            const wd_real c0 = (wd_real)p->pre_y[k][0], c1 = (wd_real)p->pre_y[k][1];
+            WD_SIMD
+            for (int j = 0; j < nx; j++) y[j] = c0 * ln->last_x[j] + c1 * slope[j];
+            solo_tick(p, ln, m, NULL, 0, t0s, y);
+        }
+        const wd_real z00 = (wd_real)p->pre_z[0][0], z01 = (wd_real)p->pre_z[0][1], z10 = (wd_real)p->pre_z[1][0],
+                      z11 = (wd_real)p->pre_z[1][1];
+        for (int j = 0; j < nx; j++) {
+            wd_real x0 = ln->last_x[j], sl = slope[j];
+            ln->zi0[j] = z00 * x0 + z01 * sl;
+            ln->zi1[j] = z10 * x0 + z11 * sl;
+        }
+        m->tick = t0s;
+        m->have_zi = 1;
+    }
+    const int n = (int)floor((t - m->tick) / p->dt + 1e-9);
+    for (int k = 1; k <= n; k++) {
+        double tick = m->tick + p->dt * k, a = (tick - m->last_t) / (t - m->last_t);
+        const wd_real am = (wd_real)(1 - a), ap = (wd_real)a;
+        WD_SIMD
+        for (int j = 0; j < nx; j++) xs[j] = am * ln->last_x[j] + ap * ln->x[j];
+        solo_tick(p, ln, m, xs, 1, tick, y);
+    }
+    if (n > 0) m->tick = m->tick + p->dt * n;
+    m->last_t = t;
+    *out = m->frame;
+    memcpy(ln->last_x, ln->x, (size_t)nx * sizeof(wd_real));
 }
 
 WD_CLONES static void push_lanes(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem,
@@ -861,6 +1011,8 @@ WD_CLONES static void push_lanes(const wd_mech_params *p, wd_lanes *ln, wd_mech_
 void wd_mech_push(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem, const double *const *pos,
                   const double *const *rot, double t, wd_mech_frame *out)
 {
-    if (ln->L == 1) push_1(p, ln, mem, pos, rot, t, out);
-    else push_lanes(p, ln, mem, pos, rot, t, out);
+    if (ln->L == 1) {
+        if (mem[0]) push_solo(p, ln, mem[0], pos[0], rot[0], t, out);
+    } else
+        push_lanes(p, ln, mem, pos, rot, t, out);
 }

@@ -384,18 +384,14 @@ static int push_world_scaled(winded_character *ch, const double *pos, const doub
     return WINDED_OK;
 }
 
-/* no NaN or infinity among n values: an all-ones exponent carries into bit 63 when 1 is added
- * to it (an OR over the values, a loop the compiler vectorizes) */
+/* no NaN or infinity among n values: v * 0 is 0 for a finite v and NaN otherwise, so the sum is
+ * 0 or NaN in any order (a loop the compiler vectorizes) */
 static int all_finite(const double *v, int n)
 {
-    uint64_t bad = 0;
-    WD_SIMD_REDUCE(| : bad)
-    for (int i = 0; i < n; i++) {
-        uint64_t b;
-        memcpy(&b, v + i, sizeof b);
-        bad |= (b & 0x7ff0000000000000ULL) + (1ULL << 52);
-    }
-    return !(bad >> 63);
+    double z = 0.0;
+    WD_SIMD_REDUCE(+ : z)
+    for (int i = 0; i < n; i++) z += v[i] * 0.0;
+    return z == 0.0;
 }
 
 static int finite_rows(const double *v, int n, int w, int allow_nan_rows, int *bad)
