@@ -1,6 +1,7 @@
 """Frames per second of BVH parsing, kinematics and mechanics, against the PyPI peer bvhio.
 
     python bench/mechanics.py [CLIP.bvh] [--repeat N] [--peer-repeat N] [--wall] [--no-gc]
+                              [--callgrind [--callgrind-clip CLIP.bvh]]
 
 Default clip: the largest shared clip (../shared/data/mocap, by file size).  Rows:
 - parsing: winded `parse_bvh` (text -> validated channel values and local joint transforms)
@@ -20,7 +21,10 @@ runs mostly measure the other processes (`--wall` to see them).  Everything here
 single-threaded, so CPU time is the time the work takes on an idle machine.
 Goals (issues 2 and 22): parsing >= 10x readAsBvh, parsing + kinematics >= 50x
 readAsHierarchy, in CPU time at load below 1.  --callgrind also counts instructions of both
-sides (valgrind; minutes: bvhio runs ~50x slower under it), which do not depend on the load.
+sides (valgrind; bvhio runs ~50x slower under it: on the largest clip that took > 12 min at
+load 10-20), which do not depend on the load.  It counts them on a short clip (default the
+smallest shared clip, 002_03, 293 KB; --callgrind-clip), and prints beside them the CPU-time
+ratios of the same clip measured in this run, so both kinds of ratio are of the same work.
 Prints MET / NOT MET with the machine and load; never exits non-zero for a missed goal.
 """
 from __future__ import annotations
@@ -102,6 +106,8 @@ def main(argv=None) -> int:
     ap.add_argument("--wall", action="store_true", help="time wall-clock seconds instead of CPU seconds")
     ap.add_argument("--no-gc", action="store_true", help="garbage collector off while timing")
     ap.add_argument("--callgrind", action="store_true", help="also count instructions under valgrind (minutes)")
+    ap.add_argument("--callgrind-clip", type=Path, default=None,
+                    help="the clip counted under valgrind (default: the smallest shared clip)")
     args = ap.parse_args(argv)
     global CLOCK, GC_WHILE_TIMING
     if args.wall:
@@ -186,20 +192,29 @@ def main(argv=None) -> int:
     print(machine_line())
     print(load_line() + " (numpy-heavy code suffers more than bvhio's pure Python when the machine is busy)")
     if args.callgrind and bvhio is not None:
+        short = args.callgrind_clip or min(MOCAP.glob("*/*.bvh"), key=lambda p: p.stat().st_size)
         env = dict(os.environ)
         env["PYTHONPATH"] = str(REPO / "src") + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         setup = ("import warnings; warnings.simplefilter('ignore')\nimport bvhio\n"
                  "from winded.motion.bvh import load_bvh, parse_bvh\n")
+        calls = {"parse": lambda: parse_bvh(short), "load": lambda: load_bvh(short),
+                 "readAsBvh": lambda: bvhio.readAsBvh(str(short)),
+                 "readAsHierarchy": lambda: bvhio.readAsHierarchy(str(short))}
+        cpu = {k: best_time(fn, args.repeat if k in ("parse", "load") else args.peer_repeat) for k, fn in calls.items()}
         counts = {name: callgrind_instructions(setup + call, env=env) for name, call in [
-            ("setup", ""), ("parse", f"parse_bvh({str(clip)!r})"), ("load", f"load_bvh({str(clip)!r})"),
-            ("readAsBvh", f"bvhio.readAsBvh({str(clip)!r})"), ("readAsHierarchy", f"bvhio.readAsHierarchy({str(clip)!r})")]}
+            ("setup", ""), ("parse", f"parse_bvh({str(short)!r})"), ("load", f"load_bvh({str(short)!r})"),
+            ("readAsBvh", f"bvhio.readAsBvh({str(short)!r})"), ("readAsHierarchy", f"bvhio.readAsHierarchy({str(short)!r})")]}
         if None in counts.values():
             print("instructions (callgrind): valgrind unavailable or failed")
         else:
             w = {k: v - counts["setup"] for k, v in counts.items()}
-            print(f"instructions (callgrind, imports subtracted): parse_bvh {w['parse'] / 1e6:.0f} M vs readAsBvh "
-                  f"{w['readAsBvh'] / 1e6:.0f} M = {w['readAsBvh'] / w['parse']:.1f}x; load_bvh {w['load'] / 1e6:.0f} M vs "
-                  f"readAsHierarchy {w['readAsHierarchy'] / 1e6:.0f} M = {w['readAsHierarchy'] / w['load']:.1f}x")
+            print(f"instructions (callgrind, imports subtracted) on {short.name} ({len(parse_bvh(short).values)} frames), "
+                  f"with the CPU-time ratio of the same clip in this run:")
+            for stage, ours, peer in [("parsing", "parse", "readAsBvh"), ("parsing + kinematics", "load", "readAsHierarchy")]:
+                r_ir, r_cpu = w[peer] / w[ours], cpu[peer] / cpu[ours]
+                print(f"  {stage:22s} winded {w[ours] / 1e6:8.0f} M vs bvhio.{peer} {w[peer] / 1e6:8.0f} M = "
+                      f"{r_ir:6.1f}x instructions, {r_cpu:6.1f}x CPU time; goal {GOALS[stage]:g}x: "
+                      f"{verdict(r_ir >= GOALS[stage])} by instructions, {verdict(r_cpu >= GOALS[stage])} by CPU time")
     elif not args.callgrind:
         print("instructions (callgrind): not counted (--callgrind, several minutes)")
     if mech_note:

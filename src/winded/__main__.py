@@ -1,3 +1,3 @@
-from winded.cli import main
+from winded.launcher import main
 
 main()

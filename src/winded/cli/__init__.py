@@ -15,7 +15,7 @@ from typing import Optional
 from winded.errors import WindedError
 
 COMMAND_MODULES = ("demo", "animate", "mechanics", "physiology", "fit_heart", "calibrate", "fit_face",
-                   "export", "preview", "live", "replay", "crowd", "batch", "layer")
+                   "export", "preview", "live", "replay", "crowd", "batch", "layer", "server")
 
 _app = None
 

@@ -13,11 +13,16 @@ class _LazyConsole:
 
     _console = None
 
-    def __getattr__(self, name):
+    def real(self):
+        """The Console itself (rich enters it as a context manager: `with` does not go through
+        __getattr__)."""
         if _LazyConsole._console is None:
             from rich.console import Console
             _LazyConsole._console = Console(stderr=True)
-        return getattr(_LazyConsole._console, name)
+        return _LazyConsole._console
+
+    def __getattr__(self, name):
+        return getattr(self.real(), name)
 
 
 stderr = _LazyConsole()
@@ -42,7 +47,7 @@ def progress_sink(enabled: bool = True):
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     with Progress(TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(),
-                  console=stderr, transient=True) as bar:
+                  console=stderr.real(), transient=True) as bar:
         task = bar.add_task("starting", total=1.0)
 
         def update(stage: str, fraction: float) -> None:

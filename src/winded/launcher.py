@@ -1,0 +1,292 @@
+"""The `winded` command's entry point: a launcher that imports no numpy.
+
+Python's start and numpy's import alone cost 2.3-2.7x the work of `winded animate` on a
+9-second clip (bench/cli_startup.py), so a command can be fast from its first millisecond only
+in a process that is already warm.  When a resident server of this checkout is running
+(`winded server start`; winded.cli.server), this launcher hands it the call over a Unix socket:
+argv, the environment and the client's stdin, stdout, stderr and working directory as file
+descriptors (SCM_RIGHTS), so isatty, pipes and redirections behave as in this process.  The
+server forks a child from its warm state, the child runs winded.cli.main, and its exit status
+comes back here; this process exits with it (or dies of the same signal).  Ctrl+C, SIGTERM,
+SIGHUP, SIGQUIT and Ctrl+Z (SIGTSTP) of this process are passed on to the child.
+
+Without a server, with WINDED_SERVER=off, for `winded server ...`, or whenever anything is not
+as expected (no socket, a stale socket, a server of another version, checkout, interpreter or
+interpreter environment, a directory not private to this user, a peer of another user), the
+command runs in this process, as it always did, silently.  WINDED_SERVER=auto also starts a
+server in the background when none answers (this call still runs here); it stops after
+AUTO_IDLE_S without requests.
+
+Written with the standard library only (socket, json): a client library for a protocol of two
+messages would cost more to import than the protocol does.
+"""
+from __future__ import annotations
+
+import os
+import sys
+
+# a server left without requests this long stops (WINDED_SERVER=auto); a daemon that outlives
+# its use holds memory (~150 MB resident here) for nothing.  Gradle's daemon idles out after 3 h.
+AUTO_IDLE_S = 1800.0
+MAX_MESSAGE_BYTES = 16 << 20
+_FORWARDED = ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
+
+
+def package_dir() -> str:
+    return os.path.dirname(os.path.dirname(os.path.realpath(__file__)))
+
+
+def server_key() -> dict:
+    """What a server must share with a client to be used: winded's version and checkout, and
+    the interpreter."""
+    from winded import __version__
+
+    return {"version": __version__, "path": package_dir(), "python": os.path.realpath(sys.executable),
+            "python_version": sys.version}
+
+
+def startup_environment(env) -> dict:
+    """The variables read once when an interpreter (and numpy) start: a server whose own
+    differ would not behave as a new process of the client (locale and stream encodings,
+    module search path, warning filters, hash seed, BLAS threads, ...)."""
+    return {k: v for k, v in env.items()
+            if k.startswith(("PYTHON", "LC_", "OPENBLAS", "OMP_", "MKL_", "NUMPY_")) or k == "LANG"}
+
+
+def runtime_dir(create: bool = False) -> str | None:
+    """The per-user directory of the socket ($XDG_RUNTIME_DIR/winded or /tmp/winded-UID),
+    mode 0700 and owned by this user; None when it is missing (and not created) or not private."""
+    import stat
+
+    base = os.environ.get("XDG_RUNTIME_DIR")
+    path = os.path.join(base, "winded") if base and os.path.isabs(base) else f"/tmp/winded-{os.getuid()}"
+    if create:
+        try:
+            os.mkdir(path, 0o700)
+        except FileExistsError:
+            pass
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return None
+    if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid() or st.st_mode & 0o077:
+        return None
+    return path
+
+
+def socket_path(directory: str, key: dict) -> str:
+    """One socket per checkout and interpreter (several checkouts may each run a server)."""
+    import zlib
+
+    tag = zlib.crc32("\0".join(key.values()).encode()) & 0xFFFFFFFF
+    return os.path.join(directory, f"server-{tag:08x}.sock")
+
+
+def send_message(sock, obj, fds=()) -> None:
+    import json
+
+    data = json.dumps(obj).encode()
+    data = len(data).to_bytes(4, "big") + data
+    if fds:
+        import socket
+
+        sent = socket.send_fds(sock, [data], list(fds))
+        data = data[sent:]
+    if data:
+        sock.sendall(data)
+
+
+def recv_message(sock, with_fds: bool = False):
+    """One message (and the descriptors sent with its first bytes); (None, []) at EOF."""
+    import json
+    import socket
+
+    fds: list[int] = []
+    if with_fds:
+        chunk, fds, _, _ = socket.recv_fds(sock, 65536, 8)
+    else:
+        chunk = sock.recv(65536)
+    buf = bytearray(chunk)
+    try:
+        while len(buf) < 4:
+            more = sock.recv(65536)
+            if not more:
+                raise EOFError
+            buf += more
+        n = int.from_bytes(buf[:4], "big")
+        if n > MAX_MESSAGE_BYTES:
+            raise EOFError
+        while len(buf) < 4 + n:
+            more = sock.recv(min(1 << 20, 4 + n - len(buf)))
+            if not more:
+                raise EOFError
+            buf += more
+        return json.loads(bytes(buf[4:4 + n])), fds
+    except (EOFError, ValueError):
+        for fd in fds:
+            os.close(fd)
+        return None, []
+
+
+def peer_uid(sock) -> int:
+    import socket
+    import struct
+
+    creds = sock.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
+    return struct.unpack("3i", creds)[1]
+
+
+def connect(timeout_s: float | None = 30.0):
+    """A socket connected to this checkout's server, or None (no server, a stale socket, not
+    private, another user's)."""
+    import socket
+
+    directory = runtime_dir()
+    if directory is None:
+        return None
+    path = socket_path(directory, server_key())
+    if len(path.encode()) >= 108:  # sun_path's size on Linux
+        return None
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    s.settimeout(timeout_s)
+    try:
+        s.connect(path)
+        if peer_uid(s) != os.getuid():
+            raise OSError("the server belongs to another user")
+    except OSError:
+        s.close()
+        return None
+    return s
+
+
+def request(op: str, timeout_s: float = 30.0):
+    """Send a control request (status, stop) to this checkout's server: its answer, or None."""
+    s = connect(timeout_s)
+    if s is None:
+        return None
+    try:
+        with s:
+            send_message(s, {"op": op, "key": server_key()})
+            reply, _ = recv_message(s)
+            return reply
+    except OSError:
+        return None
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def forward(args: list[str]):
+    """Run `winded ARGS` in the server: its exit status (an int, or ("signal", n) when the child
+    died of signal n), or None when no server took the call (nothing ran)."""
+    import signal
+
+    s = connect()
+    if s is None:
+        return None
+    try:
+        cwd = os.open(".", os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+    except OSError:
+        s.close()
+        return None
+    try:
+        env = dict(os.environ)
+        # __main__'s package: click names the program after it ("python -m winded" or "winded")
+        main_package = getattr(sys.modules.get("__main__"), "__package__", None)
+        send_message(s, {"op": "run", "key": server_key(), "argv0": sys.argv[0], "args": list(args),
+                         "main_package": main_package,
+                         "env": env, "startup_env": startup_environment(env), "umask": _umask()},
+                     fds=(0, 1, 2, cwd))
+        reply, _ = recv_message(s)
+    except (OSError, ValueError):  # a closed stdin/stdout (EBADF), a dead server: run here
+        s.close()
+        return None
+    finally:
+        os.close(cwd)
+    if not reply or "pid" not in reply:
+        s.close()
+        return None  # refused (another version, changed sources, ...): nothing ran
+    child = int(reply["pid"])
+
+    def pass_on(signum, frame):
+        try:
+            os.kill(child, signum)
+        except OSError:
+            pass
+
+    def stop(signum, frame):  # Ctrl+Z: the child stops, then this process, as one job
+        try:
+            os.kill(child, signal.SIGSTOP)
+        except OSError:
+            pass
+        os.kill(os.getpid(), signal.SIGSTOP)
+        try:
+            os.kill(child, signal.SIGCONT)
+        except OSError:
+            pass
+
+    for name in _FORWARDED:
+        signal.signal(getattr(signal, name), pass_on)
+    signal.signal(signal.SIGTSTP, stop)
+    s.settimeout(None)
+    try:
+        reply, _ = recv_message(s)
+    except OSError:
+        reply = None
+    s.close()
+    if not reply or "exit" not in reply:
+        sys.stderr.write(f"winded: error: the server ended before its child (pid {child}) reported\n")
+        return 1
+    if reply.get("signal"):
+        return ("signal", int(reply["signal"]))
+    return int(reply["exit"])
+
+
+def spawn_server(idle_timeout_s: float | None, log_path: str | None = None):
+    """Start a server of this checkout and interpreter in the background (a new session, no
+    terminal): the process (subprocess.Popen), not yet listening."""
+    import subprocess
+
+    code = (f"import sys; sys.path.insert(0, {os.path.dirname(package_dir())!r})\n"
+            f"from winded.cli.server import serve_main; serve_main({idle_timeout_s!r})\n")
+    log = open(log_path, "ab") if log_path else subprocess.DEVNULL
+    try:
+        return subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL, stdout=log, stderr=log,
+                                start_new_session=True, close_fds=True)
+    finally:
+        if log_path:
+            log.close()
+
+
+def _exit_with(status) -> None:
+    if isinstance(status, tuple):  # the child died of a signal: so does this process
+        import signal
+
+        signum = status[1]
+        sys.stdout.flush()
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+        raise SystemExit(128 + signum)
+    raise SystemExit(status)
+
+
+def main() -> None:
+    args = sys.argv[1:]
+    mode = os.environ.get("WINDED_SERVER", "").strip().lower()
+    if mode not in ("off", "0", "no", "false") and args[:1] != ["server"]:
+        status = forward(args)
+        if status is not None:
+            _exit_with(status)
+        if mode == "auto":
+            directory = runtime_dir(create=True)
+            if directory is not None:
+                try:
+                    spawn_server(AUTO_IDLE_S, socket_path(directory, server_key())[:-5] + ".log")
+                except OSError:
+                    pass
+    from winded.cli import main as cli_main
+
+    cli_main()
