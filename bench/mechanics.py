@@ -1,7 +1,7 @@
 """Frames per second of BVH parsing, kinematics and mechanics, against the PyPI peer bvhio.
 
     python bench/mechanics.py [CLIP.bvh] [--repeat N] [--peer-repeat N] [--wall] [--no-gc]
-                              [--callgrind [--callgrind-clip CLIP.bvh]]
+                              [--callgrind [--callgrind-frames N]]
 
 Default clip: the largest shared clip (../shared/data/mocap, by file size).  Rows:
 - parsing: winded `parse_bvh` (text -> validated channel values and local joint transforms)
@@ -21,10 +21,11 @@ runs mostly measure the other processes (`--wall` to see them).  Everything here
 single-threaded, so CPU time is the time the work takes on an idle machine.
 Goals (issues 2 and 22): parsing >= 10x readAsBvh, parsing + kinematics >= 50x
 readAsHierarchy, in CPU time at load below 1.  --callgrind also counts instructions of both
-sides (valgrind; bvhio runs ~50x slower under it: on the largest clip that took > 12 min at
-load 10-20), which do not depend on the load.  It counts them on a short clip (default the
-smallest shared clip, 002_03, 293 KB; --callgrind-clip), and prints beside them the CPU-time
-ratios of the same clip measured in this run, so both kinds of ratio are of the same work.
+sides (valgrind; bvhio runs ~50x slower under it: on the whole largest clip that took > 12 min
+at load 10-20), which do not depend on the load.  It counts them on the clip's first
+--callgrind-frames frames (default 300; a copy with its Frames line rewritten; a clip of 86
+frames would measure mostly the fixed costs of a call), and prints beside them the CPU-time
+ratios of the same copy measured in this run, so both kinds of ratio are of the same work.
 Prints MET / NOT MET with the machine and load; never exits non-zero for a missed goal.
 """
 from __future__ import annotations
@@ -69,6 +70,21 @@ def best_time(fn, repeat: int) -> float:
     return best
 
 
+def first_frames(clip: Path, n: int) -> Path:
+    """A copy of `clip` with its first n frames (in a temporary folder)."""
+    import re
+    import tempfile
+
+    data = clip.read_bytes()
+    head, _, motion = data.partition(b"Frame Time:")
+    frame_time, _, rows = motion.partition(b"\n")
+    rows = rows.splitlines(keepends=True)
+    head = re.sub(rb"Frames:\s*\d+", b"Frames: %d" % min(n, len(rows)), head)
+    out = Path(tempfile.mkdtemp(prefix="winded-bench-")) / f"{clip.stem}_first{n}.bvh"
+    out.write_bytes(head + b"Frame Time:" + frame_time + b"\n" + b"".join(rows[:n]))
+    return out
+
+
 def breakdown(clip: Path, repeat: int) -> None:
     """Where parse_bvh + load_bvh's time goes, with the motion block's previous reader
     (np.loadtxt, numpy's C text reader) beside the bulk reader that replaced it (issue 22)."""
@@ -106,8 +122,8 @@ def main(argv=None) -> int:
     ap.add_argument("--wall", action="store_true", help="time wall-clock seconds instead of CPU seconds")
     ap.add_argument("--no-gc", action="store_true", help="garbage collector off while timing")
     ap.add_argument("--callgrind", action="store_true", help="also count instructions under valgrind (minutes)")
-    ap.add_argument("--callgrind-clip", type=Path, default=None,
-                    help="the clip counted under valgrind (default: the smallest shared clip)")
+    ap.add_argument("--callgrind-frames", type=int, default=300,
+                    help="frames of the clip counted under valgrind (the first N)")
     args = ap.parse_args(argv)
     global CLOCK, GC_WHILE_TIMING
     if args.wall:
@@ -192,7 +208,7 @@ def main(argv=None) -> int:
     print(machine_line())
     print(load_line() + " (numpy-heavy code suffers more than bvhio's pure Python when the machine is busy)")
     if args.callgrind and bvhio is not None:
-        short = args.callgrind_clip or min(MOCAP.glob("*/*.bvh"), key=lambda p: p.stat().st_size)
+        short = first_frames(clip, args.callgrind_frames)
         env = dict(os.environ)
         env["PYTHONPATH"] = str(REPO / "src") + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         setup = ("import warnings; warnings.simplefilter('ignore')\nimport bvhio\n"
