@@ -8,6 +8,11 @@ Rows:
 - `winded animate CLIP --format csv` in a new process (cold: interpreter, imports, work) against
   the same call in a process that has already run it once (warm: `winded.cli.main([...])`
   again): goal <= 1.5x, on a ~9 s clip (default 006_10, 9.3 s at 60 fps);
+- the same cold call with a resident server running (`winded server start`, in a private
+  runtime directory of this run): the launcher's process (interpreter, winded.launcher, the
+  socket) plus the server's child that does the work; the child's CPU time is the server's
+  account of it (os.wait4 of the child, `children_cpu_s` of its status), so the CPU column is
+  everything both processes spent;
 then `-X importtime`'s top entries of the cold animate (what start-up is spent on).
 
 The children run with bytecode cached (as in an installed copy; see _env) after one untimed
@@ -26,6 +31,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -94,6 +100,61 @@ def warm_times(args: list[str], repeat: int) -> tuple[float, float]:
     return best_cpu, best_wall
 
 
+@contextmanager
+def server_running():
+    """A server of this checkout in a private runtime directory: the children's environment
+    pointing at it (XDG_RUNTIME_DIR), also set in this process to read the server's status."""
+    env = _env()
+    env["XDG_RUNTIME_DIR"] = tempfile.mkdtemp(prefix="wdb")  # short: a socket path has 108 bytes
+    os.chmod(env["XDG_RUNTIME_DIR"], 0o700)
+    old = os.environ.get("XDG_RUNTIME_DIR")
+    os.environ["XDG_RUNTIME_DIR"] = env["XDG_RUNTIME_DIR"]
+    r = subprocess.run([sys.executable, "-m", "winded", "server", "start"], env=env, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise SystemExit(f"winded server start failed: {r.stderr[-400:]}")
+    try:
+        yield env
+    finally:
+        subprocess.run([sys.executable, "-m", "winded", "server", "stop"], env=env, capture_output=True)
+        if old is None:
+            os.environ.pop("XDG_RUNTIME_DIR", None)
+        else:
+            os.environ["XDG_RUNTIME_DIR"] = old
+
+
+def served_times(argv: list[str], repeat: int) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Best (CPU s, wall s) of `argv` with a server running, counting the launcher's process
+    and the server's child; and the launcher's process alone (CPU s, wall s) of that run."""
+    sys.path.insert(0, str(REPO / "src"))
+    from winded import launcher
+
+    def child_cpu_s() -> float:
+        return launcher.request("status")["status"]["children_cpu_s"]
+
+    best = (float("inf"), float("inf"))
+    alone = (float("inf"), float("inf"))
+    with server_running() as env:
+        served0 = launcher.request("status")["status"]["served"]
+        for i in range(repeat + 1):  # the first, untimed: the server's first fork
+            c0 = child_cpu_s()
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t0 = time.perf_counter()
+            r = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+            wall = time.perf_counter() - t0
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            if r.returncode != 0:
+                raise SystemExit(f"{' '.join(argv)} failed: {r.stderr.decode()[-400:]}")
+            mine = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+            total = mine + child_cpu_s() - c0
+            if i and total < best[0]:
+                best, alone = (total, min(best[1], wall)), (mine, wall)
+            elif i:
+                best = (best[0], min(best[1], wall))
+        if launcher.request("status")["status"]["served"] != served0 + repeat + 1:
+            raise SystemExit("the server did not run every call (the launcher fell back to its own process)")
+    return best, alone
+
+
 def importtime_top(argv: list[str], n: int = 12) -> list[tuple[int, int, str]]:
     r = subprocess.run([sys.executable, "-X", "importtime", *argv], stdout=subprocess.DEVNULL,
                        stderr=subprocess.PIPE, text=True, env=_env())
@@ -127,13 +188,18 @@ def main(argv=None) -> int:
     bare_numpy = child_times([py, "-c", "import numpy"], args.repeat)
     helps = child_times([py, "-m", "winded", "--help"], args.repeat)
     version = child_times([py, "-m", "winded", "--version"], args.repeat)
+    bare_nosite = child_times([py, "-S", "-c", "pass"], args.repeat)
     cold = child_times([py, "-m", "winded", *anim], max(3, args.repeat // 2))
     warm = warm_times(anim_warm, max(3, args.repeat // 2))
+    served, launcher_only = served_times([py, "-m", "winded", *anim], max(3, args.repeat // 2))
 
     print(f"clip: {args.clip} ({args.clip.stat().st_size / 1e6:.2f} MB)")
     print(f"{'command':44s} {'CPU s':>7s} {'wall s':>7s}")
-    for name, (c, w) in [("python -c pass", bare), ("python -c 'import numpy'", bare_numpy), ("winded --help", helps), ("winded --version", version),
+    for name, (c, w) in [("python -c pass", bare), ("python -S -c pass (no site, no .pth files)", bare_nosite),
+                         ("python -c 'import numpy'", bare_numpy), ("winded --help", helps), ("winded --version", version),
                          ("winded animate CLIP --format csv (cold)", cold),
+                         ("  cold, with a server running", served),
+                         ("    of which the launcher's process", launcher_only),
                          ("  the same call in a warm process", warm)]:
         print(f"{name:44s} {c:7.3f} {w:7.3f}")
     r_help, r_anim = helps[0] / bare[0], cold[0] / warm[0]
@@ -142,6 +208,12 @@ def main(argv=None) -> int:
     print(f"winded --help: {helps[0]:.3f} s CPU; goal (issue 11) < 0.3 s on an idle machine: {verdict(helps[0] < 0.3)}")
     print(f"animate cold / warm: {r_anim:.2f}x CPU ({cold[1] / warm[1]:.2f}x wall); goal <= {GOAL_ANIMATE:g}x: "
           f"{verdict(r_anim <= GOAL_ANIMATE)}")
+    r_served = served[0] / warm[0]
+    print(f"animate cold with a server / warm: {r_served:.2f}x CPU ({served[1] / warm[1]:.2f}x wall); goal <= "
+          f"{GOAL_ANIMATE:g}x: {verdict(r_served <= GOAL_ANIMATE)} (CPU), {verdict(served[1] / warm[1] <= GOAL_ANIMATE)} (wall)")
+    print(f"  of it: the launcher's process {launcher_only[0]:.3f} s CPU (python -c pass {bare[0]:.3f} s of it; "
+          f"python -S -c pass {bare_nosite[0]:.3f} s: the rest of a bare start is site-packages' .pth files), the "
+          f"server's child {served[0] - launcher_only[0]:.3f} s")
     floor = (bare_numpy[0] + warm[0]) / warm[0]
     print(f"  of the cold call: interpreter + numpy {bare_numpy[0]:.3f} s, winded's imports and first calls "
           f"{cold[0] - bare_numpy[0] - warm[0]:.3f} s, the work {warm[0]:.3f} s; the interpreter and numpy "
@@ -158,12 +230,20 @@ def main(argv=None) -> int:
         ir_cold = callgrind_instructions(cold_code, env=env)
         ir_w1 = callgrind_instructions(warm1, env=env)
         ir_w2 = callgrind_instructions(warm1 + f"\ntry: main({anim_warm!r})\nexcept SystemExit: pass", env=env)
-        if None in (ir_bare, ir_help, ir_cold, ir_w1, ir_w2):
+        with server_running() as senv:
+            launch = (f"import sys; sys.argv = ['winded'] + {anim!r}\nfrom winded.launcher import main\n"
+                      "try: main()\nexcept SystemExit: pass")
+            ir_launch = callgrind_instructions(launch, env=senv)
+        if None in (ir_bare, ir_help, ir_cold, ir_w1, ir_w2, ir_launch):
             print("instructions: valgrind unavailable or failed")
         else:
+            ir_warm = ir_w2 - ir_w1
             print(f"instructions (callgrind): python -c pass {ir_bare / 1e6:.0f} M, winded --help {ir_help / 1e6:.0f} M "
-                  f"({ir_help / ir_bare:.2f}x); animate cold {ir_cold / 1e6:.0f} M, warm call {(ir_w2 - ir_w1) / 1e6:.0f} M "
-                  f"({ir_cold / (ir_w2 - ir_w1):.2f}x)")
+                  f"({ir_help / ir_bare:.2f}x); animate cold {ir_cold / 1e6:.0f} M, warm call {ir_warm / 1e6:.0f} M "
+                  f"({ir_cold / ir_warm:.2f}x); with a server: the launcher's process {ir_launch / 1e6:.0f} M, + the "
+                  f"child's work taken as the warm call's = {(ir_launch + ir_warm) / 1e6:.0f} M "
+                  f"({(ir_launch + ir_warm) / ir_warm:.2f}x; the forked child itself is not counted: valgrind "
+                  f"does not follow the server's fork here)")
     else:
         print("instructions (callgrind): not counted (--callgrind, a few minutes)")
 

@@ -287,3 +287,23 @@ def test_a_runtime_directory_open_to_others_is_not_used(tmp_path):
         assert a.returncode == 0 and (tmp_path / "o" / "winded.csv").stat().st_size > 0
     finally:
         shutil.rmtree(d, ignore_errors=True)
+
+
+def test_auto_starts_a_server_and_runs_this_call_here(tmp_path):
+    """WINDED_SERVER=auto: no server answers, so this call runs in its own process and a
+    server starts in the background; the next call goes to it."""
+    d = tempfile.mkdtemp(prefix="wda")
+    try:
+        os.chmod(d, 0o700)
+        env = _env(d, WINDED_SERVER="auto")
+        a = _winded(env, "animate", CLIP, "--format", "csv", "-o", tmp_path / "a")
+        assert a.returncode == 0 and (tmp_path / "a" / "winded.csv").stat().st_size > 0
+        st = _wait_for(lambda: _status(env), "the auto-started server")
+        assert st["idle_timeout_s"] > 0
+        b = _winded(env, "animate", CLIP, "--format", "csv", "-o", tmp_path / "b")
+        assert b.returncode == 0 and _wait_for(lambda: _status(env)["served"] == 1, "the second call served")
+        assert (tmp_path / "a" / "winded.csv").read_bytes() == (tmp_path / "b" / "winded.csv").read_bytes()
+    finally:
+        subprocess.run([sys.executable, "-m", "winded", "server", "stop"], env=_env(d), capture_output=True,
+                       timeout=DEADLINE_S)
+        shutil.rmtree(d, ignore_errors=True)

@@ -370,9 +370,49 @@ def serve_main(idle_timeout_s: float | None = None) -> None:
     if req is None:
         return
     _become(req)
-    from winded.cli import main
+    _run_and_exit()
 
-    main()
+
+def _run_and_exit() -> None:
+    """winded.cli.main, then what the interpreter does at exit that a caller can see (join the
+    threads, atexit handlers, flush the standard streams, the exit status of SystemExit or of
+    an uncaught exception), then os._exit: tearing down the server's ~150 MB of inherited
+    objects would copy most of their pages (0.02-0.03 s of the child's CPU, for nothing)."""
+    import threading
+
+    code = 0
+    try:
+        from winded.cli import main
+
+        main()
+    except SystemExit as e:
+        if e.code is None or isinstance(e.code, int):
+            code = e.code or 0
+        else:
+            sys.stderr.write(f"{e.code}\n")
+            code = 1
+    except KeyboardInterrupt:
+        sys.excepthook(*sys.exc_info())
+        code = -2  # the interpreter ends by SIGINT then
+    except BaseException:
+        sys.excepthook(*sys.exc_info())
+        code = 1
+    threading._shutdown()  # the non-daemon threads, as at the interpreter's exit
+    import atexit
+
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            if stream is sys.stdout:
+                code = 120  # the interpreter's status when flushing stdout fails at exit
+    if code == -2:
+        import signal
+
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        os.kill(os.getpid(), signal.SIGINT)
+    os._exit(code & 0xFF)
 
 
 # ---- the command ---------------------------------------------------------------------------
