@@ -3,10 +3,12 @@ peers on the same table in the same run: Python's %.9g per row (the same text; t
 issue 19), numpy.savetxt(fmt='%.9g') (the same text, numpy's writer) and json.dumps of the
 columns as lists (the shortest round-trip digits, another text: the standard library's JSON).
 
-    python bench/writers.py [--clip CLIP.bvh] [--loop 30] [--repeat 3]
+    python bench/writers.py [--clip CLIP.bvh] [--loops 3,10] [--repeat 5]
 
-The table is `winded animate CLIP --loop N`'s (a long session: 59 % of a face's values are
-zeros, the rest of every magnitude).  CPU seconds (best of --repeat) and MB/s of output text.
+The tables are `winded animate CLIP --loop N`'s for each N of --loops: a short one (006_10 x 3,
+164,000 values, 1 MB of CSV: the per-call costs show) and a long one (x 10, 546,000 values);
+55-59 % of a face's values are zeros, the rest of every magnitude.  CPU seconds (best of
+--repeat) and MB/s of output text.
 """
 from __future__ import annotations
 
@@ -39,21 +41,33 @@ def best_cpu(fn, repeat):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clip", type=Path, default=MOCAP / "cmu_iclone" / "006_10.bvh")
-    ap.add_argument("--loop", type=int, default=30)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--loops", default="3,10", help="comma list: one table per loop count")
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--callgrind", action="store_true",
                     help="also count instructions (valgrind) of winded's formatter and Python's %%.9g on the table")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(REPO / "src"))
     from winded.character import Character
-    from winded.export.curves import csv_bytes, json_bytes
     from winded.pipeline import ClipSpec, animate
 
-    table = animate([ClipSpec(path=args.clip, loop=args.loop)], Character()).table()
+    m = None
+    for loop in [int(x) for x in args.loops.split(",")]:
+        table = animate([ClipSpec(path=args.clip, loop=loop)], Character()).table()
+        m = one_table(table, f"{args.clip.name} x {loop}", args.repeat)
+    if args.callgrind:
+        callgrind(m)
+    else:
+        print("instructions (callgrind): not counted (--callgrind)")
+
+
+def one_table(table, label: str, repeat: int):
+    from winded.export.curves import csv_bytes, json_bytes
+
     m = np.column_stack([table.time_s, table.matrix(table.names)])
     zeros = float(np.mean(m == 0))
-    print(f"table: {args.clip.name} x {args.loop}, {m.shape[0]} frames x {m.shape[1]} columns "
+    print(f"table: {label}, {m.shape[0]} frames x {m.shape[1]} columns = {m.size:,} values "
           f"({100 * zeros:.0f} % zeros)")
+    args = argparse.Namespace(repeat=repeat)
 
     t_csv, csv_out = best_cpu(lambda: csv_bytes(table), args.repeat)
     t_json, json_out = best_cpu(lambda: json_bytes(table), args.repeat)
@@ -82,10 +96,7 @@ def main(argv=None):
           f"{mb_csv / (len(np_out) / 1e6 / t_np):.2f}x numpy.savetxt); goal >= {GOAL_MB_S:g} MB/s: {verdict(mb_csv >= GOAL_MB_S)}")
     print(f"JSON {mb_json:.1f} MB/s ({mb_json / (len(jd_out) / 1e6 / t_jd):.2f}x json.dumps); "
           f"goal >= {GOAL_MB_S:g} MB/s: {verdict(mb_json >= GOAL_MB_S)}")
-    if args.callgrind:
-        callgrind(m)
-    else:
-        print("instructions (callgrind): not counted (--callgrind)")
+    return m
 
 
 def callgrind(m):

@@ -46,3 +46,25 @@ def test_long_tables_cross_blocks():
     rng = np.random.default_rng(7)
     m = rng.random((3000, 97)) * 50  # 291,000 values: several blocks
     assert format_g9(m) == _python(m)
+
+
+def test_reused_buffers_across_calls_prefixes_and_threads():
+    """The block and text buffers are kept from call to call, one set per thread: a long call,
+    then a short one, then a prefixed one, each in several threads at once, stay exact."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(11)
+    tables = [rng.standard_normal((n, k)) * 10.0 ** rng.integers(-6, 9, (n, k)) for n, k in
+              ((3000, 97), (5, 3), (700, 40))]
+    tables[2][::3] = 0.0
+    want = [_python(m) for m in tables]
+
+    def job(i):
+        m = tables[i % 3]
+        if i % 3 == 2:
+            return format_g9(m, prefix=b"# head\n") == b"# head\n" + want[2]
+        return format_g9(m) == want[i % 3]
+
+    assert all(job(i) for i in range(6))
+    with ThreadPoolExecutor(4) as pool:
+        assert all(pool.map(job, range(24)))

@@ -169,11 +169,11 @@ def csv_bytes(table: CurveTable) -> bytes:
             + ",".join(["time_s [s]"] + [f"{n} [{table.units[n]}]" for n in names]) + "\n").encode("utf-8")
     if not table.frame_count:
         return head
-    m = np.empty((len(names) + 1, table.frame_count))  # contiguous row copies, then one transpose
-    m[0] = table.time_s
+    m = np.empty((table.frame_count, len(names) + 1))  # rows as written: one copy of each column
+    m[:, 0] = table.time_s
     for i, n in enumerate(names, 1):
-        m[i] = table.columns[n]
-    return head + format_g9(m.T, b",", b"\n")
+        m[:, i] = table.columns[n]
+    return format_g9(m, b",", b"\n", prefix=head)
 
 
 def csv_text(table: CurveTable) -> str:

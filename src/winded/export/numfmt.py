@@ -24,6 +24,8 @@ millions of random values of every magnitude).
 """
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 
@@ -137,12 +139,46 @@ def _format_rows_bytes(v: np.ndarray, seps: np.ndarray, null: bool):
     return out, np.where(neg, 0, _W + 2) + end, slow
 
 
-def _format_block(v: np.ndarray, seps: np.ndarray, null: bool) -> bytes:
+class _Scratch(threading.local):
+    """Buffers reused from call to call (one set per thread): a block's fixed-width rows and
+    their byte mask, and the text of a whole call.  Fresh buffers of this size are fresh pages
+    (numpy's large arrays come from mmap, or from a heap that glibc trims at free): 1,400
+    page faults, a quarter of the time of a 1 MB CSV (bench/writers.py, short table)."""
+
+    rows = None
+    keep = None
+    text = None
+
+
+_SCRATCH = _Scratch()
+_TEXT_CACHED_MAX = 32 << 20  # the text buffer kept for the next call: up to 32 MB
+
+
+def _block_buffers(n: int):
+    s = _SCRATCH
+    if s.rows is None or s.rows.shape[0] < n:
+        s.rows = np.empty((max(n, _CHUNK), _W + 2), dtype=np.uint8)
+        s.keep = np.empty((max(n, _CHUNK), _W + 2), dtype=bool)
+    return s.rows[:n], s.keep[:n]
+
+
+def _text_buffer(size: int) -> np.ndarray:
+    s = _SCRATCH
+    if s.text is not None and s.text.size >= size:
+        return s.text
+    buf = np.empty(size, dtype=np.uint8)
+    if size <= _TEXT_CACHED_MAX:
+        s.text = buf
+    return buf
+
+
+def _format_block(v: np.ndarray, seps: np.ndarray, null: bool, dest: np.ndarray) -> int:
     """Text of values v (N,) each followed by its separator byte.  The other values than zeros
     are formatted in the order of their layout (decimal exponent), so that each layout's rows
     are one slice, then put back in place as whole rows (one row scatter); zeros (often most
     of a face's curves) are three byte stores each ('-', '0', the separator) into the same
-    fixed-width rows; one boolean selection of the used bytes makes the text."""
+    fixed-width rows; one boolean selection of the used bytes makes the text, written at the
+    start of `dest` (uint8, large enough); returns its length."""
     n = v.size
     is_zero = v == 0
     nz = np.flatnonzero(~is_zero)  # NaN != 0: formatted with the others
@@ -152,7 +188,7 @@ def _format_block(v: np.ndarray, seps: np.ndarray, null: bool) -> bytes:
     order = nz[np.argsort(key, kind="stable")]
     out_s, code_s, slow_s = _format_rows_bytes(v[order], seps[order], null)
     row = np.dtype((np.void, _W + 2))
-    out = np.empty((n, _W + 2), dtype=np.uint8)
+    out, keep = _block_buffers(n)
     code = np.empty(n, dtype=np.intp)
     out.view(row).ravel()[order] = out_s.view(row).ravel()
     code[order] = code_s
@@ -162,14 +198,18 @@ def _format_block(v: np.ndarray, seps: np.ndarray, null: bool) -> bytes:
     out[zi, 2] = seps[zi]
     code[zi] = np.where(np.signbit(v[zi]), 0, _W + 2) + 2
     # the used bytes of a row depend only on (start, end): rows of a small table
-    keep = np.take(_KEEP.view(row).ravel(), code).view(bool).reshape(n, _W + 2)  # whole rows: fast copies
-    text = out[keep].tobytes()
+    np.take(_KEEP.view(row).ravel(), code, out=keep.view(row).ravel())  # whole rows: fast copies
+    start, end = np.divmod(code, _W + 2)  # start: byte 0 with a '-', else 1
+    widths = end - start + 1
+    size = int(widths.sum())
+    np.compress(keep.ravel(), out.ravel(), out=dest[:size])
     if slow_s.any():
         slow = np.zeros(n, dtype=bool)
         slow[order[slow_s]] = True
-        start, end = np.divmod(code, _W + 2)  # start: byte 0 with a '-', else 1
-        text = _patch_slow(text, v, seps, slow, end - start + 1)
-    return text
+        text = _patch_slow(dest[:size].tobytes(), v, seps, slow, widths)
+        size = len(text)
+        dest[:size] = np.frombuffer(text, dtype=np.uint8)
+    return size
 
 
 def _patch_slow(text: bytes, v, seps, slow, widths) -> bytes:
@@ -186,9 +226,11 @@ def _patch_slow(text: bytes, v, seps, slow, widths) -> bytes:
     return b"".join(pieces)
 
 
-def format_g9(values: np.ndarray, sep: bytes = b",", row_end: bytes = b"\n", *, null: bool = False) -> bytes:
+def format_g9(values: np.ndarray, sep: bytes = b",", row_end: bytes = b"\n", *, null: bool = False,
+              prefix: bytes = b"") -> bytes:
     """Rows of ``%.9g`` numbers: values (F, K) -> K numbers per line joined by `sep`, each line
-    ending with `row_end` (one byte each); `null`: non-finite values as JSON's null."""
+    ending with `row_end` (one byte each); `null`: non-finite values as JSON's null; `prefix`:
+    bytes before the text (a file's header: one copy less than prefix + text)."""
     m = np.ascontiguousarray(values, dtype=np.float64)
     if m.ndim == 1:
         m = m[None, :]
@@ -197,8 +239,11 @@ def format_g9(values: np.ndarray, sep: bytes = b",", row_end: bytes = b"\n", *, 
     seps = np.full(K, sep[0], dtype=np.uint8)
     seps[-1] = row_end[0]
     seps = np.tile(seps, F) if F else seps[:0]
-    parts = []
     step = max(K, _CHUNK // max(K, 1) * K)
+    # at most _W + 2 bytes a value (a re-formatted value is never longer than its row)
+    text = _text_buffer(len(prefix) + flat.size * (_W + 2))
+    text[:len(prefix)] = np.frombuffer(prefix, dtype=np.uint8)
+    at = len(prefix)
     for s in range(0, flat.size, step):
-        parts.append(_format_block(flat[s:s + step], seps[s:s + step], null))
-    return b"".join(parts)
+        at += _format_block(flat[s:s + step], seps[s:s + step], null, text[at:])
+    return text[:at].tobytes()
