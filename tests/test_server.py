@@ -220,9 +220,9 @@ def test_a_server_of_another_version_is_not_used(server, tmp_path):
     environment differs; the launcher then runs the command itself."""
     from winded import launcher as L
 
-    code = ("import json, sys, socket\nfrom winded import launcher as L\ns = L.connect()\n"
+    code = ("from winded import launcher as L\ns = L.connect()\n"
             "key = dict(L.server_key(), version='0.0.0-other')\n"
-            "L.send_message(s, {'op': 'status', 'key': key})\nprint(json.dumps(L.recv_message(s)[0]))")
+            "L.send_message(s, 'status', repr({'key': key}))\nprint(L.recv_message(s)[:2])")
     r = subprocess.run([sys.executable, "-c", code], env=server, capture_output=True, text=True, timeout=DEADLINE_S)
     assert r.returncode == 0, r.stderr
     assert "refused" in r.stdout and "version" in r.stdout

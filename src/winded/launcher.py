@@ -17,8 +17,8 @@ command runs in this process, as it always did, silently.  WINDED_SERVER=auto al
 server in the background when none answers (this call still runs here); it stops after
 AUTO_IDLE_S without requests.
 
-Written with the standard library only (socket, json): a client library for a protocol of two
-messages would cost more to import than the protocol does.
+Written with the standard library only (_socket, array, struct): a client library for a
+protocol of two messages would cost more to import than the protocol does.
 """
 from __future__ import annotations
 
@@ -82,28 +82,41 @@ def socket_path(directory: str, key: dict) -> str:
     return os.path.join(directory, f"server-{tag:08x}.sock")
 
 
-def send_message(sock, obj, fds=()) -> None:
-    import json
+# The protocol: length-prefixed messages "KIND PAYLOAD" on a stream socket.  A caller's request
+# is "run {...}" (or "status {...}", "stop {...}") with a Python literal of a dict (repr; the
+# server reads it with ast.literal_eval, which evaluates literals only); the answers are
+# "pid N", "exit CODE SIGNAL CPU_S", "refused REASON", "status {...}", "stopping PID".  Not
+# JSON: json imports re, and socket.py imports enum and selectors, 5-15 ms of a launcher's
+# start on an interpreter whose site has not imported them; _socket is the C module itself.
 
-    data = json.dumps(obj).encode()
+
+def send_message(sock, kind: str, payload="", fds=()) -> None:
+    data = f"{kind} {payload}".encode("utf-8")
     data = len(data).to_bytes(4, "big") + data
     if fds:
-        import socket
+        import _socket
+        from array import array
 
-        sent = socket.send_fds(sock, [data], list(fds))
+        sent = sock.sendmsg([data], [(_socket.SOL_SOCKET, _socket.SCM_RIGHTS, array("i", fds))])
         data = data[sent:]
     if data:
         sock.sendall(data)
 
 
 def recv_message(sock, with_fds: bool = False):
-    """One message (and the descriptors sent with its first bytes); (None, []) at EOF."""
-    import json
-    import socket
-
+    """One message: (kind, payload, descriptors sent with its first bytes); kind None at EOF
+    or on a malformed message."""
     fds: list[int] = []
     if with_fds:
-        chunk, fds, _, _ = socket.recv_fds(sock, 65536, 8)
+        import _socket
+        from array import array
+
+        chunk, ancillary, _, _ = sock.recvmsg(65536, _socket.CMSG_SPACE(8 * array("i").itemsize))
+        for level, typ, data in ancillary:
+            if level == _socket.SOL_SOCKET and typ == _socket.SCM_RIGHTS:
+                a = array("i")
+                a.frombytes(data[:len(data) - len(data) % a.itemsize])
+                fds += list(a)
     else:
         chunk = sock.recv(65536)
     buf = bytearray(chunk)
@@ -121,25 +134,26 @@ def recv_message(sock, with_fds: bool = False):
             if not more:
                 raise EOFError
             buf += more
-        return json.loads(bytes(buf[4:4 + n])), fds
-    except (EOFError, ValueError):
+        kind, _, payload = bytes(buf[4:4 + n]).decode("utf-8").partition(" ")
+        return kind, payload, fds
+    except (EOFError, UnicodeDecodeError):
         for fd in fds:
             os.close(fd)
-        return None, []
+        return None, "", []
 
 
 def peer_uid(sock) -> int:
-    import socket
+    import _socket
     import struct
 
-    creds = sock.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
+    creds = sock.getsockopt(_socket.SOL_SOCKET, _socket.SO_PEERCRED, struct.calcsize("3i"))
     return struct.unpack("3i", creds)[1]
 
 
 def connect(timeout_s: float | None = 30.0):
     """A socket connected to this checkout's server, or None (no server, a stale socket, not
     private, another user's)."""
-    import socket
+    import _socket
 
     directory = runtime_dir()
     if directory is None:
@@ -147,7 +161,7 @@ def connect(timeout_s: float | None = 30.0):
     path = socket_path(directory, server_key())
     if len(path.encode()) >= 108:  # sun_path's size on Linux
         return None
-    s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    s = _socket.socket(_socket.AF_UNIX, _socket.SOCK_STREAM)
     s.settimeout(timeout_s)
     try:
         s.connect(path)
@@ -160,17 +174,27 @@ def connect(timeout_s: float | None = 30.0):
 
 
 def request(op: str, timeout_s: float = 30.0):
-    """Send a control request (status, stop) to this checkout's server: its answer, or None."""
+    """Send a control request (status, stop) to this checkout's server: its answer as
+    {kind: value} ({"status": {...}}, {"stopping": pid}, {"refused": reason}), or None."""
     s = connect(timeout_s)
     if s is None:
         return None
     try:
-        with s:
-            send_message(s, {"op": op, "key": server_key()})
-            reply, _ = recv_message(s)
-            return reply
+        send_message(s, op, repr({"key": server_key()}))
+        kind, payload, _ = recv_message(s)
     except OSError:
         return None
+    finally:
+        s.close()
+    if kind == "status":
+        import ast
+
+        return {"status": ast.literal_eval(payload)}
+    if kind == "stopping":
+        return {"stopping": int(payload)}
+    if kind == "refused":
+        return {"refused": payload}
+    return None
 
 
 def _umask() -> int:
@@ -193,23 +217,21 @@ def forward(args: list[str]):
         s.close()
         return None
     try:
-        env = dict(os.environ)
         # __main__'s package: click names the program after it ("python -m winded" or "winded")
         main_package = getattr(sys.modules.get("__main__"), "__package__", None)
-        send_message(s, {"op": "run", "key": server_key(), "argv0": sys.argv[0], "args": list(args),
-                         "main_package": main_package,
-                         "env": env, "startup_env": startup_environment(env), "umask": _umask()},
+        send_message(s, "run", repr({"key": server_key(), "argv0": sys.argv[0], "args": list(args),
+                                     "main_package": main_package, "env": dict(os.environ), "umask": _umask()}),
                      fds=(0, 1, 2, cwd))
-        reply, _ = recv_message(s)
+        kind, payload, _ = recv_message(s)
     except (OSError, ValueError):  # a closed stdin/stdout (EBADF), a dead server: run here
         s.close()
         return None
     finally:
         os.close(cwd)
-    if not reply or "pid" not in reply:
+    if kind != "pid":
         s.close()
         return None  # refused (another version, changed sources, ...): nothing ran
-    child = int(reply["pid"])
+    child = int(payload)
 
     def pass_on(signum, frame):
         try:
@@ -233,16 +255,17 @@ def forward(args: list[str]):
     signal.signal(signal.SIGTSTP, stop)
     s.settimeout(None)
     try:
-        reply, _ = recv_message(s)
+        kind, payload, _ = recv_message(s)
     except OSError:
-        reply = None
+        kind = None
     s.close()
-    if not reply or "exit" not in reply:
+    if kind != "exit":
         sys.stderr.write(f"winded: error: the server ended before its child (pid {child}) reported\n")
         return 1
-    if reply.get("signal"):
-        return ("signal", int(reply["signal"]))
-    return int(reply["exit"])
+    code, signum, _cpu_s = payload.split()
+    if int(signum):
+        return ("signal", int(signum))
+    return int(code)
 
 
 def spawn_server(idle_timeout_s: float | None, log_path: str | None = None):

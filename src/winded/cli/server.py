@@ -246,10 +246,9 @@ class _Server:
             except (KeyError, ValueError):
                 pass
             code = os.waitstatus_to_exitcode(status)
-            reply = {"exit": code if code >= 0 else 128 - code, "signal": -code if code < 0 else 0, "cpu_s": cpu_s}
             try:
                 conn.settimeout(5.0)
-                L.send_message(conn, reply)
+                L.send_message(conn, "exit", f"{code if code >= 0 else 128 - code} {max(0, -code)} {cpu_s!r}")
             except OSError:
                 pass
             conn.close()
@@ -265,10 +264,13 @@ class _Server:
             if L.peer_uid(conn) != os.getuid():
                 conn.close()
                 return None
-            msg, fds = L.recv_message(conn, with_fds=True)
+            kind, payload, fds = L.recv_message(conn, with_fds=True)
+            msg = _literal(payload)
+            if isinstance(msg, dict):
+                msg["op"] = kind
             refusal = self._refusal(msg, fds)
             if refusal:
-                L.send_message(conn, {"refused": refusal})
+                L.send_message(conn, "refused", refusal)
                 conn.close()
                 for fd in fds:
                     os.close(fd)
@@ -277,12 +279,12 @@ class _Server:
                     self.stopping = True
                 return None
             if msg["op"] == "status":
-                L.send_message(conn, {"status": self.status()})
+                L.send_message(conn, "status", repr(self.status()))
                 conn.close()
                 return None
             if msg["op"] == "stop":
                 self.stopping = True
-                L.send_message(conn, {"stopping": self.pid})
+                L.send_message(conn, "stopping", str(self.pid))
                 conn.close()
                 return None
         except (OSError, KeyError, TypeError):
@@ -306,7 +308,7 @@ class _Server:
         self.served += 1
         self.children[pid] = conn
         try:
-            L.send_message(conn, {"pid": pid})
+            L.send_message(conn, "pid", str(pid))
             conn.setblocking(False)
             sel.register(conn, selectors.EVENT_READ, pid)
         except OSError:  # the launcher is gone already
@@ -322,10 +324,20 @@ class _Server:
             return None
         if len(fds) != 4:
             return "stdin, stdout, stderr and the working directory expected"
-        if msg.get("startup_env") != self.startup_env:
+        if not isinstance(msg.get("env"), dict) or L.startup_environment(msg["env"]) != self.startup_env:
             return "another interpreter environment (PYTHON*, locale or BLAS variables)"
         if _sources_changed(self.stamps):
             return "winded's sources changed since the server started"
+        return None
+
+
+def _literal(text: str):
+    """A request's dict (a Python literal: ast.literal_eval evaluates nothing else), or None."""
+    import ast
+
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError, MemoryError, RecursionError):
         return None
 
 
