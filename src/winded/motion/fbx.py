@@ -52,6 +52,9 @@ def _matrix(m) -> np.ndarray:
     return out
 
 
+_NEVER_FREED = []  # the ufbx scenes the child read (see _read_scene)
+
+
 def _read_scene(path: Path, take, sample_fps):
     """Everything the reader needs, as plain Python and numpy (no ufbx object escapes)."""
     import ufbx
@@ -73,80 +76,83 @@ def _read_scene(path: Path, take, sample_fps):
                          "ASCII FBX (6.1-7.7)") from None
     except (OSError, RuntimeError, ValueError) as e:
         raise InputError(f"{path}: cannot read FBX ({e}); expected a binary or ASCII FBX (6.1-7.7)") from None
-    with scene:
-        meta = scene.metadata
-        if meta.file_format != ufbx.FileFormat.FBX:
-            raise InputError(f"{path}: not an FBX file (ufbx reads it as {meta.file_format.name}); expected a "
-                             "binary or ASCII FBX")
-        info = {"format": "fbx", "fbx_version": int(meta.version), "fbx_ascii": bool(meta.ascii),
-                "fbx_creator": str(meta.creator)}
-        settings = scene.settings
-        info["unit"] = "m"
-        info["file_unit_m"] = float(settings.original_unit_meters)
-        info["metres_per_unit"] = 1.0
-        stacks = list(scene.anim_stacks)
-        names = [str(s.name) for s in stacks]
-        k = choose_take(names, take, path, what="animation stack")
-        stack = stacks[k]
-        info["take"], info["takes"] = names[k] or f"#{k}", [n or f"#{i}" for i, n in enumerate(names)]
-        file_fps = float(settings.frames_per_second)
-        if not (1.0 <= file_fps <= 10000.0):
-            file_fps, info["fps_source"] = FBX_DEFAULT_FPS, "default"
+    # the scene is never freed (no `with scene:`, and kept referenced): ufbx 0.0.5 segfaults
+    # freeing some scenes (the Maya FBX 6.1 file in tests/data/fbx); this runs in a child process
+    # that ends with os._exit, which frees everything
+    _NEVER_FREED.append(scene)
+    meta = scene.metadata
+    if meta.file_format != ufbx.FileFormat.FBX:
+        raise InputError(f"{path}: not an FBX file (ufbx reads it as {meta.file_format.name}); expected a "
+                         "binary or ASCII FBX")
+    info = {"format": "fbx", "fbx_version": int(meta.version), "fbx_ascii": bool(meta.ascii),
+            "fbx_creator": str(meta.creator)}
+    settings = scene.settings
+    info["unit"] = "m"
+    info["file_unit_m"] = float(settings.original_unit_meters)
+    info["metres_per_unit"] = 1.0
+    stacks = list(scene.anim_stacks)
+    names = [str(s.name) for s in stacks]
+    k = choose_take(names, take, path, what="animation stack")
+    stack = stacks[k]
+    info["take"], info["takes"] = names[k] or f"#{k}", [n or f"#{i}" for i, n in enumerate(names)]
+    file_fps = float(settings.frames_per_second)
+    if not (1.0 <= file_fps <= 10000.0):
+        file_fps, info["fps_source"] = FBX_DEFAULT_FPS, "default"
+    else:
+        info["fps_source"] = "file"
+        file_fps = snap_rate(file_fps)
+    fps = file_fps if sample_fps is None else sample_fps
+    if sample_fps is not None:
+        info["fps_source"] = "override"
+    info["file_fps"] = file_fps
+    begin, end = float(stack.time_begin), float(stack.time_end)
+    t = uniform_grid(begin, end, fps, path)
+    nodes = list(scene.nodes)
+    bones = [n.typed_id for n in nodes if n.bone is not None]
+    info["joints_from"] = "bones"
+    if not bones:  # a skeleton of Null nodes (Assimp's FBX writer, some mocap tools)
+        bones = [n.typed_id for n in nodes
+                 if not n.is_root and n.mesh is None and n.camera is None and n.light is None]
+        info["joints_from"] = "null nodes"
+    if not bones:
+        raise InputError(f"{path}: no skeleton (no LimbNode, Skeleton or Null node among its {len(nodes)} nodes); "
+                         "expected an animated skeleton")
+    parent_of = {}
+    for n in nodes:
+        p = n.parent
+        parent_of[n.typed_id] = None if p is None else p.typed_id
+    node_names = {n.typed_id: str(n.name) for n in nodes}
+    order, parents = joint_order(parent_of, set(bones))
+    # rest: the bind pose (in the converted space, as ufbx gives it) where it has the bone;
+    # a bone it lacks (Blender's leaf bones) sits on its parent's rest by its own unanimated
+    # local transform; without any bind pose, the unanimated node transforms
+    at = {j: k for k, j in enumerate(order)}
+    bind_world = {}
+    for pose in scene.poses:
+        if not pose.is_bind_pose:
+            continue
+        for bp in pose.bone_poses:
+            node = bp.bone_node
+            if node is not None and node.typed_id in at:
+                bind_world[node.typed_id] = _matrix(bp.bone_to_world)
+    rest = np.empty((len(order), 4, 4))
+    for k, j in enumerate(order):
+        if j in bind_world:
+            rest[k] = bind_world[j]
+        elif bind_world and parents[k] >= 0:
+            rest[k] = rest[parents[k]] @ _matrix(nodes[j].node_to_parent)
         else:
-            info["fps_source"] = "file"
-            file_fps = snap_rate(file_fps)
-        fps = file_fps if sample_fps is None else sample_fps
-        if sample_fps is not None:
-            info["fps_source"] = "override"
-        info["file_fps"] = file_fps
-        begin, end = float(stack.time_begin), float(stack.time_end)
-        t = uniform_grid(begin, end, fps, path)
-        nodes = list(scene.nodes)
-        bones = [n.typed_id for n in nodes if n.bone is not None]
-        info["joints_from"] = "bones"
-        if not bones:  # a skeleton of Null nodes (Assimp's FBX writer, some mocap tools)
-            bones = [n.typed_id for n in nodes
-                     if not n.is_root and n.mesh is None and n.camera is None and n.light is None]
-            info["joints_from"] = "null nodes"
-        if not bones:
-            raise InputError(f"{path}: no skeleton (no LimbNode, Skeleton or Null node among its {len(nodes)} nodes); "
-                             "expected an animated skeleton")
-        parent_of = {}
-        for n in nodes:
-            p = n.parent
-            parent_of[n.typed_id] = None if p is None else p.typed_id
-        node_names = {n.typed_id: str(n.name) for n in nodes}
-        order, parents = joint_order(parent_of, set(bones))
-        # rest: the bind pose (in the converted space, as ufbx gives it) where it has the bone;
-        # a bone it lacks (Blender's leaf bones) sits on its parent's rest by its own unanimated
-        # local transform; without any bind pose, the unanimated node transforms
-        at = {j: k for k, j in enumerate(order)}
-        bind_world = {}
-        for pose in scene.poses:
-            if not pose.is_bind_pose:
-                continue
-            for bp in pose.bone_poses:
-                node = bp.bone_node
-                if node is not None and node.typed_id in at:
-                    bind_world[node.typed_id] = _matrix(bp.bone_to_world)
-        rest = np.empty((len(order), 4, 4))
-        for k, j in enumerate(order):
-            if j in bind_world:
-                rest[k] = bind_world[j]
-            elif bind_world and parents[k] >= 0:
-                rest[k] = rest[parents[k]] @ _matrix(nodes[j].node_to_parent)
-            else:
-                rest[k] = _matrix(nodes[j].node_to_world)
-        info["rest_pose"] = "bind pose" if bind_world else "node transforms"
-        info["bind_pose_bones"] = len(bind_world)
-        anim = stack.anim
-        world = np.empty((t.size, len(order), 4, 4))
-        world[:, :, 3] = (0.0, 0.0, 0.0, 1.0)
-        for i, ti in enumerate(t.tolist()):
-            with scene.evaluate(anim, ti) as ev:
-                ev_nodes = ev.nodes
-                world[i, :, :3, :] = [np.array(ev_nodes[j].node_to_world).T for j in order]
-        del nodes, stacks, stack, anim, settings, meta
+            rest[k] = _matrix(nodes[j].node_to_world)
+    info["rest_pose"] = "bind pose" if bind_world else "node transforms"
+    info["bind_pose_bones"] = len(bind_world)
+    anim = stack.anim
+    world = np.empty((t.size, len(order), 4, 4))
+    world[:, :, 3] = (0.0, 0.0, 0.0, 1.0)
+    for i, ti in enumerate(t.tolist()):
+        with scene.evaluate(anim, ti) as ev:
+            ev_nodes = ev.nodes
+            world[i, :, :3, :] = [np.array(ev_nodes[j].node_to_world).T for j in order]
+    del nodes, stacks, stack, anim, settings, meta
     return info, [node_names[j] for j in order], parents, t, world, rest
 
 
@@ -197,8 +203,13 @@ def _read_in_child(path: Path, take, fps):
 
 
 def _child(argv: list[str]) -> int:
+    import gc
     import json
 
+    # no garbage collection in the child: ufbx 0.0.5's objects crash the collector (a Maya FBX
+    # 6.1 file, tests/data/fbx, segfaulted in a collection during `with scene:`); the child
+    # reads one file and exits, so nothing needs collecting
+    gc.disable()
     path, out, take, fps = argv
     try:
         info, names, parents, t, world, rest = _read_scene(Path(path), take or None, float(fps) if fps else None)
