@@ -10,11 +10,18 @@ transform order (world = parent x T x PreRotation x R, R = Rz Ry Rx for Rotation
 file has no pivots, offsets, post-rotations or scaling): the Take's keys parsed with a regular
 expression, the local translations and pre-rotations from the Models' Properties60, the rest
 from the BindPose.  At the key times the reader's curve evaluation must give the keys' values.
+
+maya_game_sausage_7500_ascii_wiggle.fbx is the same scene exported by the same Maya as ASCII FBX
+7.5 (AnimationStack / AnimationCurveNode / AnimationCurve objects instead of 6.1's Takes): there
+Assimp 5.2 (Debian's assimp-utils, installed by ./install.sh --test) is the independent
+reader, through `assimp dump` (its XML scene dump: node matrices and animation keys).
 """
 from __future__ import annotations
 
 import re
+import shutil
 import subprocess
+import xml.etree.ElementTree as ET
 import sys
 from pathlib import Path
 
@@ -26,6 +33,7 @@ from winded.errors import InputError
 from winded.motion.load import load_motion
 
 FBX61 = Path(__file__).parent / "data" / "fbx" / "maya_game_sausage_6100_ascii_wiggle.fbx"
+FBX75 = FBX61.with_name("maya_game_sausage_7500_ascii_wiggle.fbx")  # the same Maya scene as ASCII FBX 7.5
 KTIME_PER_S = 46186158000  # FBX time unit: 1/46186158000 s (FBX SDK FbxTime)
 CM = 0.01                  # GlobalSettings UnitScaleFactor 1: centimetres
 
@@ -149,3 +157,73 @@ def test_bad_and_truncated_ascii_fbx_get_one_line(tmp_path, capsys):
     errors = [line for line in err.splitlines() if line.startswith("winded: error")]  # beside its progress line
     assert code == 2 and len(errors) == 1 and "Traceback" not in err and "head.fbx: not a readable FBX" in errors[0]
     assert not (tmp_path / "o.csv").exists()
+
+
+def _assimp_world(path: Path, tmp_path: Path):
+    """{node: (K, 4, 4) world matrices at Assimp's K animation keys} from `assimp dump` (file units)."""
+    assimp = shutil.which("assimp")
+    assert assimp, "assimp not found: ./install.sh --test installs Debian's assimp-utils"
+    out = tmp_path / "dump.xml"
+    proc = subprocess.run([assimp, "dump", str(path), str(out)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    scene = ET.parse(out).getroot().find("Scene")
+    static, parent = {}, {}
+
+    def walk(el, up):
+        name = el.get("name")
+        static[name] = np.array(el.find("Matrix4").text.split(), dtype=float).reshape(4, 4)  # rows
+        parent[name] = up
+        for child in el.findall("NodeList/Node"):
+            walk(child, name)
+
+    walk(scene.find("Node"), None)
+    (animation,) = list(scene.iter("Animation"))
+    assert float(animation.get("tick_cnt")) == 24.0
+    keys = {}
+    for na in animation.iter("NodeAnim"):
+        times = [float(k.get("time")) for k in na.iter("PositionKey")]
+        assert times == list(range(20))  # Assimp's ticks: frames from the stack's start
+        pos, rot, scl = (np.array([k.text.split() for k in na.iter(tag)], dtype=float)
+                         for tag in ("PositionKey", "RotationKey", "ScalingKey"))
+        m = np.tile(np.eye(4), (len(times), 1, 1))
+        m[:, :3, :3] = quat_to_matrix(rot) * scl[:, None, :]  # Assimp's dump writes x y z w
+        m[:, :3, 3] = pos
+        keys[na.get("node")] = m
+    # Assimp keeps a joint's pre-rotation as a static helper node above it
+    # ("joint1_$AssimpFbx$_PreRotation") and also bakes it into the joint's own channel when the
+    # joint is animated: the channel is the joint's whole local transform, so an animated joint's
+    # helpers are not applied again (applied, joint2 sits 4 cm off the FBX SDK's placement)
+    def local(name):
+        if name in keys:
+            return keys[name]
+        if "_$AssimpFbx$_" in name and name.split("_$AssimpFbx$_")[0] in keys:
+            return np.eye(4)
+        return static[name]
+
+    def world(name):
+        return local(name) if parent[name] is None else world(parent[name]) @ local(name)
+
+    return {n: np.broadcast_to(world(n), (20, 4, 4)) for n in static if "$AssimpFbx$" not in n}
+
+
+def test_fbx_7_5_ascii_from_maya_matches_assimp_and_the_6_1_export(maya61, tmp_path):
+    with pytest.warns(Warning, match="stands 0.03 m tall"):
+        m = load_motion(FBX75)
+    assert m.info["fbx_version"] == 7500 and m.info["fbx_ascii"] is True and m.info["takes"] == ["wiggle"]
+    assert m.skeleton.names == maya61.skeleton.names and m.n_frames == 20
+    world = _assimp_world(FBX75, tmp_path)
+    worst_m, worst_rot = 0.0, 0.0
+    for j, name in enumerate(m.skeleton.names):
+        w = world[name]
+        worst_m = max(worst_m, float(np.abs(m.positions_m[:, j] - w[:, :3, 3] * CM).max()))
+        # rotations from the first frame on (Assimp has no rest: winded's is the bind pose)
+        ref = w[:, :3, :3] @ w[0, :3, :3].T
+        q = quat_to_matrix(m.rotations_xyzw[:, j])
+        worst_rot = max(worst_rot, float(np.abs(q @ q[0].T - ref).max()))
+    # the 6.1 and 7.5 exports of one scene: the same motion (7.5 keeps its keys as float32)
+    same_m = float(np.abs(m.positions_m - maya61.positions_m).max())
+    print(f"Maya FBX 7.5 ASCII vs assimp dump: positions within {worst_m * 1e3:.1e} mm, rotations within "
+          f"{np.degrees(worst_rot):.1e} deg (its text has 6 decimals); vs the 6.1 export {same_m * 1e3:.1e} mm")
+    assert worst_m < 2e-7 and worst_rot < 1e-5   # Assimp's dump prints 6 decimals (cm, quaternion)
+    assert same_m < 1e-8
+    np.testing.assert_allclose(np.abs(np.sum(m.rotations_xyzw * maya61.rotations_xyzw, axis=-1)), 1.0, atol=1e-9)
