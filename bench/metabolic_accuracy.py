@@ -3,6 +3,7 @@
     python bench/metabolic_accuracy.py PATH... [--age 22 --sex male --height 1.80 --mass 66]
                                        [--hr PATH=HR.csv|.tcx|.fit] [--plot PNG]
     python bench/metabolic_accuracy.py            # the shared data (../shared/data/metabolic)
+    WINDED_SRC=/tmp/old/src python bench/metabolic_accuracy.py   # score an older winded's src/
 
 PATH: a breath-by-breath CSV with `time_s`, `vo2_ml_min` or `vo2_ml_kg_min`, `rr_per_min`, and
 optionally `ve_l_min`, `heart_rate_bpm`, `speed_km_h`, `grade_pct`, `power_w`, `rest` (1 where the
@@ -43,6 +44,7 @@ in-sample fit: an optimistic baseline).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tomllib
 from dataclasses import dataclass
@@ -51,7 +53,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "src"))
+sys.path.insert(0, os.environ.get("WINDED_SRC") or str(REPO / "src"))  # WINDED_SRC: score another tree
 sys.path.insert(0, str(REPO / "bench"))
 
 from conditions import run, verdict  # noqa: E402
@@ -317,8 +319,16 @@ def sample(b: Breaths, fine, y, grid):
 def drives(b: Breaths, person: Person):
     """{name: (vo2, rr, ve on the 1-s timeline, hr_bpm, nhr measured (NaN outside) or None, person)}
     and the timeline."""
-    from winded.physiology.calibrate import calibrate_person
+    try:
+        from winded.physiology.calibrate import calibrate_person
+    except ImportError:  # winded before the calibration (PYTHONPATH=<old src>: the docs' "before"): fit-heart's rule
+        import dataclasses
 
+        def calibrate_person(p, t, hr, *_):
+            return dataclasses.replace(p, hr_max_bpm=max(p.hr_max(), float(np.nanmax(hr))))
+    import inspect
+
+    hr_only = {"work_known": False} if "work_known" in inspect.signature(simulate).parameters else {}
     fine, _ = timeline(b)
     out = {}
     w = None
@@ -334,7 +344,7 @@ def drives(b: Breaths, person: Person):
             ph = simulate(None, fine, cal, mets=w, recording=rec)
             out["(a) measured HR + work"] = (*(getattr(ph, k) for k in keys), ph.nhr * cov, cal)
         cal = calibrate_person(person, rec[0], rec[1])
-        ph = simulate(None, fine, cal, mets=np.ones_like(fine), recording=rec, work_known=False)
+        ph = simulate(None, fine, cal, mets=np.ones_like(fine), recording=rec, **hr_only)
         out["(c) measured HR only"] = (*(getattr(ph, k) for k in keys), ph.nhr * cov, cal)
     if w is not None:
         pw = simulate(None, fine, person, mets=w)

@@ -84,7 +84,7 @@ int wd_heart_params_init(wd_heart_params *p, const winded_options *o, char *err,
     p->epoc_ref = 60.6 * wd_clip(1.0 + 0.12 * (tl - 7.0), 0.3, 2.0);
     /* winded.physiology.metabolic: VO2 compartments, lung_params (Hankinson 1999, VT1/VT2, Hey) */
     p->tau_vo2_on = 20.0 * train;
-    p->tau_vo2_off = 8.0 * train;
+    p->tau_vo2_off = 4.0 * train;
     p->tau_vo2_slow = 150.0 * train;
     double male = o->sex == WINDED_SEX_MALE ? 1.0 : (o->sex == WINDED_SEX_FEMALE ? 0.0 : 0.5);
     double h2 = (100.0 * o->height_m) * (100.0 * o->height_m);

@@ -55,7 +55,13 @@ each rest, then stays raised (the fast off tau: its raw 30-s rests fit 2-37 s, m
 the F 0.6 rows, slow tau 150 s is taken: the recovery (the issue's goal) is closest there (0.98),
 at +0.4 ml/kg/min RMSE; the face's recovery observation test (30 s after the demo's sprint the
 jaw is open, tests/test_face_semantics.py) passes with it and not with 90 s (lip aperture 14.8 mm)."""
-TAU_FAST_OFF_S = 8.0
+TAU_FAST_OFF_S = 4.0
+"""Fast compartment falling, s.  Chosen on the same file's eight rests by the share of the
+end-of-effort excess (VO2 - 3.5) left at +15/+25/+30 s (bench/metabolic_accuracy.py, work-only
+drive, F 0.6 and slow 150 s; measured 0.52/0.53/0.54): tau 8 s 0.65/0.54/0.52, 6 s 0.61/0.53/0.51,
+4 s 0.57/0.52/0.50, 2 s 0.55/0.52/0.50; VO2 RMSE on zan_gxt and the ramp unchanged (12.4 %, 8.5 %).
+4 s is taken: the measured drop comes within 10-15 s after a ~3-s transit delay the model lacks,
+so shorter only chases that delay.  In-sample (the rests are the only recovery with gas exchange)."""
 TAU_SLOW_S = 150.0
 F_SLOW = 0.6
 TAU_HR_LP_S = 15.0
