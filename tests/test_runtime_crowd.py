@@ -155,3 +155,32 @@ def test_crowd_members_equal_characters_alone_through_set_loads():
                         float(np.abs(f.arkit - out["arkit"][i]).max()))
     assert worst == 0.0
     assert crowd.info(2)["n_segments"] == 16 and crowd.info(2)["displaced_mass_kg"] == pytest.approx(chars[2].person.mass_kg + 13.0)
+
+
+def test_transposed_frames_equal_the_host_order():
+    """winded_crowd_push_world_soa (poses as (bones, 3, N) and (bones, 4, N), API 1.2) gives the
+    frames of winded_crowd_push_world to the last bit: a block of 8 read in place (a rescaled
+    member among them), the single lane, the pause; a bad value is named and steps no member."""
+    names, P, _, _ = _clip()
+    chars = _characters()
+    host, soa = native.NativeCrowd(chars, names, P[0]), native.NativeCrowd(chars, names, P[0])
+    lib = native.require()
+    for t, p, r in _schedule():
+        a = host.push_world(p, r, t).copy()
+        b = soa.push_world_soa(np.ascontiguousarray(p.transpose(1, 2, 0)), np.ascontiguousarray(r.transpose(1, 2, 0)), t)
+        for f in FIELDS + ("breath_puff", "gulp", "t_s", "at_rest", "work_j", "fired"):
+            assert np.array_equal(a[f], b[f]), f"{f} differs at t = {t}"
+    for i in (6, 8):  # the rescaled member, the single lane: the joints they were given
+        ja, jb = (np.zeros(3 * len(names)) for _ in range(2))
+        for crowd, j in ((host, ja), (soa, jb)):
+            assert lib.winded_character_joints(lib.winded_crowd_member(crowd.handle, i), native._dptr(j), j.size) == 0
+        assert np.array_equal(ja, jb) and np.abs(ja).max() > 0.1
+    pos = np.ascontiguousarray(p.transpose(1, 2, 0))
+    rot = np.ascontiguousarray(r.transpose(1, 2, 0))
+    rot[names.index("LeftHand"), 2, 5] = np.nan
+    frames = [soa.info(i)["frames"] for i in range(soa.n)]
+    with pytest.raises(native.InputError, match="member 5: rotation of bone LeftHand is not finite"):
+        soa.push_world_soa(pos, rot, t + 0.1)
+    with pytest.raises(native.InputError, match=r"expected positions \(22, 3, 9\)"):
+        soa.push_world_soa(pos[:, :, :4], rot, t + 0.1)
+    assert [soa.info(i)["frames"] for i in range(soa.n)] == frames  # nothing stepped

@@ -170,6 +170,14 @@ WINDED_API const char *winded_crowd_error(const winded_crowd *crowd);
  * own were stepped, its own and the later ones not. */
 WINDED_API int winded_crowd_push_world(winded_crowd *crowd, const double *pos, const double *rot, double t_s,
                                        winded_frame *out);
+/* API 1.2: the same frame with the poses transposed (structure of arrays, as SIMD and ECS hosts
+ * often keep them): value c of bone j of member i at pos[(3 j + c) n + i] and rot[(4 j + c) n + i]
+ * (in C: double pos[n_bones][3][n], rot[n_bones][4][n]).  rot is required and complete (no NaN
+ * rows; winded_crowd_push_world derives missing rotations).  The results are those of
+ * winded_crowd_push_world on the same frame, bit for bit.  Every value and every member's time
+ * are checked before any member is stepped: on an error none is. */
+WINDED_API int winded_crowd_push_world_soa(winded_crowd *crowd, const double *pos, const double *rot, double t_s,
+                                           winded_frame *out);
 WINDED_API winded_character *winded_crowd_member(winded_crowd *crowd, int i);
 
 /* The stages alone, for hosts that compute effort themselves and for the conformance tests.

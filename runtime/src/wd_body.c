@@ -444,15 +444,17 @@ void wd_mech_member_init(wd_mech_member *m, const wd_lanes *ln, int l, const wd_
 
 /* segment CoMs and orientations of every lane (body.segment_state), into the lanes' x (pack).
  * gp, gr: the lanes' joint positions and rotations, value c of joint j of lane l at
- * [(3 j + c) L + l] and [(4 j + c) L + l] (a character alone: its arrays as they are); hl[l]:
- * the lane has a previous frame (its quaternions take that frame's hemisphere). */
+ * [(3 j + c) gs + l] and [(4 j + c) gs + l]; positions in the world are gp sc[l] (the
+ * stature's rescaling; 1: as given); hl[l]: the lane has a previous frame (its quaternions take
+ * that frame's hemisphere). */
 WD_INLINE void lanes_state(const wd_mech_params *p, wd_lanes *ln, const int L, const double *restrict gp,
-                           const double *restrict gr, const double *restrict hl)
+                           const double *restrict gr, const size_t gs, const double *restrict sc,
+                           const double *restrict hl)
 {
     const wd_body *b = p->body;
     const int S = p->S;
     for (int s = 0; s < S; s++) {
-        const double *restrict ra = gr + 4 * b->attach[s] * L, *restrict cw = ln->cw + s * WD_MAX_K * L,
+        const double *restrict ra = gr + 4 * b->attach[s] * gs, *restrict cw = ln->cw + s * WD_MAX_K * L,
                      *restrict off = ln->offset + 3 * s * L, *restrict fq = ln->frame_q + 4 * s * L;
         const wd_real *restrict pq = ln->last_x + (3 * S + 4 * s) * L;
         wd_real *restrict xc = ln->x + 3 * s * L, *restrict xq = ln->x + (3 * S + 4 * s) * L;
@@ -461,13 +463,14 @@ WD_INLINE void lanes_state(const wd_mech_params *p, wd_lanes *ln, const int L, c
             for (int l = 0; l < L; l++) com[c][l] = 0.0;
         for (int k = 0; k < b->nk[s]; k++)
             for (int c = 0; c < 3; c++) {
-                const double *restrict g = gp + (3 * b->cidx[s][k] + c) * L, *restrict w = cw + k * L;
-                for (int l = 0; l < L; l++) com[c][l] += g[l] * w[l];
+                const double *restrict g = gp + (3 * b->cidx[s][k] + c) * gs, *restrict w = cw + k * L;
+                WD_SIMD
+                for (int l = 0; l < L; l++) com[c][l] += (g[l] * sc[l]) * w[l];
             }
         WD_SIMD
         for (int l = 0; l < L; l++) {
             /* r = quat_rotate(ra, off), q = wd_quat_mul(ra, fq) */
-            double x = ra[l], y = ra[L + l], z = ra[2 * L + l], w = ra[3 * L + l];
+            double x = ra[l], y = ra[gs + l], z = ra[2 * gs + l], w = ra[3 * gs + l];
             double v0 = off[l], v1 = off[L + l], v2 = off[2 * L + l];
             double tx = 2.0 * (y * v2 - z * v1), ty = 2.0 * (z * v0 - x * v2), tz = 2.0 * (x * v1 - y * v0);
             double r0 = v0 + w * tx + (y * tz - z * ty);
@@ -682,8 +685,11 @@ WD_INLINE void lanes_tick(const wd_mech_params *p, wd_lanes *ln, const int L, wd
 
 enum { LANE_IDLE, LANE_TICK };
 
+/* one frame of the lanes' members mem[l] (NULL: none) at time t: gp, gr, gs, sc their poses
+ * as lanes_state takes them (every lane's values finite, also where no member is) */
 WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd_mech_member *const *mem,
-                          const double *const *pos, const double *const *rot, double t, wd_mech_frame *out)
+                          const double *gp, const double *gr, const size_t gs, const double *sc, double t,
+                          wd_mech_frame *out)
 {
     const int S = p->S, nx = p->nx;
     int state[WD_LANES], n[WD_LANES], kmax = 0, any_pre = 0;
@@ -704,16 +710,7 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
         hl[l] = live[l] && m->have_last;
     }
     if (first < 0) return;
-    {
-        const int J = p->body->n_joints;
-        double gp[WINDED_N_BONES * 3 * WD_LANES], gr[WINDED_N_BONES * 4 * WD_LANES];
-        for (int l = 0; l < L; l++) { /* the poses transposed: joints' values with the lanes fastest */
-            const double *P = pos[live[l] ? l : first], *R = rot[live[l] ? l : first];
-            for (int i = 0; i < 3 * J; i++) gp[i * L + l] = P[i];
-            for (int i = 0; i < 4 * J; i++) gr[i * L + l] = R[i];
-        }
-        lanes_state(p, ln, L, gp, gr, hl);
-    }
+    lanes_state(p, ln, L, gp, gr, gs, sc, hl);
     for (int l = 0; l < L; l++) {
         wd_mech_member *m = mem[l];
         dtf[l] = 1.0;
@@ -1005,7 +1002,31 @@ WD_CLONES static void push_solo(const wd_mech_params *p, wd_lanes *ln, wd_mech_m
 WD_CLONES static void push_lanes(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem,
                                  const double *const *pos, const double *const *rot, double t, wd_mech_frame *out)
 {
-    push_block(p, ln, WD_LANES, mem, pos, rot, t, out);
+    static const double ones[WD_LANES] = {1, 1, 1, 1, 1, 1, 1, 1};
+    const int L = WD_LANES, J = p->body->n_joints;
+    int first = -1;
+    for (int l = 0; l < L && first < 0; l++) if (mem[l]) first = l;
+    if (first < 0) return;
+    double gp[WINDED_N_BONES * 3 * WD_LANES], gr[WINDED_N_BONES * 4 * WD_LANES];
+    for (int l = 0; l < L; l++) { /* the poses transposed: joints' values with the lanes fastest */
+        const double *P = pos[mem[l] ? l : first], *R = rot[mem[l] ? l : first];
+        for (int i = 0; i < 3 * J; i++) gp[i * L + l] = P[i];
+        for (int i = 0; i < 4 * J; i++) gr[i * L + l] = R[i];
+    }
+    push_block(p, ln, L, mem, gp, gr, (size_t)L, ones, t, out);
+}
+
+WD_CLONES static void push_lanes_soa(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem,
+                                     const double *gp, const double *gr, size_t gs, const double *sc, double t,
+                                     wd_mech_frame *out)
+{
+    push_block(p, ln, WD_LANES, mem, gp, gr, gs, sc, t, out);
+}
+
+void wd_mech_push_soa(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem, const double *gp,
+                      const double *gr, size_t gs, const double *sc, double t, wd_mech_frame *out)
+{
+    push_lanes_soa(p, ln, mem, gp, gr, gs, sc, t, out);
 }
 
 void wd_mech_push(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem, const double *const *pos,

@@ -184,6 +184,11 @@ void wd_mech_member_reset(wd_mech_member *m);
  * of member mem[l] (NULL: no member in that lane) at time t; out[l] its mechanics frame. */
 void wd_mech_push(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem, const double *const *pos,
                   const double *const *rot, double t, wd_mech_frame *out);
+/* The same for a block of WD_LANES lanes with the poses transposed: value c of joint j of lane l
+ * at gp[(3 j + c) gs + l], gr[(4 j + c) gs + l] (finite in every lane, rotations complete),
+ * world positions gp sc[l]. */
+void wd_mech_push_soa(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem, const double *gp,
+                      const double *gr, size_t gs, const double *sc, double t, wd_mech_frame *out);
 
 /* ---------------------------------------------------------------- helpers */
 /* a loop the compiler is told to vectorize (OpenMP's simd directive; -fopenmp-simd needs no

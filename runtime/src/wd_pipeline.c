@@ -34,7 +34,7 @@ static const char *const ARKIT[WINDED_N_ARKIT] = {
     "browDownRight", "browInnerUp", "browOuterUpLeft", "browOuterUpRight", "cheekPuff", "cheekSquintLeft",
     "cheekSquintRight", "noseSneerLeft", "noseSneerRight", "tongueOut"};
 
-const char *winded_version(void) { return "1.1"; }
+const char *winded_version(void) { return "1.2"; }
 int winded_real_bytes(void) { return (int)sizeof(wd_real); }
 const char *winded_bone_name(int id) { return id >= 0 && id < WINDED_N_BONES ? wd_bone_names[id] : NULL; }
 int winded_bone_parent(int id) { return id >= 0 && id < WINDED_N_BONES ? wd_bone_parent[id] : -2; }
@@ -359,7 +359,7 @@ static void before_mech(winded_character *ch, const double *pos, double t, int g
             ch->in_gap = 0;
         }
     }
-    memcpy(ch->last_pos, pos, (size_t)ch->n * 3 * sizeof(double));
+    if (pos) memcpy(ch->last_pos, pos, (size_t)ch->n * 3 * sizeof(double));
 }
 
 static void after_mech(winded_character *ch, double t, const wd_mech_frame *mech, winded_frame *out)
@@ -704,6 +704,82 @@ int winded_crowd_push_world(winded_crowd *c, const double *pos, const double *ro
         }
         winded_character *first = member_at(c, blk->member[0]);
         wd_mech_push(&first->mp, &blk->lanes, mem, P, Q, t_s, mech);
+        for (int l = 0; l < blk->n; l++) {
+            int i = blk->member[l];
+            winded_character *ch = member_at(c, i);
+            after_mech(ch, t_s, &mech[ch->lane], out + i);
+        }
+    }
+    return WINDED_OK;
+}
+
+/* The frame with the poses transposed (winded.h): every value is checked first, then the blocks
+ * are stepped; a block of 8 consecutive members reads the host's arrays in place (the lanes are
+ * its members), other blocks are gathered into the scratch. */
+int winded_crowd_push_world_soa(winded_crowd *c, const double *pos, const double *rot, double t_s, winded_frame *out)
+{
+    if (!c) return WINDED_ERR_ARGUMENT;
+    if (!pos || !rot || !out) {
+        wd_set_error(c->err, sizeof c->err, "positions, rotations and out must not be NULL (the transposed layout takes complete rotations)");
+        return WINDED_ERR_ARGUMENT;
+    }
+    const size_t B = (size_t)c->n_bones, N = (size_t)c->n;
+    if (member_at(c, 0)->mode != WINDED_POSE_WORLD) {
+        wd_set_error(c->err, sizeof c->err, "push_world_soa on a crowd created for local poses (mode 0)");
+        return WINDED_ERR_STATE;
+    }
+    for (int w = 0; w < 2; w++) { /* positions, rotations: vectorized, then the first bad value named */
+        const double *v = w ? rot : pos;
+        const size_t rows = (w ? 4 : 3) * B;
+        if (all_finite(v, (int)(rows * N)) || rows * N > (size_t)INT32_MAX) continue;
+        for (size_t r = 0; r < rows; r++)
+            for (size_t i = 0; i < N; i++)
+                if (!isfinite(v[r * N + i])) {
+                    wd_set_error(c->err, sizeof c->err, "member %d: %s of bone %s is not finite%s", (int)i,
+                                 w ? "rotation" : "position", wd_bone_names[member_at(c, (int)i)->bones[r / (w ? 4 : 3)]],
+                                 w ? " (the transposed layout takes complete rotations)" : "");
+                    return WINDED_ERR_INPUT;
+                }
+    }
+    if (B * N * 4 > (size_t)INT32_MAX) { wd_set_error(c->err, sizeof c->err, "crowd frame too large"); return WINDED_ERR_ARGUMENT; }
+    for (int i = 0; i < c->n; i++) {
+        winded_character *ch = member_at(c, i);
+        if (check_time(ch, t_s)) { wd_set_error(c->err, sizeof c->err, "member %d: %s", i, ch->err); return WINDED_ERR_INPUT; }
+    }
+    for (int b = 0; b < c->n_blocks; b++) {
+        crowd_block *blk = &c->blocks[b];
+        wd_mech_member *mem[WD_LANES] = {NULL};
+        wd_mech_frame mech[WD_LANES];
+        double sc[WD_LANES];
+        int L = blk->lanes.L, consecutive = blk->n == L;
+        for (int l = 0; l < blk->n; l++) {
+            int i = blk->member[l];
+            winded_character *ch = member_at(c, i);
+            consecutive = consecutive && i == blk->member[0] + l;
+            sc[l] = ch->scale;
+            before_mech(ch, NULL, t_s, -1);
+            for (size_t r = 0; r < 3 * B; r++) ch->last_pos[r] = pos[r * N + (size_t)i] * ch->scale;
+            mem[ch->lane] = &ch->mm;
+        }
+        winded_character *first = member_at(c, blk->member[0]);
+        if (L == 1) { /* a member alone in its block: its pose in the host's order */
+            double *p = c->scratch, *q = p + 3 * B;
+            const double *P[WD_LANES] = {p}, *Q[WD_LANES] = {q};
+            for (size_t r = 0; r < 4 * B; r++) q[r] = rot[r * N + (size_t)blk->member[0]];
+            memcpy(p, first->last_pos, 3 * B * sizeof(double));
+            wd_mech_push(&first->mp, &blk->lanes, mem, P, Q, t_s, mech);
+        } else if (consecutive)
+            wd_mech_push_soa(&first->mp, &blk->lanes, mem, pos + blk->member[0], rot + blk->member[0], N, sc, t_s, mech);
+        else { /* the block's members gathered, lanes without a member on the first one's pose */
+            double *gp = c->scratch, *gr = gp + 3 * B * WD_LANES;
+            for (int l = 0; l < L; l++) {
+                size_t i = (size_t)blk->member[l < blk->n ? l : 0];
+                if (l >= blk->n) sc[l] = sc[0];
+                for (size_t r = 0; r < 3 * B; r++) gp[r * WD_LANES + l] = pos[r * N + i];
+                for (size_t r = 0; r < 4 * B; r++) gr[r * WD_LANES + l] = rot[r * N + i];
+            }
+            wd_mech_push_soa(&first->mp, &blk->lanes, mem, gp, gr, WD_LANES, sc, t_s, mech);
+        }
         for (int l = 0; l < blk->n; l++) {
             int i = blk->member[l];
             winded_character *ch = member_at(c, i);

@@ -1,8 +1,9 @@
 #define _POSIX_C_SOURCE 199309L
-/* bench_winded POSES FRAMES N...: per-frame cost of libwinded on a clip's world poses (the
- * text poses of runtime/examples/bvh_character.c), one character, then crowds of N members
- * (each member starts at its own offset in the clip).  Prints one JSON object per line;
- * bench/runtime.py runs it (and under callgrind for instruction counts). */
+/* bench_winded POSES FRAMES [--soa] N...: per-frame cost of libwinded on a clip's world poses
+ * (the text poses of runtime/examples/bvh_character.c), crowds of N members (each member starts
+ * at its own offset in the clip; N = 1: one character); --soa: the poses handed over transposed
+ * (winded_crowd_push_world_soa).  Prints one JSON object per line; bench/runtime.py runs it (and
+ * under callgrind for instruction counts). */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -31,9 +32,10 @@ int main(int argc, char **argv)
             if (fscanf(f, "%lf", i < 3 * n ? &pos[3 * n * k + i] : &rot[4 * n * k + i - 3 * n]) != 1) return 2;
     fclose(f);
     long steps = atol(argv[2]);
+    int soa = argc > 3 && strcmp(argv[3], "--soa") == 0;
     winded_options o;
     winded_options_init(&o);
-    for (int a = 3; a < argc; a++) {
+    for (int a = 3 + soa; a < argc; a++) {
         int N = atoi(argv[a]);
         winded_options *opts = malloc(sizeof *opts * N);
         for (int i = 0; i < N; i++) { opts[i] = o; opts[i].seed = (uint64_t)i; }
@@ -46,18 +48,26 @@ int main(int argc, char **argv)
         for (long k = 0; k < member_frames + warm; k++) {
             for (int i = 0; i < N; i++) { /* each member at its own point of the looped clip */
                 int fk = (int)((k + i * 7) % frames);
-                memcpy(P + 3 * n * i, pos + 3 * n * fk, sizeof(double) * 3 * n);
-                memcpy(R + 4 * n * i, rot + 4 * n * fk, sizeof(double) * 4 * n);
+                if (soa) { /* value c of bone j of member i at [(3 j + c) N + i] */
+                    for (int r = 0; r < 3 * n; r++) P[(size_t)r * N + i] = pos[3 * n * fk + r];
+                    for (int r = 0; r < 4 * n; r++) R[(size_t)r * N + i] = rot[4 * n * fk + r];
+                } else {
+                    memcpy(P + 3 * n * i, pos + 3 * n * fk, sizeof(double) * 3 * n);
+                    memcpy(R + 4 * n * i, rot + 4 * n * fk, sizeof(double) * 4 * n);
+                }
             }
             t0 = now();
-            if (winded_crowd_push_world(c, P, R, k / fps, out)) { fprintf(stderr, "%s\n", winded_crowd_error(c)); return 2; }
+            if ((soa ? winded_crowd_push_world_soa : winded_crowd_push_world)(c, P, R, k / fps, out)) {
+                fprintf(stderr, "%s\n", winded_crowd_error(c));
+                return 2;
+            }
             if (k >= warm) t_work += now() - t0;
         }
         winded_info info;
         winded_character_info(winded_crowd_member(c, 0), &info);
-        printf("{\"members\": %d, \"frames_per_member\": %ld, \"seconds\": %.6f, \"us_per_character_frame\": %.4f, "
+        printf("{\"members\": %d, \"layout\": \"%s\", \"frames_per_member\": %ld, \"seconds\": %.6f, \"us_per_character_frame\": %.4f, "
                "\"character_frames_per_s\": %.1f, \"bytes_per_character\": %zu, \"last_hr_bpm\": %.4f}\n",
-               N, member_frames, t_work, 1e6 * t_work / ((double)member_frames * N),
+               N, soa ? "soa" : "aos", member_frames, t_work, 1e6 * t_work / ((double)member_frames * N),
                (double)member_frames * N / t_work, info.bytes, out[N - 1].hr_bpm);
         fflush(stdout);
         winded_crowd_destroy(c);

@@ -98,6 +98,7 @@ _SIGNATURES = {
     "winded_crowd_destroy": (None, [_P]),
     "winded_crowd_error": (ctypes.c_char_p, [_P]),
     "winded_crowd_push_world": (ctypes.c_int, [_P, _D, _D, ctypes.c_double, ctypes.POINTER(Frame)]),
+    "winded_crowd_push_world_soa": (ctypes.c_int, [_P, _D, _D, ctypes.c_double, ctypes.POINTER(Frame)]),
     "winded_crowd_member": (_P, [_P, ctypes.c_int]),
     "winded_real_bytes": (ctypes.c_int, []),
     "winded_face_model_load": (ctypes.c_int, [ctypes.c_char_p, ctypes.c_size_t, ctypes.POINTER(_P), ctypes.c_char_p,
@@ -125,7 +126,7 @@ _SIGNATURES = {
 }
 
 _LIB = None
-_SINCE_1_1 = {"winded_real_bytes"}
+_SINCE_1_1 = {"winded_real_bytes", "winded_crowd_push_world_soa"}  # entries a library built before may lack
 
 
 def library_path(build_dir: Path | None = None) -> Path | None:
@@ -148,7 +149,7 @@ def load(path: Path | None = None):
     lib = ctypes.CDLL(str(p))
     for name, (res, args) in _SIGNATURES.items():
         if name in _SINCE_1_1 and not hasattr(lib, name):
-            continue  # a library built before 1.1
+            continue  # a library built before 1.1 / 1.2
         fn = getattr(lib, name)
         fn.restype = res
         fn.argtypes = args
@@ -268,6 +269,20 @@ class NativeCrowd:
                              f"({self.n}, {len(self.bones)}, 4), got {pos.shape} and {None if rot is None else rot.shape}")
         if self._lib.winded_crowd_push_world(self.handle, _dptr(pos), None if rot is None else _dptr(rot), float(t_s),
                                              self._out):
+            raise InputError(f"crowd frame: {self._lib.winded_crowd_error(self.handle).decode()}")
+        return self.frames
+
+    def push_world_soa(self, positions_m, rotations_xyzw, t_s: float) -> np.ndarray:
+        """The same frame transposed (API 1.2): positions_m (bones, 3, N), rotations_xyzw
+        (bones, 4, N), complete -> the N frames, as push_world gives them; the library reads
+        blocks of 8 consecutive members in place."""
+        pos = np.ascontiguousarray(positions_m, dtype=float)
+        rot = np.ascontiguousarray(rotations_xyzw, dtype=float)
+        B = len(self.bones)
+        if pos.shape != (B, 3, self.n) or rot.shape != (B, 4, self.n):
+            raise InputError(f"crowd frame (transposed): expected positions ({B}, 3, {self.n}) and rotations "
+                             f"({B}, 4, {self.n}), got {pos.shape} and {rot.shape}")
+        if self._lib.winded_crowd_push_world_soa(self.handle, _dptr(pos), _dptr(rot), float(t_s), self._out):
             raise InputError(f"crowd frame: {self._lib.winded_crowd_error(self.handle).decode()}")
         return self.frames
 
