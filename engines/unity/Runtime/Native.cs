@@ -231,6 +231,11 @@ namespace Winded
         [DllImport(Library, CallingConvention = CC)]
         public static extern int winded_crowd_push_world(CrowdHandle crowd, [In] double[] pos, [In] double[] rot, double t_s,
             [Out] WindedFrame[] out_);
+        /// <summary>API 1.2: the same frame transposed, pos (n_bones x 3 x n), rot (n_bones x 4 x n, complete);
+        /// the same results as winded_crowd_push_world.</summary>
+        [DllImport(Library, CallingConvention = CC)]
+        public static extern int winded_crowd_push_world_soa(CrowdHandle crowd, [In] double[] pos, [In] double[] rot, double t_s,
+            [Out] WindedFrame[] out_);
         /// <summary>Member i of the crowd (borrowed: never destroy it), or IntPtr.Zero.</summary>
         [DllImport(Library, CallingConvention = CC)] public static extern IntPtr winded_crowd_member(CrowdHandle crowd, int i);
 
