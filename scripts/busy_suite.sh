@@ -43,13 +43,13 @@ if [ ! -d "$dest/.git" ]; then
   git clone -q --no-hardlinks "$repo" "$dest"
 fi
 git -C "$dest" -c advice.detachedHead=false checkout -q "$sha"
-git -C "$dest" clean -qfdx -e .venv -e src/winded/preview/static  # clean, but keep what is costly to rebuild
+git -C "$dest" clean -qfdx -e .venv -e web/node_modules  # clean, but keep what is costly to fetch
 [ -z "$(git -C "$dest" status --porcelain)" ] || { echo "busy_suite: $dest is not clean" >&2; exit 1; }
-static=src/winded/preview/static
-if [ ! -f "$dest/$static/index.html" ]; then
-  if [ -f "$repo/$static/index.html" ]; then cp -r "$repo/$static" "$dest/$static"
-  else npm --prefix "$dest/web" ci --silent && npm --prefix "$dest/web" run build --silent; fi
+if command -v clang >/dev/null 2>&1 && command -v wasm-ld >/dev/null 2>&1; then
+  "$dest/runtime/wasm/build.sh" >/dev/null
 fi
+[ -d "$dest/web/node_modules" ] || npm --prefix "$dest/web" ci --silent --no-audit --no-fund
+npm --prefix "$dest/web" run build --silent >/dev/null
 
 test_cmd=$(grep -m1 '^\./install\.sh --test && ' "$dest/README.md" | sed 's/ *#.*//; s/^[^&]*&& *//')
 [ -n "$test_cmd" ] || { echo "busy_suite: README's test line not found" >&2; exit 1; }
