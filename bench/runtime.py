@@ -49,25 +49,58 @@ def flops_per_frame(segments: int, ticks_per_frame: float) -> dict:
     return {"per_tick": per_tick, "per_frame_fixed": per_frame, "total": per_frame + ticks_per_frame * per_tick}
 
 
-def callgrind_count(cmd) -> int | None:
+# the library's push calls only (the bench's own copying of the clip's frames is not counted)
+TOGGLE = "--toggle-collect=winded_crowd_push_world*"
+# where a crowd member's instructions go: callgrind's inclusive counts of these functions
+STAGES = {"mechanics (segment state, glitch tests, 120 Hz ticks)": ("wd_mech_push", "wd_mech_push_soa"),
+          "face (rules, Hampel, events)": ("wd_expression_push",),
+          "physiology (heart, VO2, breathing)": ("wd_heart_step", "wd_phys_frame_of"),
+          "ARKit": ("wd_to_arkit",), "frame checks": ("prepare_world.part.0", "prepare_world")}
+
+
+def callgrind_count(cmd, annotate: bool = False):
+    """Instructions of a run inside the push calls; annotate: also the inclusive counts by function."""
     if shutil.which("valgrind") is None:
         return None
     with tempfile.TemporaryDirectory() as cd:
         out = Path(cd) / "cg.out"
-        subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", *map(str, cmd)],
+        subprocess.run(["valgrind", "--tool=callgrind", TOGGLE, f"--callgrind-out-file={out}", *map(str, cmd)],
                        capture_output=True, text=True, timeout=3600)
         if not out.exists():
             return None
-        return next(int(ln.split()[1]) for ln in out.read_text().splitlines() if ln.startswith(("summary:", "totals:")))
+        total = next(int(ln.split()[1]) for ln in out.read_text().splitlines() if ln.startswith(("summary:", "totals:")))
+        if not annotate:
+            return total
+        r = subprocess.run(["callgrind_annotate", "--inclusive=yes", str(out)], capture_output=True, text=True)
+        by_fn = {}
+        for ln in r.stdout.splitlines():  # "12,345 (1.2%)  file:function [object]"
+            parts = ln.split()
+            if len(parts) >= 3 and parts[0].replace(",", "").isdigit() and ":" in parts[2]:
+                fn = parts[2].rsplit(":", 1)[1].split(".avx2")[0]
+                by_fn[fn] = by_fn.get(fn, 0) + int(parts[0].replace(",", ""))
+        return total, by_fn
 
 
-def native_instructions(bench: Path, poses: Path, members: int, frames=(100, 300)) -> float | None:
-    """Instructions per character-frame: the difference of two runs (setup and the clip's
-    reading cancel)."""
-    counts = [callgrind_count([bench, poses, f * members, members]) for f in frames]
+def native_instructions(bench: Path, poses: Path, members: int, frames=(100, 300), soa: bool = False) -> float | None:
+    """Instructions per character-frame inside the library's push calls: the difference of two
+    runs (the first frames' setup cancels)."""
+    flag = ["--soa"] if soa else []
+    counts = [callgrind_count([bench, poses, f * members, *flag, members]) for f in frames]
     if None in counts:
         return None
     return (counts[1] - counts[0]) / ((frames[1] - frames[0]) * members)
+
+
+def stage_instructions(bench: Path, poses: Path, members: int = 64, frames: int = 60) -> dict | None:
+    """Instructions per member-frame by stage (inclusive; the first frames' setup included, a few %)."""
+    r = callgrind_count([bench, poses, frames * members, members], annotate=True)
+    if r is None:
+        return None
+    total, by_fn = r
+    n = (frames + 3) * members  # bench_winded runs 3 warm-up frames
+    out = {k: sum(by_fn.get(f, 0) for f in fns) / n for k, fns in STAGES.items()}
+    out["all (the push calls)"] = total / n
+    return out
 
 
 def main(argv=None) -> int:
@@ -134,18 +167,24 @@ for k in range(N):
             c = [callgrind_instructions(code.replace("range(N)", f"range({n})")) for n in (4, 16)]
             py_ipf = None if None in c else (c[1] - c[0]) / 12
         ipf = {kind: (native_instructions(bd / "bench_winded", poses, 1),
-                      native_instructions(bd / "bench_winded", poses, 64, frames=(20, 60)))
+                      native_instructions(bd / "bench_winded", poses, 64, frames=(20, 60)),
+                      native_instructions(bd / "bench_winded", poses, 64, frames=(20, 60), soa=True))
                for kind, bd in builds.items()}
+        stages = stage_instructions(builds["double"] / "bench_winded", poses)
         fl = flops_per_frame(py.body.n_segments, 120.0 / fps)
         if py_ipf is not None:
             print(f"callgrind, Python StreamingPipeline: {py_ipf:12,.0f} instructions per frame (difference of 16 and 4 frames)")
-        for kind, (one, crowd) in ipf.items():
+        for kind, (one, crowd, crowd_soa) in ipf.items():
             if one is None:
                 print("callgrind: valgrind not installed, no instruction counts")
                 break
             ratio = f"; python / native = {py_ipf / one:,.0f}x" if py_ipf else ""
             print(f"callgrind, libwinded {kind:7s}: {one:12,.0f} instructions per character-frame alone, "
-                  f"{crowd:,.0f} per member of a crowd of 64{ratio}")
+                  f"{crowd:,.0f} per member of a crowd of 64 ({crowd_soa:,.0f} with the poses transposed, "
+                  f"winded_crowd_push_world_soa){ratio}")
+        if stages:
+            print("callgrind, where a crowd member's instructions go (double, 64 members, inclusive): "
+                  + "; ".join(f"{k} {v:,.0f}" for k, v in stages.items()))
         print(f"estimated floating-point work: {fl['total']:,.0f} flops per character-frame "
               f"({fl['per_tick']:,} per 120 Hz mechanics tick x {120.0 / fps:g} ticks + {fl['per_frame_fixed']:,}); "
               f"at 1 us per frame a 3 GHz core executes ~3,000-6,000 instructions")
@@ -156,12 +195,13 @@ for k in range(N):
             res[kind] = []
             for n in [int(x) for x in a.crowd.split(",")]:
                 steps = max(30_000, 5 * n) if n == 1 else max(200_000, 5 * n)
-                r = subprocess.run([str(bd / "bench_winded"), str(poses), str(steps), str(n)], capture_output=True,
-                                   text=True, timeout=3600)
-                if r.returncode:
-                    print(f"bench_winded failed for N={n}: {r.stderr.strip()}")
-                    return 1
-                res[kind].append(json.loads(r.stdout.strip().splitlines()[-1]))
+                for flag in ([], ["--soa"]) if n > 1 else ([],):
+                    r = subprocess.run([str(bd / "bench_winded"), str(poses), str(steps), *flag, str(n)],
+                                       capture_output=True, text=True, timeout=3600)
+                    if r.returncode:
+                        print(f"bench_winded failed for N={n}: {r.stderr.strip()}")
+                        return 1
+                    res[kind].append(json.loads(r.stdout.strip().splitlines()[-1]))
         one = res["double"][0]
         print(f"python StreamingPipeline.push_world: {py_us:9.1f} us per frame ({a.frames} frames)")
         print(f"libwinded push_world (1 character):  {one['us_per_character_frame']:9.3f} us per frame "
@@ -170,7 +210,7 @@ for k in range(N):
         print(f"goal <= 1 us per character-frame: {verdict(one['us_per_character_frame'] <= 1.0)}")
         for kind, rs in res.items():
             for x in rs:
-                print(f"crowd {kind:7s} N={x['members']:>7}: {x['character_frames_per_s'] / 1e6:7.3f} M character-frames/s, "
+                print(f"crowd {kind:7s} {x['layout']} N={x['members']:>7}: {x['character_frames_per_s'] / 1e6:7.3f} M character-frames/s, "
                       f"{x['us_per_character_frame']:8.3f} us per character-frame ({x['frames_per_member']} frames each)")
         best = max(x["character_frames_per_s"] for rs in res.values() for x in rs)
         print(f"goal >= 2 M character-frames/s per core: {verdict(best >= 2e6)} (one thread; best {best / 1e6:.3f} M)")

@@ -845,9 +845,16 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
         n_upd++;
     }
     if (n_upd == L) memcpy(ln->last_x, ln->x, (size_t)(nx * L) * sizeof(wd_real));
-    else
-        for (int l = 0; l < L; l++)
-            if (state[l] == LANE_TICK) lane_copy(nx, L, l, ln->last_x, ln->x);
+    else if (n_upd) { /* the lanes that took the frame keep it as their last one (a select) */
+        double tk[WD_LANES];
+        for (int l = 0; l < L; l++) tk[l] = state[l] == LANE_TICK;
+        for (int i = 0; i < nx; i++) {
+            wd_real *restrict d = ln->last_x + i * L;
+            const wd_real *restrict x = ln->x + i * L;
+            WD_SIMD
+            for (int l = 0; l < L; l++) d[l] = tk[l] != 0 ? x[l] : d[l];
+        }
+    }
 }
 
 /* ================================================================ a character alone

@@ -88,26 +88,26 @@ int wd_heart_params_init(wd_heart_params *p, const winded_options *o, char *err,
     p->tau_vo2_slow = 150.0 * train;
     double male = o->sex == WINDED_SEX_MALE ? 1.0 : (o->sex == WINDED_SEX_FEMALE ? 0.0 : 0.5);
     double h2 = (100.0 * o->height_m) * (100.0 * o->height_m);
-    double am = fmax(age, 20.0), af = fmax(age, 18.0);
+    double am = wd_fmax(age, 20.0), af = wd_fmax(age, 18.0);
     double fev1_m = 0.5536 - 0.01303 * am - 0.000172 * (am * am) + 0.00014098 * h2;
     double fvc_m = -0.1933 + 0.00064 * am - 0.000269 * (am * am) + 0.00018642 * h2;
     double fev1_f = 0.4333 - 0.00361 * af - 0.000194 * (af * af) + 0.00011496 * h2;
     double fvc_f = -0.3560 + 0.01870 * af - 0.000382 * (af * af) + 0.00014815 * h2;
-    double fev1 = fmax(male * fev1_m + (1 - male) * fev1_f, 0.8);
-    double fvc = fmax(male * fvc_m + (1 - male) * fvc_f, 1.0);
+    double fev1 = wd_fmax(male * fev1_m + (1 - male) * fev1_f, 0.8);
+    double fvc = wd_fmax(male * fvc_m + (1 - male) * fvc_f, 1.0);
     double vt1 = 0.50 + 0.02 * tl, vt2 = 0.75 + 0.014 * tl;
     p->q_rest = VO2_REST * o->mass_kg * 1e-3;
     p->q_max = vo2max * o->mass_kg * 1e-3;
     p->q1 = vt1 * p->q_max;
     p->q2 = vt2 * p->q_max;
     p->ve_rest = 30.0 * p->q_rest;
-    p->ve_max = fmin(34.0 * p->q_max, 0.75 * (1.0 + 0.02 * (tl - 5.0)) * 40.0 * fev1);
-    p->ve1 = fmin(22.0 * p->q1, 0.55 * p->ve_max);
-    p->ve2 = fmin(fmax(25.0 * p->q2, p->ve1 + 1e-3), 0.85 * p->ve_max);
-    p->ve2 = fmax(p->ve2, p->ve1 + 1e-3);
+    p->ve_max = wd_fmin(34.0 * p->q_max, 0.75 * (1.0 + 0.02 * (tl - 5.0)) * 40.0 * fev1);
+    p->ve1 = wd_fmin(22.0 * p->q1, 0.55 * p->ve_max);
+    p->ve2 = wd_fmin(wd_fmax(25.0 * p->q2, p->ve1 + 1e-3), 0.85 * p->ve_max);
+    p->ve2 = wd_fmax(p->ve2, p->ve1 + 1e-3);
     p->vt_rest = p->ve_rest / 13.5;
-    p->vt_plateau = fmax(0.38 * fvc, p->vt_rest + 0.1);
-    p->ve_plateau = fmax(0.70 * p->ve_max, p->ve_rest + 1.0);
+    p->vt_plateau = wd_fmax(0.38 * fvc, p->vt_rest + 0.1);
+    p->ve_plateau = wd_fmax(0.70 * p->ve_max, p->ve_rest + 1.0);
     return WINDED_OK;
 }
 
@@ -129,10 +129,10 @@ static double epoc_k(double i) { return EPOC_K0 / (1.0 + exp((i - EPOC_I_HALF) /
 static double epoc_step(double e, double i, double dt_s)
 {
     double a_floor = exp(EPOC_B * (0.15 - 1.0));
-    double a = EPOC_A * fmax(exp(EPOC_B * (i - 1.0)) - a_floor, 0.0);
+    double a = EPOC_A * wd_fmax(exp(EPOC_B * (i - 1.0)) - a_floor, 0.0);
     double k = epoc_k(i);
     double dt_min = dt_s / 60.0, kdt = k * dt_min, decay = exp(-kdt);
-    double gain = (kdt > 1e-9 ? -expm1(-kdt) / fmax(kdt, 1e-300) : 1.0) * a * dt_min;
+    double gain = (kdt > 1e-9 ? -expm1(-kdt) / wd_fmax(kdt, 1e-300) : 1.0) * a * dt_min;
     return e * decay + gain;
 }
 
@@ -140,11 +140,13 @@ void wd_heart_step(wd_heart_state *s, double power, double dt, const wd_heart_pa
                    double gain)
 {
     const double w_per_kg_per_met = 3.5 * 20.92 / 60.0;
-    double w_in = fmin(1.0 + fmax(power, 0.0) / (p->efficiency * w_per_kg_per_met), 40.0);
+    double w_in = wd_fmin(1.0 + wd_fmax(power, 0.0) / (p->efficiency * w_per_kg_per_met), 40.0);
     double a_in = exp(-dt / 2.0);
     double w_f = w_in + (s->mets_filtered - w_in) * a_in;
     double w = 0.5 * (s->mets_filtered + w_f);
     double n0 = s->nhr, n1, drift1;
+    /* EPOC's repayment rate at the present intensity (used twice below, as in the reference) */
+    const double k_now = epoc_k((VO2_REST + n0 * (p->vo2max - VO2_REST)) / p->vo2max);
     if (p->paper) {
         double d = w - p->t_root;
         int up = d > 0;
@@ -155,10 +157,9 @@ void wd_heart_step(wd_heart_state *s, double power, double dt, const wd_heart_pa
         drift1 = s->drift;
     } else {
         double x = (w - 1.0) * VO2_REST / (p->vo2max - VO2_REST);
-        double i_now = (VO2_REST + n0 * (p->vo2max - VO2_REST)) / p->vo2max;
-        x = x + 1.0 * epoc_k(i_now) * s->epoc / (p->vo2max - VO2_REST);
+        x = x + 1.0 * k_now * s->epoc / (p->vo2max - VO2_REST);
         double a = exp(-dt / 420.0);
-        double drift_ss = p->drift_gain * fmax(x - 0.5, 0.0);
+        double drift_ss = p->drift_gain * wd_fmax(x - 0.5, 0.0);
         drift1 = drift_ss + (s->drift - drift_ss) * a;
         double target = wd_clip01(x + 0.5 * (s->drift + drift1));
         double tau = target > n0 ? p->tau_on * (0.4 + (1.0 - 0.4) * target) : p->tau_off;
@@ -171,8 +172,7 @@ void wd_heart_step(wd_heart_state *s, double power, double dt, const wd_heart_pa
      * demand inferred from the heart (x_hr = n + tau dn/dt), winded.physiology.heart.step */
     double reserve = p->vo2max - VO2_REST;
     double x_work = (w - 1.0) * VO2_REST / reserve;
-    double i_now = (VO2_REST + n0 * reserve) / p->vo2max;
-    double repay = epoc_k(i_now) * s->epoc / reserve;
+    double repay = k_now * s->epoc / reserve;
     double x = x_work + repay;
     double lp1 = n1 + (s->nhr_lp - n1) * exp(-dt / 15.0);
     double demand1 = x_work;
@@ -202,7 +202,7 @@ void wd_heart_step(wd_heart_state *s, double power, double dt, const wd_heart_pa
     s->vo2_fast = f1;
     s->vo2_slow = sl1;
     s->nhr_lp = lp1;
-    s->demand = fmax(demand1, 0.0);
+    s->demand = wd_fmax(demand1, 0.0);
 }
 
 void wd_phys_frame_of(const wd_heart_state *s, const wd_heart_params *p, wd_phys_frame *f)
@@ -217,10 +217,10 @@ void wd_phys_frame_of(const wd_heart_state *s, const wd_heart_params *p, wd_phys
     if (q < p->q1) ve = p->ve_rest + (p->ve1 - p->ve_rest) * (q - p->q_rest) / (p->q1 - p->q_rest);
     else if (q < p->q2) ve = p->ve1 + (p->ve2 - p->ve1) * (q - p->q1) / (p->q2 - p->q1);
     else ve = p->ve2 + (p->ve_max - p->ve2) * (q - p->q2) / (p->q_max - p->q2);
-    ve = fmin(fmax(ve, p->ve_rest), p->ve_max);
-    double vt = fmin(p->vt_rest + (p->vt_plateau - p->vt_rest) * (ve - p->ve_rest) / (p->ve_plateau - p->ve_rest),
+    ve = wd_fmin(wd_fmax(ve, p->ve_rest), p->ve_max);
+    double vt = wd_fmin(p->vt_rest + (p->vt_plateau - p->vt_rest) * (ve - p->ve_rest) / (p->ve_plateau - p->ve_rest),
                      p->vt_plateau);
-    vt = fmax(vt, p->vt_rest);
+    vt = wd_fmax(vt, p->vt_rest);
     f->ve = ve;
     f->resp_bpm = ve / vt;
     f->epoc = s->epoc;
@@ -331,7 +331,7 @@ static double events_train(wd_events *e, int i, double rate, double t, double dt
         double te = e->te[i][k], uu = e->u[i][k];
         if (t >= te && t < te + length) {
             double tau = t - te;
-            double x = fmax(tau / PEAK[i], 0.0);
+            double x = wd_fmax(tau / PEAK[i], 0.0);
             double g = tau >= 0 ? powk_frame(x, SHAPE[i]) * exp(SHAPE[i] * (1.0 - x)) : 0.0;
             if (!(tau < length)) g = 0.0;
             out += (AMPLITUDE_MIN + (1.0 - AMPLITUDE_MIN) * uu) * g;
@@ -343,7 +343,7 @@ static double events_train(wd_events *e, int i, double rate, double t, double dt
         }
     }
     e->n_active[i] = keep;
-    return fmin(out, 1.0);
+    return wd_fmin(out, 1.0);
 }
 
 /* ================================================================ rules (winded.expression.rules) */
@@ -358,15 +358,15 @@ static const double REGION_MASS_FRACTION[4] = {
 typedef struct { double up, down; } decay_factors;
 static decay_factors decay_of(double a)
 {
-    double L = fmax(log(wd_clip(a, 1e-300, 1.0)), -50.0);
+    double L = wd_fmax(log(wd_clip(a, 1e-300, 1.0)), -50.0);
     decay_factors f = {exp(-L), exp(L)};
     return f;
 }
 static double decay_sum(decay_factors f, double u, double prev) { return (prev + u * f.up) * f.down; }
 static double decay_max(double a, double u, double prev)
 {
-    double L = fmax(log(wd_clip(a, 1e-300, 1.0)), -50.0);
-    return fmax(prev, u * exp(-L)) * exp(L);
+    double L = wd_fmax(log(wd_clip(a, 1e-300, 1.0)), -50.0);
+    return wd_fmax(prev, u * exp(-L)) * exp(L);
 }
 
 static double smoothstep(double x, double lo, double hi)
@@ -381,8 +381,8 @@ static void rules_frame(wd_expression *x, double power_w, const double *regions,
                         double epoc, double dt, rules_out *o)
 {
     wd_rules_state *st = &x->rules;
-    double P = fmax(power_w, 0.0), R[4];
-    for (int k = 0; k < 4; k++) R[k] = fmax(regions[k], 0.0);
+    double P = wd_fmax(power_w, 0.0), R[4];
+    for (int k = 0; k < 4; k++) R[k] = wd_fmax(regions[k], 0.0);
     if (!st->started) {
         st->power_lp = P;
         memcpy(st->region_lp, R, sizeof R);
@@ -396,13 +396,13 @@ static void rules_frame(wd_expression *x, double power_w, const double *regions,
     double weighted = R_lp[0] * REGION_MASS_FRACTION[0] + R_lp[1] * REGION_MASS_FRACTION[1]
                       + R_lp[2] * REGION_MASS_FRACTION[2] + R_lp[3] * REGION_MASS_FRACTION[3];
     double legs = REGION_MASS_FRACTION[3];
-    double active = total > 1e-9 ? weighted / fmax(total, 1e-9) : legs;
+    double active = total > 1e-9 ? weighted / wd_fmax(total, 1e-9) : legs;
     double muscle = sqrt(legs / active);                        /* muscle_mass_exponent 0.5 */
     double load = x->displaced_mass / x->body_mass;             /* load_exponent 1 */
     double power_eff = P_lp / x->body_mass * load * muscle;
     double e = power_eff / 10.0;                                /* exertion_ref_w_per_kg */
     double exertion = 1.0 - exp(-(e * e));                      /* exertion_shape 2 */
-    double drive = 1.0 * wd_clip(nhr, 0.0, 1.0) + 0.6 * fmax(epoc, 0.0) / 50.0;
+    double drive = 1.0 * wd_clip(nhr, 0.0, 1.0) + 0.6 * wd_fmax(epoc, 0.0) / 50.0;
     double fatigue = 1.0 - exp(-drive);
     double tau_rec = 3.0 * (1.0 + 6.0 * fatigue) / (1.0 + 0.15 * x->tl);
     double strain = decay_max(exp(-dt / tau_rec), exertion, st->strain);
@@ -507,7 +507,7 @@ void wd_expression_init(wd_expression *x, const winded_options *o, double body_m
 {
     memset(x, 0, sizeof *x);
     x->body_mass = body_mass;
-    x->displaced_mass = fmax(displaced_mass, body_mass);
+    x->displaced_mass = wd_fmax(displaced_mass, body_mass);
     x->tl = o->training_level;
     memcpy(x->expr, o->expressiveness, sizeof x->expr);
     int h = (int)rint(0.04 / dt_nominal); /* FilterParams.half_window: Python round, half to even */
@@ -554,7 +554,7 @@ void wd_expression_push(wd_expression *x, double power_w, const double regions[4
         model_predict(x->model, f, raw);
         for (int c = 0; c < 3; c++) raw[c] = wd_clip(raw[c], 0.0, 1.0);
         raw[3] = wd_clip(raw[3], -1.0, 1.0);
-        mb = wd_clip(raw[1] / fmax(0.75, 1e-9), 0.0, 1.0);
+        mb = wd_clip(raw[1] / wd_fmax(0.75, 1e-9), 0.0, 1.0);
     }
     double clean[4];
     hampel_push(&x->hampel, raw, clean);
@@ -590,7 +590,7 @@ enum { A_JAW_OPEN = 17, A_MOUTH_CLOSE = 18, A_FUNNEL = 19, A_PUCKER = 20, A_STRE
 
 void wd_to_arkit(const double c[4], double puff, double gulp, double breath, double out[52])
 {
-    double bd = fmax(c[3], 0.0), bu = fmax(-c[3], 0.0);
+    double bd = wd_fmax(c[3], 0.0), bu = wd_fmax(-c[3], 0.0);
     memset(out, 0, 52 * sizeof(double));
     /* DEFAULT_ARKIT_MAPPING, sources in its order; each target clipped to 0..1 (the others stay 0) */
     out[A_STRETCH_L] = wd_clip(c[0] * 1.0, 0.0, 1.0);
@@ -617,7 +617,7 @@ void wd_to_arkit(const double c[4], double puff, double gulp, double breath, dou
     out[A_ROLL_LOWER] = wd_clip(gulp * 0.5, 0.0, 1.0);
     out[A_MOUTH_CLOSE] = wd_clip(gulp * 0.5, 0.0, 1.0);
     out[A_JAW_OPEN] *= 1.0 - 0.8 * wd_clip(gulp, 0.0, 1.0); /* GULP_JAW_CLOSE */
-    out[A_MOUTH_CLOSE] = fmin(out[A_MOUTH_CLOSE], out[A_JAW_OPEN]);
+    out[A_MOUTH_CLOSE] = wd_fmin(out[A_MOUTH_CLOSE], out[A_JAW_OPEN]);
 }
 
 static const char *const FACS_NAMES[WINDED_N_FACS] = {"AU20", "AU10", "AU26", "AU7",  "AU6",  "AU43",
@@ -630,7 +630,7 @@ int winded_facs(const winded_frame *f, double *out, int n_out)
 {
     if (!f || !out || n_out < WINDED_N_FACS) return WINDED_ERR_ARGUMENT;
     const double *c = f->components;
-    double bd = fmax(c[3], 0.0), bu = fmax(-c[3], 0.0);
+    double bd = wd_fmax(c[3], 0.0), bu = wd_fmax(-c[3], 0.0);
     double v[WINDED_N_FACS] = {c[0] * 1.0, c[0] * 0.3, c[1] * 1.0 + f->breath_cycle * 1.0, c[2] * 1.0, c[2] * 0.5,
                                c[2] * 0.3, bd * BROW_GAIN, bd * 0.5, bu * BROW_GAIN, f->breath_puff * 1.0,
                                f->breath_puff * 0.6, f->breath_puff * 0.3, f->gulp * 0.8, f->gulp * 0.5, f->gulp * 1.0,

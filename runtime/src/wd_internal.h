@@ -204,7 +204,11 @@ void wd_mech_push_soa(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *con
 #endif
 void wd_set_error(char *buf, size_t n, const char *fmt, ...);
 static inline double wd_clip(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
-static inline double wd_clip01(double x) { return fmin(fmax(x, 0.0), 1.0); }
+/* fmax and fmin inline (libm's are calls): the same results, a NaN argument gives the other one
+ * (only the sign of a zero result may differ, which no output shows) */
+static inline double wd_fmax(double a, double b) { return a > b || b != b ? a : b; }
+static inline double wd_fmin(double a, double b) { return a < b || b != b ? a : b; }
+static inline double wd_clip01(double x) { return wd_fmin(wd_fmax(x, 0.0), 1.0); }
 static inline void wd_quat_mul(const double *a, const double *b, double *o)
 {
     double ax = a[0], ay = a[1], az = a[2], aw = a[3], bx = b[0], by = b[1], bz = b[2], bw = b[3];

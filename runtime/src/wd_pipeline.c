@@ -190,7 +190,7 @@ static int init_character(winded_character *ch, const winded_options *opts, int 
         }
     }
     double ymin = INFINITY, ymax = -INFINITY;
-    for (int i = 0; i < n_bones; i++) { ymin = fmin(ymin, pos0[3 * i + 1]); ymax = fmax(ymax, pos0[3 * i + 1]); }
+    for (int i = 0; i < n_bones; i++) { ymin = wd_fmin(ymin, pos0[3 * i + 1]); ymax = wd_fmax(ymax, pos0[3 * i + 1]); }
     ch->stature = (ymax - ymin) / DEFAULT_EXTENT;
     ch->scale = 1.0;
     if (opts->height_given && ch->stature > 0.3) ch->scale = opts->height_m / ch->stature;
@@ -297,7 +297,7 @@ static void advance(winded_character *ch, double t, const wd_mech_frame *mech, i
             make_frame(ch, t, zeros, 0, 0, 0, 0, mech, &pf, at_rest, &ch->last_out);
             return;
         }
-        double dtn = wd_clip(fmax(dt, ch->mp.dt), 1.0 / 240, 1.0 / 15);
+        double dtn = wd_clip(wd_fmax(dt, ch->mp.dt), 1.0 / 240, 1.0 / 15);
         wd_expression_init(&ch->expr, &ch->opts, ch->body.body_mass, ch->body.total_mass, dtn, ch->model);
         ch->have_expr = 1;
     }
@@ -327,8 +327,8 @@ static void rest_until(winded_character *ch, double t)
     ch->held_power = 0.0;
     while (ch->have_t && t - ch->t_last > 1e-4) {
         double remaining = t - ch->t_last, step_s;
-        if (remaining > 10.0) step_s = fmin(fmax(remaining - 10.0, 1.0 / 30), 59.0);
-        else step_s = fmin(remaining, 1.0 / 30);
+        if (remaining > 10.0) step_s = wd_fmin(wd_fmax(remaining - 10.0, 1.0 / 30), 59.0);
+        else step_s = wd_fmin(remaining, 1.0 / 30);
         if (remaining - step_s < 1e-4) step_s = remaining;
         double tt = ch->t_last + step_s;
         wd_mech_frame rest = {0.0, 0.0, 0.0, {0, 0, 0, 0}, tt};
@@ -549,7 +549,7 @@ int winded_character_set_loads(winded_character *ch, double left_kg, double righ
     ch->opts.load_left_kg = left_kg;
     ch->opts.load_right_kg = right_kg;
     ch->opts.load_back_kg = back_kg;
-    if (ch->have_expr) ch->expr.displaced_mass = fmax(ch->body.total_mass, ch->body.body_mass);
+    if (ch->have_expr) ch->expr.displaced_mass = wd_fmax(ch->body.total_mass, ch->body.body_mass);
     return WINDED_OK;
 }
 
