@@ -71,7 +71,8 @@ def callgrind_count(cmd, annotate: bool = False):
         total = next(int(ln.split()[1]) for ln in out.read_text().splitlines() if ln.startswith(("summary:", "totals:")))
         if not annotate:
             return total
-        r = subprocess.run(["callgrind_annotate", "--inclusive=yes", str(out)], capture_output=True, text=True)
+        r = subprocess.run(["callgrind_annotate", "--inclusive=yes", "--threshold=100", str(out)], capture_output=True,
+                           text=True)
         by_fn = {}
         for ln in r.stdout.splitlines():  # "12,345 (1.2%)  file:function [object]"
             parts = ln.split()

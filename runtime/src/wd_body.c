@@ -310,15 +310,6 @@ int wd_body_build(wd_body *b, int n, const int *bones, const int *parents, const
     return WINDED_OK;
 }
 
-static inline void quat_rotate(const double *q, const double *v, double *o)
-{
-    double x = q[0], y = q[1], z = q[2], w = q[3];
-    double tx = 2.0 * (y * v[2] - z * v[1]), ty = 2.0 * (z * v[0] - x * v[2]), tz = 2.0 * (x * v[1] - y * v[0]);
-    o[0] = v[0] + w * tx + (y * tz - z * ty);
-    o[1] = v[1] + w * ty + (z * tx - x * tz);
-    o[2] = v[2] + w * tz + (x * ty - y * tx);
-}
-
 /* ================================================================ StreamingMechanics
  * winded.mechanics.StreamingMechanics for the L lanes of a block at once.  The scalar parts
  * (the clock, gaps, glitch and pose-cut tests, the preroll's start, the work window) run per
@@ -442,6 +433,28 @@ void wd_mech_member_init(wd_mech_member *m, const wd_lanes *ln, int l, const wd_
     wd_mech_member_reset(m);
 }
 
+/* one segment's state: its CoM (c plus the offset v turned by the attached joint's rotation
+ * (x, y, z, w): quat_rotate) and orientation (that rotation times the segment frame b:
+ * wd_quat_mul), in the hemisphere of the previous frame's quaternion p when hl; into xc, xq
+ * (values st apart) */
+WD_INLINE void seg_pose(double x, double y, double z, double w, double v0, double v1, double v2, double bx, double by,
+                        double bz, double bw, double p0, double p1, double p2, double p3, int hl, double c0, double c1,
+                        double c2, wd_real *restrict xc, wd_real *restrict xq, const int st)
+{
+    double tx = 2.0 * (y * v2 - z * v1), ty = 2.0 * (z * v0 - x * v2), tz = 2.0 * (x * v1 - y * v0);
+    double r0 = v0 + w * tx + (y * tz - z * ty);
+    double r1 = v1 + w * ty + (z * tx - x * tz);
+    double r2 = v2 + w * tz + (x * ty - y * tx);
+    double q0 = w * bx + x * bw + y * bz - z * by;
+    double q1 = w * by - x * bz + y * bw + z * bx;
+    double q2 = w * bz + x * by - y * bx + z * bw;
+    double q3 = w * bw - x * bx - y * by - z * bz;
+    double d = q0 * p0 + q1 * p1 + q2 * p2 + q3 * p3;
+    double sg = hl && d < 0 ? -1.0 : 1.0;
+    xc[0] = (wd_real)(c0 + r0), xc[st] = (wd_real)(c1 + r1), xc[2 * st] = (wd_real)(c2 + r2);
+    xq[0] = (wd_real)(sg * q0), xq[st] = (wd_real)(sg * q1), xq[2 * st] = (wd_real)(sg * q2), xq[3 * st] = (wd_real)(sg * q3);
+}
+
 /* segment CoMs and orientations of every lane (body.segment_state), into the lanes' x (pack).
  * gp, gr: the lanes' joint positions and rotations, value c of joint j of lane l at
  * [(3 j + c) gs + l] and [(4 j + c) gs + l]; positions in the world are gp sc[l] (the
@@ -469,24 +482,9 @@ WD_INLINE void lanes_state(const wd_mech_params *p, wd_lanes *ln, const int L, c
             }
         WD_SIMD
         for (int l = 0; l < L; l++) {
-            /* r = quat_rotate(ra, off), q = wd_quat_mul(ra, fq) */
-            double x = ra[l], y = ra[gs + l], z = ra[2 * gs + l], w = ra[3 * gs + l];
-            double v0 = off[l], v1 = off[L + l], v2 = off[2 * L + l];
-            double tx = 2.0 * (y * v2 - z * v1), ty = 2.0 * (z * v0 - x * v2), tz = 2.0 * (x * v1 - y * v0);
-            double r0 = v0 + w * tx + (y * tz - z * ty);
-            double r1 = v1 + w * ty + (z * tx - x * tz);
-            double r2 = v2 + w * tz + (x * ty - y * tx);
-            double bx = fq[l], by = fq[L + l], bz = fq[2 * L + l], bw = fq[3 * L + l];
-            double q0 = w * bx + x * bw + y * bz - z * by;
-            double q1 = w * by - x * bz + y * bw + z * bx;
-            double q2 = w * bz + x * by - y * bx + z * bw;
-            double q3 = w * bw - x * bx - y * by - z * bz;
-            /* the hemisphere of the previous frame's quaternion */
-            double d = q0 * pq[l] + q1 * pq[L + l] + q2 * pq[2 * L + l] + q3 * pq[3 * L + l];
-            double sg = hl[l] != 0 && d < 0 ? -1.0 : 1.0;
-            xc[l] = (wd_real)(com[0][l] + r0), xc[L + l] = (wd_real)(com[1][l] + r1), xc[2 * L + l] = (wd_real)(com[2][l] + r2);
-            xq[l] = (wd_real)(sg * q0), xq[L + l] = (wd_real)(sg * q1), xq[2 * L + l] = (wd_real)(sg * q2),
-            xq[3 * L + l] = (wd_real)(sg * q3);
+            seg_pose(ra[l], ra[gs + l], ra[2 * gs + l], ra[3 * gs + l], off[l], off[L + l], off[2 * L + l], fq[l],
+                     fq[L + l], fq[2 * L + l], fq[3 * L + l], pq[l], pq[L + l], pq[2 * L + l], pq[3 * L + l], hl[l] != 0,
+                     com[0][l], com[1][l], com[2][l], xc + l, xq + l, L);
         }
     }
 }
@@ -685,6 +683,34 @@ WD_INLINE void lanes_tick(const wd_mech_params *p, wd_lanes *ln, const int L, wd
 
 enum { LANE_IDLE, LANE_TICK };
 
+/* the glitch and pose-cut verdict on a frame of member m: jump its largest segment step (segments
+ * with mass), acc the mass-weighted sum of its squared deviations from the last velocity.  1:
+ * the frame is taken (the cut test's running mean updated); 0: dropped (counted; at the third in a
+ * row the caller restarts the member) */
+static int member_verdict(wd_mech_member *m, double jump, double acc, double dt_f)
+{
+    double dev_m = 0.0;
+    int cut = 0;
+    if (m->have_last_v) { /* a pose cut: a loop seam, a take change (mechanics.LIVE_CUT_M, LIVE_CUT_RATIO) */
+        dev_m = sqrt(acc);
+        /* before the running mean exists (the 3rd frame after a restart) the ratio test has
+         * nothing to compare with: the absolute threshold decides */
+        cut = dev_m > 0.04 && (!m->have_dev_mean || dev_m > 10.0 * m->dev_mean);
+    }
+    if (cut || jump > 0.25 + 40.0 * dt_f) { /* GLITCH_M + MAX_SEGMENT_SPEED_M_S dt */
+        m->glitches++;
+        m->rejected++;
+        return 0;
+    }
+    m->glitches = 0;
+    if (m->have_last_v) {
+        double a = fmin(1.0, dt_f / 1.0); /* LIVE_CUT_MEAN_S */
+        m->dev_mean = m->have_dev_mean ? (1 - a) * m->dev_mean + a * dev_m : dev_m;
+        m->have_dev_mean = 1;
+    }
+    return 1;
+}
+
 /* one frame of the lanes' members mem[l] (NULL: none) at time t: gp, gr, gs, sc their poses
  * as lanes_state takes them (every lane's values finite, also where no member is) */
 WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd_mech_member *const *mem,
@@ -744,26 +770,10 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
     for (int l = 0; l < L; l++) {
         wd_mech_member *m = mem[l];
         if (!live[l]) continue;
-        double dt_f = dtf[l], dev_m = 0.0;
-        int cut = 0;
-        if (m->have_last_v) { /* a pose cut: a loop seam, a take change (mechanics.LIVE_CUT_M, LIVE_CUT_RATIO) */
-            dev_m = sqrt(acc[l]);
-            /* before the running mean exists (the 3rd frame after a restart) the ratio test has
-             * nothing to compare with: the absolute threshold decides */
-            cut = dev_m > 0.04 && (!m->have_dev_mean || dev_m > 10.0 * m->dev_mean);
-        }
-        if (cut || jump[l] > 0.25 + 40.0 * dt_f) { /* GLITCH_M + MAX_SEGMENT_SPEED_M_S dt */
-            m->glitches++;
-            m->rejected++;
+        if (!member_verdict(m, jump[l], acc[l], dtf[l])) {
             if (m->glitches >= 3) lane_restart(nx, L, l, ln, m, t);
             out[l] = m->frame;
             continue;
-        }
-        m->glitches = 0;
-        if (m->have_last_v) {
-            double a = fmin(1.0, dt_f / 1.0); /* LIVE_CUT_MEAN_S */
-            m->dev_mean = m->have_dev_mean ? (1 - a) * m->dev_mean + a * dev_m : dev_m;
-            m->have_dev_mean = 1;
         }
         ok[l] = 1.0;
         m->have_last_v = 1;
@@ -880,23 +890,10 @@ WD_INLINE void solo_state(const wd_mech_params *p, wd_lanes *ln, const double *r
     }
     WD_SIMD
     for (int s = 0; s < S; s++) {
-        const double *ra = rot + 4 * b->attach[s];
-        double x = ra[0], y = ra[1], z = ra[2], w = ra[3];
-        double v0 = off[s], v1 = off[S + s], v2 = off[2 * S + s];
-        double tx = 2.0 * (y * v2 - z * v1), ty = 2.0 * (z * v0 - x * v2), tz = 2.0 * (x * v1 - y * v0);
-        double r0 = v0 + w * tx + (y * tz - z * ty);
-        double r1 = v1 + w * ty + (z * tx - x * tz);
-        double r2 = v2 + w * tz + (x * ty - y * tx);
-        double bx = fq[s], by = fq[S + s], bz = fq[2 * S + s], bw = fq[3 * S + s];
-        double q0 = w * bx + x * bw + y * bz - z * by;
-        double q1 = w * by - x * bz + y * bw + z * bx;
-        double q2 = w * bz + x * by - y * bx + z * bw;
-        double q3 = w * bw - x * bx - y * by - z * bz;
-        double d = q0 * pq[s] + q1 * pq[S + s] + q2 * pq[2 * S + s] + q3 * pq[3 * S + s];
-        double sg = have_last && d < 0 ? -1.0 : 1.0;
-        xc[s] = (wd_real)(com[0][s] + r0), xc[S + s] = (wd_real)(com[1][s] + r1), xc[2 * S + s] = (wd_real)(com[2][s] + r2);
-        xq[s] = (wd_real)(sg * q0), xq[S + s] = (wd_real)(sg * q1), xq[2 * S + s] = (wd_real)(sg * q2),
-        xq[3 * S + s] = (wd_real)(sg * q3);
+        const double *a = rot + 4 * b->attach[s];
+        seg_pose(a[0], a[1], a[2], a[3], off[s], off[S + s], off[2 * S + s], fq[s], fq[S + s], fq[2 * S + s],
+                 fq[3 * S + s], pq[s], pq[S + s], pq[2 * S + s], pq[3 * S + s], have_last, com[0][s], com[1][s],
+                 com[2][s], xc + s, xq + s, S);
     }
 }
 
@@ -944,28 +941,15 @@ WD_CLONES static void push_solo(const wd_mech_params *p, wd_lanes *ln, wd_mech_m
         double e0 = d0 - lv[s] * dt_f, e1 = d1 - lv[S + s] * dt_f, e2 = d2 - lv[2 * S + s] * dt_f;
         t0[s] = e0 * e0 * mw[s], t1[s] = e1 * e1 * mw[s], t2[s] = e2 * e2 * mw[s];
     }
-    double jump = 0.0, dev_m = 0.0;
-    for (int s = 0; s < S; s++)
+    double jump = 0.0, acc = 0.0;
+    for (int s = 0; s < S; s++) {
         if (dd[s] > jump && mw[s] > 0) jump = dd[s];
-    int cut = 0;
-    if (m->have_last_v) { /* a pose cut: a loop seam, a take change (mechanics.LIVE_CUT_M, LIVE_CUT_RATIO) */
-        double acc = 0.0;
-        for (int s = 0; s < S; s++) acc = ((acc + t0[s]) + t1[s]) + t2[s];
-        dev_m = sqrt(acc);
-        cut = dev_m > 0.04 && (!m->have_dev_mean || dev_m > 10.0 * m->dev_mean);
+        acc = ((acc + t0[s]) + t1[s]) + t2[s];
     }
-    if (cut || jump > 0.25 + 40.0 * dt_f) { /* GLITCH_M + MAX_SEGMENT_SPEED_M_S dt */
-        m->glitches++;
-        m->rejected++;
+    if (!member_verdict(m, jump, acc, dt_f)) {
         if (m->glitches >= 3) lane_restart(nx, 1, 0, ln, m, t);
         *out = m->frame;
         return;
-    }
-    m->glitches = 0;
-    if (m->have_last_v) {
-        double a = fmin(1.0, dt_f / 1.0); /* LIVE_CUT_MEAN_S */
-        m->dev_mean = m->have_dev_mean ? (1 - a) * m->dev_mean + a * dev_m : dev_m;
-        m->have_dev_mean = 1;
     }
     WD_SIMD
     for (int i = 0; i < 3 * S; i++) ln->last_v[i] = ((double)xa[i] - (double)xb[i]) / dt_f;

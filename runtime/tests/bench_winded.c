@@ -11,12 +11,15 @@
 
 #include "winded.h"
 
-static double now(void)
+static double clock_s(clockid_t id)
 {
     struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
+    clock_gettime(id, &ts);
     return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
+static double now(void) { return clock_s(CLOCK_MONOTONIC); }
+/* the time this thread ran: on a shared machine the wall time also counts other processes' turns */
+static double cpu_now(void) { return clock_s(CLOCK_THREAD_CPUTIME_ID); }
 
 int main(int argc, char **argv)
 {
@@ -44,7 +47,7 @@ int main(int argc, char **argv)
         double *P = malloc(sizeof(double) * 3 * n * N), *R = malloc(sizeof(double) * 4 * n * N);
         winded_frame *out = malloc(sizeof *out * N);
         long member_frames = steps / N > 5 ? steps / N : 5, warm = 3; /* the first frames set up the filter */
-        double t0 = 0, t_work = 0;
+        double t0 = 0, t_work = 0, c0 = 0, c_work = 0;
         for (long k = 0; k < member_frames + warm; k++) {
             for (int i = 0; i < N; i++) { /* each member at its own point of the looped clip */
                 int fk = (int)((k + i * 7) % frames);
@@ -57,18 +60,24 @@ int main(int argc, char **argv)
                 }
             }
             t0 = now();
+            c0 = cpu_now();
             if ((soa ? winded_crowd_push_world_soa : winded_crowd_push_world)(c, P, R, k / fps, out)) {
                 fprintf(stderr, "%s\n", winded_crowd_error(c));
                 return 2;
             }
-            if (k >= warm) t_work += now() - t0;
+            if (k >= warm) {
+                c_work += cpu_now() - c0;
+                t_work += now() - t0;
+            }
         }
         winded_info info;
         winded_character_info(winded_crowd_member(c, 0), &info);
         printf("{\"members\": %d, \"layout\": \"%s\", \"frames_per_member\": %ld, \"seconds\": %.6f, \"us_per_character_frame\": %.4f, "
-               "\"character_frames_per_s\": %.1f, \"bytes_per_character\": %zu, \"last_hr_bpm\": %.4f}\n",
+               "\"character_frames_per_s\": %.1f, \"cpu_us_per_character_frame\": %.4f, "
+               "\"character_frames_per_cpu_s\": %.1f, \"bytes_per_character\": %zu, \"last_hr_bpm\": %.4f}\n",
                N, soa ? "soa" : "aos", member_frames, t_work, 1e6 * t_work / ((double)member_frames * N),
-               (double)member_frames * N / t_work, info.bytes, out[N - 1].hr_bpm);
+               (double)member_frames * N / t_work, 1e6 * c_work / ((double)member_frames * N),
+               (double)member_frames * N / c_work, info.bytes, out[N - 1].hr_bpm);
         fflush(stdout);
         winded_crowd_destroy(c);
         free(P); free(R); free(out); free(opts);
