@@ -3,13 +3,17 @@
     python3 bench/runtime.py [--frames 300] [--crowd 1,100,10000,100000] [--no-float32] [--no-offline]
 
 Prints, on a shared clip's world poses at 60 fps (looped; each crowd member at its own point):
-- callgrind instructions per character-frame (load-independent): the library for one character
-  and per member of a crowd (lanes of 8), the double and the float32 build, and the Python
+- callgrind instructions per character-frame (load-independent) inside the library's push
+  calls: the library for one character and per member of a crowd of 64 (lanes of 8; the poses
+  in the host's order and transposed), the double and the float32 build, and the Python
   `StreamingPipeline` per frame, side by side;
 - the estimated floating-point work per character-frame;
+- where a crowd member's instructions go, by stage (callgrind's inclusive counts);
 - times: Python `StreamingPipeline.push_world` per frame, the library per frame (one
-  character), the crowd handle for N = 1, 100, 10,000, 100,000 members (character-frames per
-  second and us per character-frame), both builds; memory per character;
+  character), the crowd handle for N = 1, 100, 10,000, 100,000 members, the poses in the host's
+  order and transposed (`winded_crowd_push_world_soa`), both builds: character-frames per second
+  and us per character-frame, as the thread's CPU time (the per-core figure: on a shared
+  machine the wall time also counts other processes' turns) and as wall time; memory per character;
 - `winded crowd`'s offline Python path (animate_crowd, vectorized over members) on the same
   clip, character-frames per second, for the comparison in docs/runtime.md;
 - the load average before and after.  Goals: <= 1 us per character-frame for one character,
@@ -21,6 +25,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -74,11 +79,11 @@ def callgrind_count(cmd, annotate: bool = False):
         r = subprocess.run(["callgrind_annotate", "--inclusive=yes", "--threshold=100", str(out)], capture_output=True,
                            text=True)
         by_fn = {}
-        for ln in r.stdout.splitlines():  # "12,345 (1.2%)  file:function [object]"
-            parts = ln.split()
-            if len(parts) >= 3 and parts[0].replace(",", "").isdigit() and ":" in parts[2]:
-                fn = parts[2].rsplit(":", 1)[1].split(".avx2")[0]
-                by_fn[fn] = by_fn.get(fn, 0) + int(parts[0].replace(",", ""))
+        for ln in r.stdout.splitlines():  # "12,345 ( 1.2%)  file:function [object]"
+            m = re.match(r"\s*([\d,]+)\s+\(\s*[\d.]+%\)\s+(\S+)", ln)
+            if m and ":" in m.group(2):
+                fn = m.group(2).rsplit(":", 1)[1].split(".avx2")[0]
+                by_fn[fn] = by_fn.get(fn, 0) + int(m.group(1).replace(",", ""))
         return total, by_fn
 
 
@@ -204,17 +209,21 @@ for k in range(N):
                         return 1
                     res[kind].append(json.loads(r.stdout.strip().splitlines()[-1]))
         one = res["double"][0]
-        print(f"python StreamingPipeline.push_world: {py_us:9.1f} us per frame ({a.frames} frames)")
-        print(f"libwinded push_world (1 character):  {one['us_per_character_frame']:9.3f} us per frame "
-              f"({one['frames_per_member']} frames); python / native = {py_us / one['us_per_character_frame']:.0f}x "
-              f"(same clip, same machine, this run)")
-        print(f"goal <= 1 us per character-frame: {verdict(one['us_per_character_frame'] <= 1.0)}")
+        print(f"python StreamingPipeline.push_world: {py_us:9.1f} us per frame ({a.frames} frames, wall time)")
+        print(f"libwinded push_world (1 character):  {one['us_per_character_frame']:9.3f} us per frame wall time, "
+              f"{one['cpu_us_per_character_frame']:.3f} us of the thread's CPU time ({one['frames_per_member']} frames); "
+              f"python / native = {py_us / one['us_per_character_frame']:.0f}x (wall, same clip, same machine, this run)")
+        # on a shared machine the wall time counts the other processes' turns on the core; the
+        # thread's CPU time is the time it ran, the per-core figure the goals are about
+        print(f"goal <= 1 us per character-frame (CPU time): {verdict(one['cpu_us_per_character_frame'] <= 1.0)}")
         for kind, rs in res.items():
             for x in rs:
-                print(f"crowd {kind:7s} {x['layout']} N={x['members']:>7}: {x['character_frames_per_s'] / 1e6:7.3f} M character-frames/s, "
-                      f"{x['us_per_character_frame']:8.3f} us per character-frame ({x['frames_per_member']} frames each)")
-        best = max(x["character_frames_per_s"] for rs in res.values() for x in rs)
-        print(f"goal >= 2 M character-frames/s per core: {verdict(best >= 2e6)} (one thread; best {best / 1e6:.3f} M)")
+                print(f"crowd {kind:7s} {x['layout']} N={x['members']:>7}: {x['character_frames_per_cpu_s'] / 1e6:7.3f} M "
+                      f"character-frames per CPU-second ({x['cpu_us_per_character_frame']:.3f} us), wall "
+                      f"{x['character_frames_per_s'] / 1e6:.3f} M/s ({x['us_per_character_frame']:.3f} us) "
+                      f"({x['frames_per_member']} frames each)")
+        best = max(x["character_frames_per_cpu_s"] for rs in res.values() for x in rs)
+        print(f"goal >= 2 M character-frames/s per core (CPU time): {verdict(best >= 2e6)} (one thread; best {best / 1e6:.3f} M)")
         print(f"memory per crowd member: {res['double'][-1]['bytes_per_character']} bytes (its share of the lanes "
               f"included; a character alone: winded_info.bytes, docs/runtime.md)")
 
