@@ -279,6 +279,11 @@ bpy.ops.ed.undo()                             # one step back: the NLA bake's ac
 modal["undone_action"] = head_action()
 modal["undone_n_actions"] = len(bpy.data.actions)
 modal["n_actions_before"] = n_actions_before_modal
+# the button's call (INVOKE_DEFAULT) in background Blender: invoke() falls back to the blocking bake
+r_invoke = bpy.ops.winded.bake_effort_face("INVOKE_DEFAULT")
+modal["invoke_result"] = sorted(r_invoke)
+modal["invoke_keyed"] = {{name: [fc.evaluate(f) for f in frames]
+                          for name, fc in scene_setup.shape_key_curves(bpy.data.objects["ICT_head"]).items()}}
 
 # Esc at each stage: before sampling ends, while the pipeline's thread runs, before keying
 cancels = {{}}
@@ -468,6 +473,8 @@ def test_the_modal_bake_shows_its_stages_in_the_status_bar_and_is_one_undo_step(
     assert modal["action"] != modal["action_before"]
     # one undo step takes the whole bake back: the earlier action, no new one
     assert modal["undone_action"] == modal["action_before"] and modal["undone_n_actions"] == modal["n_actions_before"]
+    assert modal["invoke_result"] == ["FINISHED"]  # background: invoke() ran the blocking bake
+    assert modal["invoke_keyed"] == baked["keyed_nla"]
     times = modal["times_s"]
     print("modal bake stage times (s): " + ", ".join(f"{k} {v:.2f}" for k, v in times.items())
           + f" (load average {os.getloadavg()[0]:.1f})")

@@ -247,8 +247,12 @@ class BakeJob:
         raise RuntimeError(f"winded: the bake is {self.state}")
 
     def run(self) -> dict:
-        while not self.step():
-            pass
+        try:
+            while not self.step():
+                pass
+        except BaseException:
+            self.cancel()  # the scene back on its frame
+            raise
         return self.result
 
     def cancel(self) -> None:
