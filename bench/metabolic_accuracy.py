@@ -1,6 +1,6 @@
 """Oxygen uptake, breathing rate and ventilation of winded against breath-by-breath measurements.
 
-    python bench/metabolic_accuracy.py PATH... [--age 22 --sex male --height 1.80 --mass 66]
+    python bench/metabolic_accuracy.py PATH... [--age 22 --sex male --height 1.80 --mass 66 [--vo2max V]]
                                        [--hr PATH=HR.csv|.tcx|.fit] [--plot PNG]
     python bench/metabolic_accuracy.py            # the shared data (../shared/data/metabolic)
     WINDED_SRC=/tmp/old/src python bench/metabolic_accuracy.py   # score an older winded's src/
@@ -145,7 +145,7 @@ def person_for(path: Path, args, from_file: dict | None = None) -> Person:
             values.update(tomllib.loads(side.read_text()))
         except tomllib.TOMLDecodeError as e:
             fail(f"{side}: {e}")
-    for k in ("age_years", "sex", "height_m", "mass_kg"):
+    for k in ("age_years", "sex", "height_m", "mass_kg", "vo2max_ml_kg_min"):
         flag = getattr(args, k, None)
         if flag is not None:
             values[k] = flag
@@ -448,7 +448,7 @@ def evaluate(b: Breaths, person: Person, plot=None, assumed=()):
               + f" {lags:>10s}")
         if name.startswith(("(a)", "(c)")):
             print(f"  {'':48s} person: HRrest {used.hr_rest():.0f}, HRmax {used.hr_max():.0f} bpm, VO2max {used.vo2max():.1f} "
-                  f"ml/kg/min ({'from HR and work' if name.startswith('(a)') else 'HR extremes; chart VO2max'})")
+                  f"ml/kg/min ({'from HR and work' if name.startswith('(a)') else 'HR extremes; VO2max the chart or --vo2max'})")
     rec = recovery(b, fine, [(name, v[0]) for name, v in drv.items()])
     results["recovery"] = rec
     if rec:
@@ -505,6 +505,8 @@ def main():
     ap.add_argument("--sex", choices=("female", "male", "unspecified"))
     ap.add_argument("--height", dest="height_m", type=float, help="m")
     ap.add_argument("--mass", dest="mass_kg", type=float, help="kg")
+    ap.add_argument("--vo2max", dest="vo2max_ml_kg_min", type=float,
+                    help="ml/kg/min: replaces the chart's (a diagnostic: from the gas exchange it is not a score)")
     ap.add_argument("--hr", action="append", default=[], metavar="PATH=HR")
     ap.add_argument("--plot", type=Path)
     args = ap.parse_args()

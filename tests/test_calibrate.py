@@ -62,3 +62,25 @@ def test_work_recording_with_a_clip_is_refused(tmp_path, capsys):
     assert code == 2 and "--work-recording" in err and "Traceback" not in err
     code, _, err = run_cli(["calibrate", str(TRAINER), "-o", str(tmp_path / "x.txt")], capsys)
     assert code == 2 and ".toml" in err
+
+
+def test_calibration_ignores_a_vo2max_override_and_a_short_effort():
+    """The fitted VO2max and the training level it implies do not depend on a VO2max the person
+    was given (the level comes from Jackson's equation, not from the override), and a recording
+    with under MIN_EFFORT_S of effort keeps the person's VO2max (the kinetics hide the steady state)."""
+    from winded.physiology.calibrate import MIN_EFFORT_S, calibrate_person
+    from winded.physiology.work import mets_from_cycling_power
+
+    rec = load_hr_recording(TRAINER)
+    ok = np.isfinite(rec.hr_bpm)
+    t, hr = rec.time_s[ok], rec.hr_bpm[ok]
+    mets = mets_from_cycling_power(np.nan_to_num(rec.power_w[ok]), 75.0)
+    plain = Person(age_years=35, sex="male", mass_kg=75)
+    given = Person(age_years=35, sex="male", mass_kg=75, vo2max_ml_kg_min=80.0)
+    a, b = calibrate_person(plain, t, hr, t, mets), calibrate_person(given, t, hr, t, mets)
+    assert a.vo2max() == pytest.approx(b.vo2max(), rel=0.02)
+    assert a.training_level == pytest.approx(b.training_level, abs=0.2)
+    effort = np.flatnonzero(mets > 1.5)
+    short = np.ones_like(mets)
+    short[effort[: int(MIN_EFFORT_S / 2)]] = mets[effort[: int(MIN_EFFORT_S / 2)]]
+    assert calibrate_person(given, t, hr, t, short).vo2max() == 80.0

@@ -60,6 +60,9 @@ def test_cortex_xml_converts_litres_and_takes_the_age_from_birth_and_test_dates(
     assert person["sex"] == "male" and 18 < person["age_years"] < 60
     assert carts.averaged_interval_s(cols["time_s"]) is None  # breath by breath
     assert np.nanmin(cols["heart_rate_bpm"]) > 30 and set(np.unique(cols["power_w"])) <= {0.0, 50.0}
+    # the seated rest ("Ruhe") is 1 MET, not ACSM's 2 METs of unloaded pedalling; 50 W is effort
+    mets = bench.work_mets(cols, person["mass_kg"])
+    assert np.all(mets[cols["rest"] > 0] == 1.0) and np.all(mets[cols["power_w"] == 50.0] > 2.0)
 
 
 def test_vyntus_minute_rows_recover_the_mass_and_drive_hr_only(capsys):
@@ -87,3 +90,15 @@ def test_a_broken_export_is_one_line_and_exit_2(tmp_path):
                            capture_output=True, text=True, timeout=120)
         assert r.returncode == 2
         assert r.stderr.strip().count("\n") == 0 and str(f) in r.stderr and "Traceback" not in r.stderr
+
+
+def test_averaged_rows_score_the_model_averaged_over_each_rows_interval():
+    """A time-averaged export's row is the mean over the interval that ends at it: on a linear
+    model curve that is the value mid-interval, and half-covered intervals are NaN."""
+    t_rows = np.array([60.0, 120.0, 180.0, 240.0])
+    b = bench.Breaths(bench.DATA / "x", t_rows, t_rows, t_rows, None, None, None, None, interval_s=60.0)
+    fine = np.arange(0.0, 241.0, 1.0)
+    np.testing.assert_allclose(bench.sample(b, fine, 2.0 * fine + 1.0, t_rows), 2.0 * (t_rows - 30.0) + 1.0)
+    y = np.where(fine < 100.0, np.nan, fine)  # the second row has 20 s of values out of 60: NaN
+    got = bench.sample(b, fine, y, t_rows)
+    assert np.isnan(got[:2]).all() and got[2] == pytest.approx(150.0) and got[3] == pytest.approx(210.0)

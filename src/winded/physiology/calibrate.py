@@ -14,7 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from winded.physiology.person import Person, with_recorded_extremes
+from winded.physiology.person import Person, jackson_vo2max, with_recorded_extremes
 
 MIN_WORK_SPAN_METS = 3.0
 """Below this span of work (METs) the recording cannot separate VO2max from the kinetics: the
@@ -47,5 +47,7 @@ def calibrate_person(person: Person, hr_time_s, hr_bpm, work_time_s=None, mets=N
     # the training level that Jackson's equation gives this VO2max (its slope: 1.921 ml/kg/min per
     # class): fitness sets the ventilatory thresholds and time constants.  HRrest is pinned to the
     # value the fit used, so the NHR scale does not move with the level.
-    tl = float(np.clip(p.training_level + (vo2max - p.vo2max()) / 1.921, 0.0, 10.0))
+    # Jackson's own value, not p.vo2max(): a VO2max override would shift the level by its own error
+    chart = jackson_vo2max(p.age_years, p.sex, p.height_m, p.mass_kg, p.training_level)
+    tl = float(np.clip(p.training_level + (vo2max - chart) / 1.921, 0.0, 10.0))
     return replace(p, vo2max_ml_kg_min=vo2max, hr_rest_bpm=p.hr_rest(), hr_max_bpm=p.hr_max(), training_level=tl)
