@@ -155,7 +155,7 @@ def test_bad_and_truncated_ascii_fbx_get_one_line(tmp_path, capsys):
         assert "expected" in msg, msg
     code, out, err = run_cli(["animate", str(tmp_path / "head.fbx"), "-o", str(tmp_path / "o.csv")], capsys)
     errors = [line for line in err.splitlines() if line.startswith("winded: error")]  # beside its progress line
-    assert code == 2 and len(errors) == 1 and "Traceback" not in err and "head.fbx: not a readable FBX" in errors[0]
+    assert code == 2 and len(errors) == 1 and "Traceback" not in err and "head.fbx: the file ends inside 2 unclosed block(s)" in errors[0]
     assert not (tmp_path / "o.csv").exists()
 
 
@@ -227,3 +227,34 @@ def test_fbx_7_5_ascii_from_maya_matches_assimp_and_the_6_1_export(maya61, tmp_p
     assert worst_m < 2e-7 and worst_rot < 1e-5   # Assimp's dump prints 6 decimals (cm, quaternion)
     assert same_m < 1e-8
     np.testing.assert_allclose(np.abs(np.sum(m.rotations_xyzw * maya61.rotations_xyzw, axis=-1)), 1.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("scan_bytes", [None, 997])  # the file in one piece, and in line-aligned pieces
+def test_every_truncation_of_an_ascii_fbx_is_one_line(tmp_path, monkeypatch, scan_bytes):
+    # ufbx alone reads the 7.5 file cut at 95 % (inside Connections) as complete, its last
+    # curves silently unconnected: winded counts the blocks first
+    import winded.motion.fbx as fbx
+
+    if scan_bytes:
+        monkeypatch.setattr(fbx, "ASCII_SCAN_BYTES", scan_bytes)
+    for src_path in (FBX61, FBX75):
+        src = src_path.read_bytes()
+        for i in range(1, 20):
+            p = tmp_path / f"{src_path.stem}_{i}.fbx"
+            p.write_bytes(src[:len(src) * i // 20])
+            with pytest.raises(InputError) as e:
+                load_motion(p)
+            msg = str(e.value)
+            assert msg.startswith(str(p)) and "\n" not in msg and "expected" in msg, msg
+            if src_path == FBX75 and i == 19:
+                assert "ends inside 1 unclosed block(s), the outermost opened at line 1279" in msg
+    # braces in strings and comments are not blocks; a stray closing brace names its line
+    text = FBX61.read_text()
+    p = tmp_path / "braces.fbx"
+    p.write_text(text.replace('Name: ""', 'Name: "a { b"', 1).replace("; Object definitions", "; Object { definitions", 1))
+    with pytest.warns(Warning, match="stands 0.03 m tall"):
+        assert load_motion(p).n_frames == 20
+    p.write_text(text.replace("References:  {\n}", "References:  {\n}\n}", 1))
+    line = text[:text.index("References:  {")].count("\n") + 3
+    with pytest.raises(InputError, match=f"line {line}: '}}' closes no block"):
+        load_motion(p)

@@ -156,6 +156,87 @@ def _read_scene(path: Path, take, sample_fps):
     return info, [node_names[j] for j in order], parents, t, world, rest
 
 
+# ASCII FBX is scanned for its blocks in pieces of about this many bytes, cut at line ends
+# (strings and comments never span lines): a few arrays of that size, whatever the file's size
+ASCII_SCAN_BYTES = 8 << 20
+
+
+def check_ascii_blocks(path: Path) -> None:
+    """An ASCII FBX must close every block it opens.  ufbx 0.0.5 reads an ASCII file cut short
+    inside its last block as complete: the Maya FBX 7.5 file of tests/data/fbx cut at 95 % of
+    its length, inside Connections, read as 20 frames with the curves after the cut silently
+    unconnected.  So braces are counted here, outside "strings" and ; comments (vectorized,
+    line-aligned pieces), and a truncated or unbalanced file is one error line naming the line.
+    Binary files (the "Kaydara FBX Binary" magic) are left to ufbx, which checks their sizes."""
+    with open(path, "rb") as f:
+        if f.read(18) == b"Kaydara FBX Binary":
+            return
+        f.seek(0)
+        depth, line0, outer_line, rest = 0, 0, 0, b""
+        while True:
+            chunk = f.read(ASCII_SCAN_BYTES)
+            data = rest + chunk
+            if chunk:
+                cut = data.rfind(b"\n") + 1
+                if cut == 0:
+                    rest = data
+                    continue
+                data, rest = data[:cut], data[cut:]
+            else:
+                rest = b""
+            if data:
+                depth, outer_line = _scan_blocks(path, data, depth, line0, outer_line)
+                line0 += data.count(b"\n")
+            if not chunk:
+                break
+    if depth > 0:
+        raise InputError(f"{path}: the file ends inside {depth} unclosed block(s), the outermost opened at line "
+                         f"{outer_line}; expected a complete ASCII FBX (truncated?)")
+
+
+# the bytes that matter to the block count: '"' 34, ';' 59, newline 10, '{' 123, '}' 125
+_SPECIAL = np.zeros(256, dtype=bool)
+_SPECIAL[[10, 34, 59, 123, 125]] = True
+
+
+def _scan_blocks(path, data: bytes, depth: int, line0: int, outer_line: int) -> tuple[int, int]:
+    """Carry the block depth over `data` (whole lines); (depth after it, line where the outermost
+    block still open was opened).  Works on the few bytes that matter (quotes, semicolons,
+    newlines, braces), not on every byte."""
+    a = np.frombuffer(data, dtype=np.uint8)
+    at = np.flatnonzero(_SPECIAL[a])
+    c = a[at]
+    newline = c == 10
+    line = np.cumsum(newline) - newline  # line index (within data) of each of them
+    newlines = np.flatnonzero(newline)
+
+    def before_in_line(mask):
+        # how many `mask` bytes come before each one on its own line
+        before = np.cumsum(mask) - mask
+        return before - np.concatenate(([0], before[newlines] + mask[newlines]))[line]
+
+    in_string = before_in_line(c == 34) % 2 == 1             # after an odd number of quotes
+    in_comment = before_in_line((c == 59) & ~in_string) > 0  # after a ; outside a string
+    live = ~in_string & ~in_comment
+    step = ((c == 123) & live).astype(np.int64) - ((c == 125) & live)
+    braces = np.flatnonzero(step)
+    if braces.size == 0:
+        return depth, outer_line
+    levels = depth + np.cumsum(step[braces])
+    if levels.min() < 0:
+        bad = braces[int(np.argmax(levels < 0))]
+        raise InputError(f"{path}: line {line0 + int(line[bad]) + 1}: '}}' closes no block; expected a "
+                         "well-formed ASCII FBX")
+    closed = np.flatnonzero(levels == 0)
+    if levels[-1] > 0:
+        # the outermost block still open: opened right after the last time the depth was 0
+        if closed.size:
+            outer_line = line0 + int(line[braces[closed[-1] + 1]]) + 1
+        elif depth == 0:
+            outer_line = line0 + int(line[braces[0]]) + 1
+    return int(levels[-1]), outer_line
+
+
 def load_fbx(path, *, take=None, sample_fps=None, unit=None, skip_frames=None) -> Motion:
     """Read an FBX file's animation stack into a `Motion` (metres, Y up).
 
@@ -171,6 +252,7 @@ def load_fbx(path, *, take=None, sample_fps=None, unit=None, skip_frames=None) -
     fps = check_sample_fps(sample_fps)
     path = Path(path)
     check_file(path, max_bytes=MAX_FBX_FILE_BYTES, what="FBX file")
+    check_ascii_blocks(path)
     info, names, parents, t, world, rest = _read_in_child(path, take, fps)
     info["fps_stated"] = "the file's frame rate gives a frame time" if info["fps_source"] != "override" \
         else "the sampling frame time"
