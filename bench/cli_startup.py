@@ -84,18 +84,19 @@ def warm_times(args: list[str], repeat: int) -> tuple[float, float]:
         except SystemExit as e:
             if e.code:
                 raise
-    call()
-    best_cpu = best_wall = float("inf")
     devnull = open(os.devnull, "w")
-    for _ in range(repeat):
-        old = sys.stderr
-        sys.stderr = devnull
+    best_cpu = best_wall = float("inf")
+    for i in range(repeat + 1):  # the first call warms the process up (not timed)
+        old = sys.stdout, sys.stderr
+        sys.stdout = sys.stderr = devnull  # as the children's, thrown away
         try:
             c0, t0 = time.process_time(), time.perf_counter()
             call()
             cpu, wall = time.process_time() - c0, time.perf_counter() - t0
         finally:
-            sys.stderr = old
+            sys.stdout, sys.stderr = old
+        if not i:
+            continue
         best_cpu, best_wall = min(best_cpu, cpu), min(best_wall, wall)
     return best_cpu, best_wall
 
@@ -242,8 +243,10 @@ def main(argv=None) -> int:
                   f"({ir_help / ir_bare:.2f}x); animate cold {ir_cold / 1e6:.0f} M, warm call {ir_warm / 1e6:.0f} M "
                   f"({ir_cold / ir_warm:.2f}x); with a server: the launcher's process {ir_launch / 1e6:.0f} M, + the "
                   f"child's work taken as the warm call's = {(ir_launch + ir_warm) / 1e6:.0f} M "
-                  f"({(ir_launch + ir_warm) / ir_warm:.2f}x; the forked child itself is not counted: valgrind "
-                  f"does not follow the server's fork here)")
+                  f"({(ir_launch + ir_warm) / ir_warm:.2f}x, an estimate: the forked child itself is not counted, "
+                  f"valgrind does not follow the server's fork here, and its copy-on-write page faults are the "
+                  f"kernel's, which callgrind never counts; goal <= {GOAL_ANIMATE:g}x: "
+                  f"{verdict((ir_launch + ir_warm) / ir_warm <= GOAL_ANIMATE)} by this count)")
     else:
         print("instructions (callgrind): not counted (--callgrind, a few minutes)")
 
