@@ -177,3 +177,29 @@ def test_hostile_meta_lines_are_one_line_errors(tmp_path, meta, words):
     with pytest.raises(InputError) as e:
         read_csv(path)
     assert str(e.value).startswith(f"{path}:2: not valid JSON") and words in str(e.value)
+
+
+@pytest.mark.parametrize("frames,columns", [(240, 7), (0, 7), (3, 0), (0, 0)])
+def test_json_text_is_the_documented_layout(rng, frames, columns):
+    """json_bytes against the layout built value by value with Python's '%.9g' (null for
+    missing): header, time_s, then one array per column, keys in the table's order."""
+    from winded.export.curves import json_bytes
+
+    full = _table(rng, max(frames, 1))
+    names = full.names[:columns]
+    table = CurveTable(time_s=full.time_s[:frames], columns={n: full.columns[n][:frames] for n in names},
+                       units={n: full.units[n] for n in names}, meta=full.meta)
+
+    def array(v):
+        return "[" + ",".join("null" if not np.isfinite(x) else "%.9g" % x for x in v.tolist()) + "]"
+
+    from winded import __version__
+
+    head = {"format": "winded-curves", "format_version": FORMAT_VERSION, "winded_version": __version__,
+            "frame_count": frames, "names": names, "units": {"time_s": "s", **table.units},
+            "meta": {**table.meta, "winded_version": __version__}}
+    want = (json.dumps(head, indent=1)[:-2] + ',\n "time_s": ' + array(table.time_s) + ',\n "columns": {'
+            + ",".join(f'\n  {json.dumps(n)}: {array(table.columns[n])}' for n in names) + "\n }\n}\n")
+    assert json_bytes(table).decode("ascii") == want
+    doc = json.loads(want)
+    assert doc["names"] == names and len(doc["time_s"]) == frames

@@ -68,3 +68,17 @@ def test_reused_buffers_across_calls_prefixes_and_threads():
     assert all(job(i) for i in range(6))
     with ThreadPoolExecutor(4) as pool:
         assert all(pool.map(job, range(24)))
+
+
+def test_row_heads_prefix_and_suffix():
+    """Bytes before each row, before and after the text: the same as joining them after."""
+    rng = np.random.default_rng(5)
+    m = rng.standard_normal((4, 30000)) * 10.0 ** rng.integers(-5, 7, (4, 30000))  # rows across blocks
+    m[1, ::5] = np.nan
+    heads = [b"<a>", b"", b",\n  \"key\": [", b"x" * 40]
+    rows = [_python(m[i:i + 1], ",", "]").replace(b"nan", b"null") for i in range(4)]
+    want = b"HEAD" + b"".join(h + r for h, r in zip(heads, rows)) + b"TAIL"
+    assert format_g9(m, b",", b"]", null=True, prefix=b"HEAD", row_heads=heads, suffix=b"TAIL") == want
+    assert format_g9(m[:1], b",", b"]", suffix=b"!") == rows[0] + b"!"
+    with pytest.raises(ValueError):
+        format_g9(m, row_heads=heads[:2])

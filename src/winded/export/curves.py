@@ -256,44 +256,29 @@ def read_csv(path) -> CurveTable:
 
 
 
-def _json_array(v: np.ndarray) -> str:
-    """'%.9g' numbers (null for missing) as a JSON array, vectorized (export/numfmt.py)."""
-    from winded.export.numfmt import format_g9
-
-    if v.size == 0:
-        return "[]"
-    return "[" + format_g9(np.asarray(v, dtype=np.float64)[None, :], b",", b"]", null=True).decode("ascii")
-
-
-def _json_arrays(table: CurveTable, names) -> list[bytes]:
-    """The columns' JSON arrays, formatted in one call (one row per column, each ending in ']')."""
-    from winded.export.numfmt import format_g9
-
-    if not names:
-        return []
-    if table.frame_count == 0:
-        return [b"[]"] * len(names)
-    m = np.empty((len(names), table.frame_count))  # row per column: contiguous, one copy
-    for i, n in enumerate(names):
-        m[i] = table.columns[n]
-    return [b"[" + part + b"]" for part in format_g9(m, b",", b"]", null=True).split(b"]")[:-1]]
-
-
 def json_bytes(table: CurveTable) -> bytes:
-    """The winded-curves JSON file of `table` (ASCII: json.dumps escapes the rest)."""
+    """The winded-curves JSON file of `table` (ASCII: json.dumps escapes the rest): the
+    header, then time_s and every column as an array of '%.9g' numbers (null for missing),
+    formatted in one call (export/numfmt.py) with the keys written between the arrays."""
+    from winded.export.numfmt import format_g9
+
     names = table.names
     head = {
         "format": FORMAT_NAME, "format_version": FORMAT_VERSION, "winded_version": _winded_version(),
         "frame_count": table.frame_count, "names": names,
         "units": {"time_s": "s", **table.units}, "meta": _full_meta(table),
     }
-    parts = [json.dumps(head, indent=1, allow_nan=False)[:-2].encode("ascii")]  # drop the closing "\n}"
-    parts.append(b',\n "time_s": ' + _json_array(table.time_s).encode("ascii"))
-    parts.append(b',\n "columns": {')
-    parts.append(b",".join(b'\n  ' + json.dumps(n).encode("ascii") + b": " + a
-                           for n, a in zip(names, _json_arrays(table, names))))
-    parts.append(b"\n }\n}\n")
-    return b"".join(parts)
+    prefix = json.dumps(head, indent=1, allow_nan=False)[:-2].encode("ascii")  # drop the closing "\n}"
+    keys = [b'\n  ' + json.dumps(n).encode("ascii") + b": [" for n in names]
+    heads = [b',\n "time_s": ['] + [(b',\n "columns": {' if i == 0 else b",") + k for i, k in enumerate(keys)]
+    suffix = b"\n }\n}\n" if names else b',\n "columns": {\n }\n}\n'
+    if table.frame_count == 0:
+        return prefix + b"".join(h + b"]" for h in heads) + suffix
+    m = np.empty((len(names) + 1, table.frame_count))  # a row per array: contiguous copies
+    m[0] = table.time_s
+    for i, n in enumerate(names, 1):
+        m[i] = table.columns[n]
+    return format_g9(m, b",", b"]", null=True, prefix=prefix, row_heads=heads, suffix=suffix)
 
 
 def json_text(table: CurveTable) -> str:

@@ -227,10 +227,12 @@ def _patch_slow(text: bytes, v, seps, slow, widths) -> bytes:
 
 
 def format_g9(values: np.ndarray, sep: bytes = b",", row_end: bytes = b"\n", *, null: bool = False,
-              prefix: bytes = b"") -> bytes:
+              prefix: bytes = b"", row_heads=None, suffix: bytes = b"") -> bytes:
     """Rows of ``%.9g`` numbers: values (F, K) -> K numbers per line joined by `sep`, each line
-    ending with `row_end` (one byte each); `null`: non-finite values as JSON's null; `prefix`:
-    bytes before the text (a file's header: one copy less than prefix + text)."""
+    ending with `row_end` (one byte each); `null`: non-finite values as JSON's null; `prefix`,
+    `suffix`: bytes before and after the text, `row_heads`: F byte strings, one before each row
+    (a file's header, a JSON object's keys: written with the numbers in one copy, not joined
+    after)."""
     m = np.ascontiguousarray(values, dtype=np.float64)
     if m.ndim == 1:
         m = m[None, :]
@@ -241,9 +243,21 @@ def format_g9(values: np.ndarray, sep: bytes = b",", row_end: bytes = b"\n", *, 
     seps = np.tile(seps, F) if F else seps[:0]
     step = max(K, _CHUNK // max(K, 1) * K)
     # at most _W + 2 bytes a value (a re-formatted value is never longer than its row)
-    text = _text_buffer(len(prefix) + flat.size * (_W + 2))
+    text = _text_buffer(len(prefix) + flat.size * (_W + 2) + len(suffix))
     text[:len(prefix)] = np.frombuffer(prefix, dtype=np.uint8)
     at = len(prefix)
     for s in range(0, flat.size, step):
         at += _format_block(flat[s:s + step], seps[s:s + step], null, text[at:])
-    return text[:at].tobytes()
+    if row_heads is None:
+        text[at:at + len(suffix)] = np.frombuffer(suffix, dtype=np.uint8)
+        return text[:at + len(suffix)].tobytes()
+    if len(row_heads) != F:
+        raise ValueError(f"{len(row_heads)} row heads for {F} rows")
+    # rows end at their row_end byte (never in a number's text): heads go between them
+    ends = (np.flatnonzero(text[len(prefix):at] == row_end[0]) + len(prefix) + 1).tolist()
+    view = memoryview(text)
+    parts = [view[:len(prefix)]]
+    for head, start, end in zip(row_heads, [len(prefix)] + ends[:-1], ends):
+        parts += (head, view[start:end])
+    parts.append(suffix)
+    return b"".join(parts)
