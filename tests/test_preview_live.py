@@ -109,7 +109,7 @@ def open_page(browser, url):
 
 PROBE = """() => { const w = window.winded, L = w.live;
   return {state: L.state, frames: L.frames, connects: L.connects, sessions: L.sessions, t: L.last && L.last.t_s,
-          arkit: L.last && L.last.arkit, head: w.headWeights(), joints: L.joints, skeleton: L.skeleton,
+          arkit: L.last && L.last.arkit, shown: L.shown, head: w.headWeights(), joints: L.joints, skeleton: L.skeleton,
           bodyShown: L.bodyShown, nhr: w.plotted('nhr'), hr: w.plotted('hr_bpm'), stretch: w.plotted('mouth_stretch'),
           squint: w.plotted('eye_squint'), times: w.plottedTime(), status: document.getElementById('live-status').textContent}; }"""
 
@@ -140,16 +140,20 @@ def test_page_shows_the_live_feed_and_reconnects(server, browser, ports):
         assert second["state"] == "connected" and second["connects"] == 1
         assert second["frames"] > first["frames"] + 50
         assert second["t"] > first["t"] + 1.0
-        # the head follows the streamed ARKit weights: it moves, and it shows the newest frame
+        # the head follows the streamed ARKit weights: it moves, and it shows a frame of this stream
         moved = max(abs(second["head"][n] - first["head"][n]) for n in second["head"])
         assert moved > 0.01, moved
         for snap in (second,):
             mapped = [n for n in snap["head"] if n in snap["arkit"]]
             assert len(mapped) >= 15  # the built-in head: 19 ARKit targets
-            # the probe reads both in one task, so the head shows the last received frame
-            # (applied at the last animation frame: at most one message behind)
-            err = max(abs(snap["head"][n] - snap["arkit"][n]) for n in mapped)
-            assert err < 0.05, err
+            # the head holds exactly the weights of the message applied at the last animation
+            # frame (float32 morph influences), one received after the first probe; how many
+            # messages that is behind the newest depends on the machine's load (up to 0.07 in the
+            # weights once beside two busy loops), so the test does not ask for the newest
+            shown = snap["shown"]
+            assert first["t"] < shown["t_s"] <= snap["t"]
+            err = max(abs(snap["head"][n] - shown["arkit"][n]) for n in mapped)
+            assert err < 1e-6, err
         # the scrolling plots grow with the stream, and show its values
         for key in ("nhr", "hr", "stretch", "squint"):
             assert len(second[key]) > len(first[key]), key

@@ -1004,6 +1004,7 @@ const live = {
   sessions: 0, retry: null, lastMsgAt: 0, arrivals: [], rate: 0, last: null, tMax: -Infinity,
   buf: null, dirty: false, lastPlot: 0, lastStatus: 0, names: null, column: null, weights: null,
   skeleton: null, joints: null, bodyNote: '', malformed: 0, everConnected: false, reason: '',
+  shown: null,  // the message whose weights the head shows (applied at an animation frame)
 };
 
 function emptyLiveBuffer() {
@@ -1221,6 +1222,7 @@ function updateLiveFace() {
   const w = face.mesh.morphTargetInfluences, W = live.weights;
   for (let k = 0; k < live.column.length; k++) { const c = live.column[k]; w[k] = c < 0 ? 0 : W[c]; }
   face.morph.apply();
+  live.shown = live.last;
 }
 
 // the streamed skeleton when the feed carries one; otherwise the body view says why it is empty
@@ -1407,7 +1409,7 @@ window.winded = {
   live: {
     get state() { return live.state; }, get url() { return live.url; }, get frames() { return live.frames; },
     get connects() { return live.connects; }, get rate() { return live.rate; }, get sessions() { return live.sessions; }, get malformed() { return live.malformed; },
-    get last() { return live.last; }, get skeleton() { return live.skeleton && { bones: live.skeleton.bones, parents: live.skeleton.parents }; },
+    get last() { return live.last; }, get shown() { return live.shown; }, get skeleton() { return live.skeleton && { bones: live.skeleton.bones, parents: live.skeleton.parents }; },
     get joints() { return live.joints; }, xRange() { const x = plots[0] && plots[0].u.scales.x; return x ? [x.min, x.max] : null; }, get bodyShown() { return !$('body-note').hidden ? false : !!(live.skeleton && live.joints); },
     start: startLive, stop: () => stopLive(true),
   },
