@@ -41,6 +41,8 @@ load() { cut -d' ' -f1-3 /proc/loadavg; }
 
 if [ ! -d "$dest/.git" ]; then
   git clone -q --no-hardlinks "$repo" "$dest"
+else  # an earlier proof's clone: bring in the commit
+  git -C "$dest" fetch -q "$repo" "$sha"
 fi
 git -C "$dest" -c advice.detachedHead=false checkout -q "$sha"
 git -C "$dest" clean -qfdx -e .venv -e web/node_modules  # clean, but keep what is costly to fetch
