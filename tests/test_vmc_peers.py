@@ -146,7 +146,14 @@ def test_vmcp_bones_drive_winded_live_and_vmcp_reads_its_face_and_relayed_bones(
         assert all(0.0 <= v <= 1.0 for v in fr.values())
     if lost_ref == 0:
         assert in_order_subset(frames, expected)  # vmcp reads what python-osc reads
-    # /VMC/Ext/T: winded echoes the time vmcp sent with the pose each face came from
+    # /VMC/Ext/T: winded echoes the time vmcp sent with the pose each face came from; an idle
+    # frame (no pose for gap_s: after the stream, or mid-stream when a busy machine stalled the
+    # sender, as once beside two busy loops) goes on from the last pose's time
     times = [e.delta for e in events if isinstance(e, RelativeTimeEvent)]
     sent_times = {_f32(f * clip.dt_s) for f in range(n_frames)}
-    assert times and set(times) <= sent_times
+    assert times and times[0] in sent_times
+    idle_echoes = [i for i, t in enumerate(times) if t not in sent_times]
+    assert len(idle_echoes) <= s["idle_frames_out"]
+    for i in idle_echoes:
+        last_pose_t = max(t for t in times[:i] if t in sent_times)
+        assert times[i] > last_pose_t, (times[i], last_pose_t)
