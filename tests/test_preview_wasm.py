@@ -241,12 +241,15 @@ def test_three_example_animates_the_head_from_a_bvh_clip(server, browser):
     from winded.physiology.person import Person
 
     pg = _open_example(browser, server.url + "examples/three_face.html?bvh=../clip.bvh")
-    pg.wait_for_function("window.example.ready && window.example.frames >= 120 || window.example.error", timeout=LONG_MS)
+    # 120 rendered frames (2 s at 60 fps), or on a busy machine, where software WebGL may draw a
+    # frame or two a second (once not 120 in 120 s), 20 frames spanning 2 s of the clip
+    pg.wait_for_function("window.example.error || window.example.ready && (window.example.frames >= 120"
+                         " || window.example.frames >= 20 && window.example.last.t_s >= 2.0)", timeout=LONG_MS)
     ex = pg.evaluate("({error: window.example.error, bones: window.example.bones, joints: window.example.bvhJoints, "
                      "unit: window.example.unit_m, log: window.example.log.slice(0, 120), frames: window.example.frames})")
     assert ex["error"] is None and len(ex["bones"]) >= 15
     # frames advance in real time
-    pg.wait_for_function(f"window.example.frames > {ex['frames'] + 30}", timeout=LONG_MS)
+    pg.wait_for_function(f"window.example.frames > {ex['frames'] + 10}", timeout=LONG_MS)
     # the poses are the clip's: the same joints' distances as winded's BVH reader gives (metres)
     m = load_bvh(EXAMPLE_CLIP)
     cols = [m.skeleton.names.index(j) for j in ex["joints"]]
