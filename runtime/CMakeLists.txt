@@ -10,21 +10,39 @@ endif()
 option(WINDED_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(WINDED_FUZZ "Build the libFuzzer harness (clang)" OFF)
 option(WINDED_FLOAT32 "Mechanics state and arithmetic in float (docs/runtime.md states the bound against the double reference)" OFF)
+option(WINDED_WERROR "Warnings are errors (tests/test_runtime_portability.py builds with it)" OFF)
 
 # -ffp-contract=off: no fused multiply-adds, so results match the Python reference (numpy does
 # not fuse) on every architecture
 if(MSVC)
-  # MSVC (not yet: wd_body.c uses C99 complex arithmetic, engines/unity/README.md): /fp:precise does not contract
-  # into fused multiply-adds (Visual Studio 2022); the C runtime has the math functions (no libm)
+  # MSVC (docs/runtime.md, "Windows": checked with clang in MSVC mode and built with mingw-w64, not
+  # with MSVC itself): /fp:precise does not contract into fused multiply-adds (Visual Studio 2022);
+  # the C runtime has the math functions (no libm)
+  set(WINDED_WARN /W3)
   set(WINDED_FLAGS /W3 /fp:precise)
   set(WINDED_LIBM)
 else()
+  set(WINDED_WARN -Wall -Wextra)
   # -fno-math-errno: sqrt becomes one instruction the vectorizer can use (the library never reads
   # errno; results are the same, sqrt is correctly rounded).  -fno-trapping-math: the lane loops
   # may compute values they then drop (no FP traps are enabled; it allows no reassociation, the
   # values do not change; clang's default).
   set(WINDED_FLAGS -Wall -Wextra -ffp-contract=off -fno-math-errno -fno-trapping-math -fvisibility=hidden -fopenmp-simd -DWD_OPENMP_SIMD)
   set(WINDED_LIBM m)
+endif()
+if(WINDED_WERROR)
+  if(MSVC)
+    list(APPEND WINDED_FLAGS /WX)
+    list(APPEND WINDED_WARN /WX)
+  else()
+    list(APPEND WINDED_FLAGS -Werror)
+    list(APPEND WINDED_WARN -Werror)
+  endif()
+endif()
+# mingw-w64: its own C99 printf family (msvcrt.dll's knows no %zu, which the error messages use;
+# MSVC's UCRT does)
+if(MINGW)
+  add_compile_definitions(__USE_MINGW_ANSI_STDIO=1)
 endif()
 if(WINDED_FLOAT32)
   add_compile_definitions(WINDED_FLOAT32)
@@ -54,7 +72,7 @@ target_link_libraries(winded_static PUBLIC ${WINDED_LIBM})
 enable_testing()
 add_executable(test_winded tests/test_winded.c)
 target_link_libraries(test_winded winded_static)
-target_compile_options(test_winded PRIVATE -Wall -Wextra)
+target_compile_options(test_winded PRIVATE ${WINDED_WARN})
 add_test(NAME api COMMAND test_winded)
 
 add_executable(bvh_character examples/bvh_character.c)

@@ -468,35 +468,47 @@ def test_character_world_without_rotations_and_local_poses_equal_c_and_python(tm
     assert rows[:, FRAME_FIELDS.index("power_w_per_kg")].max() > 1.0
 
 
-def test_crowd_equals_the_c_crowd_and_members_are_borrowed(tmp_path, lib):
+def test_crowd_and_its_transposed_push_equal_the_c_crowd_and_members_are_borrowed(tmp_path, lib):
+    """WindedCrowd.PushWorld equals the C crowd (ctypes) to the bit; PushWorldSoa
+    (winded_crowd_push_world_soa) on the same poses transposed gives the same frames to the bit.
+    9 members: a block of 8 lanes (read in place from the transposed poses) and one more."""
     names, pos, rot, dt = world_frames(MOCAP / "cmu_iclone" / "002_03.bvh")
     ids = np.array([UNITY_INDEX[b] for b in names], np.int32)
-    chars = [character(seed=1), character(mass=95, seed=2, loads=Loads(0.0, 0.0, 20.0)), character(age=65, tl=1, seed=3)]
-    opts = (native.Options * 3)(*[native.options_for(c) for c in chars])
-    lines = [options_line(o, "crowd_options") for o in opts] + [f"rest {fmt(pos[0])}", "crowd " + " ".join(names)]
+    chars = [character(seed=1), character(mass=95, seed=2, loads=Loads(0.0, 0.0, 20.0)), character(age=65, tl=1, seed=3),
+             character(sex="female", mass=58, seed=4), character(age=22, tl=8, seed=5),
+             character(mass=110, seed=6, loads=Loads(5.0, 0.0, 0.0)), character(height=1.9, seed=7),
+             character(age=45, tl=2, heart_model="paper", seed=8), character(sex="male", tl=6, seed=9)]
+    M, K = len(chars), 160
+    opts = (native.Options * M)(*[native.options_for(c) for c in chars])
+    lines = [options_line(o, "crowd_options") for o in opts] + [f"rest {fmt(pos[0])}", "crowd " + " ".join(names),
+                                                                 "crowd_soa " + " ".join(names)]
     h, err = ctypes.c_void_p(), ctypes.create_string_buffer(256)
     rest = np.ascontiguousarray(pos[0])
-    assert lib.winded_crowd_create(3, opts, len(ids), ids.ctypes.data_as(ctypes.POINTER(ctypes.c_int)),
+    assert lib.winded_crowd_create(M, opts, len(ids), ids.ctypes.data_as(ctypes.POINTER(ctypes.c_int)),
                                    rest.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), 1, ctypes.byref(h), err, 256) == 0
-    frames = (native.Frame * 3)()
+    frames = (native.Frame * M)()
     c_out = []
-    for k in range(240):
+    for k in range(K):
         # each member a little apart in time along the clip, as a crowd would be
-        p = np.ascontiguousarray(np.stack([pos[(k + 40 * m) % len(pos)] for m in range(3)]))
-        r = np.ascontiguousarray(np.stack([rot[(k + 40 * m) % len(pos)] for m in range(3)]))
+        p = np.ascontiguousarray(np.stack([pos[(k + 40 * m) % len(pos)] for m in range(M)]))
+        r = np.ascontiguousarray(np.stack([rot[(k + 40 * m) % len(pos)] for m in range(M)]))
         lines.append(f"crowd_world {hx(k * dt)} {fmt(p)} {fmt(r)}")
+        # the same poses transposed (member fastest) into the second crowd
+        lines.append(f"crowd_world_soa {hx(k * dt)} {fmt(p.transpose(1, 2, 0))} {fmt(r.transpose(1, 2, 0))}")
         assert lib.winded_crowd_push_world(h, p.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
                                            r.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), k * dt, frames) == 0
-        c_out += [c_row(frames[m]) for m in range(3)]
+        c_out += [c_row(frames[m]) for m in range(M)]
     lines += ["crowd_member_info 1", "crowd_dispose_then_member"]
     out = run_script(tmp_path, lines)
     lib.winded_crowd_destroy(h)
     rows = cs_rows(out)
     assert worst(rows, np.array(c_out)) == 0.0
-    hr = rows[:, FRAME_FIELDS.index("hr_bpm")].reshape(-1, 3)
-    assert np.ptp(hr[-1]) > 1.0  # three different people
+    soa = cs_rows(out, "frame_soa")  # NaN-free: equal bits
+    assert soa.shape == rows.shape and np.array_equal(soa.view(np.uint64), rows.view(np.uint64))
+    hr = rows[:, FRAME_FIELDS.index("hr_bpm")].reshape(-1, M)
+    assert np.ptp(hr[-1]) > 1.0  # different people
     member = [r for r in out if r[0] == "member"][0]
-    assert int(member[1]) == 240 and num(member[3]) > num(member[2])  # the 20 kg back load
+    assert int(member[1]) == K and num(member[3]) > num(member[2])  # the 20 kg back load
     assert ["member", "disposed"] in out
 
 

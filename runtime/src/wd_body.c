@@ -1,6 +1,5 @@
 /* Body (winded.body.build_body for a streamed humanoid: rest pose with identity rotations, no
  * End Sites) and causal mechanics (winded.mechanics.StreamingMechanics, method "segments"). */
-#include <complex.h>
 #include <string.h>
 
 #include "wd_internal.h"
@@ -335,6 +334,20 @@ int wd_body_build(wd_body *b, int n, const int *bones, const int *parents, const
 
 #define ANGLE_SERIES_MAX 0.08
 
+/* numpy's complex product and quotient (Smith's method with the denominator's reciprocal,
+ * numpy's loops and scalar math), so the filter's coefficients are the reference's bits */
+typedef struct { double re, im; } wd_cx;
+static wd_cx cx_mul(wd_cx a, wd_cx b) { return (wd_cx){a.re * b.re - a.im * b.im, a.re * b.im + a.im * b.re}; }
+static wd_cx cx_div(wd_cx a, wd_cx b)
+{
+    if (fabs(b.re) >= fabs(b.im)) {
+        double rat = b.im / b.re, scl = 1.0 / (b.re + b.im * rat);
+        return (wd_cx){(a.re + a.im * rat) * scl, (a.im - a.re * rat) * scl};
+    }
+    double rat = b.re / b.im, scl = 1.0 / (b.im + b.re * rat);
+    return (wd_cx){(a.re * rat + a.im) * scl, (a.im * rat - a.re) * scl};
+}
+
 void wd_mech_params_init(wd_mech_params *m, const wd_body *body, double cutoff_hz, double window_s, double rate_hz,
                          double max_gap_s)
 {
@@ -345,18 +358,26 @@ void wd_mech_params_init(wd_mech_params *m, const wd_body *body, double cutoff_h
     m->window_s = window_s;
     m->S = body->n_seg;
     m->nx = body->n_seg * 7;
-    /* scipy.signal.butter(2, fc, fs=rate, output="sos"): analog prototype, prewarp, bilinear */
-    double wn = 2.0 * cutoff_hz / rate_hz, fs = 2.0;
+    /* scipy.signal.butter(2, fc, fs=rate, output="sos") as winded.dsp.butter_lowpass_sos computes
+     * it: analog prototype poles, prewarp, bilinear transform, in numpy's complex arithmetic
+     * (cx_mul, cx_div) on pairs of doubles: no C99 complex, which MSVC's C does not have */
+    double wn = 2.0 * cutoff_hz / rate_hz, fs = 2.0, fs2 = 2.0 * fs;
     double warped = 2.0 * fs * tan(WD_PI * wn / fs);
-    double complex p[2] = {-cexp(I * WD_PI * -1.0 / 4.0) * warped, -cexp(I * WD_PI * 1.0 / 4.0) * warped};
-    double k = warped * warped, fs2 = 2.0 * fs;
-    double complex pz[2] = {(fs2 + p[0]) / (fs2 - p[0]), (fs2 + p[1]) / (fs2 - p[1])};
-    k = k * creal(1.0 / ((fs2 - p[0]) * (fs2 - p[1])));
-    m->b0 = k;
-    m->b1 = 2.0 * k;
-    m->b2 = k;
-    m->a1 = creal(-(pz[0] + pz[1]));
-    m->a2 = creal(pz[0] * pz[1]);
+    wd_cx p[2], pz[2], den = {1.0, 0.0};
+    for (int j = 0; j < 2; j++) { /* -exp(i pi m / 4) warped, m = -1, 1 */
+        double th = WD_PI * (2 * j - 1) / 4.0;
+        p[j] = (wd_cx){-cos(th) * warped, -sin(th) * warped};
+        wd_cx num = {fs2 + p[j].re, p[j].im}, d = {fs2 - p[j].re, -p[j].im};
+        pz[j] = cx_div(num, d);
+        den = j ? cx_mul(den, d) : d; /* np.prod(fs2 - p) */
+    }
+    double gain = pow(warped, 2.0) * cx_div((wd_cx){1.0, 0.0}, den).re; /* warped ** 2 * real(1 / prod) */
+    wd_cx q = pz[0].im > 0 ? pz[0] : pz[1]; /* the pole above the real axis */
+    m->b0 = gain;
+    m->b1 = 2.0 * gain;
+    m->b2 = gain;
+    m->a1 = -2.0 * q.re;
+    m->a2 = pow(hypot(q.re, q.im), 2.0); /* abs(q) ** 2 */
     /* sosfilt_zi: steady state of a unit step */
     double B0 = m->b1 - m->a1 * m->b0, B1 = m->b2 - m->a2 * m->b0;
     m->zi0[0] = (B0 + B1) / (1.0 + m->a1 + m->a2);

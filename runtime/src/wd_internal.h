@@ -8,6 +8,12 @@
 
 #include "winded.h"
 
+/* MSVC's C knows the C99 keyword restrict only in its C11/C17 modes (/std:c11, which CMake
+ * >= 3.21 passes for C_STANDARD 11); __restrict in every mode */
+#if defined(_MSC_VER) && !defined(__clang__) && !defined(__STDC_VERSION__)
+#define restrict __restrict
+#endif
+
 #define WD_PI 3.141592653589793
 #define WD_MAX_SEG 17       /* 14 de Leva segments (whole trunk) + 3 loads */
 #define WD_MAX_K 4          /* joints in one CoM formula */
@@ -194,15 +200,29 @@ void wd_mech_push_soa(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *con
 /* a loop the compiler is told to vectorize (OpenMP's simd directive; -fopenmp-simd needs no
  * OpenMP runtime); a reduction clause only where the order cannot change the result (counts,
  * bitwise OR).  Without the flag the loops are plain loops. */
+#if defined(_MSC_VER) && !defined(__clang__)
+#define WD_PRAGMA(x) __pragma(x) /* MSVC's C has _Pragma only in /std:c11 with /Zc:preprocessor */
+#else
 #define WD_PRAGMA(x) _Pragma(#x)
-#if defined(_OPENMP) || defined(WD_OPENMP_SIMD)
+#endif
+/* simd came with OpenMP 4.0 (201307); MSVC's /openmp is 2.0 (200203): plain loops there */
+#if (defined(_OPENMP) && _OPENMP >= 201307) || defined(WD_OPENMP_SIMD)
 #define WD_SIMD WD_PRAGMA(omp simd)
 #define WD_SIMD_REDUCE(r) WD_PRAGMA(omp simd reduction(r))
 #else
 #define WD_SIMD
 #define WD_SIMD_REDUCE(r)
 #endif
-void wd_set_error(char *buf, size_t n, const char *fmt, ...);
+/* mingw-w64 with its own C99 printf (CMakeLists.txt sets __USE_MINGW_ANSI_STDIO); without it
+ * gcc checks against msvcrt.dll's printf, which has no %zu, and says so */
+#if defined(__GNUC__) && defined(__MINGW32__) && defined(__USE_MINGW_ANSI_STDIO) && __USE_MINGW_ANSI_STDIO
+#define WD_PRINTF(f, a) __attribute__((format(gnu_printf, f, a)))
+#elif defined(__GNUC__)
+#define WD_PRINTF(f, a) __attribute__((format(printf, f, a)))
+#else
+#define WD_PRINTF(f, a)
+#endif
+void wd_set_error(char *buf, size_t n, const char *fmt, ...) WD_PRINTF(3, 4);
 static inline double wd_clip(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
 /* fmax and fmin inline (libm's are calls): the same results, a NaN argument gives the other one
  * (only the sign of a zero result may differ, which no output shows) */

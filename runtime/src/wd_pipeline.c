@@ -592,7 +592,7 @@ struct winded_crowd {
 
 static winded_character *member_at(const winded_crowd *c, int i)
 {
-    return (winded_character *)(c->members + (size_t)i * MEMBER_BYTES);
+    return (winded_character *)(void *)(c->members + (size_t)i * MEMBER_BYTES); /* MEMBER_BYTES: a multiple of 64 */
 }
 
 static int same_layout(const wd_body *a, const wd_body *b)

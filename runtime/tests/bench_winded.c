@@ -11,15 +11,27 @@
 
 #include "winded.h"
 
+#if defined(_WIN32)
+/* Windows (mingw-w64, MSVC): C11's wall clock; the process's processor time stands for the
+ * thread's (the bench is single-threaded) */
+static double now(void)
+{
+    struct timespec ts;
+    timespec_get(&ts, TIME_UTC);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+static double cpu_now(void) { return (double)clock() / CLOCKS_PER_SEC; }
+#else
 static double clock_s(clockid_t id)
 {
     struct timespec ts;
     clock_gettime(id, &ts);
-    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 static double now(void) { return clock_s(CLOCK_MONOTONIC); }
 /* the time this thread ran: on a shared machine the wall time also counts other processes' turns */
 static double cpu_now(void) { return clock_s(CLOCK_THREAD_CPUTIME_ID); }
+#endif
 
 int main(int argc, char **argv)
 {

@@ -163,7 +163,7 @@ static class WindedConformance
         readonly List<WindedOptions> crowdOptions = new List<WindedOptions>();
         WindedRig rig;
         WindedCharacter character;
-        WindedCrowd crowd;
+        WindedCrowd crowd, crowdSoa;
         WindedFaceStage face;
         WindedHeart heart;
         WindedFaceModel model;
@@ -366,6 +366,15 @@ static class WindedConformance
                     foreach (var f in crowd.PushWorld(Ds(w, 2, 3 * n), Ds(w, 2 + 3 * n, 4 * n), D(w[1]))) Frame("frame", f);
                     break;
                 }
+                case "crowd_soa":  // a second crowd of the same members, fed transposed poses
+                    crowdSoa = new WindedCrowd(crowdOptions.ToArray(), WindedIds(w, 1), pendingRest, WindedPoseMode.World);
+                    break;
+                case "crowd_world_soa":  // t pos (n*3*N) rot (n*4*N)
+                {
+                    int n = crowdSoa.BoneCount * crowdSoa.Count;
+                    foreach (var f in crowdSoa.PushWorldSoa(Ds(w, 2, 3 * n), Ds(w, 2 + 3 * n, 4 * n), D(w[1]))) Frame("frame_soa", f);
+                    break;
+                }
                 case "crowd_member_info":
                 {
                     var i = crowd.Member(int.Parse(w[1])).Info();
@@ -412,11 +421,12 @@ static class WindedConformance
                     if (rig != null) rig.Dispose();
                     if (character != null) character.Dispose();
                     if (crowd != null) crowd.Dispose();
+                    if (crowdSoa != null) crowdSoa.Dispose();
                     if (face != null) face.Dispose();
                     if (heart != null) heart.Dispose();
                     if (mapping != null) mapping.Dispose();
                     if (model != null) model.Dispose();
-                    rig = null; character = null; crowd = null; face = null; heart = null; mapping = null; model = null;
+                    rig = null; character = null; crowd = null; crowdSoa = null; face = null; heart = null; mapping = null; model = null;
                     outText.Append("disposed\n");
                     break;
                 default: throw new InvalidOperationException("unknown command " + w[0]);

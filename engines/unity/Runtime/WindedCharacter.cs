@@ -267,6 +267,18 @@ namespace Winded
             return Frames;
         }
 
+        /// <summary>The same frame with the poses transposed (API 1.2, winded_crowd_push_world_soa): value c of
+        /// bone j of member i at positionsM[(3 j + c) Count + i], rotationsXyzw[(4 j + c) Count + i] (required);
+        /// the frames of PushWorld, bit for bit.</summary>
+        public WindedFrame[] PushWorldSoa(double[] positionsM, double[] rotationsXyzw, double tS)
+        {
+            WindedException.Need(positionsM, 3 * BoneCount * Count, "positionsM", false);
+            WindedException.Need(rotationsXyzw, 4 * BoneCount * Count, "rotationsXyzw", false);
+            int rc = Native.winded_crowd_push_world_soa(handle, positionsM, rotationsXyzw, tS, Frames);
+            if (rc != 0) WindedException.Throw(rc, Native.Text(Native.winded_crowd_error(handle)));
+            return Frames;
+        }
+
         /// <summary>Member i as a character (run-time changes, info, joints, idle); owned by the crowd.</summary>
         public WindedCharacter Member(int i)
         {
