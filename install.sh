@@ -6,7 +6,7 @@
 #   ./install.sh            winded and its dependencies in .venv
 #   ./install.sh --test     + pytest, Playwright, bvhio in .venv; Debian's chromium (apt) for the
 #                           browser tests, Mono (mono-mcs, mono-runtime) for the Unity binding's,
-#                           assimp-utils for an ASCII FBX; Blender as a Python module (bpy, about 1 GB) in its own
+#                           assimp-utils for an ASCII FBX, mingw-w64 for the Windows DLL check; Blender as a Python module (bpy, about 1 GB) in its own
 #                           environment under ${XDG_CACHE_HOME:-~/.cache}/winded/ (bpy pins
 #                           numpy < 2 and Python 3.11); tests find it there
 #   --bpy-dir DIR           put the Blender environment in DIR instead (e.g. --bpy-dir .venv-bpy
@@ -61,6 +61,9 @@ if [ "$test_deps" = 1 ]; then
   fi
   # the Unity package's C# binding, compiled and run against libwinded (tests/test_unity_binding.py)
   command -v mcs >/dev/null 2>&1 && command -v mono >/dev/null 2>&1 || apt_packages+=(mono-mcs mono-runtime)
+  # the Windows DLL cross-built with mingw-w64 and its headers for the MSVC-mode compile check
+  # (tests/test_runtime_portability.py; ~32 MB download)
+  command -v x86_64-w64-mingw32-gcc >/dev/null 2>&1 || apt_packages+=(gcc-mingw-w64-x86-64-win32)
   # the WebAssembly build (runtime/wasm/build.sh, tests/test_wasm_conformance.py): wasm-ld,
   # wasi-libc, compiler-rt's wasm32 builtins
   if ! command -v wasm-ld >/dev/null 2>&1 || [ ! -f /usr/lib/wasm32-wasi/libc.a ] \
@@ -110,7 +113,7 @@ fi
 # wasm-ld and a WASI sysroot; without them the page computes on the server only
 if command -v clang >/dev/null 2>&1 && command -v wasm-ld >/dev/null 2>&1; then
   if runtime/wasm/build.sh >/dev/null 2>/tmp/winded-wasm-build.$$; then
-    say "WebAssembly runtime (runtime/wasm/winded-runtime.wasm)"
+    say "WebAssembly runtime (runtime/wasm/winded-runtime.wasm with SIMD128, winded-runtime-nosimd.wasm without)"
   else
     say "WebAssembly runtime not built ($(tail -n 1 /tmp/winded-wasm-build.$$)); the preview page computes on the server"
   fi

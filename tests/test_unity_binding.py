@@ -235,6 +235,132 @@ def test_binding_declares_every_function_of_the_c_api_with_its_arguments():
         assert cs[name] == {n}, f"{name}: C has {n} arguments, C# {cs[name]}"
 
 
+# a C type (const dropped, arrays as pointers) -> the C# types that marshal to it
+_HANDLES = {"winded_character": "CharacterHandle", "winded_crowd": "CrowdHandle", "winded_face": "FaceHandle",
+            "winded_heart": "HeartHandle", "winded_face_model": "FaceModelHandle", "winded_mapping": "MappingHandle"}
+_CS_FOR_C = {"double": {"double"}, "int": {"int"}, "size_t": {"UIntPtr"}, "void": {"void"}, "uint64_t": {"ulong"},
+             "double*": {"double[]"}, "int*": {"int[]"}, "char*": {"byte[]"}, "void*": {"byte[]"},
+             "const char*": {"string", "IntPtr"},  # an argument the library reads / a returned string
+             "winded_options*": {"ref WindedOptions", "WindedOptions[]"},
+             "winded_frame*": {"out WindedFrame", "ref WindedFrame", "WindedFrame[]"},
+             "winded_info*": {"out WindedInfo64", "out WindedInfo32"},
+             **{f"{c}*": {cs, "IntPtr"} for c, cs in _HANDLES.items()},
+             **{f"{c}**": {f"out {cs}"} for c, cs in _HANDLES.items()}}
+
+
+def _c_type(decl: str, returned=False) -> str:
+    """'const double *rest_m' -> 'double*', 'const double features[4]' -> 'double*',
+    'const char *' (returned) -> 'const char*'."""
+    decl = decl.strip()
+    arr = decl.endswith("]")
+    decl = re.sub(r"\[[^]]*\]$", "", decl).strip()
+    if not returned:
+        decl = re.sub(r"\s*\b\w+$", "", decl) if re.search(r"[\w\*]\s+\**\w+$|\*\w+$", decl) else decl
+    const_char = re.match(r"const\s+char\s*\*$", decl)
+    t = re.sub(r"\bconst\b", "", decl).replace(" ", "") + ("*" if arr else "")
+    return "const char*" if const_char else t
+
+
+def _c_signatures(text: str) -> dict:
+    text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+    out = {}
+    for m in re.finditer(r"WINDED_API\s+([\w\s\*]+?)\b(winded_\w+)\s*\(([^)]*)\)", text):
+        args = m.group(3).strip()
+        out[m.group(2)] = (_c_type(m.group(1), returned=True),
+                           [] if args in ("", "void") else [_c_type(a) for a in args.split(",")])
+    return out
+
+
+def _cs_signatures(text: str) -> dict:
+    text = re.sub(r"\[(?:In|Out|MarshalAs\([^)]*\))\]\s*", "", text)
+    out = {}
+    for m in re.finditer(r"(?:EntryPoint = \"(\w+)\"\)\]\s*)?public static extern ([\w\[\]]+) (winded_\w+)\(([^)]*)\)", text):
+        args = [re.sub(r"\s+\w+$", "", a.strip()) for a in m.group(4).split(",")] if m.group(4).strip() else []
+        out.setdefault(m.group(1) or m.group(3), []).append((m.group(2), args))
+    return out
+
+
+def _signature_mismatches(c_text: str, cs_text: str) -> list:
+    c, cs = _c_signatures(c_text), _cs_signatures(cs_text)
+    bad = []
+    for name, (ret, args) in c.items():
+        for cs_ret, cs_args in cs.get(name, []):
+            if cs_ret not in _CS_FOR_C[ret]:
+                bad.append(f"{name}: returns {ret}, C# {cs_ret}")
+            if len(cs_args) != len(args):
+                bad.append(f"{name}: {len(args)} arguments, C# {len(cs_args)}")
+                continue
+            for i, (a, b) in enumerate(zip(args, cs_args)):
+                if b not in _CS_FOR_C[a]:
+                    bad.append(f"{name} argument {i + 1}: C {a}, C# {b} (expected one of {sorted(_CS_FOR_C[a])})")
+    return bad
+
+
+def _c_struct_fields(text: str, name: str) -> list:
+    """[(field, C type, array length)] of `typedef struct name { ... } name;`."""
+    text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+    consts = {k: int(v) for k, v in re.findall(r"#define (WINDED_N_\w+) (\d+)", text)}
+    body = re.search(r"typedef struct %s \{(.*?)\} %s;" % (name, name), text, flags=re.S).group(1)
+    out = []
+    for decl in body.split(";"):
+        m = re.match(r"\s*([\w ]+?)\s+(\w+(?:\[\w+\])?(?:\s*,\s*\w+(?:\[\w+\])?)*)\s*$", decl)
+        if m:
+            for v in m.group(2).split(","):
+                n, _, k = v.strip().partition("[")
+                k = k.rstrip("]")
+                out.append((n, m.group(1), (consts[k] if k in consts else int(k)) if k else 1))
+    return out
+
+
+def _cs_struct_fields(text: str, name: str) -> list:
+    body = re.search(r"struct %s\s*\{(.*?)\n    \}" % name, text, flags=re.S).group(1)
+    out = []
+    for m in re.finditer(r"^\s*public (fixed )?(\w+) ([\w\s,\[\]\.]+?);", re.sub(r"//.*", "", body), flags=re.M):
+        for v in m.group(3).split(","):
+            n, _, k = v.strip().partition("[")
+            k = k.rstrip("]").replace("Native.", "WINDED_")
+            out.append((n, m.group(2), k))
+    return out
+
+
+_CS_FIELD = {"double": "double", "int": "int", "uint64_t": "ulong", "size_t": "UIntPtr"}
+
+
+def _struct_mismatches(c_text: str, cs_text: str) -> list:
+    consts = {k: int(v) for k, v in re.findall(r"#define (WINDED_N_\w+) (\d+)", c_text)}
+    bad = []
+    for c_name, cs_name, c_long in (("winded_options", "WindedOptions", None), ("winded_frame", "WindedFrame", None),
+                                    ("winded_info", "WindedInfo64", "long"), ("winded_info", "WindedInfo32", "int")):
+        c, cs = _c_struct_fields(c_text, c_name), _cs_struct_fields(cs_text, cs_name)
+        if [f[0] for f in c] != [f[0] for f in cs]:
+            bad.append(f"{cs_name}: fields {[f[0] for f in cs]}, C {[f[0] for f in c]}")
+            continue
+        for (n, ct, k), (_, cst, csk) in zip(c, cs):
+            want = c_long if ct == "long" else _CS_FIELD.get(ct)
+            n_cs = 1 if not csk else consts[csk] if csk in consts else int(csk) if csk.isdigit() else -1
+            if cst != want or n_cs != k:
+                bad.append(f"{cs_name}.{n}: C {ct}[{k}], C# {cst}[{n_cs}]")
+    return bad
+
+
+def test_binding_argument_return_and_field_types_match_winded_h():
+    """Every P/Invoke declaration's return and argument types and every struct field's type and
+    array length against winded.h (sizes and offsets: the layout test below); a changed type on
+    either side fails here."""
+    c_text = (REPO / "runtime" / "include" / "winded.h").read_text()
+    cs_text = (UNITY / "Runtime" / "Native.cs").read_text()
+    assert len(_c_signatures(c_text)) >= 40 and len(_c_struct_fields(c_text, "winded_frame")) == 18
+    assert _signature_mismatches(c_text, cs_text) == []
+    assert _struct_mismatches(c_text, cs_text) == []
+    # the checks see a mismatch: a float time, a missing out, an int seed, an array one short
+    for a, b in (("double t_s,\n            [Out] WindedFrame[] out_);", "float t_s,\n            [Out] WindedFrame[] out_);"),
+                 ("out CharacterHandle out_", "CharacterHandle out_"), ("public ulong seed;", "public int seed;"),
+                 ("public fixed double expressiveness[4];", "public fixed double expressiveness[3];")):
+        assert a in cs_text, a
+        mutated = cs_text.replace(a, b, 1)
+        assert _signature_mismatches(c_text, mutated) + _struct_mismatches(c_text, mutated), b
+
+
 def _c_layout_program(fields: dict) -> str:
     rows = []
     for struct, names in fields.items():

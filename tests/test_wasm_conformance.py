@@ -50,19 +50,53 @@ def _report(v, out, where):
 
 
 def test_module_and_wasm_are_small_enough(wasm_dir):
-    size = (wasm_dir / "winded-runtime.wasm").stat().st_size + (WASM_DIR / "winded-runtime.mjs").stat().st_size
-    assert size < 300_000, f"winded-runtime.mjs + .wasm are {size} bytes (the issue asks for < 300 KB)"
+    """A page loads the .mjs and one of the two modules."""
+    for name in ("winded-runtime.wasm", "winded-runtime-nosimd.wasm"):
+        size = (wasm_dir / name).stat().st_size + (WASM_DIR / "winded-runtime.mjs").stat().st_size
+        assert size < 300_000, f"winded-runtime.mjs + {name} are {size} bytes (the issue asks for < 300 KB)"
 
 
-def test_node_replays_the_conformance_vectors_within_1e_6(wasm_dir, vec_files):
-    v, d = vec_files
-    out = d / "node-out.f64"
+def _node_replay(wasm_dir, v, d, wasm_name):
+    out = d / f"node-out-{wasm_name}.f64"
     r = subprocess.run(["node", str(WASM_DIR / "tests" / "replay.mjs"), str(wasm_dir / "winded-runtime.mjs"),
-                        str(wasm_dir / "winded-runtime.wasm"), str(d / "ops.f64"), str(out),
+                        str(wasm_dir / wasm_name), str(d / "ops.f64"), str(out),
                         *[str(d / f"model{i}.wdface") for i in range(len(v.blobs))]],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
-    _report(v, np.fromfile(out, dtype="<f8"), "node")
+    return np.fromfile(out, dtype="<f8")
+
+
+def test_node_replays_the_conformance_vectors_within_1e_6_with_and_without_simd(wasm_dir, vec_files):
+    """The SIMD128 module and the scalar one: each within 1e-6 of Python, and equal to each other to
+    the bit (the vectorized lane loops do the same IEEE operations in the same order)."""
+    v, d = vec_files
+    simd = _node_replay(wasm_dir, v, d, "winded-runtime.wasm")
+    _report(v, simd, "node, SIMD128")
+    scalar = _node_replay(wasm_dir, v, d, "winded-runtime-nosimd.wasm")
+    _report(v, scalar, "node, no SIMD")
+    assert simd.shape == scalar.shape and np.array_equal(simd.view(np.uint64), scalar.view(np.uint64))
+
+
+def test_load_picks_the_simd_module_where_the_engine_has_simd128(wasm_dir):
+    """load() with no source: the SIMD128 build where WebAssembly.validate accepts the probe
+    (Node 20), the scalar build where it does not (an engine without SIMD128, simulated by a
+    validate that refuses SIMD modules); each module reports what it is."""
+    script = r"""
+    const { load, simdSupported } = await import(%s);
+    const res = { supported: simdSupported(), picked: (await load()).simd };
+    const validate = WebAssembly.validate;
+    WebAssembly.validate = (b) => false;  // an engine without SIMD128
+    res.supportedOff = simdSupported();
+    const rt = await load();
+    res.pickedOff = rt.simd;
+    WebAssembly.validate = validate;
+    res.works = rt.createHeart({ options: { age_years: 40 } }) !== null;
+    console.log(JSON.stringify(res));
+    """ % json.dumps((wasm_dir / "winded-runtime.mjs").as_uri())
+    r = subprocess.run(["node", "--input-type=module", "-e", script], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout) == {"supported": True, "picked": True, "supportedOff": False, "pickedOff": False,
+                                    "works": True}
 
 
 class _Quiet(http.server.SimpleHTTPRequestHandler):
@@ -92,7 +126,7 @@ def test_chromium_replays_the_conformance_vectors_within_1e_6(wasm_dir, vec_file
     v, d = vec_files
     root = tmp_path / "site"
     root.mkdir()
-    for name in ("winded-runtime.mjs", "winded-runtime.wasm"):
+    for name in ("winded-runtime.mjs", "winded-runtime.wasm", "winded-runtime-nosimd.wasm"):
         shutil.copy2(wasm_dir / name, root / name)
     shutil.copy2(WASM_DIR / "tests" / "replay.mjs", root / "replay.mjs")
     for f in d.glob("*"):
@@ -114,10 +148,12 @@ def test_chromium_replays_the_conformance_vectors_within_1e_6(wasm_dir, vec_file
         const out = new Uint8Array(replay(rt, ops, blobs).buffer);
         let s = '';
         for (let i = 0; i < out.length; i += 0x8000) s += String.fromCharCode.apply(null, out.subarray(i, i + 0x8000));
-        return btoa(s);
+        return [rt.simd, btoa(s)];
     }""", len(v.blobs))
     assert errors == []
-    _report(v, np.frombuffer(base64.b64decode(b64), dtype="<f8"), "chromium")
+    simd, b64 = b64
+    assert simd is True  # Debian's Chromium runs SIMD128: the page loaded winded-runtime.wasm
+    _report(v, np.frombuffer(base64.b64decode(b64), dtype="<f8"), "chromium, SIMD128")
     srv.shutdown()
     _serve.cache_clear()
 

@@ -55,9 +55,10 @@ def wasm_tools() -> str | None:
 
 @functools.lru_cache(maxsize=None)
 def built_wasm() -> Path:
-    """A directory with winded-runtime.wasm (built from this checkout) and winded-runtime.mjs."""
+    """A directory with winded-runtime.wasm (SIMD128) and winded-runtime-nosimd.wasm, built from
+    this checkout, and winded-runtime.mjs."""
     d = build_dir("wasm")
-    if not (d / "winded-runtime.wasm").is_file():
+    if not (d / "winded-runtime.wasm").is_file() or not (d / "winded-runtime-nosimd.wasm").is_file():
         subprocess.run([str(WASM_DIR / "build.sh"), str(d)], check=True, capture_output=True, text=True)
     for name in ("winded-runtime.mjs", "winded-runtime.d.mts"):
         shutil.copy2(WASM_DIR / name, d / name)  # the module as edited now, next to its .wasm

@@ -41,7 +41,9 @@ for (const [src, dst] of copies) {
 const wasmDir = join(here, "..", "runtime", "wasm");
 if (existsSync(join(wasmDir, "winded-runtime.wasm"))) {
   mkdirSync(join(vendor, "winded"), { recursive: true });
-  for (const f of ["winded-runtime.mjs", "winded-runtime.wasm"]) cpSync(join(wasmDir, f), join(vendor, "winded", f));
+  // the SIMD128 module and the one without it (winded-runtime.mjs picks by the browser)
+  for (const f of ["winded-runtime.mjs", "winded-runtime.wasm", "winded-runtime-nosimd.wasm"])
+    if (existsSync(join(wasmDir, f))) cpSync(join(wasmDir, f), join(vendor, "winded", f));
 } else {
   console.log("build: runtime/wasm/winded-runtime.wasm is not built (runtime/wasm/build.sh): no in-page runtime");
 }

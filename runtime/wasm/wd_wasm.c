@@ -41,3 +41,13 @@ static const int LAYOUT[] = {
 
 WDW_EXPORT(wdw_layout) const int *wdw_layout(void) { return LAYOUT; }
 WDW_EXPORT(wdw_layout_count) int wdw_layout_count(void) { return (int)(sizeof LAYOUT / sizeof LAYOUT[0]); }
+
+/* 1 in the SIMD128 module (-msimd128), 0 in the other: the module says which one was loaded */
+WDW_EXPORT(wdw_simd) int wdw_simd(void)
+{
+#if defined(__wasm_simd128__)
+    return 1;
+#else
+    return 0;
+#endif
+}

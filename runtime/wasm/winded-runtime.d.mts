@@ -36,7 +36,10 @@ export const COMPONENTS: readonly ["mouth_stretch", "mouth_open", "eye_squint", 
 /** ARKit spelling-insensitive key: 'browDown_L', 'BrowDownLeft', 'brow_down.l' -> 'browdownleft'. */
 export function normalizeName(name: string): string;
 /** Load the module: a URL (default ./winded-runtime.wasm next to the .mjs), the bytes, or a compiled module. */
+/** Loads winded-runtime.wasm (SIMD128) by default, winded-runtime-nosimd.wasm where simdSupported() is false. */
 export function load(source?: string | URL | ArrayBuffer | ArrayBufferView | WebAssembly.Module): Promise<Runtime>;
+/** Whether the engine runs WebAssembly SIMD128. */
+export function simdSupported(): boolean;
 
 export class Frame {
   t_s: number;
@@ -115,6 +118,8 @@ export class FaceModel extends Handle {
 
 export class Runtime {
   readonly version: string;
+  /** true for the SIMD128 build, false for winded-runtime-nosimd.wasm */
+  readonly simd: boolean;
   readonly boneNames: string[];
   readonly boneParents: number[];
   readonly arkitNames: string[];

@@ -3,7 +3,7 @@
 // small JavaScript API.  No bundler, no dependency: an ES module and its .wasm next to it.
 //
 //   import { load } from "./winded-runtime.mjs";
-//   const rt = await load();                       // fetches ./winded-runtime.wasm
+//   const rt = await load();                       // fetches ./winded-runtime.wasm (SIMD128; -nosimd without)
 //   const ch = rt.createCharacter({ bones: ["Hips", "Spine", ...], rest, mode: "world",
 //                                   options: { age_years: 35, training_level: 4 } });
 //   const f = ch.pushWorld(positions, rotations, t_s);   // every frame
@@ -13,7 +13,17 @@
 // (runtime/include/winded.h) underneath: units metres/seconds/kg, Y up, quaternions x y z w.
 // Option names are the C/Python ones (age_years, load_back_kg, ...): they carry the units.
 
-const WASM_URL = "./winded-runtime.wasm";
+const WASM_URL = "./winded-runtime.wasm", WASM_NOSIMD_URL = "./winded-runtime-nosimd.wasm";
+// the smallest module that uses SIMD128: () -> v128 { i8x16.popcnt(i8x16.splat(i32.const 0)) };
+// engines without SIMD128 (Safari before 16.4) refuse it
+const SIMD_PROBE = new Uint8Array([0, 97, 115, 109, 1, 0, 0, 0, 1, 5, 1, 96, 0, 1, 123, 3, 2, 1, 0, 10, 10, 1, 8, 0,
+  65, 0, 253, 15, 253, 98, 11]);
+
+/** Whether this engine runs WebAssembly SIMD128 (load() then fetches winded-runtime.wasm, else
+ * winded-runtime-nosimd.wasm: the same library, its lane loops scalar). */
+export function simdSupported() {
+  return WebAssembly.validate(SIMD_PROBE);
+}
 const N_BONES = 55, N_COMPONENTS = 4, N_ARKIT = 52, N_FACS = 17;
 export const COMPONENTS = Object.freeze(["mouth_stretch", "mouth_open", "eye_squint", "brows"]);
 const SEX = { unspecified: 0, female: 1, male: 2 };
@@ -47,8 +57,9 @@ export function normalizeName(name) {
 }
 
 /**
- * Load the module.  source: a URL (default: winded-runtime.wasm next to this file), the .wasm
- * bytes (ArrayBuffer / typed array), or a compiled WebAssembly.Module.
+ * Load the module.  source: a URL (default: winded-runtime.wasm next to this file, or
+ * winded-runtime-nosimd.wasm where simdSupported() is false), the .wasm bytes (ArrayBuffer /
+ * typed array), or a compiled WebAssembly.Module.  rt.simd says which build it is.
  * @returns {Promise<Runtime>}
  */
 export async function load(source) {
@@ -56,7 +67,8 @@ export async function load(source) {
   if (source instanceof WebAssembly.Module) module = source;
   else if (source instanceof ArrayBuffer || ArrayBuffer.isView(source)) module = await WebAssembly.compile(source);
   else {
-    const url = source === undefined ? new URL(WASM_URL, import.meta.url) : new URL(String(source), import.meta.url);
+    const url = source === undefined ? new URL(simdSupported() ? WASM_URL : WASM_NOSIMD_URL, import.meta.url)
+      : new URL(String(source), import.meta.url);
     if (url.protocol === "file:") {  // Node: fetch() has no file: URLs
       const { readFile } = await import("node:fs/promises");
       module = await WebAssembly.compile(await readFile(url));
@@ -88,6 +100,8 @@ export class Runtime {
     this._x = x;
     x._initialize?.();
     this._mem = x.memory;
+    /** true for the SIMD128 build (winded-runtime.wasm), false for winded-runtime-nosimd.wasm */
+    this.simd = x.wdw_simd ? x.wdw_simd() === 1 : false;
     this._buf = null;
     const lp = x.wdw_layout(), ln = x.wdw_layout_count();
     const L = Array.from(new Int32Array(this._mem.buffer, lp, ln));
