@@ -38,7 +38,7 @@ case "${cross:-$(uname -s)}" in
              || { echo "build-plugin: --windows needs mingw-w64 (apt-get install gcc-mingw-w64-x86-64-win32)" >&2; exit 1; }
            # -static-libgcc: the DLL then needs only Windows' own msvcrt.dll and kernel32.dll
            extra=(-DCMAKE_SYSTEM_NAME=Windows -DCMAKE_C_COMPILER=x86_64-w64-mingw32-gcc -DCMAKE_SHARED_LINKER_FLAGS=-static-libgcc) ;;
-  # MSYS2's MinGW64 shell (MSVC cannot compile wd_body.c's C99 complex arithmetic)
+  # MSYS2's MinGW64 shell (MSVC: cmake -S runtime -B build; cmake --build build --config Release, not run here)
   MINGW*|MSYS*) platform=Windows; folder=Windows/x86_64; built=libwinded.dll; name=winded.dll
                 extra=(-G "MSYS Makefiles" -DCMAKE_C_COMPILER=gcc -DCMAKE_SHARED_LINKER_FLAGS=-static-libgcc) ;;
   *) echo "build-plugin: no recipe for $(uname -s); see engines/unity/README.md" >&2; exit 1 ;;
