@@ -58,8 +58,8 @@ def flops_per_frame(segments: int, ticks_per_frame: float) -> dict:
 TOGGLE = "--toggle-collect=winded_crowd_push_world*"
 # where a crowd member's instructions go: callgrind's inclusive counts of these functions
 STAGES = {"mechanics (segment state, glitch tests, 120 Hz ticks)": ("wd_mech_push", "wd_mech_push_soa"),
-          "face (rules, Hampel, events)": ("wd_expression_push",),
-          "physiology (heart, VO2, breathing)": ("wd_heart_step", "wd_phys_frame_of"),
+          "face (rules, Hampel, events)": ("wd_expression_push_lanes",),
+          "physiology (heart, VO2, breathing)": ("wd_heart_step_lanes", "wd_phys_frame_lanes"),
           "ARKit": ("wd_to_arkit",), "frame checks": ("prepare_world.part.0", "prepare_world")}
 
 

@@ -318,20 +318,7 @@ int wd_body_build(wd_body *b, int n, const int *bones, const int *parents, const
  * tick keep their state by selects).  The arithmetic is the reference's, in its order, except
  * the rotation angle: 2 atan2(|v|, w) / |v| is a series in tan(angle / 2) below 0.08 (the
  * truncation is below 1e-17 relative; libm's atan2 above, per lane). */
-#if defined(__GNUC__)
-#define WD_INLINE static inline __attribute__((always_inline))
-#else
-#define WD_INLINE static inline
-#endif
-/* the crowd's block kernel in an AVX2 version too (picked at load time by the CPU); SSE2 otherwise */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(WD_NO_CLONES) && defined(__has_attribute)
-#if __has_attribute(target_clones) && !defined(__SANITIZE_ADDRESS__)
-#define WD_CLONES __attribute__((target_clones("avx2", "default")))
-#endif
-#endif
-#ifndef WD_CLONES
-#define WD_CLONES
-#endif
+/* WD_INLINE, WD_CLONES (the AVX2 clones of the kernels): wd_internal.h */
 
 #define ANGLE_SERIES_MAX 0.08
 

@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "wd_internal.h"
+#include "wd_math.h"
 
 void wd_set_error(char *buf, size_t n, const char *fmt, ...)
 {
@@ -124,111 +125,193 @@ void wd_heart_state_init(wd_heart_state *s)
 #define EPOC_I_HALF 0.55077
 #define EPOC_S 0.11145
 
-static double epoc_k(double i) { return EPOC_K0 / (1.0 + exp((i - EPOC_I_HALF) / EPOC_S)); }
+WD_INLINE double epoc_k(double i) { return EPOC_K0 / (1.0 + wd_exp((i - EPOC_I_HALF) / EPOC_S)); }
 
-static double epoc_step(double e, double i, double dt_s)
+WD_INLINE double epoc_step(double e, double i, double dt_s)
 {
-    double a_floor = exp(EPOC_B * (0.15 - 1.0));
-    double a = EPOC_A * wd_fmax(exp(EPOC_B * (i - 1.0)) - a_floor, 0.0);
+    double a_floor = wd_exp(EPOC_B * (0.15 - 1.0));
+    double a = EPOC_A * wd_fmax(wd_exp(EPOC_B * (i - 1.0)) - a_floor, 0.0);
     double k = epoc_k(i);
-    double dt_min = dt_s / 60.0, kdt = k * dt_min, decay = exp(-kdt);
-    double gain = (kdt > 1e-9 ? -expm1(-kdt) / wd_fmax(kdt, 1e-300) : 1.0) * a * dt_min;
+    double dt_min = dt_s / 60.0, kdt = k * dt_min, decay = wd_exp(-kdt);
+    /* -expm1(-kdt) / kdt */
+    double gain = (kdt > 1e-9 ? wd_one_minus_exp_neg_over(kdt) : 1.0) * a * dt_min;
     return e * decay + gain;
+}
+
+/* The physiology step (winded.physiology.heart.step) of n lanes at once: the members' state and
+ * parameters gathered into lane arrays, one loop over the lanes (branches as selects, both
+ * heart models computed, the observed-NHR paths picked per lane), the state scattered back.  A
+ * character alone is one lane of the same code, so crowd members and characters alone agree to
+ * the bit. */
+#define HEART_STATE(X) X(time_s) X(nhr) X(mets_filtered) X(drift) X(epoc) X(energy) X(strain) X(vo2r) X(vo2_fast) \
+    X(vo2_slow) X(nhr_lp) X(demand)
+#define HEART_PARAMS(X) X(paper) X(vo2max) X(mass) X(efficiency) X(t_root) X(c_inc) X(c_dec) X(tau_on) X(tau_off) \
+    X(drift_gain) X(tau_vo2_on) X(tau_vo2_off) X(tau_vo2_slow)
+typedef struct {
+#define X(f) double f[WD_LANES];
+    HEART_STATE(X) HEART_PARAMS(X)
+#undef X
+} heart_lanes;
+
+WD_CLONES static void heart_step_lanes(int n, wd_heart_state *const *st, const wd_heart_params *const *pp,
+                                       const double *power_in, const double *dt_in, const double *obs_in,
+                                       const double *gain_in)
+{
+    heart_lanes v;
+    for (int l = 0; l < n; l++) {
+#define X(f) v.f[l] = st[l]->f;
+        HEART_STATE(X)
+#undef X
+#define X(f) v.f[l] = pp[l]->f;
+        HEART_PARAMS(X)
+#undef X
+    }
+    WD_SIMD
+    for (int l = 0; l < n; l++) {
+        const double w_per_kg_per_met = 3.5 * 20.92 / 60.0;
+        const double dt = dt_in[l], power = power_in[l], observed = obs_in[l], gain = gain_in[l];
+        const double vo2max = v.vo2max[l], reserve = vo2max - VO2_REST, mets = v.mets_filtered[l];
+        const double n0 = v.nhr[l], drift0 = v.drift[l], epoc0 = v.epoc[l];
+        const int has_obs = observed == observed, has_gain = gain == gain;
+        double w_in = wd_fmin(1.0 + wd_fmax(power, 0.0) / (v.efficiency[l] * w_per_kg_per_met), 40.0);
+        double a_in = wd_exp(-dt / 2.0);
+        double w_f = w_in + (mets - w_in) * a_in;
+        double w = 0.5 * (mets + w_f);
+        /* EPOC's repayment rate at the present intensity (used twice below, as in the reference) */
+        const double k_now = epoc_k((VO2_REST + n0 * (vo2max - VO2_REST)) / vo2max);
+        /* the paper's model */
+        double d = w - v.t_root[l];
+        int up = d > 0;
+        double kp = fabs(d) * (up ? v.c_inc[l] : v.c_dec[l]) * (dt / 1.0);
+        double m = up ? 1.0 - n0 : n0;
+        double m1 = m / (1.0 + kp * m);
+        double n1_paper = up ? 1.0 - m1 : m1;
+        /* the improved model */
+        double x = (w - 1.0) * VO2_REST / (vo2max - VO2_REST);
+        x = x + 1.0 * k_now * epoc0 / (vo2max - VO2_REST);
+        double a = wd_exp(-dt / 420.0);
+        double drift_ss = v.drift_gain[l] * wd_fmax(x - 0.5, 0.0);
+        double drift_imp = drift_ss + (drift0 - drift_ss) * a;
+        double target = wd_clip01(x + 0.5 * (drift0 + drift_imp));
+        double tau = target > n0 ? v.tau_on[l] * (0.4 + (1.0 - 0.4) * target) : v.tau_off[l];
+        double n1_imp = target + (n0 - target) * wd_exp(-dt / tau);
+        const int paper = v.paper[l] != 0;
+        double n1 = paper ? n1_paper : n1_imp, drift1 = paper ? drift0 : drift_imp;
+        double obs01 = wd_clip01(observed);
+        double n1_obs = has_gain ? n1 + gain * (obs01 - n1) : obs01;
+        n1 = wd_clip01(has_obs ? n1_obs : n1);
+        double nm = 0.5 * (n0 + n1);
+        /* demand (%VO2R): the work plus the EPOC repaid; with an observed NHR combined with the
+         * demand inferred from the heart (x_hr = n + tau dn/dt), winded.physiology.heart.step */
+        double x_work = (w - 1.0) * VO2_REST / reserve;
+        double repay = k_now * epoc0 / reserve;
+        double xd = x_work + repay;
+        double lp1 = n1 + (v.nhr_lp[l] - n1) * wd_exp(-dt / 15.0);
+        double tau_hr = n1 > lp1 ? v.tau_on[l] * (0.4 + (1.0 - 0.4) * n1) : v.tau_off[l];
+        double x_hr = n1 + tau_hr * (n1 - lp1) / 15.0;
+        double x_obs = 0.5 * x_hr + (1.0 - 0.5) * xd;
+        double demand1 = has_obs ? x_hr - repay : x_work;
+        x_work = has_obs ? x_obs - repay : x_work;
+        xd = has_obs ? x_obs : xd;
+        double v_target = wd_clip01(xd);
+        double tau_f = v_target > v.vo2_fast[l] ? v.tau_vo2_on[l] : v.tau_vo2_off[l];
+        double f1 = v_target + (v.vo2_fast[l] - v_target) * wd_exp(-dt / tau_f);
+        double sl1 = v_target + (v.vo2_slow[l] - v_target) * wd_exp(-dt / v.tau_vo2_slow[l]);
+        double v1 = (1.0 - 0.6) * f1 + 0.6 * sl1;
+        double vm = 0.5 * (v.vo2r[l] + v1);
+        double vo2 = VO2_REST + vm * reserve;
+        double i_demand = (VO2_REST + wd_clip01(x_work) * reserve) / vo2max;
+        v.epoc[l] = epoc_step(epoc0, i_demand, dt);
+        v.energy[l] = v.energy[l] + vo2 * v.mass[l] * 1e-3 * 5.0 * dt / 60.0;
+        v.strain[l] = nm + (v.strain[l] - nm) * wd_exp(-dt / 60.0);
+        v.time_s[l] = v.time_s[l] + dt;
+        v.nhr[l] = n1;
+        v.mets_filtered[l] = w_f;
+        v.drift[l] = drift1;
+        v.vo2r[l] = v1;
+        v.vo2_fast[l] = f1;
+        v.vo2_slow[l] = sl1;
+        v.nhr_lp[l] = lp1;
+        v.demand[l] = wd_fmax(demand1, 0.0);
+    }
+    for (int l = 0; l < n; l++) {
+#define X(f) st[l]->f = v.f[l];
+        HEART_STATE(X)
+#undef X
+    }
+}
+
+void wd_heart_step_lanes(int n, wd_heart_state *const *s, const wd_heart_params *const *p, const double *power,
+                         const double *dt, const double *observed, const double *gain)
+{
+    if (n > 0) heart_step_lanes(n, s, p, power, dt, observed, gain);
 }
 
 void wd_heart_step(wd_heart_state *s, double power, double dt, const wd_heart_params *p, double observed,
                    double gain)
 {
-    const double w_per_kg_per_met = 3.5 * 20.92 / 60.0;
-    double w_in = wd_fmin(1.0 + wd_fmax(power, 0.0) / (p->efficiency * w_per_kg_per_met), 40.0);
-    double a_in = exp(-dt / 2.0);
-    double w_f = w_in + (s->mets_filtered - w_in) * a_in;
-    double w = 0.5 * (s->mets_filtered + w_f);
-    double n0 = s->nhr, n1, drift1;
-    /* EPOC's repayment rate at the present intensity (used twice below, as in the reference) */
-    const double k_now = epoc_k((VO2_REST + n0 * (p->vo2max - VO2_REST)) / p->vo2max);
-    if (p->paper) {
-        double d = w - p->t_root;
-        int up = d > 0;
-        double k = fabs(d) * (up ? p->c_inc : p->c_dec) * (dt / 1.0);
-        double m = up ? 1.0 - n0 : n0;
-        double m1 = m / (1.0 + k * m);
-        n1 = up ? 1.0 - m1 : m1;
-        drift1 = s->drift;
-    } else {
-        double x = (w - 1.0) * VO2_REST / (p->vo2max - VO2_REST);
-        x = x + 1.0 * k_now * s->epoc / (p->vo2max - VO2_REST);
-        double a = exp(-dt / 420.0);
-        double drift_ss = p->drift_gain * wd_fmax(x - 0.5, 0.0);
-        drift1 = drift_ss + (s->drift - drift_ss) * a;
-        double target = wd_clip01(x + 0.5 * (s->drift + drift1));
-        double tau = target > n0 ? p->tau_on * (0.4 + (1.0 - 0.4) * target) : p->tau_off;
-        n1 = target + (n0 - target) * exp(-dt / tau);
+    wd_heart_step_lanes(1, &s, &p, &power, &dt, &observed, &gain);
+}
+
+/* the frame of n lanes' states (winded.physiology.metabolic.ventilation and .breathing, fatigue) */
+#define PHYS_PARAMS(X) X(hr_rest) X(hr_max) X(vo2max) X(mass) X(q_rest) X(q1) X(q2) X(q_max) X(ve_rest) X(ve1) \
+    X(ve2) X(ve_max) X(vt_rest) X(vt_plateau) X(ve_plateau) X(epoc_ref)
+typedef struct {
+#define X(f) double f[WD_LANES];
+    PHYS_PARAMS(X) X(nhr) X(vo2r) X(epoc) X(energy) X(strain)
+#undef X
+} phys_lanes;
+
+WD_CLONES static void phys_frame_lanes(int n, const wd_heart_state *const *st, const wd_heart_params *const *pp,
+                                       wd_phys_frame *const *out)
+{
+    phys_lanes v;
+    wd_phys_frame fr[WD_LANES];
+    for (int l = 0; l < n; l++) {
+#define X(f) v.f[l] = pp[l]->f;
+        PHYS_PARAMS(X)
+#undef X
+#define X(f) v.f[l] = st[l]->f;
+        X(nhr) X(vo2r) X(epoc) X(energy) X(strain)
+#undef X
     }
-    if (!isnan(observed)) n1 = isnan(gain) ? wd_clip01(observed) : n1 + gain * (wd_clip01(observed) - n1);
-    n1 = wd_clip01(n1);
-    double nm = 0.5 * (n0 + n1);
-    /* demand (%VO2R): the work plus the EPOC repaid; with an observed NHR combined with the
-     * demand inferred from the heart (x_hr = n + tau dn/dt), winded.physiology.heart.step */
-    double reserve = p->vo2max - VO2_REST;
-    double x_work = (w - 1.0) * VO2_REST / reserve;
-    double repay = k_now * s->epoc / reserve;
-    double x = x_work + repay;
-    double lp1 = n1 + (s->nhr_lp - n1) * exp(-dt / 15.0);
-    double demand1 = x_work;
-    if (!isnan(observed)) {
-        double tau_hr = n1 > lp1 ? p->tau_on * (0.4 + (1.0 - 0.4) * n1) : p->tau_off;
-        double x_hr = n1 + tau_hr * (n1 - lp1) / 15.0;
-        x = 0.5 * x_hr + (1.0 - 0.5) * x;
-        demand1 = x_hr - repay;
-        x_work = x - repay;
+    WD_SIMD
+    for (int l = 0; l < n; l++) {
+        double nn = v.nhr[l];
+        fr[l].nhr = nn;
+        fr[l].hr_bpm = v.hr_rest[l] + nn * (v.hr_max[l] - v.hr_rest[l]);
+        double vo2 = VO2_REST + v.vo2r[l] * (v.vo2max[l] - VO2_REST);
+        fr[l].vo2 = vo2;
+        double q = vo2 * v.mass[l] * 1e-3;
+        double ve_a = v.ve_rest[l] + (v.ve1[l] - v.ve_rest[l]) * (q - v.q_rest[l]) / (v.q1[l] - v.q_rest[l]);
+        double ve_b = v.ve1[l] + (v.ve2[l] - v.ve1[l]) * (q - v.q1[l]) / (v.q2[l] - v.q1[l]);
+        double ve_c = v.ve2[l] + (v.ve_max[l] - v.ve2[l]) * (q - v.q2[l]) / (v.q_max[l] - v.q2[l]);
+        double ve = q < v.q1[l] ? ve_a : (q < v.q2[l] ? ve_b : ve_c);
+        ve = wd_fmin(wd_fmax(ve, v.ve_rest[l]), v.ve_max[l]);
+        double vt = wd_fmin(v.vt_rest[l] + (v.vt_plateau[l] - v.vt_rest[l]) * (ve - v.ve_rest[l])
+                                               / (v.ve_plateau[l] - v.ve_rest[l]),
+                            v.vt_plateau[l]);
+        vt = wd_fmax(vt, v.vt_rest[l]);
+        fr[l].ve = ve;
+        fr[l].resp_bpm = ve / vt;
+        fr[l].epoc = v.epoc[l];
+        fr[l].energy = v.energy[l];
+        double f_epoc = 1.0 - wd_exp(-v.epoc[l] / (3.0 * v.epoc_ref[l]));
+        double u = wd_clip((v.strain[l] - 0.6) / 0.4, 0.0, 1.0);
+        double f_strain = 0.6 * (u * u);
+        fr[l].fatigue = wd_clip(1.0 - (1.0 - f_epoc) * (1.0 - f_strain), 0.0, 1.0);
     }
-    double v_target = wd_clip01(x);
-    double tau_f = v_target > s->vo2_fast ? p->tau_vo2_on : p->tau_vo2_off;
-    double f1 = v_target + (s->vo2_fast - v_target) * exp(-dt / tau_f);
-    double sl1 = v_target + (s->vo2_slow - v_target) * exp(-dt / p->tau_vo2_slow);
-    double v1 = (1.0 - 0.6) * f1 + 0.6 * sl1;
-    double vm = 0.5 * (s->vo2r + v1);
-    double vo2 = VO2_REST + vm * reserve;
-    double i_demand = (VO2_REST + wd_clip01(x_work) * reserve) / p->vo2max;
-    s->epoc = epoc_step(s->epoc, i_demand, dt);
-    s->energy = s->energy + vo2 * p->mass * 1e-3 * 5.0 * dt / 60.0;
-    s->strain = nm + (s->strain - nm) * exp(-dt / 60.0);
-    s->time_s += dt;
-    s->nhr = n1;
-    s->mets_filtered = w_f;
-    s->drift = drift1;
-    s->vo2r = v1;
-    s->vo2_fast = f1;
-    s->vo2_slow = sl1;
-    s->nhr_lp = lp1;
-    s->demand = wd_fmax(demand1, 0.0);
+    for (int l = 0; l < n; l++) *out[l] = fr[l];
+}
+
+void wd_phys_frame_lanes(int n, const wd_heart_state *const *s, const wd_heart_params *const *p, wd_phys_frame *const *f)
+{
+    if (n > 0) phys_frame_lanes(n, s, p, f);
 }
 
 void wd_phys_frame_of(const wd_heart_state *s, const wd_heart_params *p, wd_phys_frame *f)
 {
-    double n = s->nhr;
-    f->nhr = n;
-    f->hr_bpm = p->hr_rest + n * (p->hr_max - p->hr_rest);
-    double vo2 = VO2_REST + s->vo2r * (p->vo2max - VO2_REST);
-    f->vo2 = vo2;
-    /* winded.physiology.metabolic.ventilation and .breathing */
-    double q = vo2 * p->mass * 1e-3, ve;
-    if (q < p->q1) ve = p->ve_rest + (p->ve1 - p->ve_rest) * (q - p->q_rest) / (p->q1 - p->q_rest);
-    else if (q < p->q2) ve = p->ve1 + (p->ve2 - p->ve1) * (q - p->q1) / (p->q2 - p->q1);
-    else ve = p->ve2 + (p->ve_max - p->ve2) * (q - p->q2) / (p->q_max - p->q2);
-    ve = wd_fmin(wd_fmax(ve, p->ve_rest), p->ve_max);
-    double vt = wd_fmin(p->vt_rest + (p->vt_plateau - p->vt_rest) * (ve - p->ve_rest) / (p->ve_plateau - p->ve_rest),
-                     p->vt_plateau);
-    vt = wd_fmax(vt, p->vt_rest);
-    f->ve = ve;
-    f->resp_bpm = ve / vt;
-    f->epoc = s->epoc;
-    f->energy = s->energy;
-    double f_epoc = 1.0 - exp(-s->epoc / (3.0 * p->epoc_ref));
-    double u = wd_clip((s->strain - 0.6) / 0.4, 0.0, 1.0);
-    double f_strain = 0.6 * (u * u);
-    f->fatigue = wd_clip(1.0 - (1.0 - f_epoc) * (1.0 - f_strain), 0.0, 1.0);
+    wd_phys_frame_lanes(1, &s, &p, &f);
 }
 
 /* ================================================================ random numbers (events.PortableRng) */
@@ -272,16 +355,25 @@ static double powk(double u, double k) { return k == 2.0 ? u * u : pow(u, k); }
 /* per frame: u^3 as two products (within an ulp of pow; it shapes a pulse's height, not when it fires) */
 static double powk_frame(double u, double k) { return k == 3.0 ? u * u * u : powk(u, k); }
 
+static double pulse_value(double u, double k) { return powk(u, k) * exp(k * (1.0 - u)); }
+
 static double pulse_length(double peak, double k)
 {
-    /* np.linspace(1, 60, 6000): first u where the pulse < 1e-3 */
-    double step = (60.0 - 1.0) / 5999.0;
-    for (int i = 0; i < 6000; i++) {
-        double u = i == 5999 ? 60.0 : i * step + 1.0;
-        double g = powk(u, k) * exp(k * (1.0 - u));
-        if (g < 1e-3) return peak * u;
+    /* np.linspace(1, 60, 6000): first u where the pulse < 1e-3.  The pulse falls for u > 1, so
+     * the first such grid point is found by bisection (the same point as a scan, ~13 values
+     * instead of up to 6,000 per event train: a crowd of 100,000 is created in a fraction of
+     * the time) */
+    const double step = (60.0 - 1.0) / 5999.0;
+#define GRID(i) ((i) == 5999 ? 60.0 : (i) * step + 1.0)
+    if (!(pulse_value(GRID(5999), k) < 1e-3)) return peak * 1.0;
+    int lo = 0, hi = 5999; /* pulse(grid[hi]) < 1e-3; grid[lo] = 1 is the peak (1 >= 1e-3) */
+    while (hi - lo > 1) {
+        int mid = lo + (hi - lo) / 2;
+        if (pulse_value(GRID(mid), k) < 1e-3) hi = mid;
+        else lo = mid;
     }
-    return peak * 1.0;
+    return peak * GRID(hi);
+#undef GRID
 }
 
 void wd_events_init(wd_events *e, uint64_t seed)
@@ -332,7 +424,7 @@ static double events_train(wd_events *e, int i, double rate, double t, double dt
         if (t >= te && t < te + length) {
             double tau = t - te;
             double x = wd_fmax(tau / PEAK[i], 0.0);
-            double g = tau >= 0 ? powk_frame(x, SHAPE[i]) * exp(SHAPE[i] * (1.0 - x)) : 0.0;
+            double g = tau >= 0 ? powk_frame(x, SHAPE[i]) * wd_exp(SHAPE[i] * (1.0 - x)) : 0.0;
             if (!(tau < length)) g = 0.0;
             out += (AMPLITUDE_MIN + (1.0 - AMPLITUDE_MIN) * uu) * g;
         }
@@ -356,20 +448,20 @@ static const double REGION_MASS_FRACTION[4] = {
 /* decay_recursion for one frame: the closed form's arithmetic, not a y0 + u.  The factors of
  * a decay a, exp(-L) and exp(L), are computed once for the five sums that share it. */
 typedef struct { double up, down; } decay_factors;
-static decay_factors decay_of(double a)
+WD_INLINE decay_factors decay_of(double a)
 {
-    double L = wd_fmax(log(wd_clip(a, 1e-300, 1.0)), -50.0);
-    decay_factors f = {exp(-L), exp(L)};
+    double L = wd_fmax(wd_log(wd_clip(a, 1e-300, 1.0)), -50.0);
+    decay_factors f = {wd_exp(-L), wd_exp(L)};
     return f;
 }
-static double decay_sum(decay_factors f, double u, double prev) { return (prev + u * f.up) * f.down; }
-static double decay_max(double a, double u, double prev)
+WD_INLINE double decay_sum(decay_factors f, double u, double prev) { return (prev + u * f.up) * f.down; }
+WD_INLINE double decay_max(double a, double u, double prev)
 {
-    double L = wd_fmax(log(wd_clip(a, 1e-300, 1.0)), -50.0);
-    return wd_fmax(prev, u * exp(-L)) * exp(L);
+    decay_factors f = decay_of(a);
+    return wd_fmax(prev, u * f.up) * f.down;
 }
 
-static double smoothstep(double x, double lo, double hi)
+WD_INLINE double smoothstep(double x, double lo, double hi)
 {
     double u = wd_clip((x - lo) / (hi - lo), 0.0, 1.0);
     return u * u * (3.0 - 2.0 * u);
@@ -377,53 +469,96 @@ static double smoothstep(double x, double lo, double hi)
 
 typedef struct { double comps[4], fatigue, resp, mouth_breathing; } rules_out;
 
-static void rules_frame(wd_expression *x, double power_w, const double *regions, double nhr, double rr,
-                        double epoc, double dt, rules_out *o)
+/* the rules engine for n lanes: their state and parameters gathered into lane arrays, one loop
+ * over the lanes, the state scattered back (a character alone: one lane of the same code) */
+typedef struct {
+    double P[WD_LANES], R[4][WD_LANES], nhr[WD_LANES], rr[WD_LANES], epoc[WD_LANES], dt[WD_LANES];
+    double power_lp[WD_LANES], region_lp[4][WD_LANES], strain[WD_LANES];
+    double body_mass[WD_LANES], displaced_mass[WD_LANES], tl[WD_LANES];
+    double comps[4][WD_LANES], fatigue[WD_LANES], resp[WD_LANES], mb[WD_LANES];
+} rules_lanes_t;
+
+WD_CLONES static void rules_lanes(int n, wd_expression *const *xs, const double *power_w, const double (*regions)[4],
+                                  const double *nhr, const double *rr, const double *epoc, const double *dt,
+                                  rules_out *o)
 {
-    wd_rules_state *st = &x->rules;
-    double P = wd_fmax(power_w, 0.0), R[4];
-    for (int k = 0; k < 4; k++) R[k] = wd_fmax(regions[k], 0.0);
-    if (!st->started) {
-        st->power_lp = P;
-        memcpy(st->region_lp, R, sizeof R);
-        st->started = 1;
+    rules_lanes_t v;
+    for (int l = 0; l < n; l++) {
+        wd_rules_state *st = &xs[l]->rules;
+        double P = wd_fmax(power_w[l], 0.0), R[4];
+        for (int k = 0; k < 4; k++) R[k] = wd_fmax(regions[l][k], 0.0);
+        if (!st->started) {
+            st->power_lp = P;
+            memcpy(st->region_lp, R, sizeof R);
+            st->started = 1;
+        }
+        v.P[l] = P;
+        for (int k = 0; k < 4; k++) { v.R[k][l] = R[k]; v.region_lp[k][l] = st->region_lp[k]; }
+        v.power_lp[l] = st->power_lp;
+        v.strain[l] = st->strain;
+        v.nhr[l] = nhr[l];
+        v.rr[l] = rr[l];
+        v.epoc[l] = epoc[l];
+        v.dt[l] = dt[l];
+        v.body_mass[l] = xs[l]->body_mass;
+        v.displaced_mass[l] = xs[l]->displaced_mass;
+        v.tl[l] = xs[l]->tl;
     }
-    double a = exp(-dt / 0.35); /* exertion_smoothing_s */
-    decay_factors fa = decay_of(a);
-    double P_lp = decay_sum(fa, (1 - a) * P, st->power_lp), R_lp[4];
-    for (int k = 0; k < 4; k++) R_lp[k] = decay_sum(fa, (1 - a) * R[k], st->region_lp[k]);
-    double total = ((R_lp[0] + R_lp[1]) + R_lp[2]) + R_lp[3];
-    double weighted = R_lp[0] * REGION_MASS_FRACTION[0] + R_lp[1] * REGION_MASS_FRACTION[1]
-                      + R_lp[2] * REGION_MASS_FRACTION[2] + R_lp[3] * REGION_MASS_FRACTION[3];
-    double legs = REGION_MASS_FRACTION[3];
-    double active = total > 1e-9 ? weighted / wd_fmax(total, 1e-9) : legs;
-    double muscle = sqrt(legs / active);                        /* muscle_mass_exponent 0.5 */
-    double load = x->displaced_mass / x->body_mass;             /* load_exponent 1 */
-    double power_eff = P_lp / x->body_mass * load * muscle;
-    double e = power_eff / 10.0;                                /* exertion_ref_w_per_kg */
-    double exertion = 1.0 - exp(-(e * e));                      /* exertion_shape 2 */
-    double drive = 1.0 * wd_clip(nhr, 0.0, 1.0) + 0.6 * wd_fmax(epoc, 0.0) / 50.0;
-    double fatigue = 1.0 - exp(-drive);
-    double tau_rec = 3.0 * (1.0 + 6.0 * fatigue) / (1.0 + 0.15 * x->tl);
-    double strain = decay_max(exp(-dt / tau_rec), exertion, st->strain);
-    double resp = wd_clip((rr - 12.0) / (50.0 - 12.0), 0.0, 1.0);
-    double stretch = 1.0 - (1.0 - 0.85 * strain) * (1.0 - 0.45 * fatigue);
-    double demand = 0.6 * resp + 0.6 * fatigue;
-    double mb = smoothstep(demand, 0.3, 0.3 + 0.5);
-    double mouth_open = 0.75 * mb;
-    double relax = smoothstep(fatigue, 0.6 - 0.2 / 2, 0.6 + 0.2 / 2);
-    double squint = (1.0 - relax) * 0.9 * strain + relax * 0.3;
-    double brows = 0.8 * strain - 0.9 * fatigue;
-    st->power_lp = P_lp;
-    memcpy(st->region_lp, R_lp, sizeof R_lp);
-    st->strain = strain;
-    o->comps[0] = wd_clip(stretch, 0, 1);
-    o->comps[1] = wd_clip(mouth_open, 0, 1);
-    o->comps[2] = wd_clip(squint, 0, 1);
-    o->comps[3] = wd_clip(brows, -1, 1);
-    o->fatigue = fatigue;
-    o->resp = resp;
-    o->mouth_breathing = mb;
+    WD_SIMD
+    for (int l = 0; l < n; l++) {
+        const double dtl = v.dt[l], P = v.P[l];
+        double a = wd_exp(-dtl / 0.35); /* exertion_smoothing_s */
+        decay_factors fa = decay_of(a);
+        double P_lp = decay_sum(fa, (1 - a) * P, v.power_lp[l]);
+        double R0 = decay_sum(fa, (1 - a) * v.R[0][l], v.region_lp[0][l]);
+        double R1 = decay_sum(fa, (1 - a) * v.R[1][l], v.region_lp[1][l]);
+        double R2 = decay_sum(fa, (1 - a) * v.R[2][l], v.region_lp[2][l]);
+        double R3 = decay_sum(fa, (1 - a) * v.R[3][l], v.region_lp[3][l]);
+        double total = ((R0 + R1) + R2) + R3;
+        double weighted = R0 * REGION_MASS_FRACTION[0] + R1 * REGION_MASS_FRACTION[1] + R2 * REGION_MASS_FRACTION[2]
+                          + R3 * REGION_MASS_FRACTION[3];
+        double legs = REGION_MASS_FRACTION[3];
+        double active = total > 1e-9 ? weighted / wd_fmax(total, 1e-9) : legs;
+        double muscle = sqrt(legs / active);                            /* muscle_mass_exponent 0.5 */
+        double load = v.displaced_mass[l] / v.body_mass[l];             /* load_exponent 1 */
+        double power_eff = P_lp / v.body_mass[l] * load * muscle;
+        double e = power_eff / 10.0;                                    /* exertion_ref_w_per_kg */
+        double exertion = 1.0 - wd_exp(-(e * e));                       /* exertion_shape 2 */
+        double drive = 1.0 * wd_clip(v.nhr[l], 0.0, 1.0) + 0.6 * wd_fmax(v.epoc[l], 0.0) / 50.0;
+        double fatigue = 1.0 - wd_exp(-drive);
+        double tau_rec = 3.0 * (1.0 + 6.0 * fatigue) / (1.0 + 0.15 * v.tl[l]);
+        double strain = decay_max(wd_exp(-dtl / tau_rec), exertion, v.strain[l]);
+        double resp = wd_clip((v.rr[l] - 12.0) / (50.0 - 12.0), 0.0, 1.0);
+        double stretch = 1.0 - (1.0 - 0.85 * strain) * (1.0 - 0.45 * fatigue);
+        double demand = 0.6 * resp + 0.6 * fatigue;
+        double mb = smoothstep(demand, 0.3, 0.3 + 0.5);
+        double mouth_open = 0.75 * mb;
+        double relax = smoothstep(fatigue, 0.6 - 0.2 / 2, 0.6 + 0.2 / 2);
+        double squint = (1.0 - relax) * 0.9 * strain + relax * 0.3;
+        double brows = 0.8 * strain - 0.9 * fatigue;
+        v.power_lp[l] = P_lp;
+        v.region_lp[0][l] = R0;
+        v.region_lp[1][l] = R1;
+        v.region_lp[2][l] = R2;
+        v.region_lp[3][l] = R3;
+        v.strain[l] = strain;
+        v.comps[0][l] = wd_clip(stretch, 0, 1);
+        v.comps[1][l] = wd_clip(mouth_open, 0, 1);
+        v.comps[2][l] = wd_clip(squint, 0, 1);
+        v.comps[3][l] = wd_clip(brows, -1, 1);
+        v.fatigue[l] = fatigue;
+        v.resp[l] = resp;
+        v.mb[l] = mb;
+    }
+    for (int l = 0; l < n; l++) {
+        wd_rules_state *st = &xs[l]->rules;
+        st->power_lp = v.power_lp[l];
+        for (int k = 0; k < 4; k++) { st->region_lp[k] = v.region_lp[k][l]; o[l].comps[k] = v.comps[k][l]; }
+        st->strain = v.strain[l];
+        o[l].fatigue = v.fatigue[l];
+        o[l].resp = v.resp[l];
+        o[l].mouth_breathing = v.mb[l];
+    }
 }
 
 /* ================================================================ Hampel (filters.StreamingHampel) */
@@ -540,44 +675,67 @@ int winded_face_model_predict(const winded_face_model *model, const double featu
     return WINDED_OK;
 }
 
+/* the breathing phase modulo 2 pi: fmod's exact result (below 4 pi it is the subtraction, exact
+ * by Sterbenz's lemma; fmod itself beyond) */
+static double phase_mod(double phase)
+{
+    if (phase >= 0 && phase < 2 * WD_PI) return phase;
+    if (phase >= 2 * WD_PI && phase < 4 * WD_PI) return phase - 2 * WD_PI;
+    double r = fmod(phase, 2 * WD_PI);
+    return r < 0 ? r + 2 * WD_PI : r;
+}
+
+void wd_expression_push_lanes(int n, wd_expression *const *xs, const double *power_w, const double (*regions)[4],
+                              const double *work_j, const double *nhr, const double *rr, const double *epoc,
+                              const double *dt, wd_expr_frame *const *outs)
+{
+    rules_out r[WD_LANES];
+    for (int l = 0; l < n; l++) {
+        wd_expression *x = xs[l];
+        x->time_s = x->started ? x->time_s + dt[l] : 0.0;
+        x->started = 1;
+    }
+    if (n > 0) rules_lanes(n, xs, power_w, regions, nhr, rr, epoc, dt, r);
+    for (int l = 0; l < n; l++) {
+        wd_expression *x = xs[l];
+        wd_expr_frame *out = outs[l];
+        double raw[4], mb = r[l].mouth_breathing;
+        memcpy(raw, r[l].comps, sizeof raw);
+        if (x->model) {
+            double f[4] = {work_j[l], power_w[l], nhr[l], epoc[l]};
+            model_predict(x->model, f, raw);
+            for (int c = 0; c < 3; c++) raw[c] = wd_clip(raw[c], 0.0, 1.0);
+            raw[3] = wd_clip(raw[3], -1.0, 1.0);
+            mb = wd_clip(raw[1] / wd_fmax(0.75, 1e-9), 0.0, 1.0);
+        }
+        double clean[4];
+        hampel_push(&x->hampel, raw, clean);
+        if (x->have_last) {
+            double st = 5.0 * dt[l]; /* FilterParams.max_rate_per_s */
+            for (int c = 0; c < 4; c++) clean[c] = wd_clip(clean[c], x->last_out[c] - st, x->last_out[c] + st);
+        }
+        memcpy(x->last_out, clean, sizeof clean);
+        x->have_last = 1;
+        for (int c = 0; c < 4; c++) out->comps[c] = clean[c] * x->expr[c];
+        for (int c = 0; c < 3; c++) out->comps[c] = wd_clip(out->comps[c], 0.0, 1.0);
+        out->comps[3] = wd_clip(out->comps[3], -1.0, 1.0);
+        double puff = (PUFF_REST + PUFF_FATIGUE * r[l].fatigue + PUFF_RESP * r[l].resp) / 60.0;
+        double gulp = (GULP_REST + GULP_RATE * r[l].fatigue * r[l].resp) / 60.0;
+        int f0, f1;
+        out->puff = events_train(&x->events, 0, puff, x->time_s, dt[l], &f0);
+        out->gulp = events_train(&x->events, 1, gulp, x->time_s, dt[l], &f1);
+        out->fired = f0 | (f1 << 1);
+        double phase = x->events.phase + (2 * WD_PI) * (rr[l] / 60.0 * dt[l]);
+        x->events.phase = phase_mod(phase);
+        double cycle = 0.5 * (1.0 - wd_cos(phase));
+        out->breath = wd_clip(0.25 * mb * cycle * x->expr[1], 0.0, 1.0); /* breath_depth */
+    }
+}
+
 void wd_expression_push(wd_expression *x, double power_w, const double regions[4], double work_j, double nhr,
                         double rr, double epoc, double dt, wd_expr_frame *out)
 {
-    x->time_s = x->started ? x->time_s + dt : 0.0;
-    x->started = 1;
-    rules_out r;
-    rules_frame(x, power_w, regions, nhr, rr, epoc, dt, &r);
-    double raw[4], mb = r.mouth_breathing;
-    memcpy(raw, r.comps, sizeof raw);
-    if (x->model) {
-        double f[4] = {work_j, power_w, nhr, epoc};
-        model_predict(x->model, f, raw);
-        for (int c = 0; c < 3; c++) raw[c] = wd_clip(raw[c], 0.0, 1.0);
-        raw[3] = wd_clip(raw[3], -1.0, 1.0);
-        mb = wd_clip(raw[1] / wd_fmax(0.75, 1e-9), 0.0, 1.0);
-    }
-    double clean[4];
-    hampel_push(&x->hampel, raw, clean);
-    if (x->have_last) {
-        double st = 5.0 * dt; /* FilterParams.max_rate_per_s */
-        for (int c = 0; c < 4; c++) clean[c] = wd_clip(clean[c], x->last_out[c] - st, x->last_out[c] + st);
-    }
-    memcpy(x->last_out, clean, sizeof clean);
-    x->have_last = 1;
-    for (int c = 0; c < 4; c++) out->comps[c] = clean[c] * x->expr[c];
-    for (int c = 0; c < 3; c++) out->comps[c] = wd_clip(out->comps[c], 0.0, 1.0);
-    out->comps[3] = wd_clip(out->comps[3], -1.0, 1.0);
-    double puff = (PUFF_REST + PUFF_FATIGUE * r.fatigue + PUFF_RESP * r.resp) / 60.0;
-    double gulp = (GULP_REST + GULP_RATE * r.fatigue * r.resp) / 60.0;
-    int f0, f1;
-    out->puff = events_train(&x->events, 0, puff, x->time_s, dt, &f0);
-    out->gulp = events_train(&x->events, 1, gulp, x->time_s, dt, &f1);
-    out->fired = f0 | (f1 << 1);
-    double phase = x->events.phase + (2 * WD_PI) * (rr / 60.0 * dt);
-    x->events.phase = fmod(phase, 2 * WD_PI);
-    if (x->events.phase < 0) x->events.phase += 2 * WD_PI;
-    double cycle = 0.5 * (1.0 - cos(phase));
-    out->breath = wd_clip(0.25 * mb * cycle * x->expr[1], 0.0, 1.0); /* breath_depth */
+    wd_expression_push_lanes(1, &x, &power_w, (const double (*)[4])regions, &work_j, &nhr, &rr, &epoc, &dt, &out);
 }
 
 /* ================================================================ ARKit and FACS (winded.retarget) */

@@ -39,6 +39,10 @@ void wd_heart_state_init(wd_heart_state *s);
 void wd_heart_step(wd_heart_state *s, double power_w_per_kg, double dt, const wd_heart_params *p,
                    double observed, double gain);
 void wd_phys_frame_of(const wd_heart_state *s, const wd_heart_params *p, wd_phys_frame *f);
+/* the same for n <= WD_LANES members at once (lane kernels: the same bits as one at a time) */
+void wd_heart_step_lanes(int n, wd_heart_state *const *s, const wd_heart_params *const *p, const double *power_w_per_kg,
+                         const double *dt, const double *observed, const double *gain);
+void wd_phys_frame_lanes(int n, const wd_heart_state *const *s, const wd_heart_params *const *p, wd_phys_frame *const *f);
 
 /* ---------------------------------------------------------------- events */
 typedef struct { uint64_t state; } wd_rng;
@@ -93,6 +97,10 @@ void wd_expression_init(wd_expression *x, const winded_options *o, double body_m
                         double dt_nominal, const winded_face_model *model);
 void wd_expression_push(wd_expression *x, double power_w, const double regions[4], double work_j, double nhr,
                         double rr, double epoc, double dt, wd_expr_frame *out);
+/* n <= WD_LANES expressions at once (the rules over the lanes; the same bits as one at a time) */
+void wd_expression_push_lanes(int n, wd_expression *const *x, const double *power_w, const double (*regions)[4],
+                              const double *work_j, const double *nhr, const double *rr, const double *epoc,
+                              const double *dt, wd_expr_frame *const *out);
 void wd_to_arkit(const double comps[4], double puff, double gulp, double breath, double out[52]);
 
 /* ---------------------------------------------------------------- body and mechanics */
@@ -202,6 +210,21 @@ void wd_mech_push_soa(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *con
 #define WD_SIMD
 #define WD_SIMD_REDUCE(r)
 #endif
+#if defined(__GNUC__)
+#define WD_INLINE static inline __attribute__((always_inline))
+#else
+#define WD_INLINE static inline
+#endif
+/* the lane kernels (mechanics, physiology, face) in an AVX2 version too (picked at load time by the CPU); SSE2 otherwise */
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(WD_NO_CLONES) && defined(__has_attribute)
+#if __has_attribute(target_clones) && !defined(__SANITIZE_ADDRESS__)
+#define WD_CLONES __attribute__((target_clones("avx2", "default")))
+#endif
+#endif
+#ifndef WD_CLONES
+#define WD_CLONES
+#endif
+
 void wd_set_error(char *buf, size_t n, const char *fmt, ...);
 static inline double wd_clip(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
 /* fmax and fmin inline (libm's are calls): the same results, a NaN argument gives the other one

@@ -103,13 +103,15 @@ static int fail(winded_character *ch, int code, const char *fmt, const char *wha
     return code;
 }
 
-static void fk(const winded_character *ch, const double *lp, const double *lq, const double *root_p,
+/* n: the bones (ch->n, passed so that the compiler sees that lp's n rows are the ones read:
+ * writes into *ch between the caller's filling of lp and this call do not change it) */
+static void fk(const winded_character *ch, int n, const double *lp, const double *lq, const double *root_p,
                const double *root_q, double *P, double *Q)
 {
     static const double zero[3] = {0, 0, 0}, ident[4] = {0, 0, 0, 1};
     if (!root_p) root_p = zero;
     if (!root_q) root_q = ident;
-    for (int j = 0; j < ch->n; j++) {
+    for (int j = 0; j < n; j++) {
         int p = ch->parents[j];
         double tx = lp[3 * j], ty = lp[3 * j + 1], tz = lp[3 * j + 2];
         const double *b = lq + 4 * j, *a = p < 0 ? root_q : Q + 4 * p, *pp = p < 0 ? root_p : P + 3 * p;
@@ -172,7 +174,7 @@ static int init_character(winded_character *ch, const winded_options *opts, int 
     for (int i = 0; i < n_bones; i++) { rot0[4 * i] = rot0[4 * i + 1] = rot0[4 * i + 2] = 0; rot0[4 * i + 3] = 1; }
     if (mode == WINDED_POSE_LOCAL) {
         memcpy(ch->rest_local, rest_m, (size_t)n_bones * 3 * sizeof(double));
-        fk(ch, ch->rest_local, rot0, NULL, NULL, pos0, ch->last_rot);
+        fk(ch, n_bones, ch->rest_local, rot0, NULL, NULL, pos0, ch->last_rot);
         memcpy(ch->last_rot, rot0, (size_t)n_bones * 4 * sizeof(double));
     } else {
         memcpy(pos0, rest_m, (size_t)n_bones * 3 * sizeof(double));
@@ -251,18 +253,13 @@ int winded_character_info(const winded_character *ch, winded_info *info)
     return WINDED_OK;
 }
 
-static void make_frame(winded_character *ch, double t, const double *comps, double puff, double gulp, double breath,
-                       int fired, const wd_mech_frame *mech, const wd_phys_frame *pf, int at_rest, winded_frame *o)
+/* the frame's physiology and mechanics fields (the face's are set by the caller) */
+static void frame_body(double t, int fired, const wd_mech_frame *mech, const wd_phys_frame *pf, int at_rest,
+                       winded_frame *o)
 {
     o->t_s = t;
-    memcpy(o->components, comps, 4 * sizeof(double));
-    o->breath_puff = puff;
-    o->gulp = gulp;
-    o->breath_cycle = breath;
-    wd_to_arkit(comps, puff, gulp, breath, o->arkit);
     o->fired = fired;
     o->at_rest = at_rest;
-    (void)ch;
     o->nhr = pf->nhr;
     o->hr_bpm = pf->hr_bpm;
     o->vo2_ml_kg_min = pf->vo2;
@@ -275,50 +272,107 @@ static void make_frame(winded_character *ch, double t, const double *comps, doub
     o->work_j = mech->work_j;
 }
 
+static void frame_face(const double *comps, double puff, double gulp, double breath, winded_frame *o)
+{
+    memcpy(o->components, comps, 4 * sizeof(double));
+    o->breath_puff = puff;
+    o->gulp = gulp;
+    o->breath_cycle = breath;
+    wd_to_arkit(comps, puff, gulp, breath, o->arkit);
+}
+
+/* One frame's physiology and face for n members (a block's, or one character), each at its time
+ * t[l] with its mechanics frame mech[l]: the heart step, the physiology frame and the face run
+ * as lane kernels over the members that take them; the per-member decisions (a first frame, the
+ * face held while the mechanics tick has not moved) stay per member.  The frame goes to each
+ * member's last_out. */
+static void advance_lanes(int n, winded_character *const *chs, const double *t, const wd_mech_frame *const *mech,
+                          int at_rest)
+{
+    if (n < 1) return;
+    /* zeroed: gcc -O3 cannot see that the loops below fill the n entries the kernels read */
+    wd_heart_state *hs[WD_LANES];
+    const wd_heart_params *hp[WD_LANES] = {NULL};
+    double power[WD_LANES], dts[WD_LANES], obs[WD_LANES], gain[WD_LANES];
+    int n_step = 0;
+    for (int l = 0; l < n; l++) {
+        winded_character *ch = chs[l];
+        if (!ch->have_t) continue;
+        double dt = t[l] - ch->t_last, o = NAN, g = NAN;
+        if (!isnan(ch->measured_hr)) o = (ch->measured_hr - ch->hp.hr_rest) / (ch->hp.hr_max - ch->hp.hr_rest);
+        else if (!isnan(ch->target_nhr)) { o = ch->target_nhr; g = -expm1(-dt / ch->target_tau); }
+        hs[n_step] = &ch->hs;
+        hp[n_step] = &ch->hp;
+        power[n_step] = ch->held_power;
+        dts[n_step] = dt;
+        obs[n_step] = o;
+        gain[n_step] = g;
+        n_step++;
+    }
+    if (n_step) wd_heart_step_lanes(n_step, hs, hp, power, dts, obs, gain);
+    wd_phys_frame pf[WD_LANES], *pfp[WD_LANES] = {NULL};
+    const wd_heart_state *hsc[WD_LANES] = {NULL};
+    for (int l = 0; l < n; l++) {
+        chs[l]->held_power = mech[l]->power_w_per_kg;
+        hsc[l] = &chs[l]->hs;
+        hp[l] = &chs[l]->hp;
+        pfp[l] = &pf[l];
+    }
+    wd_phys_frame_lanes(n, hsc, hp, pfp);
+    /* the face: the members whose mechanics tick moved (or that rest) */
+    static const double zeros[4] = {0, 0, 0, 0};
+    wd_expression *xs[WD_LANES];
+    double pw[WD_LANES], reg[WD_LANES][4], work[WD_LANES], nhr[WD_LANES], rr[WD_LANES], epoc[WD_LANES], dtf[WD_LANES];
+    wd_expr_frame ef[WD_LANES], *efp[WD_LANES];
+    int face[WD_LANES], n_face = 0;
+    for (int l = 0; l < n; l++) {
+        winded_character *ch = chs[l];
+        const wd_mech_frame *m = mech[l];
+        if (!ch->have_expr) {
+            if (!ch->have_t) {
+                ch->t_last = t[l];
+                ch->have_t = 1;
+                frame_body(t[l], 0, m, &pf[l], at_rest, &ch->last_out);
+                frame_face(zeros, 0, 0, 0, &ch->last_out);
+                continue;
+            }
+            double dtn = wd_clip(wd_fmax(t[l] - ch->t_last, ch->mp.dt), 1.0 / 240, 1.0 / 15);
+            wd_expression_init(&ch->expr, &ch->opts, ch->body.body_mass, ch->body.total_mass, dtn, ch->model);
+            ch->have_expr = 1;
+        }
+        if (!at_rest && ch->have_face_tick && m->t_s == ch->face_tick) { /* the face of the last frame */
+            ch->t_last = t[l];
+            frame_body(t[l], 0, m, &pf[l], 0, &ch->last_out);
+            continue;
+        }
+        xs[n_face] = &ch->expr;
+        pw[n_face] = m->power_w;
+        memcpy(reg[n_face], m->regions, sizeof reg[n_face]);
+        work[n_face] = m->work_j;
+        nhr[n_face] = pf[l].nhr;
+        rr[n_face] = pf[l].resp_bpm;
+        epoc[n_face] = pf[l].epoc;
+        dtf[n_face] = t[l] - (ch->have_t_face ? ch->t_face : ch->t_last);
+        efp[n_face] = &ef[n_face];
+        face[n_face++] = l;
+    }
+    if (n_face) wd_expression_push_lanes(n_face, xs, pw, (const double (*)[4])reg, work, nhr, rr, epoc, dtf, efp);
+    for (int k = 0; k < n_face; k++) {
+        int l = face[k];
+        winded_character *ch = chs[l];
+        ch->face_tick = mech[l]->t_s;
+        ch->have_face_tick = 1;
+        ch->t_face = t[l];
+        ch->have_t_face = 1;
+        ch->t_last = t[l];
+        frame_body(t[l], ef[k].fired, mech[l], &pf[l], at_rest, &ch->last_out);
+        frame_face(ef[k].comps, ef[k].puff, ef[k].gulp, ef[k].breath, &ch->last_out);
+    }
+}
+
 static void advance(winded_character *ch, double t, const wd_mech_frame *mech, int at_rest)
 {
-    double dt = 0.0;
-    int have_dt = ch->have_t;
-    if (have_dt) {
-        dt = t - ch->t_last;
-        double obs = NAN, gain = NAN;
-        if (!isnan(ch->measured_hr)) obs = (ch->measured_hr - ch->hp.hr_rest) / (ch->hp.hr_max - ch->hp.hr_rest);
-        else if (!isnan(ch->target_nhr)) { obs = ch->target_nhr; gain = -expm1(-dt / ch->target_tau); }
-        wd_heart_step(&ch->hs, ch->held_power, dt, &ch->hp, obs, gain);
-    }
-    ch->held_power = mech->power_w_per_kg;
-    wd_phys_frame pf;
-    wd_phys_frame_of(&ch->hs, &ch->hp, &pf);
-    static const double zeros[4] = {0, 0, 0, 0};
-    if (!ch->have_expr) {
-        if (!have_dt) {
-            ch->t_last = t;
-            ch->have_t = 1;
-            make_frame(ch, t, zeros, 0, 0, 0, 0, mech, &pf, at_rest, &ch->last_out);
-            return;
-        }
-        double dtn = wd_clip(wd_fmax(dt, ch->mp.dt), 1.0 / 240, 1.0 / 15);
-        wd_expression_init(&ch->expr, &ch->opts, ch->body.body_mass, ch->body.total_mass, dtn, ch->model);
-        ch->have_expr = 1;
-    }
-    if (!at_rest && ch->have_face_tick && mech->t_s == ch->face_tick) {
-        ch->t_last = t;
-        winded_frame prev = ch->last_out;
-        make_frame(ch, t, prev.components, prev.breath_puff, prev.gulp, prev.breath_cycle, 0, mech, &pf, 0,
-                   &ch->last_out);
-        memcpy(ch->last_out.arkit, prev.arkit, sizeof prev.arkit);
-        return;
-    }
-    double dt_face = t - (ch->have_t_face ? ch->t_face : ch->t_last);
-    wd_expr_frame ef;
-    wd_expression_push(&ch->expr, mech->power_w, mech->regions, mech->work_j, pf.nhr, pf.resp_bpm, pf.epoc, dt_face,
-                       &ef);
-    ch->face_tick = mech->t_s;
-    ch->have_face_tick = 1;
-    ch->t_face = t;
-    ch->have_t_face = 1;
-    ch->t_last = t;
-    make_frame(ch, t, ef.comps, ef.puff, ef.gulp, ef.breath, ef.fired, mech, &pf, at_rest, &ch->last_out);
+    advance_lanes(1, &ch, &t, &mech, at_rest);
 }
 
 static void rest_until(winded_character *ch, double t)
@@ -362,12 +416,24 @@ static void before_mech(winded_character *ch, const double *pos, double t, int g
     if (pos) memcpy(ch->last_pos, pos, (size_t)ch->n * 3 * sizeof(double));
 }
 
+/* after the mechanics of a block (or of one character): the n members' physiology and faces */
+static void after_mech_lanes(int n, winded_character *const *chs, double t, const wd_mech_frame *const *mech,
+                             winded_frame *const *out)
+{
+    double ts[WD_LANES] = {0}; /* zeroed, as below: gcc -O3 does not see that n >= 1 entries are set */
+    for (int l = 0; l < n; l++) ts[l] = t;
+    advance_lanes(n, chs, ts, mech, 0);
+    for (int l = 0; l < n; l++) {
+        chs[l]->frames++;
+        if (out[l]) *out[l] = chs[l]->last_out;
+    }
+}
+
 static void after_mech(winded_character *ch, double t, const wd_mech_frame *mech, winded_frame *out)
 {
-    advance(ch, t, mech, 0);
-    ch->frames++;
-    if (out) *out = ch->last_out;
+    after_mech_lanes(1, &ch, t, &mech, &out);
 }
+
 
 static int push_world_scaled(winded_character *ch, const double *pos, const double *rot, double t, int gap,
                              winded_frame *out)
@@ -385,8 +451,8 @@ static int push_world_scaled(winded_character *ch, const double *pos, const doub
 }
 
 /* no NaN or infinity among n values: v * 0 is 0 for a finite v and NaN otherwise, so the sum is
- * 0 or NaN in any order (a loop the compiler vectorizes) */
-static int all_finite(const double *v, int n)
+ * 0 or NaN in any order (a loop the compiler vectorizes; AVX2 where the CPU has it) */
+WD_CLONES static int all_finite(const double *v, int n)
 {
     double z = 0.0;
     WD_SIMD_REDUCE(+ : z)
@@ -479,12 +545,13 @@ int winded_character_push_local(winded_character *ch, const double *local_pos, c
     if (root_rot && !(isfinite(root_rot[0]) && isfinite(root_rot[1]) && isfinite(root_rot[2]) && isfinite(root_rot[3]))) return fail(ch, WINDED_ERR_INPUT, "root rotation is not finite", NULL, 0);
     int n = ch->n;
     double lp[WINDED_N_BONES * 3], P[WINDED_N_BONES * 3], Q[WINDED_N_BONES * 4];
-    for (int j = 0; j < n; j++) {
+    int j = 0;
+    do { /* n >= 1 (create checks it): written so, gcc -O3 sees that lp is set before fk reads it */
         const double *src = local_pos && !isnan(local_pos[3 * j]) ? local_pos + 3 * j : ch->rest_local + 3 * j;
         memcpy(lp + 3 * j, src, 3 * sizeof(double));
         if (!isnan(local_rot[4 * j])) memcpy(ch->last_rot + 4 * j, local_rot + 4 * j, 4 * sizeof(double));
-    }
-    fk(ch, lp, ch->last_rot, root_pos, root_rot, P, Q);
+    } while (++j < n);
+    fk(ch, n, lp, ch->last_rot, root_pos, root_rot, P, Q);
     for (int i = 0; i < 3 * n; i++) {
         if (ch->scale != 1.0) P[i] *= ch->scale;
         if (!isfinite(P[i])) return fail(ch, WINDED_ERR_INPUT, "non-finite pose after forward kinematics", NULL, 0);
@@ -593,6 +660,22 @@ struct winded_crowd {
 static winded_character *member_at(const winded_crowd *c, int i)
 {
     return (winded_character *)(c->members + (size_t)i * MEMBER_BYTES);
+}
+
+/* a crowd block's members after its mechanics: their frames into out (the crowd's, by member index) */
+static void after_mech_block(winded_crowd *c, const crowd_block *blk, double t, const wd_mech_frame *mech,
+                             winded_frame *out)
+{
+    winded_character *chs[WD_LANES] = {NULL};
+    const wd_mech_frame *mf[WD_LANES] = {NULL};
+    winded_frame *o[WD_LANES];
+    for (int l = 0; l < blk->n; l++) {
+        int i = blk->member[l];
+        chs[l] = member_at(c, i);
+        mf[l] = &mech[chs[l]->lane];
+        o[l] = out + i;
+    }
+    if (blk->n) after_mech_lanes(blk->n, chs, t, mf, o);
 }
 
 static int same_layout(const wd_body *a, const wd_body *b)
@@ -704,11 +787,7 @@ int winded_crowd_push_world(winded_crowd *c, const double *pos, const double *ro
         }
         winded_character *first = member_at(c, blk->member[0]);
         wd_mech_push(&first->mp, &blk->lanes, mem, P, Q, t_s, mech);
-        for (int l = 0; l < blk->n; l++) {
-            int i = blk->member[l];
-            winded_character *ch = member_at(c, i);
-            after_mech(ch, t_s, &mech[ch->lane], out + i);
-        }
+        after_mech_block(c, blk, t_s, mech, out);
     }
     return WINDED_OK;
 }
@@ -780,11 +859,7 @@ int winded_crowd_push_world_soa(winded_crowd *c, const double *pos, const double
             }
             wd_mech_push_soa(&first->mp, &blk->lanes, mem, gp, gr, WD_LANES, sc, t_s, mech);
         }
-        for (int l = 0; l < blk->n; l++) {
-            int i = blk->member[l];
-            winded_character *ch = member_at(c, i);
-            after_mech(ch, t_s, &mech[ch->lane], out + i);
-        }
+        after_mech_block(c, blk, t_s, mech, out);
     }
     return WINDED_OK;
 }

@@ -8,6 +8,7 @@
 #include <string.h>
 
 #include "winded.h"
+#include "../src/wd_math.h" /* the lane kernels' exp, log, cos: checked against libm below */
 
 #define M_PI 3.141592653589793
 
@@ -38,10 +39,63 @@ static void pose(double t, double *pos)
     }
 }
 
+/* distance in ulps of two doubles of the same sign (subnormals count in their own ulps) */
+static int64_t ulps(double a, double b)
+{
+    int64_t x = (int64_t)wd_bits(a), y = (int64_t)wd_bits(b);
+    if ((x < 0) != (y < 0)) return a == b ? 0 : INT64_MAX;
+    return x > y ? x - y : y - x;
+}
+static uint64_t xs_state = 88172645463325252ull;
+static double uniform01(void) /* xorshift64 (Marsaglia 2003): reproducible samples */
+{
+    xs_state ^= xs_state << 13;
+    xs_state ^= xs_state >> 7;
+    xs_state ^= xs_state << 17;
+    return (double)(xs_state >> 11) * (1.0 / 9007199254740992.0);
+}
+
+/* wd_math.h's stated bounds (docs/runtime.md) against glibc's libm, over the ranges the kernels
+ * use and beyond: random arguments plus the ends of the ranges */
+static void test_math(long n)
+{
+    int64_t e_exp = 0, e_log = 0, e_g = 0;
+    double e_cos = 0.0;
+    for (long i = 0; i < n; i++) {
+        double x = i % 2 ? -745.0 + uniform01() * (709.7 + 745.0) : -50.0 + 100.0 * uniform01();
+        int64_t d = ulps(wd_exp(x), exp(x));
+        e_exp = d > e_exp ? d : e_exp;
+        x = i % 2 ? exp(-690.0 * uniform01()) : exp(-690.0 + 1380.0 * uniform01()); /* 1e-300 .. 1e300 */
+        d = ulps(wd_log(x), log(x));
+        e_log = d > e_log ? d : e_log;
+        x = i % 2 ? 400.0 * uniform01() : -1000.0 + 2000.0 * uniform01();
+        double dc = fabs(wd_cos(x) - cos(x));
+        e_cos = dc > e_cos ? dc : e_cos;
+        x = i % 3 == 0 ? 1500.0 * uniform01() : (i % 3 == 1 ? 0.5 * uniform01() : exp(-30.0 * uniform01()));
+        if (x > 0) {
+            d = ulps(wd_one_minus_exp_neg_over(x), -expm1(-x) / x);
+            e_g = d > e_g ? d : e_g;
+        }
+    }
+    static const double ends[] = {-746.0, -745.2, -745.1, -708.4, -1e-300, 0.0, 1e-300, 1e-9, 0.5, 709.7, 709.78, 709.8, 710.0};
+    for (size_t i = 0; i < sizeof ends / sizeof *ends; i++) {
+        int64_t d = ulps(wd_exp(ends[i]), exp(ends[i]));
+        e_exp = d > e_exp ? d : e_exp;
+    }
+    CHECK(wd_log(1.0) == 0.0 && wd_exp(0.0) == 1.0 && wd_cos(0.0) == 1.0 && wd_one_minus_exp_neg_over(0.0) == 1.0, "exact points");
+    CHECK(e_exp <= 1, "wd_exp within 1 ulp of libm, got %lld", (long long)e_exp);
+    CHECK(e_log <= 1, "wd_log within 1 ulp of libm, got %lld", (long long)e_log);
+    CHECK(e_cos <= 2.3e-16, "wd_cos within 2.3e-16 of libm, got %g", e_cos);
+    CHECK(e_g <= 4, "(1 - exp(-x)) / x within 4 ulp of -expm1(-x) / x, got %lld", (long long)e_g);
+    printf("wd_math against libm (%ld arguments each): exp %lld ulp, log %lld ulp, cos %.2g absolute, (1 - exp(-x)) / x %lld ulp\n",
+           n, (long long)e_exp, (long long)e_log, e_cos, (long long)e_g);
+}
+
 int main(int argc, char **argv)
 {
     /* "short": fewer frames, for valgrind (which runs them ~50x slower) */
     int short_run = argc > 1 && strcmp(argv[1], "short") == 0;
+    test_math(short_run ? 20000 : 2000000);
     char err[WINDED_ERROR_LEN];
     winded_options o;
     winded_options_init(&o);

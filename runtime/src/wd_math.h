@@ -1,0 +1,133 @@
+/* exp, log and cos for the lane kernels (physiology, rules, events): branch-free inline code of
+ * plain IEEE operations, so a loop over the lanes of a crowd block vectorizes (libm's are calls)
+ * and a character alone, which runs the same code, gets the same bits.  Written by hand because
+ * C has no vectorizable libm (glibc's libmvec needs -ffast-math and differs from its scalar
+ * functions); the methods are the classic ones (Cody & Waite 1980 range reduction, fdlibm's
+ * kernels):
+ * - wd_exp: x = n ln2 + r, |r| <= ln2/2 (ln2 in two parts, n ln2_hi exact), exp(r) by its Taylor
+ *   series to degree 13 (truncation < 4e-18 relative), 2^n applied as two halves so that the
+ *   whole range to the overflow and the subnormals comes out right.
+ * - wd_log: x = 2^k m, m in [sqrt(2)/2, sqrt(2)), log(m) by fdlibm's e_log.c polynomial in
+ *   s = f / (2 + f) (Lg1-Lg7, error below 1 ulp there); positive normal x only.
+ * - wd_cos: x = n pi/2 + r (pi/2 in three parts: r good to ~1e-25 absolute for |x| < 1e5),
+ *   fdlibm's k_cos.c / k_sin.c polynomials on |r| <= pi/4, picked by the quadrant.
+ * - wd_one_minus_exp_neg_over(x) = (1 - exp(-x)) / x (= -expm1(-x) / x), x >= 0: its series for
+ *   x < 0.25 (truncation < 2e-19 relative), else through wd_exp.
+ * Errors against glibc's libm (itself within an ulp of the exact values), asserted by
+ * runtime/tests/test_winded.c over the ranges the kernels use (docs/runtime.md): wd_exp <= 1
+ * ulp on [-745, 709.7] (results below 2^-1022 within 2^-1074 absolute), wd_log <= 1 ulp on
+ * [1e-300, 1e300], wd_cos <= 2.3e-16 absolute on [-1e3, 1e3], the EPOC factor <= 2 ulp.
+ * No NaN or infinite argument reaches them (inputs are checked at the API). */
+#ifndef WD_MATH_H
+#define WD_MATH_H
+
+#include <stdint.h>
+#include <string.h>
+
+#if defined(__GNUC__)
+#define WD_MATH_INLINE static inline __attribute__((always_inline))
+#else
+#define WD_MATH_INLINE static inline
+#endif
+
+WD_MATH_INLINE uint64_t wd_bits(double x)
+{
+    uint64_t u;
+    memcpy(&u, &x, sizeof u);
+    return u;
+}
+WD_MATH_INLINE double wd_from_bits(uint64_t u)
+{
+    double x;
+    memcpy(&x, &u, sizeof x);
+    return x;
+}
+
+#define WD_SHIFTER 6755399441055744.0 /* 1.5 * 2^52: x + it rounds x to an integer held in the low bits */
+
+WD_MATH_INLINE double wd_exp(double x)
+{
+    const double log2e = 1.4426950408889634, ln2_hi = 6.93147180369123816490e-01, ln2_lo = 1.90821492927058770002e-10;
+    x = x < -746.0 ? -746.0 : (x > 710.0 ? 710.0 : x); /* beyond: 0 and inf all the same */
+    double k = x * log2e + WD_SHIFTER, n = k - WD_SHIFTER;
+    double r = (x - n * ln2_hi) - n * ln2_lo;
+    double p = 1.0 / 6227020800.0;
+    p = p * r + 1.0 / 479001600.0;
+    p = p * r + 1.0 / 39916800.0;
+    p = p * r + 1.0 / 3628800.0;
+    p = p * r + 1.0 / 362880.0;
+    p = p * r + 1.0 / 40320.0;
+    p = p * r + 1.0 / 5040.0;
+    p = p * r + 1.0 / 720.0;
+    p = p * r + 1.0 / 120.0;
+    p = p * r + 1.0 / 24.0;
+    p = p * r + 1.0 / 6.0;
+    p = p * r + 0.5;
+    p = p * r + 1.0;
+    p = p * r + 1.0;
+    /* 2^n = 2^h 2^(n - h), h ~ n / 2: both factors normal for |n| <= 1077 */
+    double kh = n * 0.5 + WD_SHIFTER, h = kh - WD_SHIFTER;
+    double kl = (n - h) + WD_SHIFTER;
+    double s1 = wd_from_bits((wd_bits(kh) + 1023u) << 52), s2 = wd_from_bits((wd_bits(kl) + 1023u) << 52);
+    return (p * s1) * s2;
+}
+
+WD_MATH_INLINE double wd_log(double x)
+{
+    const double ln2_hi = 6.93147180369123816490e-01, ln2_lo = 1.90821492927058770002e-10;
+    const double Lg1 = 6.666666666666735130e-01, Lg2 = 3.999999999940941908e-01, Lg3 = 2.857142874366239149e-01,
+                 Lg4 = 2.222219843214978396e-01, Lg5 = 1.818357216161805012e-01, Lg6 = 1.531383769920937332e-01,
+                 Lg7 = 1.479819860511658591e-01;
+    /* the exponent of x / (sqrt(2) / 2) and the mantissa moved to [sqrt(2)/2, sqrt(2)) (musl's log.c) */
+    uint64_t u = wd_bits(x) + (0x3ff0000000000000ull - 0x3fe6a09e00000000ull);
+    double k = wd_from_bits(0x4330000000000000ull + (u >> 52)) - (4503599627370496.0 + 1023.0);
+    double m = wd_from_bits((u & 0x000fffffffffffffull) + 0x3fe6a09e00000000ull);
+    double f = m - 1.0, hfsq = 0.5 * f * f, s = f / (2.0 + f), z = s * s, w = z * z;
+    double t1 = w * (Lg2 + w * (Lg4 + w * Lg6)), t2 = z * (Lg1 + w * (Lg3 + w * (Lg5 + w * Lg7)));
+    return s * (hfsq + (t2 + t1)) + k * ln2_lo - hfsq + f + k * ln2_hi;
+}
+
+WD_MATH_INLINE double wd_cos(double x)
+{
+    /* pi/2 in three parts of 33 bits each (fdlibm's pio2_1, pio2_2, pio2_3): n pio2_1 and
+     * n pio2_2 are exact for |n| < 2^20 */
+    const double invpio2 = 6.36619772367581382433e-01, pio2_1 = 1.57079632673412561417e+00,
+                 pio2_2 = 6.07710050630396597660e-11, pio2_3 = 2.02226624871116645580e-21;
+    const double C1 = 4.16666666666666019037e-02, C2 = -1.38888888888741095749e-03, C3 = 2.48015872894767294178e-05,
+                 C4 = -2.75573143513906633035e-07, C5 = 2.08757232129817482790e-09, C6 = -1.13596475577881948265e-11;
+    const double S1 = -1.66666666666666324348e-01, S2 = 8.33333333332248946124e-03, S3 = -1.98412698298579493134e-04,
+                 S4 = 2.75573137070700676789e-06, S5 = -2.50507602534068634195e-08, S6 = 1.58969099521155010221e-10;
+    double k = x * invpio2 + WD_SHIFTER, n = k - WD_SHIFTER;
+    double r = ((x - n * pio2_1) - n * pio2_2) - n * pio2_3;
+    uint64_t q = wd_bits(k) & 3u; /* n mod 4 (2^51 + n in the low bits) */
+    double z = r * r;
+    double rc = z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6))))), hz = 0.5 * z, w = 1.0 - hz;
+    double c = w + (((1.0 - w) - hz) + z * rc);
+    double sn = r + (z * r) * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
+    /* cos(n pi/2 + r): cos r, -sin r, -cos r, sin r */
+    double v = (q & 1u) ? sn : c;
+    return ((q + 1u) & 2u) ? -v : v;
+}
+
+/* (1 - exp(-x)) / x for x >= 0 (the EPOC gain's -expm1(-x) / x) */
+WD_MATH_INLINE double wd_one_minus_exp_neg_over(double x)
+{
+    /* sum over n of (-x)^n / (n + 1)!, n = 0..12 */
+    double p = 1.0 / 6227020800.0;
+    p = -x * p + 1.0 / 479001600.0;
+    p = -x * p + 1.0 / 39916800.0;
+    p = -x * p + 1.0 / 3628800.0;
+    p = -x * p + 1.0 / 362880.0;
+    p = -x * p + 1.0 / 40320.0;
+    p = -x * p + 1.0 / 5040.0;
+    p = -x * p + 1.0 / 720.0;
+    p = -x * p + 1.0 / 120.0;
+    p = -x * p + 1.0 / 24.0;
+    p = -x * p + 1.0 / 6.0;
+    p = -x * p + 0.5;
+    p = -x * p + 1.0;
+    double big = (1.0 - wd_exp(-x)) / (x >= 0.25 ? x : 1.0);
+    return x < 0.25 ? p : big;
+}
+
+#endif
