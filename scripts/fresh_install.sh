@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The README's two command lines, verbatim, on a stock Debian 12: a clean root built with
-# debootstrap, a clean checkout (git clone of this repository's HEAD) copied in, and
+# debootstrap, a clean checkout (git clone of this repository at one commit, --commit, default HEAD
+# resolved once at the start, so every scenario tests the same commit) copied in, and
 #   root:  both lines as root, in a root of its own;
 #   user:  both lines as a created normal user "newcomer" in a second clean root: first without
 #          sudo (install.sh must stop with one line naming the apt-get command, having changed
@@ -10,29 +11,34 @@
 # is bind-mounted read-only beside each checkout.  Needs root (debootstrap, chroot, mounts) and
 # the Debian mirror; takes about an hour on 2 busy cores (see docs/install.md for the figures).
 #
-#   sudo scripts/fresh_install.sh [--only root|user] [--keep] [--dir DIR] [--no-tests]
+#   sudo scripts/fresh_install.sh [--only root|user] [--keep] [--dir DIR] [--no-tests] [--commit REF]
 #     --no-tests   run line 2 up to its install only (./install.sh --test), not the suite
 #     --keep       leave the roots in DIR (default /var/tmp/winded-fresh) for a look inside
 # Log lines "fresh: ..." with elapsed times; exit 0 only when every scenario passed.
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 dir=/var/tmp/winded-fresh
-only="" keep=0 tests=1
+only="" keep=0 tests=1 commit=HEAD
 while [ $# -gt 0 ]; do
   case "$1" in
     --only) only=$2; shift ;;
     --keep) keep=1 ;;
     --dir) dir=$2; shift ;;
     --no-tests) tests=0 ;;
+    --commit) commit=$2; shift ;;
     *) echo "fresh_install: unknown option $1" >&2; exit 2 ;;
   esac
   shift
 done
+# the commit, resolved before anything else: the repository may move while the scenarios run (in
+# session 5 the user scenario cloned a later HEAD than the root one and collected 28 more tests)
+sha=$(git -C "$repo" rev-parse --verify "$commit^{commit}") \
+  || { echo "fresh_install: $commit is not a commit of $repo" >&2; exit 2; }
 [ "$(id -u)" = 0 ] || { echo "fresh_install: needs root (debootstrap, chroot): sudo $0 $*" >&2; exit 1; }
 # a private mount namespace: the chroots' mounts never reach the host and vanish with this script
 if [ -z "${WINDED_FRESH_NS:-}" ]; then
   WINDED_FRESH_NS=1 exec unshare --mount --propagation private "$0" --dir "$dir" ${only:+--only "$only"} \
-    $([ "$keep" = 1 ] && echo --keep) $([ "$tests" = 0 ] && echo --no-tests)
+    $([ "$keep" = 1 ] && echo --keep) $([ "$tests" = 0 ] && echo --no-tests) --commit "$sha"
 fi
 mirror=${DEBIAN_MIRROR:-http://deb.debian.org/debian}
 start=$(date +%s)
@@ -40,10 +46,12 @@ log() { echo "fresh: [$(( $(date +%s) - start )) s] $*" >&2; }
 mkdir -p "$dir"
 
 # README's lines, read from the README itself so the test follows it
-line1=$(grep -m1 '^\./install\.sh && ' "$repo/README.md" | sed 's/ *#.*//')
-line2=$(grep -m1 '^\./install\.sh --test && ' "$repo/README.md" | sed 's/ *#.*//')
+readme=$(git -C "$repo" show "$sha:README.md")
+line1=$(grep -m1 '^\./install\.sh && ' <<<"$readme" | sed 's/ *#.*//')
+line2=$(grep -m1 '^\./install\.sh --test && ' <<<"$readme" | sed 's/ *#.*//')
 [ -n "$line1" ] && [ -n "$line2" ] || { echo "fresh_install: README's two command lines not found" >&2; exit 1; }
 [ "$tests" = 1 ] || line2=${line2%% && *}
+log "commit: $sha"
 log "line 1: $line1"
 log "line 2: $line2"
 
@@ -102,6 +110,7 @@ new_root() {  # new_root NAME EXTRA_PACKAGES... -> $root, a fresh copy of base w
 
 checkout() {  # checkout ROOT HOME OWNER -> HOME/winded, a clean clone, and HOME/shared
   git clone -q --no-hardlinks "$repo" "$1$2/winded"
+  git -C "$1$2/winded" -c advice.detachedHead=false checkout -q "$sha"
   bind "$repo/../shared" "$1$2/shared" ro
   chroot "$1" chown -R "$3:$3" "$2/winded"
 }
