@@ -317,7 +317,9 @@ int wd_body_build(wd_body *b, int n, const int *bones, const int *parents, const
  * power) run over the lanes in loops the compiler vectorizes (-O3; lanes of members that do not
  * tick keep their state by selects).  The arithmetic is the reference's, in its order, except
  * the rotation angle: 2 atan2(|v|, w) / |v| is a series in tan(angle / 2) below 0.08 (the
- * truncation is below 1e-17 relative; libm's atan2 above, per lane). */
+ * truncation is below 1e-17 relative; libm's atan2 above, per lane), and the divisions by the
+ * tick dt, the quaternion's norm and its w, which are multiplications by their reciprocals (an
+ * ulp each; a division costs ~10x a multiplication in SIMD registers). */
 /* WD_INLINE, WD_CLONES (the AVX2 clones of the kernels): wd_internal.h */
 
 #define ANGLE_SERIES_MAX 0.08
@@ -532,7 +534,7 @@ WD_INLINE void seg_energy(const int L, const int masked, const wd_real dt, const
                           wd_real *restrict pe, const wd_real *restrict ms, const wd_real *restrict in,
                           const wd_real *restrict act, wd_real *restrict total, wd_real *restrict rg)
 {
-    const wd_real g = (wd_real)G_M_S2, half = (wd_real)0.5, zmax = (wd_real)ANGLE_SERIES_MAX;
+    const wd_real g = (wd_real)G_M_S2, half = (wd_real)0.5, zmax = (wd_real)ANGLE_SERIES_MAX, idt = (wd_real)1 / dt;
     /* L: the lanes of a block, or the segments of a character alone (push_solo) */
     wd_real rq[4][WD_MAX_SEG > WD_LANES ? WD_MAX_SEG : WD_LANES], sc[WD_MAX_SEG > WD_LANES ? WD_MAX_SEG : WD_LANES],
         big[WD_MAX_SEG > WD_LANES ? WD_MAX_SEG : WD_LANES], n_big = 0;
@@ -540,7 +542,8 @@ WD_INLINE void seg_energy(const int L, const int masked, const wd_real dt, const
     for (int l = 0; l < L; l++) {
         wd_real q0 = yq[l], q1 = yq[L + l], q2 = yq[2 * L + l], q3 = yq[3 * L + l];
         wd_real nq = WD_SQRT(((q0 * q0 + q1 * q1) + q2 * q2) + q3 * q3);
-        q0 = q0 / nq, q1 = q1 / nq, q2 = q2 / nq, q3 = q3 / nq;
+        const wd_real inq = (wd_real)1 / nq;
+        q0 = q0 * inq, q1 = q1 * inq, q2 = q2 * inq, q3 = q3 * inq;
         /* r = conj(q_prev) q (wd_quat_mul's order) */
         wd_real p0 = pq[l], p1 = pq[L + l], p2 = pq[2 * L + l], p3 = pq[3 * L + l];
         wd_real ax = -p0, ay = -p1, az = -p2, aw = p3;
@@ -551,12 +554,13 @@ WD_INLINE void seg_energy(const int L, const int masked, const wd_real dt, const
         wd_real sg = r3 < 0 ? (wd_real)-1 : (wd_real)1;
         r0 *= sg, r1 *= sg, r2 *= sg, r3 *= sg;
         wd_real sn = WD_SQRT((r0 * r0 + r1 * r1) + r2 * r2);
-        wd_real z = sn / r3, w = z * z; /* tan(angle / 2) */
+        const wd_real ir3 = (wd_real)1 / r3;
+        wd_real z = sn * ir3, w = z * z; /* tan(angle / 2) */
         /* atan(z) / z = 1 - z^2/3 + z^4/5 - ... */
         wd_real at = (wd_real)1
                      + w * ((wd_real)(-1.0 / 3) + w * ((wd_real)(1.0 / 5) + w * ((wd_real)(-1.0 / 7)
                      + w * ((wd_real)(1.0 / 9) + w * ((wd_real)(-1.0 / 11) + w * (wd_real)(1.0 / 13))))));
-        sc[l] = (wd_real)2 / r3 * at;
+        sc[l] = (wd_real)2 * ir3 * at;
         big[l] = r3 > 0 && z < zmax ? (wd_real)0 : (wd_real)1; /* NaN: big */
         n_big += big[l]; /* a count: exact in any order */
         rq[0][l] = r0, rq[1][l] = r1, rq[2][l] = r2, rq[3][l] = r3;
@@ -578,14 +582,14 @@ WD_INLINE void seg_energy(const int L, const int masked, const wd_real dt, const
     for (int l = 0; l < L; l++) {
         wd_real cx = yc[l], cy = yc[L + l], cz = yc[2 * L + l];
         wd_real px = pc[l], py = pc[L + l], pz = pc[2 * L + l];
-        wd_real vx = (cx - px) / dt, vy = (cy - py) / dt, vz = (cz - pz) / dt;
-        wd_real ox = rq[0][l] * sc[l] / dt, oy = rq[1][l] * sc[l] / dt, oz = rq[2][l] * sc[l] / dt;
+        wd_real vx = (cx - px) * idt, vy = (cy - py) * idt, vz = (cz - pz) * idt;
+        wd_real ox = rq[0][l] * sc[l] * idt, oy = rq[1][l] * sc[l] * idt, oz = rq[2][l] * sc[l] * idt;
         wd_real mass = ms[l];
         wd_real e0 = mass * g * cy;
         wd_real e1 = half * mass * ((vx * vx + vy * vy) + vz * vz);
         wd_real e2 = half * ((ox * ox * in[l] + oy * oy * in[L + l]) + oz * oz * in[2 * L + l]);
         wd_real f0 = pe[l], f1 = pe[L + l], f2 = pe[2 * L + l];
-        wd_real ps = WD_FABS((e0 - f0) / dt) + WD_FABS((e1 - f1) / dt) + WD_FABS((e2 - f2) / dt);
+        wd_real ps = ((WD_FABS(e0 - f0) + WD_FABS(e1 - f1)) + WD_FABS(e2 - f2)) * idt;
         total[l] += ps;
         rg[l] += ps;
         if (masked) {

@@ -581,7 +581,7 @@ static inline double med3(double a, double b, double c) { return max2(min2(a, b)
 
 /* the median of each of the 4 columns of v (n rows): min/max networks for the windows of 3 and
  * 5 frames (30 and 60 fps; a network picks an element, as a sort does), a sort otherwise */
-static void medians4(const double (*v)[4], int n, double med[4])
+WD_INLINE void medians4(const double (*v)[4], int n, double med[4])
 {
     if (n == 3)
         for (int c = 0; c < 4; c++) med[c] = med3(v[0][c], v[1][c], v[2][c]);
@@ -605,7 +605,7 @@ static void hampel_init(wd_hampel *h, int half)
     h->size = 2 * half + 1;
 }
 
-static void hampel_push(wd_hampel *h, const double *x, double *out)
+WD_CLONES static void hampel_push(wd_hampel *h, const double *x, double *out)
 {
     const double n_sigma = 3.0, min_jump = 0.1, mad_to_sigma = 1.4826;
     int size = h->size;
