@@ -12,6 +12,9 @@
 #   --bpy-dir DIR           put the Blender environment in DIR instead (e.g. --bpy-dir .venv-bpy
 #                           keeps it in the checkout, where the tests also look)
 #
+# .venv/bin/winded is the native launcher when a C compiler is there (runtime/launcher/), else
+# pip's console script (the Python launcher); install.sh says which.
+#
 # Prerequisites, checked before anything changes: Python >= 3.11 with its venv module, npm.
 # Steps that need root (apt-get) run directly as root, through sudo when it is there, and
 # otherwise stop with the exact command to run.
@@ -24,7 +27,7 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --test) test_deps=1 ;;
     --bpy-dir) [ $# -ge 2 ] || { echo "install: --bpy-dir needs a folder" >&2; exit 2; }; bpy_dir="$2"; shift ;;
-    -h|--help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,20p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "install: unknown option $1 (expected --test, --bpy-dir DIR)" >&2; exit 2 ;;
   esac
   shift
@@ -134,6 +137,20 @@ if [ "$test_deps" = 1 ]; then
   fi
 else
   "${pip[@]}" -e .
+fi
+# the `winded` command: pip made .venv/bin/winded the Python launcher (a console script); with a
+# C compiler it is replaced by the native launcher (runtime/launcher/, docs/server.md: the same
+# protocol without an interpreter's start; it runs the Python entry whenever no server takes a
+# call).  Built here after every pip run, since pip writes the console script again.
+if command -v "${CC:-cc}" >/dev/null 2>&1 || command -v gcc >/dev/null 2>&1 || command -v clang >/dev/null 2>&1; then
+  if .venv/bin/python -m winded.native_launcher install .venv/bin/winded 2>/tmp/winded-launcher-build.$$; then
+    say "the winded command: the native launcher (C, runtime/launcher/winded_launcher.c) as .venv/bin/winded"
+  else
+    say "the winded command: the Python launcher (the native one failed: $(tail -n 1 /tmp/winded-launcher-build.$$))"
+  fi
+  rm -f /tmp/winded-launcher-build.$$
+else
+  say "the winded command: the Python launcher (no C compiler for the native one)"
 fi
 # libwinded, the live pipeline as a C library (runtime/, docs/runtime.md): built when a C
 # compiler and CMake are there; winded live uses it then (--runtime), and works without it

@@ -13,6 +13,9 @@ Rows:
   socket) plus the server's child that does the work; the child's CPU time is the server's
   account of it (os.wait4 of the child, `children_cpu_s` of its status), so the CPU column is
   everything both processes spent;
+- the same with the native launcher (runtime/launcher/, built here by winded.native_launcher
+  as install.sh builds it): its process (os.wait4) plus the server's child; and its
+  instructions (callgrind of the launcher's process; the child runs in the server);
 then `-X importtime`'s top entries of the cold animate (what start-up is spent on).
 
 The children run with bytecode cached (as in an installed copy; see _env) after one untimed
@@ -35,7 +38,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conditions import callgrind_instructions, load_line, machine_line, verdict  # noqa: E402
+from conditions import callgrind_argv, callgrind_instructions, load_line, machine_line, verdict  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 MOCAP = REPO.parent / "shared" / "data" / "mocap"
@@ -123,37 +126,58 @@ def server_running():
             os.environ["XDG_RUNTIME_DIR"] = old
 
 
-def served_times(argv: list[str], repeat: int) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Best (CPU s, wall s) of `argv` with a server running, counting the launcher's process
-    and the server's child; and the launcher's process alone (CPU s, wall s) of that run."""
+def run_wait4(argv: list[str], env: dict) -> tuple[float, float]:
+    """(CPU s, wall s) of one run of the process `argv` (its own rusage, os.wait4)."""
+    with tempfile.TemporaryFile() as err:
+        t0 = time.perf_counter()
+        p = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=err, env=env)
+        _, status, usage = os.wait4(p.pid, 0)
+        wall = time.perf_counter() - t0
+        p.returncode = os.waitstatus_to_exitcode(status)
+        if p.returncode != 0:
+            err.seek(0)
+            raise SystemExit(f"{' '.join(argv)} failed: {err.read().decode()[-400:]}")
+    return usage.ru_utime + usage.ru_stime, wall
+
+
+def served_times(argvs: dict[str, list[str]], repeat: int) -> dict[str, tuple[tuple[float, float], tuple[float, float]]]:
+    """For each launcher's argv (run in turn, `repeat` rounds) with a server running: best (CPU s,
+    wall s) counting the launcher's process and the server's child; and the launcher's process
+    alone (CPU s, wall s) of that run."""
     sys.path.insert(0, str(REPO / "src"))
     from winded import launcher
 
     def child_cpu_s() -> float:
         return launcher.request("status")["status"]["children_cpu_s"]
 
-    best = (float("inf"), float("inf"))
-    alone = (float("inf"), float("inf"))
+    best = {name: (float("inf"), float("inf")) for name in argvs}
+    alone = dict(best)
     with server_running() as env:
         served0 = launcher.request("status")["status"]["served"]
         for i in range(repeat + 1):  # the first, untimed: the server's first fork
-            c0 = child_cpu_s()
-            before = resource.getrusage(resource.RUSAGE_CHILDREN)
-            t0 = time.perf_counter()
-            r = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
-            wall = time.perf_counter() - t0
-            after = resource.getrusage(resource.RUSAGE_CHILDREN)
-            if r.returncode != 0:
-                raise SystemExit(f"{' '.join(argv)} failed: {r.stderr.decode()[-400:]}")
-            mine = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-            total = mine + child_cpu_s() - c0
-            if i and total < best[0]:
-                best, alone = (total, min(best[1], wall)), (mine, wall)
-            elif i:
-                best = (best[0], min(best[1], wall))
-        if launcher.request("status")["status"]["served"] != served0 + repeat + 1:
-            raise SystemExit("the server did not run every call (the launcher fell back to its own process)")
-    return best, alone
+            for name, argv in argvs.items():
+                c0 = child_cpu_s()
+                mine, wall = run_wait4(argv, env)
+                total = mine + child_cpu_s() - c0
+                if i and total < best[name][0]:
+                    best[name], alone[name] = (total, min(best[name][1], wall)), (mine, wall)
+                elif i:
+                    best[name] = (best[name][0], min(best[name][1], wall))
+        if launcher.request("status")["status"]["served"] != served0 + (repeat + 1) * len(argvs):
+            raise SystemExit("the server did not run every call (a launcher fell back to its own process)")
+    return {name: (best[name], alone[name]) for name in argvs}
+
+
+def build_native_launcher() -> Path | None:
+    """The native launcher, built as install.sh builds it (None without a C compiler)."""
+    sys.path.insert(0, str(REPO / "src"))
+    from winded import native_launcher
+
+    try:
+        return native_launcher.build(Path(tempfile.mkdtemp(prefix="winded-startup-native-")) / "winded")
+    except RuntimeError as e:
+        print(f"native launcher: not built ({e})")
+        return None
 
 
 def importtime_top(argv: list[str], n: int = 12) -> list[tuple[int, int, str]]:
@@ -192,7 +216,14 @@ def main(argv=None) -> int:
     bare_nosite = child_times([py, "-S", "-c", "pass"], args.repeat)
     cold = child_times([py, "-m", "winded", *anim], max(3, args.repeat // 2))
     warm = warm_times(anim_warm, max(3, args.repeat // 2))
-    served, launcher_only = served_times([py, "-m", "winded", *anim], max(3, args.repeat // 2))
+    native = build_native_launcher()
+    argvs = {"python": [py, "-m", "winded", *anim]}
+    if native is not None:
+        argvs["native"] = [str(native), *anim]
+    by_launcher = served_times(argvs, max(3, args.repeat // 2))
+    served, launcher_only = by_launcher["python"]
+    no_row = ((float("nan"), float("nan")), (float("nan"), float("nan")))
+    served_native, native_only = by_launcher.get("native", no_row)
 
     print(f"clip: {args.clip} ({args.clip.stat().st_size / 1e6:.2f} MB)")
     print(f"{'command':44s} {'CPU s':>7s} {'wall s':>7s}")
@@ -201,6 +232,8 @@ def main(argv=None) -> int:
                          ("winded animate CLIP --format csv (cold)", cold),
                          ("  cold, with a server running", served),
                          ("    of which the launcher's process", launcher_only),
+                         ("  cold, with a server, native launcher", served_native),
+                         ("    of which the launcher's process", native_only),
                          ("  the same call in a warm process", warm)]:
         print(f"{name:44s} {c:7.3f} {w:7.3f}")
     r_help, r_anim = helps[0] / bare[0], cold[0] / warm[0]
@@ -215,6 +248,17 @@ def main(argv=None) -> int:
     print(f"  of it: the launcher's process {launcher_only[0]:.3f} s CPU (python -c pass {bare[0]:.3f} s of it; "
           f"python -S -c pass {bare_nosite[0]:.3f} s: the rest of a bare start is site-packages' .pth files), the "
           f"server's child {served[0] - launcher_only[0]:.3f} s")
+    if native is not None:
+        r_native = served_native[0] / warm[0]
+        print(f"animate cold with a server, native launcher / warm: {r_native:.2f}x CPU "
+              f"({served_native[1] / warm[1]:.2f}x wall); goal <= {GOAL_ANIMATE:g}x: {verdict(r_native <= GOAL_ANIMATE)} "
+              f"(CPU), {verdict(served_native[1] / warm[1] <= GOAL_ANIMATE)} (wall)")
+        print(f"  of it: the native launcher's process {native_only[0]:.4f} s CPU, the server's child "
+              f"{served_native[0] - native_only[0]:.3f} s")
+        with server_running() as senv:
+            ir_native = callgrind_argv([str(native), *anim], env=senv)
+        print("  instructions (callgrind) of the native launcher's process: "
+              + (f"{ir_native / 1e3:.0f} k" if ir_native else "valgrind unavailable or failed"))
     floor = (bare_numpy[0] + warm[0]) / warm[0]
     print(f"  of the cold call: interpreter + numpy {bare_numpy[0]:.3f} s, winded's imports and first calls "
           f"{cold[0] - bare_numpy[0] - warm[0]:.3f} s, the work {warm[0]:.3f} s; the interpreter and numpy "

@@ -3,7 +3,7 @@ before and after, MET / NOT MET per goal (a bench never exits non-zero because a
 missed a goal), and instruction counts under valgrind's callgrind where a ratio is claimed:
 instructions do not depend on the other processes of a shared machine, CPU time does.
 
-    from conditions import machine_line, load_line, verdict, callgrind_instructions
+    from conditions import machine_line, load_line, verdict, callgrind_instructions, callgrind_argv
 """
 from __future__ import annotations
 
@@ -46,11 +46,17 @@ def verdict(ok: bool) -> str:
 def callgrind_instructions(code: str, *, env: dict | None = None, timeout_s: float = 1800) -> int | None:
     """Instructions executed by `python -c code` under callgrind (Ir), or None when valgrind is
     missing or fails.  Subtract the count of a run that only does the imports to get the work's."""
+    return callgrind_argv([sys.executable, "-c", code], env=env, timeout_s=timeout_s)
+
+
+def callgrind_argv(argv: list[str], *, env: dict | None = None, timeout_s: float = 1800) -> int | None:
+    """Instructions executed by the process `argv` under callgrind (Ir; not its children), or
+    None when valgrind is missing or the process fails."""
     if shutil.which("valgrind") is None:
         return None
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "callgrind.out"
-        r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", sys.executable, "-c", code],
+        r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", *argv],
                            capture_output=True, text=True, timeout=timeout_s, env=env)
         if r.returncode != 0 or not out.exists():
             return None

@@ -40,3 +40,12 @@ def built(kind: str = "release", extra: tuple = (), targets: tuple = ()) -> Path
 def library():
     """The ctypes library of the session's build, installed as winded.native's library."""
     return native.use(built() / native.LIB_NAME)
+
+
+@functools.lru_cache(maxsize=None)
+def native_launcher() -> Path:
+    """The native `winded` command (runtime/launcher/, winded.native_launcher) built for this
+    interpreter and checkout, once per session, named `winded` as installed."""
+    from winded import native_launcher as NL
+
+    return NL.build(Path(tempfile.mkdtemp(prefix="winded-launcher-")) / "winded")

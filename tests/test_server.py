@@ -1,5 +1,7 @@
-"""The resident server (`winded server`, winded.cli.server) and the launcher (winded.launcher):
-real processes on a real Unix socket, in a private runtime directory of this test module."""
+"""The resident server (`winded server`, winded.cli.server) and both launchers, the Python one
+(winded.launcher, run as `python -m winded`) and the native one (runtime/launcher/, built by
+winded.native_launcher): real processes on a real Unix socket, in a private runtime directory of
+this test module.  Each check of a launcher runs for both (the `launcher` fixture)."""
 from __future__ import annotations
 
 import os
@@ -15,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from conftest import MOCAP, REPO
+from runtime_support import native_launcher
 
 CLIP = MOCAP / "cmu_iclone" / "002_03.bvh"
 DEADLINE_S = 300.0  # the machine may be very busy; conditions are waited for, never slept on
@@ -32,6 +35,24 @@ def _env(runtime: str, **extra) -> dict:
 def _winded(env, *args, **kw) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "winded", *map(str, args)], env=env, capture_output=True,
                           timeout=DEADLINE_S, **kw)
+
+
+LAUNCHERS = ("python", "native")
+
+
+def _command(kind: str, *args) -> list[str]:
+    """`winded ARGS` through the Python launcher (python -m winded) or the native one."""
+    head = [sys.executable, "-m", "winded"] if kind == "python" else [str(native_launcher())]
+    return [*head, *map(str, args)]
+
+
+@pytest.fixture(params=LAUNCHERS)
+def launcher(request) -> str:
+    return request.param
+
+
+def _launch(kind, env, *args, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(_command(kind, *args), env=env, capture_output=True, timeout=DEADLINE_S, **kw)
 
 
 def _status(env) -> dict | None:
@@ -81,12 +102,12 @@ def _served(env) -> int:
 
 
 @pytest.mark.parametrize("fmt", ["csv", "json"])
-def test_animate_through_the_server_is_byte_identical(server, tmp_path, fmt):
+def test_animate_through_the_server_is_byte_identical(server, tmp_path, fmt, launcher):
     off = dict(server, WINDED_SERVER="off")
     n0 = _served(server)
-    a = _winded(server, "animate", CLIP, "--format", fmt, "-o", tmp_path / "served")
+    a = _launch(launcher, server, "animate", CLIP, "--format", fmt, "-o", tmp_path / "served")
     assert _served(server) == n0 + 1  # the server ran it (not a silent fallback)
-    b = _winded(off, "animate", CLIP, "--format", fmt, "-o", tmp_path / "here")
+    b = _launch(launcher, off, "animate", CLIP, "--format", fmt, "-o", tmp_path / "here")
     assert _served(server) == n0 + 1  # WINDED_SERVER=off: in this process
     assert (a.returncode, a.stdout, a.stderr) == (b.returncode, b.stdout.replace(b"here", b"served"),
                                                   b.stderr.replace(b"here", b"served"))
@@ -97,15 +118,13 @@ def test_animate_through_the_server_is_byte_identical(server, tmp_path, fmt):
         assert (tmp_path / "served" / name).read_bytes() == (tmp_path / "here" / name).read_bytes(), name
 
 
-def test_relative_paths_umask_and_environment_are_the_callers(server, tmp_path):
+def test_relative_paths_umask_and_environment_are_the_callers(server, tmp_path, launcher):
     """The child works in the caller's directory, with its umask and environment."""
     sub = tmp_path / "work"
     sub.mkdir()
     n0 = _served(server)
-    code = ("import os, sys\nos.umask(0o077)\nsys.argv = ['winded', 'animate', sys.argv[1], '--format', 'csv', "
-            "'-o', 'rel']\nfrom winded.launcher import main\nmain()")
-    r = subprocess.run([sys.executable, "-c", code, str(CLIP)], cwd=sub, env=server,
-                       capture_output=True, timeout=DEADLINE_S)
+    r = _launch(launcher, server, "animate", CLIP, "--format", "csv", "-o", "rel", cwd=sub,
+                preexec_fn=lambda: os.umask(0o077))
     assert r.returncode == 0, r.stderr
     assert _served(server) == n0 + 1
     out = sub / "rel" / "winded.csv"
@@ -113,27 +132,27 @@ def test_relative_paths_umask_and_environment_are_the_callers(server, tmp_path):
     assert out.stat().st_mode & 0o077 == 0  # the caller's umask 077, not the server's
 
 
-def test_bad_input_exit_2_one_line(server, tmp_path):
+def test_bad_input_exit_2_one_line(server, tmp_path, launcher):
     n0 = _served(server)
     bad = tmp_path / "bad.bvh"
     bad.write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 zero\n")
-    r = _winded(server, "animate", bad, "--format", "csv", "-o", tmp_path / "o", text=True)
+    r = _launch(launcher, server, "animate", bad, "--format", "csv", "-o", tmp_path / "o", text=True)
     assert _served(server) == n0 + 1
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert lines[-1].startswith("winded: error: ") and str(bad) in lines[-1], r.stderr
     assert "Traceback" not in r.stderr
-    here = _winded(dict(server, WINDED_SERVER="off"), "animate", bad, "--format", "csv", "-o", tmp_path / "o",
-                   text=True)
+    here = _launch(launcher, dict(server, WINDED_SERVER="off"), "animate", bad, "--format", "csv", "-o",
+                   tmp_path / "o", text=True)
     assert (here.returncode, here.stderr) == (r.returncode, r.stderr)
     # typer's own errors too (not the quick path)
-    r = _winded(server, "animate", CLIP, "--format", "csv", "--no-such-option", text=True)
-    here = _winded(dict(server, WINDED_SERVER="off"), "animate", CLIP, "--format", "csv", "--no-such-option",
-                   text=True)
+    r = _launch(launcher, server, "animate", CLIP, "--format", "csv", "--no-such-option", text=True)
+    here = _launch(launcher, dict(server, WINDED_SERVER="off"), "animate", CLIP, "--format", "csv",
+                   "--no-such-option", text=True)
     assert r.returncode == here.returncode == 2 and r.stderr == here.stderr and "--no-such-option" in r.stderr
 
 
-def test_pipes_and_terminals_are_the_callers(server, tmp_path):
+def test_pipes_and_terminals_are_the_callers(server, tmp_path, launcher):
     """stdout to a pipe here, stderr to a terminal (a pty): the child sees what the caller has.
     On a terminal the progress is rich's (cursor control sequences); off one, plain lines."""
     import pty
@@ -141,8 +160,8 @@ def test_pipes_and_terminals_are_the_callers(server, tmp_path):
     def run(env):
         master, slave = pty.openpty()
         try:
-            p = subprocess.Popen([sys.executable, "-m", "winded", "animate", str(CLIP), "--format", "csv", "-o",
-                                  str(tmp_path / "t")], env=env, stdout=subprocess.PIPE, stderr=slave)
+            p = subprocess.Popen(_command(launcher, "animate", CLIP, "--format", "csv", "-o", tmp_path / "t"),
+                                 env=env, stdout=subprocess.PIPE, stderr=slave)
             os.close(slave)
             chunks = []
             while True:
@@ -169,8 +188,8 @@ def test_pipes_and_terminals_are_the_callers(server, tmp_path):
 
 def test_concurrent_requests(server, tmp_path):
     n0 = _served(server)
-    procs = [subprocess.Popen([sys.executable, "-m", "winded", "animate", str(CLIP), "--format", "csv", "-o",
-                               str(tmp_path / f"c{i}")], env=server, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    procs = [subprocess.Popen(_command(LAUNCHERS[i % 2], "animate", CLIP, "--format", "csv", "-o", tmp_path / f"c{i}"),
+                              env=server, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
              for i in range(4)]
     results = [p.communicate(timeout=DEADLINE_S) for p in procs]
     assert [p.returncode for p in procs] == [0] * 4, results
@@ -194,12 +213,12 @@ def test_launcher_imports_no_numpy(server, tmp_path):
     assert _served(server) == n0 + 1 and (tmp_path / "o" / "winded.csv").stat().st_size > 0
 
 
-def test_signals_reach_the_child(server, tmp_path):
+def test_signals_reach_the_child(server, tmp_path, launcher):
     """Ctrl+C (SIGINT) and SIGTERM of the caller stop `winded live` in the child as they stop it
     in-process: the same exit status and its closing summary; the child is gone after."""
     def run(env, signum):
-        p = subprocess.Popen([sys.executable, "-m", "winded", "live", "--in", "ws://127.0.0.1:0", "--out",
-                              "ws://127.0.0.1:0"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        p = subprocess.Popen(_command(launcher, "live", "--in", "ws://127.0.0.1:0", "--out", "ws://127.0.0.1:0"),
+                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         first = p.stderr.readline()  # "winded live: listening on ..." once it runs
         assert b"listening" in first, first
         p.send_signal(signum)
@@ -215,7 +234,7 @@ def test_signals_reach_the_child(server, tmp_path):
         assert served == run(off, signum) and served[1], signum
 
 
-def test_a_server_of_another_version_is_not_used(server, tmp_path):
+def test_a_server_of_another_version_is_not_used(server, tmp_path, launcher):
     """The server refuses a caller whose key (version, checkout, interpreter) or interpreter
     environment differs; the launcher then runs the command itself."""
     from winded import launcher as L
@@ -228,7 +247,7 @@ def test_a_server_of_another_version_is_not_used(server, tmp_path):
     assert "refused" in r.stdout and "version" in r.stdout
     n0 = _served(server)
     other = dict(server, PYTHONHASHSEED="7")  # read at interpreter start: another environment
-    a = _winded(other, "animate", CLIP, "--format", "csv", "-o", tmp_path / "o")
+    a = _launch(launcher, other, "animate", CLIP, "--format", "csv", "-o", tmp_path / "o")
     assert a.returncode == 0 and (tmp_path / "o" / "winded.csv").stat().st_size > 0
     assert _served(server) == n0  # ran in the caller's process
     assert L.startup_environment(other) != L.startup_environment(server)
@@ -256,9 +275,11 @@ def test_status_stop_and_stale_socket_fallback(tmp_path):
         with socket.socket(socket.AF_UNIX) as s:
             with pytest.raises(ConnectionRefusedError):
                 s.connect(str(sock))
-        a = _winded(env, "animate", CLIP, "--format", "csv", "-o", tmp_path / "stale")
-        b = _winded(dict(env, WINDED_SERVER="off"), "animate", CLIP, "--format", "csv", "-o", tmp_path / "stale")
-        assert a.returncode == 0 and (a.stdout, a.stderr) == (b.stdout, b.stderr)
+        for kind in LAUNCHERS:
+            a = _launch(kind, env, "animate", CLIP, "--format", "csv", "-o", tmp_path / "stale")
+            b = _launch(kind, dict(env, WINDED_SERVER="off"), "animate", CLIP, "--format", "csv", "-o",
+                        tmp_path / "stale")
+            assert a.returncode == 0 and (a.stdout, a.stderr) == (b.stdout, b.stderr), kind
 
         assert _winded(env, "server", "start").returncode == 0  # over the stale socket
         pid = _status(env)["pid"]
@@ -283,24 +304,25 @@ def test_a_runtime_directory_open_to_others_is_not_used(tmp_path):
         env = _env(d)
         r = _winded(env, "server", "start", text=True)
         assert r.returncode == 1 and r.stderr.startswith("winded: error: ") and "private" in r.stderr
-        a = _winded(env, "animate", CLIP, "--format", "csv", "-o", tmp_path / "o")
-        assert a.returncode == 0 and (tmp_path / "o" / "winded.csv").stat().st_size > 0
+        for kind in LAUNCHERS:
+            a = _launch(kind, env, "animate", CLIP, "--format", "csv", "-o", tmp_path / kind)
+            assert a.returncode == 0 and (tmp_path / kind / "winded.csv").stat().st_size > 0, kind
     finally:
         shutil.rmtree(d, ignore_errors=True)
 
 
-def test_auto_starts_a_server_and_runs_this_call_here(tmp_path):
+def test_auto_starts_a_server_and_runs_this_call_here(tmp_path, launcher):
     """WINDED_SERVER=auto: no server answers, so this call runs in its own process and a
     server starts in the background; the next call goes to it."""
     d = tempfile.mkdtemp(prefix="wda")
     try:
         os.chmod(d, 0o700)
         env = _env(d, WINDED_SERVER="auto")
-        a = _winded(env, "animate", CLIP, "--format", "csv", "-o", tmp_path / "a")
+        a = _launch(launcher, env, "animate", CLIP, "--format", "csv", "-o", tmp_path / "a")
         assert a.returncode == 0 and (tmp_path / "a" / "winded.csv").stat().st_size > 0
         st = _wait_for(lambda: _status(env), "the auto-started server")
         assert st["idle_timeout_s"] > 0
-        b = _winded(env, "animate", CLIP, "--format", "csv", "-o", tmp_path / "b")
+        b = _launch(launcher, env, "animate", CLIP, "--format", "csv", "-o", tmp_path / "b")
         assert b.returncode == 0 and _wait_for(lambda: _status(env)["served"] == 1, "the second call served")
         assert (tmp_path / "a" / "winded.csv").read_bytes() == (tmp_path / "b" / "winded.csv").read_bytes()
     finally:

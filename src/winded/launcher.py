@@ -29,7 +29,14 @@ import sys
 # its use holds memory (~150 MB resident here) for nothing.  Gradle's daemon idles out after 3 h.
 AUTO_IDLE_S = 1800.0
 MAX_MESSAGE_BYTES = 16 << 20
-_FORWARDED = ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
+TIMEOUT_S = 30.0  # a connection's send and receive of the handshake; the child's exit has none
+FORWARDED = ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
+OFF_MODES = ("off", "0", "no", "false")  # WINDED_SERVER values that never use a server
+RUNTIME_SUBDIR = "winded"  # under $XDG_RUNTIME_DIR
+TMP_RUNTIME_PREFIX = "/tmp/winded-"  # + the user id, without XDG_RUNTIME_DIR
+SUN_PATH_MAX = 108  # sun_path's size on Linux: a longer socket path cannot be connected to
+# (the native launcher, runtime/launcher/winded_launcher.c, is built with these constants and
+# the server's key written into its header by winded.native_launcher: one source of truth)
 
 
 def package_dir() -> str:
@@ -59,7 +66,7 @@ def runtime_dir(create: bool = False) -> str | None:
     import stat
 
     base = os.environ.get("XDG_RUNTIME_DIR")
-    path = os.path.join(base, "winded") if base and os.path.isabs(base) else f"/tmp/winded-{os.getuid()}"
+    path = os.path.join(base, RUNTIME_SUBDIR) if base and os.path.isabs(base) else f"{TMP_RUNTIME_PREFIX}{os.getuid()}"
     if create:
         try:
             os.mkdir(path, 0o700)
@@ -105,24 +112,27 @@ def send_message(sock, kind: str, payload="", fds=()) -> None:
 
 def recv_message(sock, with_fds: bool = False):
     """One message: (kind, payload, descriptors sent with its first bytes); kind None at EOF
-    or on a malformed message."""
+    or on a malformed message.  Reads no byte past the message (the next one, e.g. a child's
+    exit after its pid, may already be there)."""
     fds: list[int] = []
     if with_fds:
         import _socket
         from array import array
 
-        chunk, ancillary, _, _ = sock.recvmsg(65536, _socket.CMSG_SPACE(8 * array("i").itemsize))
+        chunk, ancillary, _, _ = sock.recvmsg(4, _socket.CMSG_SPACE(8 * array("i").itemsize))
         for level, typ, data in ancillary:
             if level == _socket.SOL_SOCKET and typ == _socket.SCM_RIGHTS:
                 a = array("i")
                 a.frombytes(data[:len(data) - len(data) % a.itemsize])
                 fds += list(a)
     else:
-        chunk = sock.recv(65536)
+        chunk = sock.recv(4)
     buf = bytearray(chunk)
     try:
+        if not buf:
+            raise EOFError
         while len(buf) < 4:
-            more = sock.recv(65536)
+            more = sock.recv(4 - len(buf))
             if not more:
                 raise EOFError
             buf += more
@@ -150,7 +160,7 @@ def peer_uid(sock) -> int:
     return struct.unpack("3i", creds)[1]
 
 
-def connect(timeout_s: float | None = 30.0):
+def connect(timeout_s: float | None = TIMEOUT_S):
     """A socket connected to this checkout's server, or None (no server, a stale socket, not
     private, another user's)."""
     import _socket
@@ -159,7 +169,7 @@ def connect(timeout_s: float | None = 30.0):
     if directory is None:
         return None
     path = socket_path(directory, server_key())
-    if len(path.encode()) >= 108:  # sun_path's size on Linux
+    if len(path.encode()) >= SUN_PATH_MAX:
         return None
     s = _socket.socket(_socket.AF_UNIX, _socket.SOCK_STREAM)
     s.settimeout(timeout_s)
@@ -173,7 +183,7 @@ def connect(timeout_s: float | None = 30.0):
     return s
 
 
-def request(op: str, timeout_s: float = 30.0):
+def request(op: str, timeout_s: float = TIMEOUT_S):
     """Send a control request (status, stop) to this checkout's server: its answer as
     {kind: value} ({"status": {...}}, {"stopping": pid}, {"refused": reason}), or None."""
     s = connect(timeout_s)
@@ -250,7 +260,7 @@ def forward(args: list[str]):
         except OSError:
             pass
 
-    for name in _FORWARDED:
+    for name in FORWARDED:
         signal.signal(getattr(signal, name), pass_on)
     signal.signal(signal.SIGTSTP, stop)
     s.settimeout(None)
@@ -290,17 +300,22 @@ def _exit_with(status) -> None:
 
         signum = status[1]
         sys.stdout.flush()
-        signal.signal(signum, signal.SIG_DFL)
+        try:
+            signal.signal(signum, signal.SIG_DFL)
+        except (OSError, ValueError):  # SIGKILL, SIGSTOP: always their default
+            pass
         os.kill(os.getpid(), signum)
         raise SystemExit(128 + signum)
     raise SystemExit(status)
 
 
-def main() -> None:
+def main(server_tried: bool = False) -> None:
+    """The `winded` command.  server_tried: the native launcher (runtime/launcher/) already
+    tried the server and none took the call, so go on as when forward() returns None."""
     args = sys.argv[1:]
     mode = os.environ.get("WINDED_SERVER", "").strip().lower()
-    if mode not in ("off", "0", "no", "false") and args[:1] != ["server"]:
-        status = forward(args)
+    if mode not in OFF_MODES and args[:1] != ["server"]:
+        status = None if server_tried else forward(args)
         if status is not None:
             _exit_with(status)
         if mode == "auto":

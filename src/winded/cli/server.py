@@ -444,7 +444,7 @@ def start(idle_timeout_s: float | None = None) -> int:
         error_exit("the runtime directory ($XDG_RUNTIME_DIR/winded or /tmp/winded-UID) is not private "
                    "to this user (mode 0700, owned by you)", code=1)
     path = L.socket_path(directory, L.server_key())
-    if len(path.encode()) >= 108:
+    if len(path.encode()) >= L.SUN_PATH_MAX:
         error_exit(f"{path}: too long for a Unix socket (108 bytes); set XDG_RUNTIME_DIR to a shorter path", code=1)
     log = path[:-5] + ".log"
     proc = L.spawn_server(idle_timeout_s, log)
