@@ -240,16 +240,19 @@ def test_three_example_animates_the_head_from_a_bvh_clip(server, browser):
     from winded.motion import load_bvh
     from winded.physiology.person import Person
 
-    pg = _open_example(browser, server.url + "examples/three_face.html?bvh=../clip.bvh")
-    # 120 rendered frames (2 s at 60 fps), or on a busy machine, where software WebGL may draw a
-    # frame or two a second (once not 120 in 120 s), 20 frames spanning 2 s of the clip
-    pg.wait_for_function("window.example.error || window.example.ready && (window.example.frames >= 120"
-                         " || window.example.frames >= 20 && window.example.last.t_s >= 2.0)", timeout=LONG_MS)
+    # fixed-step playback (1/30 s of the clip per displayed frame): on a busy machine software
+    # WebGL may draw a frame or two a second, and wall-clock frames more than 0.5 s apart are gaps
+    # (rests: the face stayed still, max weight 0.0017 over 20 such frames in a busy run)
+    pg = _open_example(browser, server.url + "examples/three_face.html?bvh=../clip.bvh&step=" + repr(1 / 30))
+    # 60 frames: 2 s of the clip
+    pg.wait_for_function("window.example.error || window.example.ready && window.example.frames >= 60",
+                         timeout=LONG_MS)
     ex = pg.evaluate("({error: window.example.error, bones: window.example.bones, joints: window.example.bvhJoints, "
                      "unit: window.example.unit_m, log: window.example.log.slice(0, 120), frames: window.example.frames})")
     assert ex["error"] is None and len(ex["bones"]) >= 15
-    # frames advance in real time
+    # frames keep advancing
     pg.wait_for_function(f"window.example.frames > {ex['frames'] + 10}", timeout=LONG_MS)
+    assert all(abs(e["t_s"] - k / 30) < 1e-9 for k, e in enumerate(ex["log"]))  # the fixed step
     # the poses are the clip's: the same joints' distances as winded's BVH reader gives (metres)
     m = load_bvh(EXAMPLE_CLIP)
     cols = [m.skeleton.names.index(j) for j in ex["joints"]]

@@ -4,6 +4,9 @@
 //
 //   ?head=URL  a .glb/.gltf with ARKit-named morph targets (default: winded preview's head,
 //              ../api/head.glb)     ?bvh=URL  the clip (or pick a file)     ?speed=S
+//   ?step=S    fixed-step playback: each displayed frame advances the clip by S seconds whatever
+//              the display's rate (recording a video frame by frame; a machine too slow for real
+//              time, where wall-clock frames more than 0.5 s apart would be gaps: rests)
 //
 // Skeleton: BVH joints named like the CMU MotionBuilder / Mixamo convention (Hips, LeftUpLeg,
 // LeftLeg, LeftFoot, Spine, Spine1, Neck, Head, LeftShoulder, LeftArm, LeftForeArm, LeftHand,
@@ -103,13 +106,14 @@ async function start(bvhText) {
   const ch = rt.createCharacter({ bones: ex.bones, rest: pos, mode: 'world', options: { age_years: 30, training_level: 4, seed: 1 } });
   // head target -> ARKit index (spelling-insensitive), once
   const cols = ex.columns = Object.entries(head.morphTargetDictionary).map(([name, k]) => [k, rt.arkitIndex(name)]).filter(([, i]) => i >= 0);
-  const speed = Number(params.get('speed') || 1), duration = bvh.clip.duration;
+  const speed = Number(params.get('speed') || 1), step_s = Number(params.get('step') || 0), duration = bvh.clip.duration;
   let t0 = null, tLast = -1, fpsFrames = 0, fpsStart = 0;
   ex.ready = true;
   function frame(now) {
     requestAnimationFrame(frame);
     if (t0 === null) { t0 = now; fpsStart = now; }
-    const t = (now - t0) / 1000 * speed;  // session time: keeps increasing over the loops
+    // session time: keeps increasing over the loops
+    const t = step_s > 0 ? ex.frames * step_s * speed : (now - t0) / 1000 * speed;
     if (t - tLast < 1e-3) return;
     tLast = t;
     mixer.setTime(t % duration);
