@@ -10,7 +10,7 @@ There is no MSVC on this machine; what can be checked here is checked:
 - the filter design that used C99 complex arithmetic now gives the Python reference's
   coefficients bit for bit (it equals the old complex code at the library's 6 Hz / 120 Hz);
 - the library compiles without a warning under gcc -O3 -Wall -Wextra -Wshadow -pedantic and
-  clang -Weverything less a stated list (WARNING_EXCLUSIONS).
+  clang -Weverything less a stated list (WARNING_EXCLUSIONS), warnings as errors.
 """
 from __future__ import annotations
 
@@ -32,9 +32,9 @@ MINGW_INCLUDE = Path("/usr/x86_64-w64-mingw32/include")  # Debian's mingw-w64-x8
 # not defined, which clang's MSVC mode refuses (MSVC's own headers put it first); nothing else
 MSVC_SHIM = ("#include <_mingw.h>\n#undef __MINGW_ATTRIB_NORETURN\n#define __MINGW_ATTRIB_NORETURN\n"
              "#undef __MINGW_ATTRIB_DEPRECATED\n#define __MINGW_ATTRIB_DEPRECATED\n")
-# 'lp' may be used uninitialized (wd_pipeline.c): a false positive of gcc 12 that the speed work on
-# wd_pipeline.c removes; a warning, not an error, until then
-GCC_RELAX = ["-Wno-error=maybe-uninitialized"]
+# gcc's warnings beyond CMake's -Wall -Wextra, as errors (gcc -O3: its flow-based warnings need the
+# optimizer); the Windows DLL's build and the float32 compile below use them
+GCC_STRICT = ["-Wshadow", "-pedantic"]
 # clang -Weverything less these, each on purpose:
 WARNING_EXCLUSIONS = {
     "comma": "`return wd_set_error(...), WINDED_ERR_...;` is the library's error idiom",
@@ -123,12 +123,13 @@ def test_sources_compile_in_msvc_mode_without_complex_or_vlas(tmp_path):
 
 
 def test_windows_dll_cross_builds_with_mingw_and_exports_the_api(tmp_path):
-    """engines/unity/build-plugin.sh --windows: winded.dll, warnings as errors, with exactly
-    winded.h's functions exported."""
+    """engines/unity/build-plugin.sh --windows: winded.dll (gcc 12 -O3 -Wall -Wextra -Wshadow
+    -pedantic, warnings as errors: also the double build's warning check), with exactly winded.h's
+    functions exported."""
     build = tmp_path / "build"
     _run(["cmake", "-S", str(RUNTIME), "-B", str(build), "-DCMAKE_BUILD_TYPE=Release", "-DCMAKE_SYSTEM_NAME=Windows",
           "-DCMAKE_C_COMPILER=x86_64-w64-mingw32-gcc", "-DCMAKE_SHARED_LINKER_FLAGS=-static-libgcc",
-          "-DWINDED_WERROR=ON", f"-DCMAKE_C_FLAGS={' '.join(GCC_RELAX)}"])
+          "-DWINDED_WERROR=ON", f"-DCMAKE_C_FLAGS={' '.join(GCC_STRICT)}"])
     _run(["nice", "-n", "5", "cmake", "--build", str(build), "--target", "winded", "-j2"])
     dll = build / "libwinded.dll"
     dump = _run(["x86_64-w64-mingw32-objdump", "-p", str(dll)]).stdout
@@ -167,7 +168,7 @@ def test_filter_design_without_complex_equals_the_python_reference(tmp_path):
     src = tmp_path / "filter.c"
     src.write_text(FILTER_PROGRAM)
     exe = tmp_path / "filter"
-    _run(["cc", "-std=c11", "-O2", "-ffp-contract=off", f"-I{RUNTIME / 'include'}", f"-I{RUNTIME / 'src'}", "-o", str(exe),
+    _run(["cc", "-std=c11", "-O0", "-ffp-contract=off", f"-I{RUNTIME / 'include'}", f"-I{RUNTIME / 'src'}", "-o", str(exe),
           str(src), *map(str, SOURCES), "-lm"])
     grid = [(6, 120), (6, 60), (6, 30), (1, 120), (10, 120), (3, 100), (20, 240), (0.5, 120), (13, 90), (7.7, 121),
             (2, 1000), (40, 90)]
@@ -182,17 +183,19 @@ def test_filter_design_without_complex_equals_the_python_reference(tmp_path):
 
 
 def test_library_compiles_without_warnings_gcc_and_clang(tmp_path):
-    """gcc -O3 (its flow-based warnings need the optimizer) and clang -Weverything less
-    WARNING_EXCLUSIONS, both -Werror, double and float32 builds."""
-    gcc = ["nice", "-n", "5", "gcc", "-std=c11", "-O3", "-Wall", "-Wextra", "-Wshadow", "-pedantic", "-Werror",
-           "-ffp-contract=off", "-fopenmp-simd", "-DWD_OPENMP_SIMD", f"-I{RUNTIME / 'include'}", "-c", "-o", "/dev/null"]
+    """clang -Weverything less WARNING_EXCLUSIONS, -Werror, double and float32 builds; gcc -O3
+    -Wall -Wextra -Wshadow -pedantic -Werror on the float32 build (the double one: the Windows
+    DLL's build above; the AVX2 clones left out here, they repeat the same code)."""
+    inc = f"-I{RUNTIME / 'include'}"
+    gcc = ["nice", "-n", "5", "gcc", "-std=c11", "-O3", "-Wall", "-Wextra", *GCC_STRICT, "-Werror", "-ffp-contract=off",
+           "-fopenmp-simd", "-DWD_OPENMP_SIMD", "-DWD_NO_CLONES", "-DWINDED_FLOAT32", inc, "-c", "-o", "/dev/null"]
     clang = ["clang", "-std=c11", "-fsyntax-only", "-Weverything", "-Werror",
-             *[f"-Wno-{w}" for w in WARNING_EXCLUSIONS], "-fopenmp-simd", "-DWD_OPENMP_SIMD", f"-I{RUNTIME / 'include'}"]
+             *[f"-Wno-{w}" for w in WARNING_EXCLUSIONS], "-fopenmp-simd", "-DWD_OPENMP_SIMD", inc]
+    for extra in ([], ["-DWINDED_FLOAT32"]):
+        _run(clang + extra + list(map(str, SOURCES)))
     for src in SOURCES:
-        relax = GCC_RELAX if src.name == "wd_pipeline.c" else []
-        for extra in ([], ["-DWINDED_FLOAT32"]):
-            _run(gcc + relax + extra + [str(src)])
-            _run(clang + extra + [str(src)])
+        if "wd_real" in src.read_text():  # the files the float32 build changes
+            _run(gcc + [str(src)])
     # the clang check is live: one of the warnings it keeps
     shadow = tmp_path / "shadow.c"
     shadow.write_text("int f(int a) { int r = 0; { int a = 2; r = a; } return r + a; }\n")
