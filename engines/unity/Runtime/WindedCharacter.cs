@@ -260,11 +260,7 @@ namespace Winded
         /// <summary>World poses of every member: positions (Count x bones x 3), rotations (Count x bones x 4, or null).</summary>
         public WindedFrame[] PushWorld(double[] positionsM, double[] rotationsXyzw, double tS)
         {
-            WindedException.Need(positionsM, 3 * BoneCount * Count, "positionsM", false);
-            WindedException.Need(rotationsXyzw, 4 * BoneCount * Count, "rotationsXyzw", true);
-            int rc = Native.winded_crowd_push_world(handle, positionsM, rotationsXyzw, tS, Frames);
-            if (rc != 0) WindedException.Throw(rc, Native.Text(Native.winded_crowd_error(handle)));
-            return Frames;
+            return Push(positionsM, rotationsXyzw, tS, false);
         }
 
         /// <summary>The same frame with the poses transposed (API 1.2, winded_crowd_push_world_soa): value c of
@@ -272,9 +268,15 @@ namespace Winded
         /// the frames of PushWorld, bit for bit.</summary>
         public WindedFrame[] PushWorldSoa(double[] positionsM, double[] rotationsXyzw, double tS)
         {
+            return Push(positionsM, rotationsXyzw, tS, true);
+        }
+
+        WindedFrame[] Push(double[] positionsM, double[] rotationsXyzw, double tS, bool transposed)
+        {
             WindedException.Need(positionsM, 3 * BoneCount * Count, "positionsM", false);
-            WindedException.Need(rotationsXyzw, 4 * BoneCount * Count, "rotationsXyzw", false);
-            int rc = Native.winded_crowd_push_world_soa(handle, positionsM, rotationsXyzw, tS, Frames);
+            WindedException.Need(rotationsXyzw, 4 * BoneCount * Count, "rotationsXyzw", !transposed);
+            int rc = transposed ? Native.winded_crowd_push_world_soa(handle, positionsM, rotationsXyzw, tS, Frames)
+                                : Native.winded_crowd_push_world(handle, positionsM, rotationsXyzw, tS, Frames);
             if (rc != 0) WindedException.Throw(rc, Native.Text(Native.winded_crowd_error(handle)));
             return Frames;
         }
