@@ -468,3 +468,25 @@ def test_non_humanoid_skeleton_uses_the_vertical_extent(tmp_path):
     assert m.info["standing_height_m"] == pytest.approx(np.percentile(y.max(1) - y.min(1), 95))
     assert m.info["unit_source"] == "detected" and m.info["skipped_frames"] == 0
     assert load_bvh(_write(tmp_path, SMALL, "b.bvh"), skip_frames="auto").info["skipped_frames"] == 0
+
+
+def test_find_motion_is_the_motion_line_regex():
+    """The MOTION line found without the regex's byte-by-byte search: the same line as the
+    regex on random texts of MOTION/motion pieces, blanks and line ends, and on shared clips."""
+    import random
+
+    from winded.motion import bvh as B
+
+    rng = random.Random(3)
+    cases = [b"HIERARCHY\nMOTION\nx", b"a motion b\nMoTiOn\n", b"xmotion\nmotionx\n\tMOTION\t", b"MOTION", b"no"]
+    cases += [bytes(rng.choice(b" \t\r\nMOTIONmotionx") for _ in range(rng.randint(0, 40))) for _ in range(3000)]
+    cases += [b"x" * 65530 + b"\n MOTION\nFrames: 1"]  # across the 64 KiB pieces
+    for case in cases:
+        m = B._MOTION_RE.search(case)
+        assert B._find_motion(case) == (None if m is None else m.span()), case
+    clips = sorted(MOCAP.glob("*/*.bvh"))
+    assert len(clips) >= 10
+    for clip in clips:
+        data = clip.read_bytes()
+        m = B._MOTION_RE.search(data)
+        assert m is not None and B._find_motion(data) == m.span()

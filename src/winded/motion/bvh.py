@@ -49,6 +49,26 @@ _BRACES = re.compile(r"([{}])")
 # the MOTION line, any case, any blanks around it (Blender and 3ds Max write "MOTION", some
 # hand-made and converted files "Motion")
 _MOTION_RE = re.compile(rb"^[ \t]*MOTION[ \t]*\r?$", re.M | re.I)
+_MOTION_LINE = re.compile(rb"[ \t]*MOTION[ \t]*\r?", re.I)
+
+
+def _find_motion(data: bytes) -> tuple[int, int] | None:
+    """(start, end) of the first line that is 'MOTION' (any case, blanks around): what
+    `_MOTION_RE.search` finds, at a tenth of its cost (the regex tries every byte of the
+    header: 1.3 ms on 001_01's; here: 'motion' found in the lower-cased text, its line checked)."""
+    step = 1 << 16
+    for at in range(0, len(data), step):
+        low = data[at:at + step + 5].lower()  # an occurrence starting in this piece is whole
+        i = low.find(b"motion")
+        while 0 <= i < step:
+            j = at + i
+            start = data.rfind(b"\n", 0, j) + 1
+            end = data.find(b"\n", j)
+            end = len(data) if end < 0 else end
+            if _MOTION_LINE.fullmatch(data, start, end):
+                return start, end
+            i = low.find(b"motion", i + 1)
+    return None
 
 
 class _Header:
@@ -523,16 +543,16 @@ def parse_bvh(path) -> BvhData:
         # CR-only line ends (classic Mac OS, some exporters), alone or mixed with others: one
         # "\n" per line end, so every line number below stays that of the file's own lines
         data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
-    m = _MOTION_RE.search(data)
+    m = _find_motion(data)
     if m is None:
         last = data.count(b"\n") + 1
         head = data[:200].lstrip(b"\xef\xbb\xbf \t\r\n")
         if not head.upper().startswith(b"HIERARCHY"):
             raise InputError(f"{spath}:1: no HIERARCHY section; expected a BVH file starting with 'HIERARCHY'")
         raise InputError(f"{spath}:{last}: no MOTION section; expected 'MOTION' after the hierarchy")
-    header_text = data[:m.start()].decode("utf-8", "replace").lstrip("\ufeff")  # byte-order mark
+    header_text = data[:m[0]].decode("utf-8", "replace").lstrip("\ufeff")  # byte-order mark
     h = _parse_hierarchy(header_text, spath)
-    values, frame_time = _read_motion(data, m.end() + 1, h, spath)
+    values, frame_time = _read_motion(data, m[1] + 1, h, spath)
     trans, lrot, no_rotation, decisions = _local_transforms(h, values)
     skeleton = Skeleton(
         names=tuple(h.names),

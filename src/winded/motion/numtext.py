@@ -56,7 +56,7 @@ def _eight_digits(w: np.ndarray) -> np.ndarray:
     return (w * _U(10000) + (w >> _U(32))) & _M32
 
 
-def _gather_words(buf: np.ndarray, ends: np.ndarray, n_words: int, skip: np.ndarray) -> list[np.ndarray]:
+def _window_words(buf: np.ndarray, ends: np.ndarray, n_words: int, skip: np.ndarray) -> list[np.ndarray]:
     """For each token, the n_words x 8 bytes of `buf` ending at its end, as uint64 words (word 0
     the most significant, i.e. the lowest address), with the `skip` bytes before the token zeroed.
     `buf` holds 8 * n_words zero bytes before the chunk, so indexes into it are `ends` as is."""
@@ -65,8 +65,18 @@ def _gather_words(buf: np.ndarray, ends: np.ndarray, n_words: int, skip: np.ndar
     for i in range(n_words):
         w = words[ends + 8 * i]
         k = np.clip(skip - 8 * i, 0, 8)
-        out.append(w & _KEEP[k])
+        out.append(w & np.take(_KEEP, k))  # take: cheaper than an index for a small table
     return out
+
+
+# _LOW[i][c]: the bytes of word i at window positions <= c (c = the dot's column; 16: no dot)
+_LOW = np.zeros((2, 17), dtype=np.uint64)
+for _c in range(16):
+    for _i in range(2):
+        _n = min(max(_c + 1 - 8 * _i, 0), 8)  # bytes of word _i at positions <= _c
+        _LOW[_i, _c] = (1 << (8 * _n)) - 1 if _n < 8 else 0xFFFFFFFFFFFFFFFF
+del _c, _i, _n
+_LOW_NIBBLES, _DOT_BITS = _U(0x0F0F0F0F0F0F0F0F), _U(0x1010101010101010)
 
 
 def _chunk_values(b: np.ndarray):
@@ -76,56 +86,67 @@ def _chunk_values(b: np.ndarray):
     without a newline counts too), or None when a token is not a number.
     """
     n = b.size
-    tok = np.zeros(n + 2, dtype=bool)
+    tok = np.empty(n + 2, dtype=bool)
+    tok[0] = tok[-1] = False
     np.greater(b, 32, out=tok[1:-1])
     edges = np.flatnonzero(tok[1:] != tok[:-1])
     starts, ends = edges[0::2], edges[1::2]
     n_tok = starts.size
-    counts = np.diff(np.searchsorted(starts, np.flatnonzero(b == 10)), prepend=0, append=n_tok)
+    newline = b == 10
+    counts = np.diff(np.searchsorted(starts, np.flatnonzero(newline)), prepend=0, append=n_tok)
     if n_tok == 0:
         return np.zeros(0), counts
-    seps = n - np.count_nonzero(tok)
-    if seps != np.count_nonzero(b == 32) + np.count_nonzero(b == 10) + np.count_nonzero(b == 9) \
+    # separators: only space, tab, CR, LF (one pass when there are no control bytes but LF)
+    control = np.count_nonzero(b < 32)
+    if control != counts.size - 1 and control != np.count_nonzero(newline) + np.count_nonzero(b == 9) \
             + np.count_nonzero(b == 13):
-        return None  # a control byte other than space, tab, CR, LF
+        return None  # a control byte other than tab, CR, LF
     lens = ends - starts
     n_words = 1 if lens.max() <= 8 else 2
     width = 8 * n_words
     skip = width - lens  # bytes before the token in its window (< 0: longer than the window)
 
+    # one byte per byte of the piece: the digit's value in the low nibble, 16 for a dot
     digit = b - np.uint8(48)
     isdigit = digit < 10
-    pad = np.zeros(n + width, dtype=np.uint8)  # `width` zero bytes, then the piece
-    np.multiply(digit, isdigit, out=pad[width:])
-    dwords = _gather_words(pad, ends, n_words, skip)
     isdot = b == 46
-    pad[width:] = isdot
-    pwords = _gather_words(pad, ends, n_words, skip)
+    pad = np.empty(n + width, dtype=np.uint8)  # `width` zero bytes, then the piece
+    pad[:width] = 0
+    np.multiply(digit, isdigit, out=pad[width:])
+    pad[width:] += isdot.view(np.uint8) * np.uint8(16)
+    words = _window_words(pad, ends, n_words, skip)
+    dots = [(w & _DOT_BITS) >> _U(4) for w in words]  # 1 in the dot's byte
+    digits = [w & _LOW_NIBBLES for w in words]
 
-    # integer of all the digits, dots and signs counting as 0 digits
-    raw = _eight_digits(dwords[0])
+    # dots: count, and the column of the dot (0 = first byte of the window) when there is one:
+    # a word 1 << 8c has 8c one bits below its bit
+    ndot = np.bitwise_count(dots[0]).astype(np.int64)
+    col = np.bitwise_count(dots[0] - _U(1)).astype(np.int64) >> 3  # 8 when the word has none
     if n_words == 2:
-        raw = raw * _U(100_000_000) + _eight_digits(dwords[1])
-    # dots: count, and the column of the dot (0 = first byte of the window) when there is one
-    ndot = np.bitwise_count(pwords[0]).astype(np.int64)
-    col = (np.frexp(pwords[0].astype(np.float64))[1] - 1) // 8
-    if n_words == 2:
-        n1 = np.bitwise_count(pwords[1]).astype(np.int64)
-        col = np.where(n1 > 0, 8 + (np.frexp(pwords[1].astype(np.float64))[1] - 1) // 8, col)
+        n1 = np.bitwise_count(dots[1]).astype(np.int64)
+        col = np.where(n1 > 0, 8 + (np.bitwise_count(dots[1] - _U(1)).astype(np.int64) >> 3), col)
         ndot += n1
     one_dot = ndot == 1
-    after = np.where(one_dot, width - 1 - col, 0)  # bytes after the dot
-    # raw has the integer part shifted one place left by the dot's column: divide it out
-    s = raw.astype(np.float64)
-    frac = np.fmod(s, _P10[after])
-    mant = np.where(one_dot, frac + (s - frac) / 10.0, s)
-    values = mant / _P10[after]
+    col = np.where(one_dot, col, 16)
+    after = np.where(one_dot, width - 1 - col, 0)  # digits after the dot
+    # drop the dot's byte: the bytes before it move one place on (towards the token's end)
+    d0 = digits[0]
+    low = np.take(_LOW[0], col)
+    if n_words == 2:
+        d1 = digits[1]
+        low1 = np.take(_LOW[1], col)
+        digits[1] = ((d1 << _U(8)) | (d0 >> _U(56))) & low1 | d1 & ~low1
+    digits[0] = (d0 << _U(8)) & low | d0 & ~low
+    mant = _eight_digits(digits[0])
+    if n_words == 2:
+        mant = mant * _U(100_000_000) + _eight_digits(digits[1])
+    values = mant.astype(np.float64) / np.take(_P10, after)
 
-    first = b[starts]
+    first = np.take(b, starts)
     minus = first == 45
     signed = minus | (first == 43)
-    np.negative(values, out=values, where=minus)
-    fast = (skip >= 0) & (ndot <= 1) & (lens - ndot - signed >= 1) & (raw < _EXACT)
+    values *= np.where(minus, -1.0, 1.0)  # 0 * -1 is -0.0, as float("-0"); a where= loop costs 10x more
+    fast = (skip >= 0) & (ndot <= 1) & (lens - ndot - signed >= 1) & (mant < _EXACT)
 
     other = ~(isdigit | isdot | ~tok[1:-1])  # signs, letters, anything else in a token
     n_other = np.count_nonzero(other)
