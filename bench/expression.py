@@ -21,12 +21,16 @@ from winded.pipeline import ClipSpec, animate
 from winded.motion.synth import workout
 
 
+CLOCK = time.process_time  # CPU seconds of this process (all its threads): on a shared machine
+                           # wall-clock times mostly measure the other processes
+
+
 def best_of(fn, repeats=3):
     best = np.inf
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, CLOCK() - t0)
     return best
 
 
@@ -40,9 +44,10 @@ def main():
     session = animate([ClipSpec(motion=motion, loop=loops)], char, fps=30.0)
     mech, phys = session.mechanics, session.physiology
     n = len(session.time_s)
-    wall = best_of(lambda: express(mech, phys, char))
-    print(f"offline rules engine: {n} frames ({n / 30 / 60:.0f} min at 30 fps) in {wall * 1e3:.0f} ms "
-          f"= {n / wall:,.0f} frames/s")
+    cpu = best_of(lambda: express(mech, phys, char))
+    print("times: CPU seconds of this process (best of 3)")
+    print(f"offline rules engine: {n} frames ({n / 30 / 60:.0f} min at 30 fps) in {cpu * 1e3:.0f} ms "
+          f"= {n / cpu:,.0f} frames/s")
 
     from winded.mechanics import MechanicsFrame
 
@@ -54,10 +59,10 @@ def main():
                               power_w_by_region={k: float(v[i]) for k, v in regions.items()})
                for i in range(m)]
     pframes = [_phys_frame(phys, i) for i in range(m)]
-    t0 = time.perf_counter()
+    t0 = CLOCK()
     for i in range(m):
         stream.push(mframes[i], pframes[i], 1 / 30)
-    per = (time.perf_counter() - t0) / m
+    per = (CLOCK() - t0) / m
     print(f"live (streaming) rules engine: {per * 1e3:.3f} ms per frame over {m} frames")
 
     from sklearn.svm import SVR
