@@ -12,8 +12,6 @@ The CSV/JSON curves are not reduced and are listed for scale.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import sys
 import tempfile
 import time
@@ -41,8 +39,6 @@ def main() -> None:
     from winded.export.heads.procedural import procedural_head
     from winded.pipeline import animate
 
-    print(f"machine: {platform.machine()} {os.cpu_count()} cores, Python {platform.python_version()}, "
-          f"load average {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
     char = Character()
     session = animate(workout_specs(char, args.fps), char, fps=args.fps)
     table = session.table()
@@ -77,8 +73,10 @@ def main() -> None:
             print(f"{tol:9.4f}  {g.stat().st_size / 1e6:7.2f} {rg.keys:7d}/{rg.full_keys:<7d} {rg.max_error:8.5f} "
                   f"{meas_g:8.5f} {ms_g:6.0f}   {s.stat().st_size / 1e6:9.3f} {rb.keys:8d}/{rb.full_keys:<8d} "
                   f"{rb.max_error:8.5f} {meas_b:8.5f} {ms_b:6.0f}")
-    print(f"load average after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
 
 
 if __name__ == "__main__":
-    main()
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from conditions import run  # the machine (cores, CPU model) and the load before and after
+
+    run(main)
