@@ -24,9 +24,7 @@ readAsHierarchy, in CPU time at load below 1.  --callgrind also counts instructi
 sides (valgrind; bvhio runs ~50x slower under it: on the whole largest clip that took > 12 min
 at load 10-20), which do not depend on the load.  It counts them on the clip's first
 --callgrind-frames frames (default 300; a copy with its Frames line rewritten; a clip of 86
-frames would measure mostly the fixed costs of a call), of warm calls (the imports and one call
-of each function on the clip's first 2 frames are counted apart and subtracted, as the CPU
-times are the best of several calls), and prints beside them the CPU-time
+frames would measure mostly the fixed costs of a call), and prints beside them the CPU-time
 ratios of the same copy measured in this run, so both kinds of ratio are of the same work.
 Prints MET / NOT MET with the machine and load; never exits non-zero for a missed goal.
 """
@@ -211,16 +209,10 @@ def main(argv=None) -> int:
     print(load_line() + " (numpy-heavy code suffers more than bvhio's pure Python when the machine is busy)")
     if args.callgrind and bvhio is not None:
         short = first_frames(clip, args.callgrind_frames)
-        tiny = first_frames(clip, 2)
         env = dict(os.environ)
         env["PYTHONPATH"] = str(REPO / "src") + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-        # the imports, and every call once on the clip's first 2 frames: what a call imports or
-        # caches the first time (load_bvh imports winded.humanoid and motion.sense) is not counted,
-        # as the CPU times above are of warm calls (best of runs)
         setup = ("import warnings; warnings.simplefilter('ignore')\nimport bvhio\n"
-                 "from winded.motion.bvh import load_bvh, parse_bvh\n"
-                 f"parse_bvh({str(tiny)!r}); load_bvh({str(tiny)!r})\n"
-                 f"bvhio.readAsBvh({str(tiny)!r}); bvhio.readAsHierarchy({str(tiny)!r})\n")
+                 "from winded.motion.bvh import load_bvh, parse_bvh\n")
         calls = {"parse": lambda: parse_bvh(short), "load": lambda: load_bvh(short),
                  "readAsBvh": lambda: bvhio.readAsBvh(str(short)),
                  "readAsHierarchy": lambda: bvhio.readAsHierarchy(str(short))}
@@ -232,7 +224,7 @@ def main(argv=None) -> int:
             print("instructions (callgrind): valgrind unavailable or failed")
         else:
             w = {k: v - counts["setup"] for k, v in counts.items()}
-            print(f"instructions (callgrind; imports and a first call on 2 frames subtracted) on {short.name} ({len(parse_bvh(short).values)} frames), "
+            print(f"instructions (callgrind, imports subtracted) on {short.name} ({len(parse_bvh(short).values)} frames), "
                   f"with the CPU-time ratio of the same clip in this run:")
             for stage, ours, peer in [("parsing", "parse", "readAsBvh"), ("parsing + kinematics", "load", "readAsHierarchy")]:
                 r_ir, r_cpu = w[peer] / w[ours], cpu[peer] / cpu[ours]
