@@ -446,18 +446,21 @@ static const double REGION_MASS_FRACTION[4] = {
     (2 * (0.1478 + 0.0481 + 0.0129) + 2 * (0.1416 + 0.0433 + 0.0137)) / 2};
 
 /* decay_recursion for one frame: the closed form's arithmetic, not a y0 + u.  The factors of
- * a decay a, exp(-L) and exp(L), are computed once for the five sums that share it. */
+ * a decay a = exp(y), exp(-L) and exp(L) with L = max(log a, -50), are computed once for the
+ * five sums that share it, from y: log(exp(y)) is y within an ulp of y, so L = max(y, -50) and
+ * exp(L) is a itself when y >= -50 (two of the reference's four transcendentals a decay saved,
+ * each within an ulp of the reference's; its clip of a to 1e-300 only matters below L = -50) */
 typedef struct { double up, down; } decay_factors;
-WD_INLINE decay_factors decay_of(double a)
+WD_INLINE decay_factors decay_of(double y, double a)
 {
-    double L = wd_fmax(wd_log(wd_clip(a, 1e-300, 1.0)), -50.0);
-    decay_factors f = {wd_exp(-L), wd_exp(L)};
+    double L = wd_fmax(y, -50.0);
+    decay_factors f = {wd_exp(-L), y >= -50.0 ? a : wd_exp(-50.0)};
     return f;
 }
 WD_INLINE double decay_sum(decay_factors f, double u, double prev) { return (prev + u * f.up) * f.down; }
-WD_INLINE double decay_max(double a, double u, double prev)
+WD_INLINE double decay_max(double y, double u, double prev)
 {
-    decay_factors f = decay_of(a);
+    decay_factors f = decay_of(y, wd_exp(y));
     return wd_fmax(prev, u * f.up) * f.down;
 }
 
@@ -507,8 +510,8 @@ WD_CLONES static void rules_lanes(int n, wd_expression *const *xs, const double 
     WD_SIMD
     for (int l = 0; l < n; l++) {
         const double dtl = v.dt[l], P = v.P[l];
-        double a = wd_exp(-dtl / 0.35); /* exertion_smoothing_s */
-        decay_factors fa = decay_of(a);
+        const double ya = -dtl / 0.35, a = wd_exp(ya); /* exertion_smoothing_s */
+        decay_factors fa = decay_of(ya, a);
         double P_lp = decay_sum(fa, (1 - a) * P, v.power_lp[l]);
         double R0 = decay_sum(fa, (1 - a) * v.R[0][l], v.region_lp[0][l]);
         double R1 = decay_sum(fa, (1 - a) * v.R[1][l], v.region_lp[1][l]);
@@ -527,7 +530,7 @@ WD_CLONES static void rules_lanes(int n, wd_expression *const *xs, const double 
         double drive = 1.0 * wd_clip(v.nhr[l], 0.0, 1.0) + 0.6 * wd_fmax(v.epoc[l], 0.0) / 50.0;
         double fatigue = 1.0 - wd_exp(-drive);
         double tau_rec = 3.0 * (1.0 + 6.0 * fatigue) / (1.0 + 0.15 * v.tl[l]);
-        double strain = decay_max(wd_exp(-dtl / tau_rec), exertion, v.strain[l]);
+        double strain = decay_max(-dtl / tau_rec, exertion, v.strain[l]);
         double resp = wd_clip((v.rr[l] - 12.0) / (50.0 - 12.0), 0.0, 1.0);
         double stretch = 1.0 - (1.0 - 0.85 * strain) * (1.0 - 0.45 * fatigue);
         double demand = 0.6 * resp + 0.6 * fatigue;
@@ -685,11 +688,22 @@ static double phase_mod(double phase)
     return r < 0 ? r + 2 * WD_PI : r;
 }
 
+/* the breathing cycle's depth of n lanes: their phases' cosines over the lanes */
+WD_CLONES static void breath_lanes(int n, const double *ph, const double *mb, const double *e1, double *br)
+{
+    WD_SIMD
+    for (int l = 0; l < n; l++) {
+        double cycle = 0.5 * (1.0 - wd_cos(ph[l]));
+        br[l] = wd_clip(0.25 * mb[l] * cycle * e1[l], 0.0, 1.0); /* breath_depth */
+    }
+}
+
 void wd_expression_push_lanes(int n, wd_expression *const *xs, const double *power_w, const double (*regions)[4],
                               const double *work_j, const double *nhr, const double *rr, const double *epoc,
                               const double *dt, wd_expr_frame *const *outs)
 {
     rules_out r[WD_LANES];
+    double ph[WD_LANES] = {0}, mbs[WD_LANES] = {0}, e1[WD_LANES] = {0}, br[WD_LANES];
     for (int l = 0; l < n; l++) {
         wd_expression *x = xs[l];
         x->time_s = x->started ? x->time_s + dt[l] : 0.0;
@@ -725,11 +739,13 @@ void wd_expression_push_lanes(int n, wd_expression *const *xs, const double *pow
         out->puff = events_train(&x->events, 0, puff, x->time_s, dt[l], &f0);
         out->gulp = events_train(&x->events, 1, gulp, x->time_s, dt[l], &f1);
         out->fired = f0 | (f1 << 1);
-        double phase = x->events.phase + (2 * WD_PI) * (rr[l] / 60.0 * dt[l]);
-        x->events.phase = phase_mod(phase);
-        double cycle = 0.5 * (1.0 - wd_cos(phase));
-        out->breath = wd_clip(0.25 * mb * cycle * x->expr[1], 0.0, 1.0); /* breath_depth */
+        ph[l] = x->events.phase + (2 * WD_PI) * (rr[l] / 60.0 * dt[l]);
+        x->events.phase = phase_mod(ph[l]);
+        mbs[l] = mb;
+        e1[l] = x->expr[1];
     }
+    breath_lanes(n, ph, mbs, e1, br);
+    for (int l = 0; l < n; l++) outs[l]->breath = br[l];
 }
 
 void wd_expression_push(wd_expression *x, double power_w, const double regions[4], double work_j, double nhr,

@@ -1,4 +1,4 @@
-/* exp, log and cos for the lane kernels (physiology, rules, events): branch-free inline code of
+/* exp and cos for the lane kernels (physiology, rules, events): branch-free inline code of
  * plain IEEE operations, so a loop over the lanes of a crowd block vectorizes (libm's are calls)
  * and a character alone, which runs the same code, gets the same bits.  Written by hand because
  * C has no vectorizable libm (glibc's libmvec needs -ffast-math and differs from its scalar
@@ -7,16 +7,14 @@
  * - wd_exp: x = n ln2 + r, |r| <= ln2/2 (ln2 in two parts, n ln2_hi exact), exp(r) by its Taylor
  *   series to degree 13 (truncation < 4e-18 relative), 2^n applied as two halves so that the
  *   whole range to the overflow and the subnormals comes out right.
- * - wd_log: x = 2^k m, m in [sqrt(2)/2, sqrt(2)), log(m) by fdlibm's e_log.c polynomial in
- *   s = f / (2 + f) (Lg1-Lg7, error below 1 ulp there); positive normal x only.
  * - wd_cos: x = n pi/2 + r (pi/2 in three parts: r good to ~1e-25 absolute for |x| < 1e5),
  *   fdlibm's k_cos.c / k_sin.c polynomials on |r| <= pi/4, picked by the quadrant.
  * - wd_one_minus_exp_neg_over(x) = (1 - exp(-x)) / x (= -expm1(-x) / x), x >= 0: its series for
  *   x < 0.25 (truncation < 2e-19 relative), else through wd_exp.
  * Errors against glibc's libm (itself within an ulp of the exact values), asserted by
  * runtime/tests/test_winded.c over the ranges the kernels use (docs/runtime.md): wd_exp <= 1
- * ulp on [-745, 709.7] (results below 2^-1022 within 2^-1074 absolute), wd_log <= 1 ulp on
- * [1e-300, 1e300], wd_cos <= 2.3e-16 absolute on [-1e3, 1e3], the EPOC factor <= 2 ulp.
+ * ulp on [-745, 709.7] (subnormal results too, in their ulps), wd_cos <= 2.3e-16 absolute on
+ * [-1e3, 1e3], the EPOC factor <= 4 ulp.  (The rules' decays need no log: see decay_of.)
  * No NaN or infinite argument reaches them (inputs are checked at the API). */
 #ifndef WD_MATH_H
 #define WD_MATH_H
@@ -70,21 +68,6 @@ WD_MATH_INLINE double wd_exp(double x)
     double kl = (n - h) + WD_SHIFTER;
     double s1 = wd_from_bits((wd_bits(kh) + 1023u) << 52), s2 = wd_from_bits((wd_bits(kl) + 1023u) << 52);
     return (p * s1) * s2;
-}
-
-WD_MATH_INLINE double wd_log(double x)
-{
-    const double ln2_hi = 6.93147180369123816490e-01, ln2_lo = 1.90821492927058770002e-10;
-    const double Lg1 = 6.666666666666735130e-01, Lg2 = 3.999999999940941908e-01, Lg3 = 2.857142874366239149e-01,
-                 Lg4 = 2.222219843214978396e-01, Lg5 = 1.818357216161805012e-01, Lg6 = 1.531383769920937332e-01,
-                 Lg7 = 1.479819860511658591e-01;
-    /* the exponent of x / (sqrt(2) / 2) and the mantissa moved to [sqrt(2)/2, sqrt(2)) (musl's log.c) */
-    uint64_t u = wd_bits(x) + (0x3ff0000000000000ull - 0x3fe6a09e00000000ull);
-    double k = wd_from_bits(0x4330000000000000ull + (u >> 52)) - (4503599627370496.0 + 1023.0);
-    double m = wd_from_bits((u & 0x000fffffffffffffull) + 0x3fe6a09e00000000ull);
-    double f = m - 1.0, hfsq = 0.5 * f * f, s = f / (2.0 + f), z = s * s, w = z * z;
-    double t1 = w * (Lg2 + w * (Lg4 + w * Lg6)), t2 = z * (Lg1 + w * (Lg3 + w * (Lg5 + w * Lg7)));
-    return s * (hfsq + (t2 + t1)) + k * ln2_lo - hfsq + f + k * ln2_hi;
 }
 
 WD_MATH_INLINE double wd_cos(double x)

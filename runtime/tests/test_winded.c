@@ -8,7 +8,7 @@
 #include <string.h>
 
 #include "winded.h"
-#include "../src/wd_math.h" /* the lane kernels' exp, log, cos: checked against libm below */
+#include "../src/wd_math.h" /* the lane kernels' exp and cos: checked against libm below */
 
 #define M_PI 3.141592653589793
 
@@ -59,15 +59,12 @@ static double uniform01(void) /* xorshift64 (Marsaglia 2003): reproducible sampl
  * use and beyond: random arguments plus the ends of the ranges */
 static void test_math(long n)
 {
-    int64_t e_exp = 0, e_log = 0, e_g = 0;
+    int64_t e_exp = 0, e_g = 0;
     double e_cos = 0.0;
     for (long i = 0; i < n; i++) {
         double x = i % 2 ? -745.0 + uniform01() * (709.7 + 745.0) : -50.0 + 100.0 * uniform01();
         int64_t d = ulps(wd_exp(x), exp(x));
         e_exp = d > e_exp ? d : e_exp;
-        x = i % 2 ? exp(-690.0 * uniform01()) : exp(-690.0 + 1380.0 * uniform01()); /* 1e-300 .. 1e300 */
-        d = ulps(wd_log(x), log(x));
-        e_log = d > e_log ? d : e_log;
         x = i % 2 ? 400.0 * uniform01() : -1000.0 + 2000.0 * uniform01();
         double dc = fabs(wd_cos(x) - cos(x));
         e_cos = dc > e_cos ? dc : e_cos;
@@ -82,13 +79,12 @@ static void test_math(long n)
         int64_t d = ulps(wd_exp(ends[i]), exp(ends[i]));
         e_exp = d > e_exp ? d : e_exp;
     }
-    CHECK(wd_log(1.0) == 0.0 && wd_exp(0.0) == 1.0 && wd_cos(0.0) == 1.0 && wd_one_minus_exp_neg_over(0.0) == 1.0, "exact points");
+    CHECK(wd_exp(0.0) == 1.0 && wd_cos(0.0) == 1.0 && wd_one_minus_exp_neg_over(0.0) == 1.0, "exact points");
     CHECK(e_exp <= 1, "wd_exp within 1 ulp of libm, got %lld", (long long)e_exp);
-    CHECK(e_log <= 1, "wd_log within 1 ulp of libm, got %lld", (long long)e_log);
     CHECK(e_cos <= 2.3e-16, "wd_cos within 2.3e-16 of libm, got %g", e_cos);
     CHECK(e_g <= 4, "(1 - exp(-x)) / x within 4 ulp of -expm1(-x) / x, got %lld", (long long)e_g);
-    printf("wd_math against libm (%ld arguments each): exp %lld ulp, log %lld ulp, cos %.2g absolute, (1 - exp(-x)) / x %lld ulp\n",
-           n, (long long)e_exp, (long long)e_log, e_cos, (long long)e_g);
+    printf("wd_math against libm (%ld arguments each): exp %lld ulp, cos %.2g absolute, (1 - exp(-x)) / x %lld ulp\n",
+           n, (long long)e_exp, e_cos, (long long)e_g);
 }
 
 int main(int argc, char **argv)
