@@ -36,7 +36,7 @@ def static_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("static") / "static"
     shutil.copytree(STATIC_DIR, d)
     (d / "vendor" / "winded").mkdir(parents=True, exist_ok=True)
-    for f in ("winded-runtime.mjs", "winded-runtime.wasm"):
+    for f in ("winded-runtime.mjs", "winded-runtime.wasm", "winded-runtime-nosimd.wasm"):  # as web/build.mjs
         shutil.copy2(built_wasm() / f, d / "vendor" / "winded" / f)
     shutil.copytree(WASM_DIR / "examples", d / "examples", dirs_exist_ok=True)  # this checkout's example
     shutil.copy2(EXAMPLE_CLIP, d / "clip.bvh")  # read from the shared data at run time
