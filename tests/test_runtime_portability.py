@@ -6,7 +6,8 @@ There is no MSVC on this machine; what can be checked here is checked:
   the sources, and clang in MSVC mode: `--target=x86_64-pc-windows-msvc -fms-compatibility`,
   `_MSC_VER` defined and `__GNUC__` not, `-pedantic-errors -Werror -Wvla`, on mingw-w64's C
   headers, which support MSVC);
-- the Windows DLL cross-builds with mingw-w64 and exports every function of winded.h;
+- the Windows DLL cross-builds with mingw-w64 and exports every function of winded.h (and the C
+  tests, the example and the bench build as Windows programs);
 - the filter design that used C99 complex arithmetic now gives the Python reference's
   coefficients bit for bit (it equals the old complex code at the library's 6 Hz / 120 Hz);
 - the library compiles without a warning under gcc -O3 -Wall -Wextra -Wshadow -pedantic and
@@ -125,12 +126,14 @@ def test_sources_compile_in_msvc_mode_without_complex_or_vlas(tmp_path):
 def test_windows_dll_cross_builds_with_mingw_and_exports_the_api(tmp_path):
     """engines/unity/build-plugin.sh --windows: winded.dll (gcc 12 -O3 -Wall -Wextra -Wshadow
     -pedantic, warnings as errors: also the double build's warning check), with exactly winded.h's
-    functions exported."""
+    functions exported, and the C tests, example and bench as Windows programs."""
     build = tmp_path / "build"
     _run(["cmake", "-S", str(RUNTIME), "-B", str(build), "-DCMAKE_BUILD_TYPE=Release", "-DCMAKE_SYSTEM_NAME=Windows",
           "-DCMAKE_C_COMPILER=x86_64-w64-mingw32-gcc", "-DCMAKE_SHARED_LINKER_FLAGS=-static-libgcc",
           "-DWINDED_WERROR=ON", f"-DCMAKE_C_FLAGS={' '.join(GCC_STRICT)}"])
-    _run(["nice", "-n", "5", "cmake", "--build", str(build), "--target", "winded", "-j2"])
+    _run(["nice", "-n", "5", "cmake", "--build", str(build), "-j2"])
+    # the C tests, the example and the bench too (they ran under Wine by hand: docs/runtime.md)
+    assert all((build / f).is_file() for f in ("test_winded.exe", "bvh_character.exe", "bench_winded.exe"))
     dll = build / "libwinded.dll"
     dump = _run(["x86_64-w64-mingw32-objdump", "-p", str(dll)]).stdout
     table = dump.split("[Ordinal/Name Pointer] Table", 1)[1].split("\n\n", 1)[0]

@@ -12,15 +12,23 @@
 #include "winded.h"
 
 #if defined(_WIN32)
-/* Windows (mingw-w64, MSVC): C11's wall clock; the process's processor time stands for the
- * thread's (the bench is single-threaded) */
+/* Windows (mingw-w64, MSVC): the performance counter; the thread's user and kernel time */
+#include <windows.h>
 static double now(void)
 {
-    struct timespec ts;
-    timespec_get(&ts, TIME_UTC);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+    LARGE_INTEGER c, f;
+    QueryPerformanceCounter(&c);
+    QueryPerformanceFrequency(&f);
+    return (double)c.QuadPart / (double)f.QuadPart;
 }
-static double cpu_now(void) { return (double)clock() / CLOCKS_PER_SEC; }
+static double cpu_now(void)
+{
+    FILETIME created, ended, kernel, user;
+    GetThreadTimes(GetCurrentThread(), &created, &ended, &kernel, &user);
+    unsigned long long k = ((unsigned long long)kernel.dwHighDateTime << 32) | kernel.dwLowDateTime,
+                       u = ((unsigned long long)user.dwHighDateTime << 32) | user.dwLowDateTime;
+    return 1e-7 * (double)(k + u); /* 100 ns units */
+}
 #else
 static double clock_s(clockid_t id)
 {
