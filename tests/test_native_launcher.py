@@ -138,7 +138,8 @@ def test_both_launchers_send_the_same_request(launchers, tmp_path, case):
     runtime = tmp_path / "rt"
     runtime.mkdir(mode=0o700)
     env = _env(runtime)
-    args = ["animate", "clip with 'quotes' \\ and \"dq\".bvh", "--format", "csv", "-o", "out\tdir", "?\x01??="]
+    args = ["animate", "clip with 'quotes' \\ and \"dq\".bvh", "--format", "csv", "-o", "out\tdir", "?\x01??=",
+            "\x85\u2028\U0001F600\x7f"]  # quotes, escapes, a trigraph, C1 and line separators, non-BMP
     if case != "as is":
         for k in [k for k in env if k.startswith("LC_") or k == "LANG"]:
             del env[k]
@@ -304,3 +305,23 @@ def test_memcheck(tmp_path):
         server.close()
     assert r.returncode == 4, r.stderr.decode()[-2000:]
     assert b"ERROR SUMMARY: 0 errors" in r.stderr and len(server.requests) == 1
+
+
+def test_install_replaces_the_console_script_or_leaves_it(tmp_path):
+    """install.sh's step, `python -m winded.native_launcher install BIN`: pip's console script at
+    BIN becomes the native program, which runs; when the compiler fails, BIN stays the console
+    script (one line, exit 1) and nothing is left beside it."""
+    target = tmp_path / "bin" / "winded"
+    target.parent.mkdir()
+    target.write_text(CONSOLE_SCRIPT.format(python=sys.executable))
+    target.chmod(0o755)
+    env = _env(tmp_path / "no-runtime")
+    cmd = [sys.executable, "-m", "winded.native_launcher", "install", str(target)]
+    r = subprocess.run(cmd, env=dict(env, CC="false"), capture_output=True, text=True, timeout=DEADLINE_S)
+    assert r.returncode == 1 and len(r.stderr.splitlines()) == 1 and "false failed" in r.stderr, r.stderr
+    assert target.read_text().startswith("#!") and list(target.parent.iterdir()) == [target]
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=DEADLINE_S)
+    assert r.returncode == 0, r.stderr
+    assert target.read_bytes()[:4] == b"\x7fELF" and list(target.parent.iterdir()) == [target]
+    v = _run(target, ["--version"], env)
+    assert v.returncode == 0 and v.stdout == f"winded {L.server_key()['version']}\n".encode()

@@ -19,6 +19,11 @@ AUTO_IDLE_S without requests.
 
 Written with the standard library only (_socket, array, struct): a client library for a
 protocol of two messages would cost more to import than the protocol does.
+
+Where install.sh found a C compiler, `winded` is the native launcher instead
+(runtime/launcher/winded_launcher.c, built by winded.native_launcher with this module's
+constants): the same protocol without an interpreter's start; when no server takes a call it
+execs this interpreter, which runs main(server_tried=True).
 """
 from __future__ import annotations
 

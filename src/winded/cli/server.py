@@ -16,7 +16,8 @@ server reaps it (os.wait4) and sends its exit status (and CPU time) to the launc
 launcher that disappears without an answer (killed) gets its child killed.
 
 This is the pattern of Gradle's daemon, dmypy, Emacs' server and Android's zygote; the
-protocol is two JSON messages on a stream socket (winded.launcher), written here because no
+protocol is length-prefixed messages on a stream socket (winded.launcher; the native launcher,
+runtime/launcher/, speaks it too), written here because no
 maintained Python library forks warm workers with passed descriptors.  fork() needs a POSIX
 system; the fork happens with no thread of the server's running Python code.
 """
