@@ -214,6 +214,7 @@ def test_signals_ctrl_z_and_death_by_signal(launchers, tmp_path, kind):
         L.send_message(conn, "exit", f"{128 - code} {-code} 0.01")
 
     server = Server(runtime, answer)
+    p = None
     try:
         p = subprocess.Popen([str(launchers[kind]), "live"], env=_env(runtime), stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE)
@@ -228,6 +229,9 @@ def test_signals_ctrl_z_and_death_by_signal(launchers, tmp_path, kind):
     finally:
         child.kill()
         child.wait()
+        if p is not None and p.poll() is None:  # a launcher that did not reach the server
+            p.kill()
+            p.communicate()
         server.close()
     assert child.returncode == -signal.SIGTERM  # it got the launcher's SIGTERM
     assert p.returncode == -signal.SIGTERM and out == err == b"", err  # and the launcher died of it
