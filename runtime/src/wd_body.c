@@ -1,6 +1,5 @@
 /* Body (winded.body.build_body for a streamed humanoid: rest pose with identity rotations, no
  * End Sites) and causal mechanics (winded.mechanics.StreamingMechanics, method "segments"). */
-#include <complex.h>
 #include <string.h>
 
 #include "wd_internal.h"
@@ -317,23 +316,26 @@ int wd_body_build(wd_body *b, int n, const int *bones, const int *parents, const
  * power) run over the lanes in loops the compiler vectorizes (-O3; lanes of members that do not
  * tick keep their state by selects).  The arithmetic is the reference's, in its order, except
  * the rotation angle: 2 atan2(|v|, w) / |v| is a series in tan(angle / 2) below 0.08 (the
- * truncation is below 1e-17 relative; libm's atan2 above, per lane). */
-#if defined(__GNUC__)
-#define WD_INLINE static inline __attribute__((always_inline))
-#else
-#define WD_INLINE static inline
-#endif
-/* the crowd's block kernel in an AVX2 version too (picked at load time by the CPU); SSE2 otherwise */
-#if defined(__GNUC__) && defined(__x86_64__) && !defined(WD_NO_CLONES) && defined(__has_attribute)
-#if __has_attribute(target_clones) && !defined(__SANITIZE_ADDRESS__)
-#define WD_CLONES __attribute__((target_clones("avx2", "default")))
-#endif
-#endif
-#ifndef WD_CLONES
-#define WD_CLONES
-#endif
+ * truncation is below 1e-17 relative; libm's atan2 above, per lane), and the divisions by the
+ * tick dt, the quaternion's norm and its w, which are multiplications by their reciprocals (an
+ * ulp each; a division costs ~10x a multiplication in SIMD registers). */
+/* WD_INLINE, WD_CLONES (the AVX2 clones of the kernels): wd_internal.h */
 
 #define ANGLE_SERIES_MAX 0.08
+
+/* numpy's complex product and quotient (Smith's method with the denominator's reciprocal,
+ * numpy's loops and scalar math), so the filter's coefficients are the reference's bits */
+typedef struct { double re, im; } wd_cx;
+static wd_cx cx_mul(wd_cx a, wd_cx b) { return (wd_cx){a.re * b.re - a.im * b.im, a.re * b.im + a.im * b.re}; }
+static wd_cx cx_div(wd_cx a, wd_cx b)
+{
+    if (fabs(b.re) >= fabs(b.im)) {
+        double rat = b.im / b.re, scl = 1.0 / (b.re + b.im * rat);
+        return (wd_cx){(a.re + a.im * rat) * scl, (a.im - a.re * rat) * scl};
+    }
+    double rat = b.re / b.im, scl = 1.0 / (b.im + b.re * rat);
+    return (wd_cx){(a.re * rat + a.im) * scl, (a.im * rat - a.re) * scl};
+}
 
 void wd_mech_params_init(wd_mech_params *m, const wd_body *body, double cutoff_hz, double window_s, double rate_hz,
                          double max_gap_s)
@@ -345,18 +347,26 @@ void wd_mech_params_init(wd_mech_params *m, const wd_body *body, double cutoff_h
     m->window_s = window_s;
     m->S = body->n_seg;
     m->nx = body->n_seg * 7;
-    /* scipy.signal.butter(2, fc, fs=rate, output="sos"): analog prototype, prewarp, bilinear */
-    double wn = 2.0 * cutoff_hz / rate_hz, fs = 2.0;
+    /* scipy.signal.butter(2, fc, fs=rate, output="sos") as winded.dsp.butter_lowpass_sos computes
+     * it: analog prototype poles, prewarp, bilinear transform, in numpy's complex arithmetic
+     * (cx_mul, cx_div) on pairs of doubles: no C99 complex, which MSVC's C does not have */
+    double wn = 2.0 * cutoff_hz / rate_hz, fs = 2.0, fs2 = 2.0 * fs;
     double warped = 2.0 * fs * tan(WD_PI * wn / fs);
-    double complex p[2] = {-cexp(I * WD_PI * -1.0 / 4.0) * warped, -cexp(I * WD_PI * 1.0 / 4.0) * warped};
-    double k = warped * warped, fs2 = 2.0 * fs;
-    double complex pz[2] = {(fs2 + p[0]) / (fs2 - p[0]), (fs2 + p[1]) / (fs2 - p[1])};
-    k = k * creal(1.0 / ((fs2 - p[0]) * (fs2 - p[1])));
-    m->b0 = k;
-    m->b1 = 2.0 * k;
-    m->b2 = k;
-    m->a1 = creal(-(pz[0] + pz[1]));
-    m->a2 = creal(pz[0] * pz[1]);
+    wd_cx p[2], pz[2], den = {1.0, 0.0};
+    for (int j = 0; j < 2; j++) { /* -exp(i pi m / 4) warped, m = -1, 1 */
+        double th = WD_PI * (2 * j - 1) / 4.0;
+        p[j] = (wd_cx){-cos(th) * warped, -sin(th) * warped};
+        wd_cx num = {fs2 + p[j].re, p[j].im}, d = {fs2 - p[j].re, -p[j].im};
+        pz[j] = cx_div(num, d);
+        den = j ? cx_mul(den, d) : d; /* np.prod(fs2 - p) */
+    }
+    double gain = pow(warped, 2.0) * cx_div((wd_cx){1.0, 0.0}, den).re; /* warped ** 2 * real(1 / prod) */
+    wd_cx q = pz[0].im > 0 ? pz[0] : pz[1]; /* the pole above the real axis */
+    m->b0 = gain;
+    m->b1 = 2.0 * gain;
+    m->b2 = gain;
+    m->a1 = -2.0 * q.re;
+    m->a2 = pow(hypot(q.re, q.im), 2.0); /* abs(q) ** 2 */
     /* sosfilt_zi: steady state of a unit step */
     double B0 = m->b1 - m->a1 * m->b0, B1 = m->b2 - m->a2 * m->b0;
     m->zi0[0] = (B0 + B1) / (1.0 + m->a1 + m->a2);
@@ -545,7 +555,7 @@ WD_INLINE void seg_energy(const int L, const int masked, const wd_real dt, const
                           wd_real *restrict pe, const wd_real *restrict ms, const wd_real *restrict in,
                           const wd_real *restrict act, wd_real *restrict total, wd_real *restrict rg)
 {
-    const wd_real g = (wd_real)G_M_S2, half = (wd_real)0.5, zmax = (wd_real)ANGLE_SERIES_MAX;
+    const wd_real g = (wd_real)G_M_S2, half = (wd_real)0.5, zmax = (wd_real)ANGLE_SERIES_MAX, idt = (wd_real)1 / dt;
     /* L: the lanes of a block, or the segments of a character alone (push_solo) */
     wd_real rq[4][WD_MAX_SEG > WD_LANES ? WD_MAX_SEG : WD_LANES], sc[WD_MAX_SEG > WD_LANES ? WD_MAX_SEG : WD_LANES],
         big[WD_MAX_SEG > WD_LANES ? WD_MAX_SEG : WD_LANES], n_big = 0;
@@ -553,7 +563,8 @@ WD_INLINE void seg_energy(const int L, const int masked, const wd_real dt, const
     for (int l = 0; l < L; l++) {
         wd_real q0 = yq[l], q1 = yq[L + l], q2 = yq[2 * L + l], q3 = yq[3 * L + l];
         wd_real nq = WD_SQRT(((q0 * q0 + q1 * q1) + q2 * q2) + q3 * q3);
-        q0 = q0 / nq, q1 = q1 / nq, q2 = q2 / nq, q3 = q3 / nq;
+        const wd_real inq = (wd_real)1 / nq;
+        q0 = q0 * inq, q1 = q1 * inq, q2 = q2 * inq, q3 = q3 * inq;
         /* r = conj(q_prev) q (wd_quat_mul's order) */
         wd_real p0 = pq[l], p1 = pq[L + l], p2 = pq[2 * L + l], p3 = pq[3 * L + l];
         wd_real ax = -p0, ay = -p1, az = -p2, aw = p3;
@@ -564,12 +575,13 @@ WD_INLINE void seg_energy(const int L, const int masked, const wd_real dt, const
         wd_real sg = r3 < 0 ? (wd_real)-1 : (wd_real)1;
         r0 *= sg, r1 *= sg, r2 *= sg, r3 *= sg;
         wd_real sn = WD_SQRT((r0 * r0 + r1 * r1) + r2 * r2);
-        wd_real z = sn / r3, w = z * z; /* tan(angle / 2) */
+        const wd_real ir3 = (wd_real)1 / r3;
+        wd_real z = sn * ir3, w = z * z; /* tan(angle / 2) */
         /* atan(z) / z = 1 - z^2/3 + z^4/5 - ... */
         wd_real at = (wd_real)1
                      + w * ((wd_real)(-1.0 / 3) + w * ((wd_real)(1.0 / 5) + w * ((wd_real)(-1.0 / 7)
                      + w * ((wd_real)(1.0 / 9) + w * ((wd_real)(-1.0 / 11) + w * (wd_real)(1.0 / 13))))));
-        sc[l] = (wd_real)2 / r3 * at;
+        sc[l] = (wd_real)2 * ir3 * at;
         big[l] = r3 > 0 && z < zmax ? (wd_real)0 : (wd_real)1; /* NaN: big */
         n_big += big[l]; /* a count: exact in any order */
         rq[0][l] = r0, rq[1][l] = r1, rq[2][l] = r2, rq[3][l] = r3;
@@ -591,14 +603,14 @@ WD_INLINE void seg_energy(const int L, const int masked, const wd_real dt, const
     for (int l = 0; l < L; l++) {
         wd_real cx = yc[l], cy = yc[L + l], cz = yc[2 * L + l];
         wd_real px = pc[l], py = pc[L + l], pz = pc[2 * L + l];
-        wd_real vx = (cx - px) / dt, vy = (cy - py) / dt, vz = (cz - pz) / dt;
-        wd_real ox = rq[0][l] * sc[l] / dt, oy = rq[1][l] * sc[l] / dt, oz = rq[2][l] * sc[l] / dt;
+        wd_real vx = (cx - px) * idt, vy = (cy - py) * idt, vz = (cz - pz) * idt;
+        wd_real ox = rq[0][l] * sc[l] * idt, oy = rq[1][l] * sc[l] * idt, oz = rq[2][l] * sc[l] * idt;
         wd_real mass = ms[l];
         wd_real e0 = mass * g * cy;
         wd_real e1 = half * mass * ((vx * vx + vy * vy) + vz * vz);
         wd_real e2 = half * ((ox * ox * in[l] + oy * oy * in[L + l]) + oz * oz * in[2 * L + l]);
         wd_real f0 = pe[l], f1 = pe[L + l], f2 = pe[2 * L + l];
-        wd_real ps = WD_FABS((e0 - f0) / dt) + WD_FABS((e1 - f1) / dt) + WD_FABS((e2 - f2) / dt);
+        wd_real ps = ((WD_FABS(e0 - f0) + WD_FABS(e1 - f1)) + WD_FABS(e2 - f2)) * idt;
         total[l] += ps;
         rg[l] += ps;
         if (masked) {
