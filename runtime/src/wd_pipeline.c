@@ -659,7 +659,7 @@ struct winded_crowd {
 
 static winded_character *member_at(const winded_crowd *c, int i)
 {
-    return (winded_character *)(c->members + (size_t)i * MEMBER_BYTES);
+    return (winded_character *)(void *)(c->members + (size_t)i * MEMBER_BYTES); /* MEMBER_BYTES: a multiple of 64 */
 }
 
 /* a crowd block's members after its mechanics: their frames into out (the crowd's, by member index) */
