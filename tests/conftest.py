@@ -1,6 +1,7 @@
 """Shared fixtures.  Real recordings are read from ../shared/data at run time (never copied)."""
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,20 @@ CLIP_PER_CONVENTION = {
     "cmu_max": MOCAP / "cmu_max" / "131_01.bvh",
     "cmu_iclone": MOCAP / "cmu_iclone" / "002_03.bvh",
 }
+
+# a busy machine: conditions are waited for, never slept on
+WAIT_DEADLINE_S = 300.0
+
+
+def wait_for(cond, what: str, deadline_s: float = WAIT_DEADLINE_S, poll_s: float = 0.02):
+    """cond()'s first truthy value, polled until deadline_s; AssertionError naming `what` after."""
+    t_end = time.monotonic() + deadline_s
+    while time.monotonic() < t_end:
+        v = cond()
+        if v:
+            return v
+        time.sleep(poll_s)
+    raise AssertionError(f"timed out waiting for {what}")
 
 
 @pytest.fixture(scope="session")

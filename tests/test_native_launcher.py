@@ -13,14 +13,12 @@ import signal
 import socket
 import subprocess
 import sys
-import tempfile
 import threading
-import time
 from pathlib import Path
 
 import pytest
 
-from conftest import REPO
+from conftest import REPO, wait_for
 from runtime_support import native_launcher
 
 from winded import launcher as L
@@ -55,16 +53,6 @@ def _env(runtime, **extra) -> dict:
     env["XDG_RUNTIME_DIR"] = str(runtime)
     env.update(extra)
     return env
-
-
-def _wait_for(cond, what):
-    t_end = time.monotonic() + DEADLINE_S
-    while time.monotonic() < t_end:
-        v = cond()
-        if v:
-            return v
-        time.sleep(0.02)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 class Server:
@@ -219,11 +207,11 @@ def test_signals_ctrl_z_and_death_by_signal(launchers, tmp_path, kind):
         p = subprocess.Popen([str(launchers[kind]), "live"], env=_env(runtime), stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE)
         need = (1 << (signal.SIGTERM - 1)) | (1 << (signal.SIGTSTP - 1))
-        _wait_for(lambda: _caught(p.pid) & need == need, "the launcher's handlers")
+        wait_for(lambda: _caught(p.pid) & need == need, "the launcher's handlers")
         p.send_signal(signal.SIGTSTP)
-        _wait_for(lambda: _state(p.pid) == "T" and _state(child.pid) == "T", "both stopped")
+        wait_for(lambda: _state(p.pid) == "T" and _state(child.pid) == "T", "both stopped")
         p.send_signal(signal.SIGCONT)
-        _wait_for(lambda: _state(p.pid) != "T" and _state(child.pid) != "T", "both running again")
+        wait_for(lambda: _state(p.pid) != "T" and _state(child.pid) != "T", "both running again")
         p.send_signal(signal.SIGTERM)
         out, err = p.communicate(timeout=DEADLINE_S)
     finally:

@@ -11,12 +11,11 @@ import socket
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import pytest
 
-from conftest import MOCAP, REPO
+from conftest import MOCAP, REPO, wait_for
 from runtime_support import native_launcher
 
 CLIP = MOCAP / "cmu_iclone" / "002_03.bvh"
@@ -64,16 +63,6 @@ def _status(env) -> dict | None:
     import json
 
     return json.loads(r.stdout)
-
-
-def _wait_for(cond, what: str):
-    t_end = time.monotonic() + DEADLINE_S
-    while time.monotonic() < t_end:
-        v = cond()
-        if v:
-            return v
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 @pytest.fixture(scope="module")
@@ -230,7 +219,7 @@ def test_signals_reach_the_child(server, tmp_path, launcher):
         n0 = _served(server)
         served = run(server, signum)
         assert _served(server) == n0 + 1
-        _wait_for(lambda: _status(server)["running"] == 0, "the child to end")
+        wait_for(lambda: _status(server)["running"] == 0, "the child to end")
         assert served == run(off, signum) and served[1], signum
 
 
@@ -270,7 +259,7 @@ def test_status_stop_and_stale_socket_fallback(tmp_path):
         assert sock.is_socket() and (sock.parent.stat().st_mode & 0o777) == 0o700
 
         os.kill(st["pid"], signal.SIGKILL)
-        _wait_for(lambda: _status(env) is None, "the killed server to stop answering")
+        wait_for(lambda: _status(env) is None, "the killed server to stop answering")
         assert sock.is_socket()  # stale: nobody listens
         with socket.socket(socket.AF_UNIX) as s:
             with pytest.raises(ConnectionRefusedError):
@@ -320,10 +309,10 @@ def test_auto_starts_a_server_and_runs_this_call_here(tmp_path, launcher):
         env = _env(d, WINDED_SERVER="auto")
         a = _launch(launcher, env, "animate", CLIP, "--format", "csv", "-o", tmp_path / "a")
         assert a.returncode == 0 and (tmp_path / "a" / "winded.csv").stat().st_size > 0
-        st = _wait_for(lambda: _status(env), "the auto-started server")
+        st = wait_for(lambda: _status(env), "the auto-started server")
         assert st["idle_timeout_s"] > 0
         b = _launch(launcher, env, "animate", CLIP, "--format", "csv", "-o", tmp_path / "b")
-        assert b.returncode == 0 and _wait_for(lambda: _status(env)["served"] == 1, "the second call served")
+        assert b.returncode == 0 and wait_for(lambda: _status(env)["served"] == 1, "the second call served")
         assert (tmp_path / "a" / "winded.csv").read_bytes() == (tmp_path / "b" / "winded.csv").read_bytes()
     finally:
         subprocess.run([sys.executable, "-m", "winded", "server", "stop"], env=_env(d), capture_output=True,
