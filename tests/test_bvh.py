@@ -479,8 +479,11 @@ def test_find_motion_is_the_motion_line_regex():
 
     rng = random.Random(3)
     cases = [b"HIERARCHY\nMOTION\nx", b"a motion b\nMoTiOn\n", b"xmotion\nmotionx\n\tMOTION\t", b"MOTION", b"no"]
-    cases += [bytes(rng.choice(b" \t\r\nMOTIONmotionx") for _ in range(rng.randint(0, 40))) for _ in range(3000)]
+    # whole pieces (a byte at a time, "motion" would almost never be spelled: 1 case in 3000)
+    pieces = [b"MOTION", b"motion", b"MoTiOn", b"xmotion", b"motionx", b"MOTIO", b" ", b"\t", b"\r", b"\n", b"x"]
+    cases += [b"".join(rng.choice(pieces) for _ in range(rng.randint(0, 12))) for _ in range(3000)]
     cases += [b"x" * 65530 + b"\n MOTION\nFrames: 1"]  # across the 64 KiB pieces
+    assert sum(B._MOTION_RE.search(c) is not None for c in cases) > 100  # matches are tested, not only misses (323 of 3000)
     for case in cases:
         m = B._MOTION_RE.search(case)
         assert B._find_motion(case) == (None if m is None else m.span()), case

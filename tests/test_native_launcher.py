@@ -23,7 +23,7 @@ from runtime_support import native_launcher
 
 from winded import launcher as L
 
-DEADLINE_S = 300.0  # a busy machine: conditions are waited for, never slept on
+from conftest import WAIT_DEADLINE_S as DEADLINE_S  # noqa: E402  a busy machine: waited for, never slept on
 
 # pip's console script for `winded = "winded.launcher:main"` (pip/_vendor/distlib/scripts.py)
 CONSOLE_SCRIPT = """#!{python}

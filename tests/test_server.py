@@ -19,7 +19,7 @@ from conftest import MOCAP, REPO, wait_for
 from runtime_support import native_launcher
 
 CLIP = MOCAP / "cmu_iclone" / "002_03.bvh"
-DEADLINE_S = 300.0  # the machine may be very busy; conditions are waited for, never slept on
+from conftest import WAIT_DEADLINE_S as DEADLINE_S  # noqa: E402  a busy machine: waited for, never slept on
 
 
 def _env(runtime: str, **extra) -> dict:
@@ -240,6 +240,23 @@ def test_a_server_of_another_version_is_not_used(server, tmp_path, launcher):
     assert a.returncode == 0 and (tmp_path / "o" / "winded.csv").stat().st_size > 0
     assert _served(server) == n0  # ran in the caller's process
     assert L.startup_environment(other) != L.startup_environment(server)
+
+
+def test_a_native_launcher_built_for_another_version_still_uses_the_server(server, tmp_path, monkeypatch):
+    """A native launcher built before winded's version changed finds no socket of its own key;
+    the Python entry it runs then looks for a server of the current key, and uses it."""
+    from winded import launcher as L
+    from winded import native_launcher as NL
+
+    key = L.server_key()
+    monkeypatch.setattr(L, "server_key", lambda: dict(key, version="0.0.0-built-before"))
+    stale = NL.build(tmp_path / "winded")
+    monkeypatch.undo()
+    n0 = _served(server)
+    a = subprocess.run([str(stale), "animate", CLIP, "--format", "csv", "-o", tmp_path / "o"], env=server,
+                       capture_output=True, timeout=DEADLINE_S)
+    assert a.returncode == 0 and (tmp_path / "o" / "winded.csv").stat().st_size > 0, a.stderr
+    assert _served(server) == n0 + 1  # the server of the current key ran it
 
 
 def test_status_stop_and_stale_socket_fallback(tmp_path):

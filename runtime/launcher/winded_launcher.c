@@ -27,6 +27,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <langinfo.h>
+#include <limits.h>
 #include <locale.h>
 #include <signal.h>
 #include <stdint.h>
@@ -403,9 +404,11 @@ static int server_wanted(int argc, char **argv) {
     return 1;
 }
 
-/* Hand the call to the server: returns when it did not take it (nothing ran), else exits as the
- * child did. */
-static void forward(const Buf *req) {
+/* Hand the call to the server: returns when it did not take it (nothing ran): 1 when a server of
+ * this launcher's key answered and refused, 0 when none was reached (no socket of this key: none
+ * runs, or the launcher was built for another version or checkout, so the Python entry must look
+ * for a server itself); else exits as the child did. */
+static int forward(const Buf *req) {
     char path[WL_SUN_PATH_MAX + 64];
     struct sockaddr_un addr;
     struct ucred cred;
@@ -413,9 +416,9 @@ static void forward(const Buf *req) {
     struct timeval timeout = {WL_TIMEOUT_S, 0}, none = {0, 0};
     char *answer;
     int s, cwd;
-    if (!socket_path(path, sizeof path)) return;
+    if (!socket_path(path, sizeof path)) return 0;
     s = socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
-    if (s < 0) return;
+    if (s < 0) return 0;
     memset(&addr, 0, sizeof addr);
     addr.sun_family = AF_UNIX;
     memcpy(addr.sun_path, path, strlen(path) + 1);
@@ -424,12 +427,12 @@ static void forward(const Buf *req) {
     if (connect(s, (struct sockaddr *)&addr, sizeof addr) != 0 ||
         getsockopt(s, SOL_SOCKET, SO_PEERCRED, &cred, &cred_len) != 0 || cred.uid != getuid()) {
         close(s);
-        return;
+        return 0;
     }
     cwd = open(".", O_RDONLY | O_DIRECTORY | O_CLOEXEC);
     if (cwd < 0) {
         close(s);
-        return;
+        return 0;
     }
     int sent = send_request(s, req, cwd);
     close(cwd);
@@ -437,10 +440,19 @@ static void forward(const Buf *req) {
     if (!answer || strncmp(answer, "pid ", 4) != 0) { /* refused (or gone): nothing ran */
         free(answer);
         close(s);
-        return;
+        return 1;
     }
-    child = (sig_atomic_t)atol(answer + 4);
+    char *end;
+    long pid = strtol(answer + 4, &end, 10);
+    int valid = end != answer + 4 && *end == '\0' && pid > 0 && pid <= INT_MAX;
     free(answer);
+    if (!valid) {
+        /* never a pid of 0 or less: kill() would signal this process group */
+        close(s);
+        fprintf(stderr, "winded: error: the server answered without a valid child pid\n");
+        exit(1);
+    }
+    child = (sig_atomic_t)pid;
     static const int forwarded[] = WL_FORWARDED;
     for (size_t i = 0; i < sizeof forwarded / sizeof *forwarded; i++) handle(forwarded[i], pass_on);
     handle(SIGTSTP, stop_both);
@@ -472,8 +484,8 @@ int main(int argc, char **argv) {
         free(req.p);
         run_python(0, argc, argv, argv0);
     }
-    forward(&req);
+    int refused = forward(&req);
     free(req.p);
-    run_python(1, argc, argv, argv0);
+    run_python(refused, argc, argv, argv0);
     return 1;
 }

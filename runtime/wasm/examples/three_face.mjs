@@ -113,7 +113,7 @@ async function start(bvhText) {
     requestAnimationFrame(frame);
     if (t0 === null) { t0 = now; fpsStart = now; }
     // session time: keeps increasing over the loops
-    const t = step_s > 0 ? ex.frames * step_s * speed : (now - t0) / 1000 * speed;
+    const t = step_s > 0 ? ex.frames * step_s : (now - t0) / 1000 * speed;
     if (t - tLast < 1e-3) return;
     tLast = t;
     mixer.setTime(t % duration);
