@@ -136,8 +136,9 @@ def test_float32_build_within_its_bound():
 
 def test_crowd_members_equal_characters_alone_through_set_loads():
     """A crowd member (lanes of 8) against the same character alone (one lane), including loads
-    picked up by one member between frames (winded_character_set_loads on winded_crowd_member):
-    the same code, so the same numbers to the last bit."""
+    picked up by one member between frames (winded_character_set_loads on winded_crowd_member),
+    a measured heart rate fed to another and an NHR target to a third (the heart kernel's
+    per-lane selects in a mixed block): the same code, so the same numbers to the last bit."""
     names, P, _, _ = _clip()
     chars = _characters()
     crowd = native.NativeCrowd(chars, names, P[0])
@@ -148,11 +149,23 @@ def test_crowd_members_equal_characters_alone_through_set_loads():
         if k == 30:
             assert lib.winded_character_set_loads(lib.winded_crowd_member(crowd.handle, 2), 3.0, 0.0, 10.0) == 0
             alone[2].set_loads(3.0, 0.0, 10.0)
+        if k == 20:
+            assert lib.winded_character_set_measured_hr(lib.winded_crowd_member(crowd.handle, 4), 150.0) == 0
+            alone[4].set_measured_hr(150.0)
+            assert lib.winded_character_set_nhr_target(lib.winded_crowd_member(crowd.handle, 6), 0.7, 5.0) == 0
+            alone[6].set_nhr_target(0.7, 5.0)
         out = crowd.push_world(p, r, t)
         for i, a in enumerate(alone):
             f = a.push_world(p[i], r[i], t)
             worst = max(worst, abs(f.power_w_per_kg - out["power_w_per_kg"][i]), abs(f.hr_bpm - out["hr_bpm"][i]),
                         float(np.abs(f.arkit - out["arkit"][i]).max()))
+            for name in FIELDS:
+                assert np.array_equal(getattr(f, name), out[name][i]), f"member {i} {name} at t = {t}"
+            for name in ("breath_puff", "gulp"):
+                assert f.events[name] == out[name][i], f"member {i} {name} at t = {t}"
+    # the drives took hold (not vacuous): member 4 shows the measured rate, member 6 is steered up
+    others = [i for i in range(len(chars)) if i not in (4, 6)]
+    assert abs(out["hr_bpm"][4] - 150.0) < 0.5 and out["nhr"][6] > 3 * out["nhr"][others].max()
     assert worst == 0.0
     assert crowd.info(2)["n_segments"] == 16 and crowd.info(2)["displaced_mass_kg"] == pytest.approx(chars[2].person.mass_kg + 13.0)
 
