@@ -97,6 +97,7 @@ def test_sources_use_nothing_msvc_c_lacks():
             if re.search(gnu_only, code) and not guarded:
                 found.append(f"{path.name}:{n}: GNU-only outside #if __GNUC__: {line.strip()}")
     assert not found, "\n".join(found)
+    assert all(re.search(forbidden[0][0], c) for c in ("double _Complex z;", "#include <complex.h>"))
     # the scan itself finds what it looks for
     bad = "#if defined(_MSC_VER)\nx __attribute__((y));\n#endif\n#if defined(__GNUC__)\nok __attribute__((y));\n#else\nz __builtin_x();\n#endif\n"
     assert [n for n, line, g in _gnu_guarded_lines(bad) if not g and "__" in line] == [2, 7]
@@ -117,7 +118,8 @@ def test_sources_compile_in_msvc_mode_without_complex_or_vlas(tmp_path):
     cpp = tmp_path / "uses_header.cpp"
     cpp.write_text('#include "winded.h"\nint main() { winded_options o; winded_options_init(&o); return (int)o.seed; }\n')
     _run(base + ["-x", "c++", "-std=c++14", "-pedantic-errors", str(cpp)])
-    # the check refuses what MSVC would: a variable-length array, complex arithmetic spelled out
+    # the check refuses what MSVC would: a variable-length array (clang accepts _Complex whatever
+    # __STDC_NO_COMPLEX__ says: C99 complex is refused by test_sources_use_nothing_msvc_c_lacks's scan)
     vla = tmp_path / "vla.c"
     vla.write_text("void f(int n) { double a[n]; a[0] = 1; (void)a; }\n")
     assert subprocess.run(base + ["-std=c11", str(vla)], capture_output=True).returncode != 0
