@@ -388,25 +388,35 @@ void wd_mech_params_init(wd_mech_params *m, const wd_body *body, double cutoff_h
 
 void wd_lanes_init(wd_lanes *ln, int L, double *buf)
 {
-    memset(buf, 0, (size_t)L * (WD_LANE_DOUBLES + WD_LANE_REALS) * sizeof(double));
+    memset(buf, 0, WD_LANES_BUF(L) * sizeof(double));
     ln->L = L;
+    /* G: the segments' room per value: L lanes of WD_MAX_SEG, or a lane alone's padded ones,
+     * after which it keeps its joint indices (solo_index) */
+    const int G = L == 1 ? WD_SOLO_SEG : L * WD_MAX_SEG;
     double *d = buf;
-    ln->cw = d, d += L * WD_MAX_SEG * WD_MAX_K;
-    ln->offset = d, d += L * WD_MAX_SEG * 3;
-    ln->frame_q = d, d += L * WD_MAX_SEG * 4;
-    ln->mass_w = d, d += L * WD_MAX_SEG;
-    ln->last_v = d, d += L * WD_MAX_SEG * 3;
+    ln->cw = d, d += G * WD_MAX_K;
+    ln->offset = d, d += G * 3;
+    ln->frame_q = d, d += G * 4;
+    ln->mass_w = d, d += G;
+    ln->last_v = d, d += G * 3;
+    if (L == 1) d += WD_SOLO_SEG * (WD_MAX_K + 1) + 4;
     wd_real *r = (wd_real *)d;
-    ln->mass = r, r += L * WD_MAX_SEG;
-    ln->inertia = r, r += L * WD_MAX_SEG * 3;
-    ln->last_x = r, r += L * WD_X_MAX;
-    ln->zi0 = r, r += L * WD_X_MAX;
-    ln->zi1 = r, r += L * WD_X_MAX;
-    ln->x = r, r += L * WD_X_MAX;
-    ln->prev_c = r, r += L * WD_MAX_SEG * 3;
-    ln->prev_q = r, r += L * WD_MAX_SEG * 4;
+    ln->mass = r, r += G;
+    ln->inertia = r, r += G * 3;
+    ln->last_x = r, r += G * 7;
+    ln->zi0 = r, r += G * 7;
+    ln->zi1 = r, r += G * 7;
+    ln->x = r, r += G * 7;
+    ln->prev_c = r, r += G * 3;
+    ln->prev_q = r, r += G * 4;
     ln->e_prev = r;
 }
+
+/* a lane alone's joint indices (doubles holding small integers, so the buffer stays one type):
+ * [k WD_SOLO_SEG + s] 3 x the joint of CoM term k of segment s (none, and pads: 0, its weight 0),
+ * [WD_MAX_K WD_SOLO_SEG + s] 4 x its attached joint, then the most terms of a segment */
+static double *solo_index(const wd_lanes *ln) { return ln->last_v + 3 * WD_SOLO_SEG; }
+static void solo_layout(const wd_lanes *ln, const wd_body *b);
 
 void wd_mech_member_reset(wd_mech_member *m)
 {
@@ -426,9 +436,10 @@ void wd_mech_member_init(wd_mech_member *m, const wd_lanes *ln, int l, const wd_
     double total = 0.0;
     for (int s = 0; s < b->n_seg; s++) total += b->mass[s];
     const int S = b->n_seg;
-    /* value r of segment s: at [(s R + r) L + l] in a block (R values per segment), at [r S + s]
-     * in a lane of its own (push_solo) */
-#define AT(R, r) (L == 1 ? (r) * S + s : (s * (R) + (r)) * L + l)
+    /* value r of segment s: at [(s R + r) L + l] in a block (R values per segment), at [r
+     * WD_SOLO_SEG + s] in a lane of its own (push_solo) */
+#define AT(R, r) (L == 1 ? (r) * WD_SOLO_SEG + s : (s * (R) + (r)) * L + l)
+    if (L == 1) solo_layout(ln, b);
     for (int s = 0; s < S; s++) {
         ln->mass_w[AT(1, 0)] = b->mass[s] / total;
         m->n_seg_used += b->mass[s] > 0;
@@ -880,48 +891,176 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
 }
 
 /* ================================================================ a character alone
- * A lane of its own (L = 1) is laid out with its segments as the fastest index: value r of
- * segment s at [r S + s] (geometry and per-tick state alike), so the loops run over the
- * segments in SIMD registers; the sums over segments (the power, the regions, the cut test)
- * are then taken in the segments' order, the reference's. */
-WD_INLINE void solo_state(const wd_mech_params *p, wd_lanes *ln, const double *restrict pos,
+ * A lane of its own (L = 1) is laid out with its segments as the fastest index, padded to whole
+ * 32-byte vectors: value r of segment s at [r R + s], R = WD_SOLO_SEG, and every loop runs over
+ * SP = S rounded up to WD_SOLO_V segments (pads: no mass, the identity frame, attached to joint
+ * 0, no CoM term; computed and never summed), so the loops over the segments are whole SIMD
+ * vectors with no remainder.  The CoM terms and rotations are gathered by the joint indices
+ * solo_layout stores.  A tick is one pass over the segments: resampling, the Butterworth step
+ * and the energies (seg_energy's arithmetic) with no intermediate arrays; the sums over
+ * segments (the power, the regions, the cut test) are then taken in the segments' order, the
+ * reference's, so the values are the crowd's to the last bit. */
+#define SOLO_R WD_SOLO_SEG
+
+static void solo_layout(const wd_lanes *ln, const wd_body *b)
+{
+    double *ix = solo_index(ln);
+    int nk_max = 0;
+    for (int s = 0; s < SOLO_R; s++) {
+        const int real = s < b->n_seg;
+        for (int k = 0; k < WD_MAX_K; k++) {
+            const int on = real && k < b->nk[s];
+            ix[k * SOLO_R + s] = on ? 3 * b->cidx[s][k] : 0;
+            if (!on) ln->cw[k * SOLO_R + s] = 0.0;
+        }
+        ix[WD_MAX_K * SOLO_R + s] = real ? 4 * b->attach[s] : 0;
+        if (real) { if (b->nk[s] > nk_max) nk_max = b->nk[s]; continue; }
+        ln->mass_w[s] = 0.0;
+        ln->mass[s] = 0;
+        for (int c = 0; c < 3; c++) ln->offset[c * SOLO_R + s] = 0.0, ln->inertia[c * SOLO_R + s] = 0;
+        for (int c = 0; c < 4; c++) ln->frame_q[c * SOLO_R + s] = c == 3;
+    }
+    ix[(WD_MAX_K + 1) * SOLO_R] = nk_max;
+}
+
+/* the segments' CoMs and orientations (body.segment_state, lanes_state's arithmetic) into x */
+WD_INLINE void solo_state(const wd_body *b, wd_lanes *ln, const int SP, const double *restrict pos,
                           const double *restrict rot, int have_last)
 {
-    const wd_body *b = p->body;
-    const int S = p->S;
-    const double *restrict cw = ln->cw, *restrict off = ln->offset, *restrict fq = ln->frame_q;
-    const wd_real *restrict pq = ln->last_x + 3 * S;
-    wd_real *restrict xc = ln->x, *restrict xq = ln->x + 3 * S;
-    double com[3][WD_MAX_SEG];
-    for (int s = 0; s < S; s++) { /* the joints' weighted sum, as body.segment_state adds it */
-        for (int c = 0; c < 3; c++) {
-            double acc = 0.0;
-            for (int k = 0; k < b->nk[s]; k++) acc += pos[3 * b->cidx[s][k] + c] * cw[k * S + s];
-            com[c][s] = acc;
+    const double *restrict cw = ln->cw, *restrict off = ln->offset, *restrict fq = ln->frame_q,
+                 *restrict ix = solo_index(ln);
+    const int nk = (int)ix[(WD_MAX_K + 1) * SOLO_R];
+    const int hl = have_last != 0;
+    const wd_real *restrict pq = ln->last_x + 3 * SOLO_R;
+    wd_real *restrict xc = ln->x, *restrict xq = ln->x + 3 * SOLO_R;
+    /* the joints' weighted sum, as body.segment_state adds it (from 0, term by term), over the
+     * segments at once: a segment's missing terms (and the pads') are 0 x joint 0, which adds
+     * exactly nothing (an exact 0 to a sum that cannot be -0) while that joint is finite: if a
+     * CoM is not (a pose far out, rescaled), they are summed again with their own terms only */
+    double com[3][SOLO_R];
+    for (int c = 0; c < 3; c++)
+        for (int s = 0; s < SP; s++) com[c][s] = 0.0;
+    for (int k = 0; k < nk; k++) {
+        const double *restrict ik = ix + k * SOLO_R, *restrict wk = cw + k * SOLO_R;
+        WD_SIMD
+        for (int s = 0; s < SP; s++) {
+            const int j = (int)ik[s];
+            const double w = wk[s];
+            com[0][s] += pos[j] * w;
+            com[1][s] += pos[j + 1] * w;
+            com[2][s] += pos[j + 2] * w;
         }
     }
+    int bad = 0;
+    WD_SIMD_REDUCE(| : bad)
+    for (int s = 0; s < SP; s++) bad |= !(com[0][s] - com[0][s] == 0 && com[1][s] - com[1][s] == 0 && com[2][s] - com[2][s] == 0);
+    if (bad)
+        for (int s = 0; s < b->n_seg; s++)
+            for (int c = 0; c < 3; c++) {
+                double acc = 0.0;
+                for (int k = 0; k < b->nk[s]; k++) acc += pos[3 * b->cidx[s][k] + c] * cw[k * SOLO_R + s];
+                com[c][s] = acc;
+            }
+    const double *restrict ir = ix + WD_MAX_K * SOLO_R;
     WD_SIMD
-    for (int s = 0; s < S; s++) {
-        const double *a = rot + 4 * b->attach[s];
-        seg_pose(a[0], a[1], a[2], a[3], off[s], off[S + s], off[2 * S + s], fq[s], fq[S + s], fq[2 * S + s],
-                 fq[3 * S + s], pq[s], pq[S + s], pq[2 * S + s], pq[3 * S + s], have_last, com[0][s], com[1][s],
-                 com[2][s], xc + s, xq + s, S);
+    for (int s = 0; s < SP; s++) {
+        const int ia = (int)ir[s];
+        seg_pose(rot[ia], rot[ia + 1], rot[ia + 2], rot[ia + 3], off[s], off[SOLO_R + s], off[2 * SOLO_R + s], fq[s],
+                 fq[SOLO_R + s], fq[2 * SOLO_R + s], fq[3 * SOLO_R + s], pq[s], pq[SOLO_R + s], pq[2 * SOLO_R + s],
+                 pq[3 * SOLO_R + s], hl, com[0][s], com[1][s], com[2][s], xc + s, xq + s, SOLO_R);
     }
 }
 
-/* one tick (seg_energy with the segments as lanes, then the sums in the segments' order) */
-WD_INLINE void solo_tick(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const wd_real *xs, int record,
-                         double tick, wd_real *y)
+/* one tick of a character alone: the sample (filt: am last_x + ap x through the filter; else
+ * the filtered sample yg, the preroll's), its segments' energies and power (seg_energy's
+ * arithmetic, unmasked), summed in the segments' order into member_after_tick.  In stages over
+ * all the segments (each a few short dependency chains per vector, so the vectors' chains
+ * overlap in the CPU: one pass with the whole chain per vector ran at half the speed) */
+WD_INLINE void solo_tick(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const int SP, const int filt,
+                         const wd_real am, const wd_real ap, const wd_real *restrict yg, int record, double tick)
 {
-    const int S = p->S;
-    static const wd_real one[WD_MAX_SEG] = {1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1};
-    wd_real ps[WD_MAX_SEG], zero[WD_MAX_SEG] = {0}, total = 0, reg[4] = {0, 0, 0, 0};
-    if (xs) lanes_filter(p, ln, 1, 0, xs, one, y);
-    /* seg_energy adds each segment's power into ps (from 0) */
-    for (int s = 0; s < S; s++) ps[s] = 0;
-    seg_energy(S, 0, (wd_real)p->dt, y, y + 3 * S, ln->prev_c, ln->prev_q, ln->e_prev, ln->mass, ln->inertia, one, ps,
-               zero);
-    for (int s = 0; s < S; s++) {
+    const int S = p->S, R = SOLO_R;
+    const wd_real b0 = (wd_real)p->b0, b1 = (wd_real)p->b1, b2 = (wd_real)p->b2, a1 = (wd_real)p->a1,
+                  a2 = (wd_real)p->a2;
+    const wd_real g = (wd_real)G_M_S2, half = (wd_real)0.5, zmax = (wd_real)ANGLE_SERIES_MAX,
+                  idt = (wd_real)1 / (wd_real)p->dt;
+    const wd_real *restrict lx = ln->last_x, *restrict xx = ln->x, *restrict ms = ln->mass, *restrict in = ln->inertia;
+    wd_real *restrict zi0 = ln->zi0, *restrict zi1 = ln->zi1, *restrict pc = ln->prev_c, *restrict pq = ln->prev_q,
+            *restrict pe = ln->e_prev;
+    wd_real yb[7 * SOLO_R], rq[4][SOLO_R], sc[SOLO_R], big[SOLO_R], part[SOLO_R], ps[SOLO_R], n_big = 0;
+    const wd_real *restrict y = yg;
+    if (filt) { /* the resampled input through the filter (lanes_filter's arithmetic) */
+        for (int c = 0; c < 7; c++) {
+            WD_SIMD
+            for (int s = 0; s < SP; s++) {
+                const int j = c * R + s;
+                wd_real xn = am * lx[j] + ap * xx[j], yn = b0 * xn + zi0[j];
+                zi0[j] = b1 * xn - a1 * yn + zi1[j];
+                zi1[j] = b2 * xn - a2 * yn;
+                yb[j] = yn;
+            }
+        }
+        y = yb;
+    }
+    WD_SIMD
+    for (int s = 0; s < SP; s++) { /* the translational energies */
+        wd_real cx = y[s], cy = y[R + s], cz = y[2 * R + s];
+        wd_real px = pc[s], py = pc[R + s], pz = pc[2 * R + s];
+        wd_real vx = (cx - px) * idt, vy = (cy - py) * idt, vz = (cz - pz) * idt;
+        wd_real mass = ms[s];
+        wd_real e0 = mass * g * cy;
+        wd_real e1 = half * mass * ((vx * vx + vy * vy) + vz * vz);
+        wd_real f0 = pe[s], f1 = pe[R + s];
+        part[s] = WD_FABS(e0 - f0) + WD_FABS(e1 - f1);
+        pe[s] = e0, pe[R + s] = e1;
+        pc[s] = cx, pc[R + s] = cy, pc[2 * R + s] = cz;
+    }
+    WD_SIMD
+    for (int s = 0; s < SP; s++) { /* the normalised quaternion, r = conj(q_prev) q (wd_quat_mul's order) */
+        wd_real q0 = y[3 * R + s], q1 = y[4 * R + s], q2 = y[5 * R + s], q3 = y[6 * R + s];
+        wd_real nq = WD_SQRT(((q0 * q0 + q1 * q1) + q2 * q2) + q3 * q3);
+        const wd_real inq = (wd_real)1 / nq;
+        q0 = q0 * inq, q1 = q1 * inq, q2 = q2 * inq, q3 = q3 * inq;
+        wd_real p0 = pq[s], p1 = pq[R + s], p2 = pq[2 * R + s], p3 = pq[3 * R + s];
+        wd_real ax = -p0, ay = -p1, az = -p2, aw = p3;
+        wd_real r0 = aw * q0 + ax * q3 + ay * q2 - az * q1;
+        wd_real r1 = aw * q1 - ax * q2 + ay * q3 + az * q0;
+        wd_real r2 = aw * q2 + ax * q1 - ay * q0 + az * q3;
+        wd_real r3 = aw * q3 - ax * q0 - ay * q1 - az * q2;
+        wd_real sg = r3 < 0 ? (wd_real)-1 : (wd_real)1;
+        rq[0][s] = r0 * sg, rq[1][s] = r1 * sg, rq[2][s] = r2 * sg, rq[3][s] = r3 * sg;
+        pq[s] = q0, pq[R + s] = q1, pq[2 * R + s] = q2, pq[3 * R + s] = q3;
+    }
+    WD_SIMD_REDUCE(+ : n_big)
+    for (int s = 0; s < SP; s++) { /* the rotation angle over |v|: atan(z) / z = 1 - z^2/3 + z^4/5 - ... */
+        wd_real r0 = rq[0][s], r1 = rq[1][s], r2 = rq[2][s], r3 = rq[3][s];
+        wd_real sn = WD_SQRT((r0 * r0 + r1 * r1) + r2 * r2);
+        const wd_real ir3 = (wd_real)1 / r3;
+        wd_real z = sn * ir3, w = z * z; /* tan(angle / 2) */
+        wd_real at = (wd_real)1
+                     + w * ((wd_real)(-1.0 / 3) + w * ((wd_real)(1.0 / 5) + w * ((wd_real)(-1.0 / 7)
+                     + w * ((wd_real)(1.0 / 9) + w * ((wd_real)(-1.0 / 11) + w * (wd_real)(1.0 / 13))))));
+        sc[s] = (wd_real)2 * ir3 * at;
+        big[s] = r3 > 0 && z < zmax ? (wd_real)0 : (wd_real)1; /* NaN: big */
+        n_big += big[s]; /* a count: exact in any order */
+    }
+    if (n_big != 0)
+        for (int s = 0; s < S; s++) { /* large rotations within one tick: the reference's formula */
+            if (big[s] == 0) continue;
+            wd_real r3 = rq[3][s], sn = WD_SQRT((rq[0][s] * rq[0][s] + rq[1][s] * rq[1][s]) + rq[2][s] * rq[2][s]);
+            double angle = 2.0 * atan2((double)sn, (double)r3);
+            sc[s] = (wd_real)(sn > 1e-12 ? angle / fmax(sn, 1e-300) : 2.0 / fmax(r3, 1e-12));
+        }
+    WD_SIMD
+    for (int s = 0; s < SP; s++) { /* the rotational energy, the power */
+        wd_real ox = rq[0][s] * sc[s] * idt, oy = rq[1][s] * sc[s] * idt, oz = rq[2][s] * sc[s] * idt;
+        wd_real e2 = half * ((ox * ox * in[s] + oy * oy * in[R + s]) + oz * oz * in[2 * R + s]);
+        wd_real f2 = pe[2 * R + s];
+        ps[s] = (part[s] + WD_FABS(e2 - f2)) * idt;
+        pe[2 * R + s] = e2;
+    }
+    wd_real total = 0, reg[4] = {0, 0, 0, 0};
+    for (int s = 0; s < S && s < SP; s++) {
         total += ps[s];
         reg[p->body->region[s]] += ps[s];
     }
@@ -929,28 +1068,41 @@ WD_INLINE void solo_tick(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *
     member_after_tick(p, m, record, tick, total, r4);
 }
 
-WD_CLONES static void push_solo(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const double *pos,
-                                const double *rot, double t, wd_mech_frame *out)
+/* the filter restarts at this frame (lane_restart for a lane alone: the frame is the last one) */
+WD_INLINE void solo_restart(wd_lanes *ln, wd_mech_member *m, double t)
 {
-    const int S = p->S, nx = p->nx;
+    wd_mech_member_reset(m);
+    m->have_last = 1;
+    m->last_t = m->tick = t;
+    wd_real *x = ln->x;
+    ln->x = ln->last_x;
+    ln->last_x = x;
+}
+
+/* one frame of a character alone (SP: its segments padded, a constant in each use) */
+WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const double *pos,
+                          const double *rot, double t, wd_mech_frame *out, const int SP)
+{
+    const int S = p->S, R = SOLO_R;
     if (m->have_last && t <= m->last_t) { *out = m->frame; return; }
-    solo_state(p, ln, pos, rot, m->have_last);
+    solo_state(p->body, ln, SP, pos, rot, m->have_last);
     if (!m->have_last || t - m->last_t > p->max_gap_s) {
-        lane_restart(nx, 1, 0, ln, m, t);
+        solo_restart(ln, m, t);
         *out = m->frame;
         return;
     }
     /* the glitch and pose-cut tests: per segment over the segments, summed in their order */
     const double dt_f = t - m->last_t;
     const wd_real *restrict xa = ln->x, *restrict xb = ln->last_x;
-    const double *restrict mw = ln->mass_w, *restrict lv = ln->last_v;
-    double dd[WD_MAX_SEG], t0[WD_MAX_SEG], t1[WD_MAX_SEG], t2[WD_MAX_SEG];
+    const double *restrict mw = ln->mass_w;
+    double *restrict lv = ln->last_v;
+    double dd[SOLO_R], t0[SOLO_R], t1[SOLO_R], t2[SOLO_R];
     WD_SIMD
-    for (int s = 0; s < S; s++) {
-        double d0 = (double)xa[s] - (double)xb[s], d1 = (double)xa[S + s] - (double)xb[S + s],
-               d2 = (double)xa[2 * S + s] - (double)xb[2 * S + s];
+    for (int s = 0; s < SP; s++) {
+        double d0 = (double)xa[s] - (double)xb[s], d1 = (double)xa[R + s] - (double)xb[R + s],
+               d2 = (double)xa[2 * R + s] - (double)xb[2 * R + s];
         dd[s] = sqrt((d0 * d0 + d1 * d1) + d2 * d2);
-        double e0 = d0 - lv[s] * dt_f, e1 = d1 - lv[S + s] * dt_f, e2 = d2 - lv[2 * S + s] * dt_f;
+        double e0 = d0 - lv[s] * dt_f, e1 = d1 - lv[R + s] * dt_f, e2 = d2 - lv[2 * R + s] * dt_f;
         t0[s] = e0 * e0 * mw[s], t1[s] = e1 * e1 * mw[s], t2[s] = e2 * e2 * mw[s];
     }
     double jump = 0.0, acc = 0.0;
@@ -959,28 +1111,30 @@ WD_CLONES static void push_solo(const wd_mech_params *p, wd_lanes *ln, wd_mech_m
         acc = ((acc + t0[s]) + t1[s]) + t2[s];
     }
     if (!member_verdict(m, jump, acc, dt_f)) {
-        if (m->glitches >= 3) lane_restart(nx, 1, 0, ln, m, t);
+        if (m->glitches >= 3) solo_restart(ln, m, t);
         *out = m->frame;
         return;
     }
-    WD_SIMD
-    for (int i = 0; i < 3 * S; i++) ln->last_v[i] = ((double)xa[i] - (double)xb[i]) / dt_f;
+    for (int c = 0; c < 3; c++) {
+        WD_SIMD
+        for (int s = 0; s < SP; s++) lv[c * R + s] = ((double)xa[c * R + s] - (double)xb[c * R + s]) / dt_f;
+    }
     m->have_last_v = 1;
-    wd_real xs[WD_X_MAX], y[WD_X_MAX];
     if (!m->have_zi) { /* the filter's history: the first two frames' line extended 0.5 s back (PREROLL_S) */
         m->tick = m->last_t;
         const double t0s = m->last_t;
-        wd_real slope[WD_X_MAX];
-        for (int j = 0; j < nx; j++) slope[j] = (ln->x[j] - ln->last_x[j]) / (wd_real)(t - t0s);
+        wd_real slope[7 * SOLO_R], y[7 * SOLO_R];
+        const wd_real dts = (wd_real)(t - t0s);
+        for (int j = 0; j < 7 * R; j++) slope[j] = (ln->x[j] - ln->last_x[j]) / dts;
         for (int k = 0; k < 3; k++) {
             const wd_real c0 = (wd_real)p->pre_y[k][0], c1 = (wd_real)p->pre_y[k][1];
             WD_SIMD
-            for (int j = 0; j < nx; j++) y[j] = c0 * ln->last_x[j] + c1 * slope[j];
-            solo_tick(p, ln, m, NULL, 0, t0s, y);
+            for (int j = 0; j < 7 * R; j++) y[j] = c0 * ln->last_x[j] + c1 * slope[j];
+            solo_tick(p, ln, m, SP, 0, 0, 0, y, 0, t0s);
         }
         const wd_real z00 = (wd_real)p->pre_z[0][0], z01 = (wd_real)p->pre_z[0][1], z10 = (wd_real)p->pre_z[1][0],
                       z11 = (wd_real)p->pre_z[1][1];
-        for (int j = 0; j < nx; j++) {
+        for (int j = 0; j < 7 * R; j++) {
             wd_real x0 = ln->last_x[j], sl = slope[j];
             ln->zi0[j] = z00 * x0 + z01 * sl;
             ln->zi1[j] = z10 * x0 + z11 * sl;
@@ -991,15 +1145,22 @@ WD_CLONES static void push_solo(const wd_mech_params *p, wd_lanes *ln, wd_mech_m
     const int n = (int)floor((t - m->tick) / p->dt + 1e-9);
     for (int k = 1; k <= n; k++) {
         double tick = m->tick + p->dt * k, a = (tick - m->last_t) / (t - m->last_t);
-        const wd_real am = (wd_real)(1 - a), ap = (wd_real)a;
-        WD_SIMD
-        for (int j = 0; j < nx; j++) xs[j] = am * ln->last_x[j] + ap * ln->x[j];
-        solo_tick(p, ln, m, xs, 1, tick, y);
+        solo_tick(p, ln, m, SP, 1, (wd_real)(1 - a), (wd_real)a, NULL, 1, tick);
     }
     if (n > 0) m->tick = m->tick + p->dt * n;
     m->last_t = t;
     *out = m->frame;
-    memcpy(ln->last_x, ln->x, (size_t)nx * sizeof(wd_real));
+    wd_real *x = ln->x; /* this frame becomes the last one */
+    ln->x = ln->last_x;
+    ln->last_x = x;
+}
+
+/* 14 segments (16 padded) or with loads (up to 17): the loops' lengths known to the compiler */
+WD_CLONES static void push_solo(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const double *pos,
+                                const double *rot, double t, wd_mech_frame *out)
+{
+    if (p->S <= 16) solo_frame(p, ln, m, pos, rot, t, out, 16);
+    else solo_frame(p, ln, m, pos, rot, t, out, SOLO_R);
 }
 
 WD_CLONES static void push_lanes(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem,

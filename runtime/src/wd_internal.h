@@ -175,6 +175,16 @@ typedef struct {
 /* values per lane in a wd_lanes block (doubles; wd_real arrays are rounded up to doubles) */
 #define WD_LANE_DOUBLES (WD_MAX_SEG * (WD_MAX_K + 3 + 4 + 1 + 3))
 #define WD_LANE_REALS (WD_MAX_SEG * (1 + 3) + 4 * WD_X_MAX + WD_MAX_SEG * (3 + 4 + 3))
+/* A lane alone (L = 1: a character alone, a crowd's last few members) has its segments as the
+ * fastest index, padded to whole 32-byte vectors (WD_SOLO_V reals): value r of segment s at
+ * [r WD_SOLO_SEG + s]; with the joints' indices of its CoM terms and rotations (wd_body.c). */
+#define WD_SOLO_V (32 / (int)sizeof(wd_real))
+#define WD_SOLO_SEG ((WD_MAX_SEG + WD_SOLO_V - 1) / WD_SOLO_V * WD_SOLO_V)
+#define WD_SOLO_DOUBLES                                                                                          \
+    (WD_SOLO_SEG * (WD_MAX_K + 3 + 4 + 1 + 3) + WD_SOLO_SEG * (WD_MAX_K + 1) + 4 +                                \
+     (WD_SOLO_SEG * (1 + 3 + 4 * 7 + 3 + 4 + 3) * sizeof(wd_real) + sizeof(double) - 1) / sizeof(double))
+/* doubles of the buffer of a block of L lanes (wd_lanes_init) */
+#define WD_LANES_BUF(L) ((L) == 1 ? WD_SOLO_DOUBLES : (size_t)(L) * (WD_LANE_DOUBLES + WD_LANE_REALS))
 
 /* The mechanics state of one member that scalar code handles (clock, gaps, glitches, the work window). */
 typedef struct {
@@ -189,7 +199,7 @@ typedef struct {
 
 void wd_mech_params_init(wd_mech_params *p, const wd_body *body, double cutoff_hz, double window_s, double rate_hz,
                          double max_gap_s);
-/* lay out a block of L lanes in buf (L * (WD_LANE_DOUBLES + WD_LANE_REALS) doubles) */
+/* lay out a block of L lanes in buf (WD_LANES_BUF(L) doubles) */
 void wd_lanes_init(wd_lanes *ln, int L, double *buf);
 /* lane l takes member m with this body (same layout as the params' body) */
 void wd_mech_member_init(wd_mech_member *m, const wd_lanes *ln, int l, const wd_body *body);

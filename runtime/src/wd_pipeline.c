@@ -92,7 +92,7 @@ struct winded_character {
     char err[WINDED_ERROR_LEN];
     /* a character alone: its one lane (crowd members are allocated without it) */
     wd_lanes own;
-    double own_buf[WD_LANE_DOUBLES + WD_LANE_REALS];
+    double own_buf[WD_LANES_BUF(1)];
 };
 #define MEMBER_BYTES ((offsetof(winded_character, own) + 63) / 64 * 64)
 
@@ -726,7 +726,7 @@ int winded_crowd_create(int n, const winded_options *opts, int n_bones, const in
                  * costs the same whether a member is in it or not) */
                 b = c->n_blocks;
                 int L = n - i >= WD_LANES ? WD_LANES : 1;
-                c->blocks[b].buf = malloc((size_t)L * (WD_LANE_DOUBLES + WD_LANE_REALS) * sizeof(double));
+                c->blocks[b].buf = malloc(WD_LANES_BUF(L) * sizeof(double));
                 if (!c->blocks[b].buf) { winded_crowd_destroy(c); return wd_set_error(err, err_len, "out of memory for %d characters", n), WINDED_ERR_ARGUMENT; }
                 wd_lanes_init(&c->blocks[b].lanes, L, c->blocks[b].buf);
                 c->n_blocks++;
