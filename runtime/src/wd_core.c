@@ -112,10 +112,15 @@ int wd_heart_params_init(wd_heart_params *p, const winded_options *o, char *err,
     return WINDED_OK;
 }
 
-void wd_heart_state_init(wd_heart_state *s)
+void wd_phys_lane_init(wd_phys_lanes *v, int l, const wd_heart_params *p)
 {
-    memset(s, 0, sizeof *s);
-    s->mets_filtered = 1.0;
+#define X(f) v->f[l] = 0.0;
+    WD_HEART_STATE(X)
+#undef X
+    v->mets_filtered[l] = 1.0;
+#define X(f) v->f[l] = p->f;
+    WD_HEART_LANE_PARAMS(X)
+#undef X
 }
 
 /* winded.physiology.epoc */
@@ -138,51 +143,32 @@ WD_INLINE double epoc_step(double e, double i, double dt_s)
     return e * decay + gain;
 }
 
-/* The physiology step (winded.physiology.heart.step) of n lanes at once: the members' state and
- * parameters gathered into lane arrays, one loop over the lanes (branches as selects, both
- * heart models computed, the observed-NHR paths picked per lane), the state scattered back.  A
- * character alone is one lane of the same code, so crowd members and characters alone agree to
- * the bit. */
-#define HEART_STATE(X) X(time_s) X(nhr) X(mets_filtered) X(drift) X(epoc) X(energy) X(strain) X(vo2r) X(vo2_fast) \
-    X(vo2_slow) X(nhr_lp) X(demand)
-#define HEART_PARAMS(X) X(paper) X(vo2max) X(mass) X(efficiency) X(t_root) X(c_inc) X(c_dec) X(tau_on) X(tau_off) \
-    X(drift_gain) X(tau_vo2_on) X(tau_vo2_off) X(tau_vo2_slow)
-typedef struct {
-#define X(f) double f[WD_LANES];
-    HEART_STATE(X) HEART_PARAMS(X)
-#undef X
-} heart_lanes;
-
-WD_CLONES static void heart_step_lanes(int n, wd_heart_state *const *st, const wd_heart_params *const *pp,
-                                       const double *power_in, const double *dt_in, const double *obs_in,
-                                       const double *gain_in)
+/* The physiology step (winded.physiology.heart.step) of lanes l0..l1-1 of a block, its state
+ * and parameters read and written in place (the lanes whose on[l] is 0 keep theirs): one loop
+ * over the lanes (branches as selects, both heart models computed, the observed-NHR paths picked
+ * per lane).  A character alone is one lane of the same code, so crowd members and characters
+ * alone agree to the bit. */
+WD_CLONES static void heart_step_lanes(wd_phys_lanes *restrict v, int l0, int l1, const double *restrict on_in,
+                                       const double *restrict power_in, const double *restrict dt_in,
+                                       const double *restrict obs_in, const double *restrict gain_in)
 {
-    heart_lanes v;
-    for (int l = 0; l < n; l++) {
-#define X(f) v.f[l] = st[l]->f;
-        HEART_STATE(X)
-#undef X
-#define X(f) v.f[l] = pp[l]->f;
-        HEART_PARAMS(X)
-#undef X
-    }
     WD_SIMD
-    for (int l = 0; l < n; l++) {
+    for (int l = l0; l < l1; l++) {
         const double w_per_kg_per_met = 3.5 * 20.92 / 60.0;
         const double dt = dt_in[l], power = power_in[l], observed = obs_in[l], gain = gain_in[l];
-        const double vo2max = v.vo2max[l], reserve = vo2max - VO2_REST, mets = v.mets_filtered[l];
-        const double n0 = v.nhr[l], drift0 = v.drift[l], epoc0 = v.epoc[l];
-        const int has_obs = observed == observed, has_gain = gain == gain;
-        double w_in = wd_fmin(1.0 + wd_fmax(power, 0.0) / (v.efficiency[l] * w_per_kg_per_met), 40.0);
+        const double vo2max = v->vo2max[l], reserve = vo2max - VO2_REST, mets = v->mets_filtered[l];
+        const double n0 = v->nhr[l], drift0 = v->drift[l], epoc0 = v->epoc[l];
+        const int has_obs = observed == observed, has_gain = gain == gain, on = on_in[l] != 0.0;
+        double w_in = wd_fmin(1.0 + wd_fmax(power, 0.0) / (v->efficiency[l] * w_per_kg_per_met), 40.0);
         double a_in = wd_exp(-dt / 2.0);
         double w_f = w_in + (mets - w_in) * a_in;
         double w = 0.5 * (mets + w_f);
         /* EPOC's repayment rate at the present intensity (used twice below, as in the reference) */
         const double k_now = epoc_k((VO2_REST + n0 * (vo2max - VO2_REST)) / vo2max);
         /* the paper's model */
-        double d = w - v.t_root[l];
+        double d = w - v->t_root[l];
         int up = d > 0;
-        double kp = fabs(d) * (up ? v.c_inc[l] : v.c_dec[l]) * (dt / 1.0);
+        double kp = fabs(d) * (up ? v->c_inc[l] : v->c_dec[l]) * (dt / 1.0);
         double m = up ? 1.0 - n0 : n0;
         double m1 = m / (1.0 + kp * m);
         double n1_paper = up ? 1.0 - m1 : m1;
@@ -190,12 +176,12 @@ WD_CLONES static void heart_step_lanes(int n, wd_heart_state *const *st, const w
         double x = (w - 1.0) * VO2_REST / (vo2max - VO2_REST);
         x = x + 1.0 * k_now * epoc0 / (vo2max - VO2_REST);
         double a = wd_exp(-dt / 420.0);
-        double drift_ss = v.drift_gain[l] * wd_fmax(x - 0.5, 0.0);
+        double drift_ss = v->drift_gain[l] * wd_fmax(x - 0.5, 0.0);
         double drift_imp = drift_ss + (drift0 - drift_ss) * a;
         double target = wd_clip01(x + 0.5 * (drift0 + drift_imp));
-        double tau = target > n0 ? v.tau_on[l] * (0.4 + (1.0 - 0.4) * target) : v.tau_off[l];
+        double tau = target > n0 ? v->tau_on[l] * (0.4 + (1.0 - 0.4) * target) : v->tau_off[l];
         double n1_imp = target + (n0 - target) * wd_exp(-dt / tau);
-        const int paper = v.paper[l] != 0;
+        const int paper = v->paper[l] != 0;
         double n1 = paper ? n1_paper : n1_imp, drift1 = paper ? drift0 : drift_imp;
         double obs01 = wd_clip01(observed);
         double n1_obs = has_gain ? n1 + gain * (obs01 - n1) : obs01;
@@ -206,113 +192,79 @@ WD_CLONES static void heart_step_lanes(int n, wd_heart_state *const *st, const w
         double x_work = (w - 1.0) * VO2_REST / reserve;
         double repay = k_now * epoc0 / reserve;
         double xd = x_work + repay;
-        double lp1 = n1 + (v.nhr_lp[l] - n1) * wd_exp(-dt / 15.0);
-        double tau_hr = n1 > lp1 ? v.tau_on[l] * (0.4 + (1.0 - 0.4) * n1) : v.tau_off[l];
+        double lp1 = n1 + (v->nhr_lp[l] - n1) * wd_exp(-dt / 15.0);
+        double tau_hr = n1 > lp1 ? v->tau_on[l] * (0.4 + (1.0 - 0.4) * n1) : v->tau_off[l];
         double x_hr = n1 + tau_hr * (n1 - lp1) / 15.0;
         double x_obs = 0.5 * x_hr + (1.0 - 0.5) * xd;
         double demand1 = has_obs ? x_hr - repay : x_work;
         x_work = has_obs ? x_obs - repay : x_work;
         xd = has_obs ? x_obs : xd;
         double v_target = wd_clip01(xd);
-        double tau_f = v_target > v.vo2_fast[l] ? v.tau_vo2_on[l] : v.tau_vo2_off[l];
-        double f1 = v_target + (v.vo2_fast[l] - v_target) * wd_exp(-dt / tau_f);
-        double sl1 = v_target + (v.vo2_slow[l] - v_target) * wd_exp(-dt / v.tau_vo2_slow[l]);
+        double tau_f = v_target > v->vo2_fast[l] ? v->tau_vo2_on[l] : v->tau_vo2_off[l];
+        double f1 = v_target + (v->vo2_fast[l] - v_target) * wd_exp(-dt / tau_f);
+        double sl1 = v_target + (v->vo2_slow[l] - v_target) * wd_exp(-dt / v->tau_vo2_slow[l]);
         double v1 = (1.0 - 0.6) * f1 + 0.6 * sl1;
-        double vm = 0.5 * (v.vo2r[l] + v1);
+        double vm = 0.5 * (v->vo2r[l] + v1);
         double vo2 = VO2_REST + vm * reserve;
         double i_demand = (VO2_REST + wd_clip01(x_work) * reserve) / vo2max;
-        v.epoc[l] = epoc_step(epoc0, i_demand, dt);
-        v.energy[l] = v.energy[l] + vo2 * v.mass[l] * 1e-3 * 5.0 * dt / 60.0;
-        v.strain[l] = nm + (v.strain[l] - nm) * wd_exp(-dt / 60.0);
-        v.time_s[l] = v.time_s[l] + dt;
-        v.nhr[l] = n1;
-        v.mets_filtered[l] = w_f;
-        v.drift[l] = drift1;
-        v.vo2r[l] = v1;
-        v.vo2_fast[l] = f1;
-        v.vo2_slow[l] = sl1;
-        v.nhr_lp[l] = lp1;
-        v.demand[l] = wd_fmax(demand1, 0.0);
-    }
-    for (int l = 0; l < n; l++) {
-#define X(f) st[l]->f = v.f[l];
-        HEART_STATE(X)
-#undef X
+        double epoc1 = epoc_step(epoc0, i_demand, dt);
+        double energy1 = v->energy[l] + vo2 * v->mass[l] * 1e-3 * 5.0 * dt / 60.0;
+        double strain1 = nm + (v->strain[l] - nm) * wd_exp(-dt / 60.0);
+        double time1 = v->time_s[l] + dt;
+        demand1 = wd_fmax(demand1, 0.0);
+        v->epoc[l] = on ? epoc1 : epoc0;
+        v->energy[l] = on ? energy1 : v->energy[l];
+        v->strain[l] = on ? strain1 : v->strain[l];
+        v->time_s[l] = on ? time1 : v->time_s[l];
+        v->nhr[l] = on ? n1 : n0;
+        v->mets_filtered[l] = on ? w_f : mets;
+        v->drift[l] = on ? drift1 : drift0;
+        v->vo2r[l] = on ? v1 : v->vo2r[l];
+        v->vo2_fast[l] = on ? f1 : v->vo2_fast[l];
+        v->vo2_slow[l] = on ? sl1 : v->vo2_slow[l];
+        v->nhr_lp[l] = on ? lp1 : v->nhr_lp[l];
+        v->demand[l] = on ? demand1 : v->demand[l];
     }
 }
 
-void wd_heart_step_lanes(int n, wd_heart_state *const *s, const wd_heart_params *const *p, const double *power,
-                         const double *dt, const double *observed, const double *gain)
+void wd_heart_step_lanes(wd_phys_lanes *v, int l0, int l1, const double *on, const double *power, const double *dt,
+                         const double *observed, const double *gain)
 {
-    if (n > 0) heart_step_lanes(n, s, p, power, dt, observed, gain);
+    heart_step_lanes(v, l0, l1, on, power, dt, observed, gain);
 }
 
-void wd_heart_step(wd_heart_state *s, double power, double dt, const wd_heart_params *p, double observed,
-                   double gain)
+/* the frame of lanes l0..l1-1 (winded.physiology.metabolic.ventilation and .breathing, fatigue) */
+WD_CLONES static void phys_frame_lanes(const wd_phys_lanes *restrict v, int l0, int l1, wd_phys_frames *restrict fr)
 {
-    wd_heart_step_lanes(1, &s, &p, &power, &dt, &observed, &gain);
-}
-
-/* the frame of n lanes' states (winded.physiology.metabolic.ventilation and .breathing, fatigue) */
-#define PHYS_PARAMS(X) X(hr_rest) X(hr_max) X(vo2max) X(mass) X(q_rest) X(q1) X(q2) X(q_max) X(ve_rest) X(ve1) \
-    X(ve2) X(ve_max) X(vt_rest) X(vt_plateau) X(ve_plateau) X(epoc_ref)
-typedef struct {
-#define X(f) double f[WD_LANES];
-    PHYS_PARAMS(X) X(nhr) X(vo2r) X(epoc) X(energy) X(strain)
-#undef X
-} phys_lanes;
-
-WD_CLONES static void phys_frame_lanes(int n, const wd_heart_state *const *st, const wd_heart_params *const *pp,
-                                       wd_phys_frame *const *out)
-{
-    phys_lanes v;
-    wd_phys_frame fr[WD_LANES];
-    for (int l = 0; l < n; l++) {
-#define X(f) v.f[l] = pp[l]->f;
-        PHYS_PARAMS(X)
-#undef X
-#define X(f) v.f[l] = st[l]->f;
-        X(nhr) X(vo2r) X(epoc) X(energy) X(strain)
-#undef X
-    }
     WD_SIMD
-    for (int l = 0; l < n; l++) {
-        double nn = v.nhr[l];
-        fr[l].nhr = nn;
-        fr[l].hr_bpm = v.hr_rest[l] + nn * (v.hr_max[l] - v.hr_rest[l]);
-        double vo2 = VO2_REST + v.vo2r[l] * (v.vo2max[l] - VO2_REST);
-        fr[l].vo2 = vo2;
-        double q = vo2 * v.mass[l] * 1e-3;
-        double ve_a = v.ve_rest[l] + (v.ve1[l] - v.ve_rest[l]) * (q - v.q_rest[l]) / (v.q1[l] - v.q_rest[l]);
-        double ve_b = v.ve1[l] + (v.ve2[l] - v.ve1[l]) * (q - v.q1[l]) / (v.q2[l] - v.q1[l]);
-        double ve_c = v.ve2[l] + (v.ve_max[l] - v.ve2[l]) * (q - v.q2[l]) / (v.q_max[l] - v.q2[l]);
-        double ve = q < v.q1[l] ? ve_a : (q < v.q2[l] ? ve_b : ve_c);
-        ve = wd_fmin(wd_fmax(ve, v.ve_rest[l]), v.ve_max[l]);
-        double vt = wd_fmin(v.vt_rest[l] + (v.vt_plateau[l] - v.vt_rest[l]) * (ve - v.ve_rest[l])
-                                               / (v.ve_plateau[l] - v.ve_rest[l]),
-                            v.vt_plateau[l]);
-        vt = wd_fmax(vt, v.vt_rest[l]);
-        fr[l].ve = ve;
-        fr[l].resp_bpm = ve / vt;
-        fr[l].epoc = v.epoc[l];
-        fr[l].energy = v.energy[l];
-        double f_epoc = 1.0 - wd_exp(-v.epoc[l] / (3.0 * v.epoc_ref[l]));
-        double u = wd_clip((v.strain[l] - 0.6) / 0.4, 0.0, 1.0);
+    for (int l = l0; l < l1; l++) {
+        double nn = v->nhr[l];
+        fr->nhr[l] = nn;
+        fr->hr_bpm[l] = v->hr_rest[l] + nn * (v->hr_max[l] - v->hr_rest[l]);
+        double vo2 = VO2_REST + v->vo2r[l] * (v->vo2max[l] - VO2_REST);
+        fr->vo2[l] = vo2;
+        double q = vo2 * v->mass[l] * 1e-3;
+        double ve_a = v->ve_rest[l] + (v->ve1[l] - v->ve_rest[l]) * (q - v->q_rest[l]) / (v->q1[l] - v->q_rest[l]);
+        double ve_b = v->ve1[l] + (v->ve2[l] - v->ve1[l]) * (q - v->q1[l]) / (v->q2[l] - v->q1[l]);
+        double ve_c = v->ve2[l] + (v->ve_max[l] - v->ve2[l]) * (q - v->q2[l]) / (v->q_max[l] - v->q2[l]);
+        double ve = q < v->q1[l] ? ve_a : (q < v->q2[l] ? ve_b : ve_c);
+        ve = wd_fmin(wd_fmax(ve, v->ve_rest[l]), v->ve_max[l]);
+        double vt = wd_fmin(v->vt_rest[l] + (v->vt_plateau[l] - v->vt_rest[l]) * (ve - v->ve_rest[l])
+                                                / (v->ve_plateau[l] - v->ve_rest[l]),
+                            v->vt_plateau[l]);
+        vt = wd_fmax(vt, v->vt_rest[l]);
+        fr->ve[l] = ve;
+        fr->resp_bpm[l] = ve / vt;
+        fr->epoc[l] = v->epoc[l];
+        fr->energy[l] = v->energy[l];
+        double f_epoc = 1.0 - wd_exp(-v->epoc[l] / (3.0 * v->epoc_ref[l]));
+        double u = wd_clip((v->strain[l] - 0.6) / 0.4, 0.0, 1.0);
         double f_strain = 0.6 * (u * u);
-        fr[l].fatigue = wd_clip(1.0 - (1.0 - f_epoc) * (1.0 - f_strain), 0.0, 1.0);
+        fr->fatigue[l] = wd_clip(1.0 - (1.0 - f_epoc) * (1.0 - f_strain), 0.0, 1.0);
     }
-    for (int l = 0; l < n; l++) *out[l] = fr[l];
 }
 
-void wd_phys_frame_lanes(int n, const wd_heart_state *const *s, const wd_heart_params *const *p, wd_phys_frame *const *f)
-{
-    if (n > 0) phys_frame_lanes(n, s, p, f);
-}
-
-void wd_phys_frame_of(const wd_heart_state *s, const wd_heart_params *p, wd_phys_frame *f)
-{
-    wd_phys_frame_lanes(1, &s, &p, &f);
-}
+void wd_phys_frame_lanes(const wd_phys_lanes *v, int l0, int l1, wd_phys_frames *f) { phys_frame_lanes(v, l0, l1, f); }
 
 /* ================================================================ random numbers (events.PortableRng) */
 #define GOLDEN64 0x9E3779B97F4A7C15ULL
@@ -470,68 +422,48 @@ WD_INLINE double smoothstep(double x, double lo, double hi)
     return u * u * (3.0 - 2.0 * u);
 }
 
-typedef struct { double comps[4], fatigue, resp, mouth_breathing; } rules_out;
+typedef struct { double comps[4][WD_LANES], fatigue[WD_LANES], resp[WD_LANES], mb[WD_LANES]; } rules_out;
 
-/* the rules engine for n lanes: their state and parameters gathered into lane arrays, one loop
- * over the lanes, the state scattered back (a character alone: one lane of the same code) */
-typedef struct {
-    double P[WD_LANES], R[4][WD_LANES], nhr[WD_LANES], rr[WD_LANES], epoc[WD_LANES], dt[WD_LANES];
-    double power_lp[WD_LANES], region_lp[4][WD_LANES], strain[WD_LANES];
-    double body_mass[WD_LANES], displaced_mass[WD_LANES], tl[WD_LANES];
-    double comps[4][WD_LANES], fatigue[WD_LANES], resp[WD_LANES], mb[WD_LANES];
-} rules_lanes_t;
-
-WD_CLONES static void rules_lanes(int n, wd_expression *const *xs, const double *power_w, const double (*regions)[4],
-                                  const double *nhr, const double *rr, const double *epoc, const double *dt,
-                                  rules_out *o)
+/* the rules engine for lanes l0..l1-1 of a block (those with on[l] != 0; the others keep their
+ * state): one loop over the lanes, the state and parameters read and written in place, the
+ * inputs and outputs at [l] (a character alone: one lane of the same code) */
+WD_CLONES static void rules_lanes(wd_rules_lanes *restrict v, int l0, int l1, const double *restrict on_in,
+                                  const double *restrict power_w, const double (*restrict regions)[4],
+                                  const double *restrict nhr, const double *restrict rr, const double *restrict epoc,
+                                  const double *restrict dt, rules_out *restrict o)
 {
-    rules_lanes_t v;
-    for (int l = 0; l < n; l++) {
-        wd_rules_state *st = &xs[l]->rules;
-        double P = wd_fmax(power_w[l], 0.0), R[4];
-        for (int k = 0; k < 4; k++) R[k] = wd_fmax(regions[l][k], 0.0);
-        if (!st->started) {
-            st->power_lp = P;
-            memcpy(st->region_lp, R, sizeof R);
-            st->started = 1;
-        }
-        v.P[l] = P;
-        for (int k = 0; k < 4; k++) { v.R[k][l] = R[k]; v.region_lp[k][l] = st->region_lp[k]; }
-        v.power_lp[l] = st->power_lp;
-        v.strain[l] = st->strain;
-        v.nhr[l] = nhr[l];
-        v.rr[l] = rr[l];
-        v.epoc[l] = epoc[l];
-        v.dt[l] = dt[l];
-        v.body_mass[l] = xs[l]->body_mass;
-        v.displaced_mass[l] = xs[l]->displaced_mass;
-        v.tl[l] = xs[l]->tl;
-    }
     WD_SIMD
-    for (int l = 0; l < n; l++) {
-        const double dtl = v.dt[l], P = v.P[l];
+    for (int l = l0; l < l1; l++) {
+        const double dtl = dt[l], P = wd_fmax(power_w[l], 0.0);
+        const int on = on_in[l] != 0.0, started = v->started[l] != 0.0;
+        const double Q0 = wd_fmax(regions[l][0], 0.0), Q1 = wd_fmax(regions[l][1], 0.0);
+        const double Q2 = wd_fmax(regions[l][2], 0.0), Q3 = wd_fmax(regions[l][3], 0.0);
+        /* the first frame starts the filters at its values */
+        const double P_lp0 = started ? v->power_lp[l] : P;
+        const double R_lp0 = started ? v->region_lp[0][l] : Q0, R_lp1 = started ? v->region_lp[1][l] : Q1;
+        const double R_lp2 = started ? v->region_lp[2][l] : Q2, R_lp3 = started ? v->region_lp[3][l] : Q3;
         const double ya = -dtl / 0.35, a = wd_exp(ya); /* exertion_smoothing_s */
         decay_factors fa = decay_of(ya, a);
-        double P_lp = decay_sum(fa, (1 - a) * P, v.power_lp[l]);
-        double R0 = decay_sum(fa, (1 - a) * v.R[0][l], v.region_lp[0][l]);
-        double R1 = decay_sum(fa, (1 - a) * v.R[1][l], v.region_lp[1][l]);
-        double R2 = decay_sum(fa, (1 - a) * v.R[2][l], v.region_lp[2][l]);
-        double R3 = decay_sum(fa, (1 - a) * v.R[3][l], v.region_lp[3][l]);
+        double P_lp = decay_sum(fa, (1 - a) * P, P_lp0);
+        double R0 = decay_sum(fa, (1 - a) * Q0, R_lp0);
+        double R1 = decay_sum(fa, (1 - a) * Q1, R_lp1);
+        double R2 = decay_sum(fa, (1 - a) * Q2, R_lp2);
+        double R3 = decay_sum(fa, (1 - a) * Q3, R_lp3);
         double total = ((R0 + R1) + R2) + R3;
         double weighted = R0 * REGION_MASS_FRACTION[0] + R1 * REGION_MASS_FRACTION[1] + R2 * REGION_MASS_FRACTION[2]
                           + R3 * REGION_MASS_FRACTION[3];
         double legs = REGION_MASS_FRACTION[3];
         double active = total > 1e-9 ? weighted / wd_fmax(total, 1e-9) : legs;
         double muscle = sqrt(legs / active);                            /* muscle_mass_exponent 0.5 */
-        double load = v.displaced_mass[l] / v.body_mass[l];             /* load_exponent 1 */
-        double power_eff = P_lp / v.body_mass[l] * load * muscle;
+        double load = v->displaced_mass[l] / v->body_mass[l];           /* load_exponent 1 */
+        double power_eff = P_lp / v->body_mass[l] * load * muscle;
         double e = power_eff / 10.0;                                    /* exertion_ref_w_per_kg */
         double exertion = 1.0 - wd_exp(-(e * e));                       /* exertion_shape 2 */
-        double drive = 1.0 * wd_clip(v.nhr[l], 0.0, 1.0) + 0.6 * wd_fmax(v.epoc[l], 0.0) / 50.0;
+        double drive = 1.0 * wd_clip(nhr[l], 0.0, 1.0) + 0.6 * wd_fmax(epoc[l], 0.0) / 50.0;
         double fatigue = 1.0 - wd_exp(-drive);
-        double tau_rec = 3.0 * (1.0 + 6.0 * fatigue) / (1.0 + 0.15 * v.tl[l]);
-        double strain = decay_max(-dtl / tau_rec, exertion, v.strain[l]);
-        double resp = wd_clip((v.rr[l] - 12.0) / (50.0 - 12.0), 0.0, 1.0);
+        double tau_rec = 3.0 * (1.0 + 6.0 * fatigue) / (1.0 + 0.15 * v->tl[l]);
+        double strain = decay_max(-dtl / tau_rec, exertion, v->strain[l]);
+        double resp = wd_clip((rr[l] - 12.0) / (50.0 - 12.0), 0.0, 1.0);
         double stretch = 1.0 - (1.0 - 0.85 * strain) * (1.0 - 0.45 * fatigue);
         double demand = 0.6 * resp + 0.6 * fatigue;
         double mb = smoothstep(demand, 0.3, 0.3 + 0.5);
@@ -539,28 +471,20 @@ WD_CLONES static void rules_lanes(int n, wd_expression *const *xs, const double 
         double relax = smoothstep(fatigue, 0.6 - 0.2 / 2, 0.6 + 0.2 / 2);
         double squint = (1.0 - relax) * 0.9 * strain + relax * 0.3;
         double brows = 0.8 * strain - 0.9 * fatigue;
-        v.power_lp[l] = P_lp;
-        v.region_lp[0][l] = R0;
-        v.region_lp[1][l] = R1;
-        v.region_lp[2][l] = R2;
-        v.region_lp[3][l] = R3;
-        v.strain[l] = strain;
-        v.comps[0][l] = wd_clip(stretch, 0, 1);
-        v.comps[1][l] = wd_clip(mouth_open, 0, 1);
-        v.comps[2][l] = wd_clip(squint, 0, 1);
-        v.comps[3][l] = wd_clip(brows, -1, 1);
-        v.fatigue[l] = fatigue;
-        v.resp[l] = resp;
-        v.mb[l] = mb;
-    }
-    for (int l = 0; l < n; l++) {
-        wd_rules_state *st = &xs[l]->rules;
-        st->power_lp = v.power_lp[l];
-        for (int k = 0; k < 4; k++) { st->region_lp[k] = v.region_lp[k][l]; o[l].comps[k] = v.comps[k][l]; }
-        st->strain = v.strain[l];
-        o[l].fatigue = v.fatigue[l];
-        o[l].resp = v.resp[l];
-        o[l].mouth_breathing = v.mb[l];
+        v->power_lp[l] = on ? P_lp : v->power_lp[l];
+        v->region_lp[0][l] = on ? R0 : v->region_lp[0][l];
+        v->region_lp[1][l] = on ? R1 : v->region_lp[1][l];
+        v->region_lp[2][l] = on ? R2 : v->region_lp[2][l];
+        v->region_lp[3][l] = on ? R3 : v->region_lp[3][l];
+        v->strain[l] = on ? strain : v->strain[l];
+        v->started[l] = on ? 1.0 : v->started[l];
+        o->comps[0][l] = wd_clip(stretch, 0, 1);
+        o->comps[1][l] = wd_clip(mouth_open, 0, 1);
+        o->comps[2][l] = wd_clip(squint, 0, 1);
+        o->comps[3][l] = wd_clip(brows, -1, 1);
+        o->fatigue[l] = fatigue;
+        o->resp[l] = resp;
+        o->mb[l] = mb;
     }
 }
 
@@ -641,12 +565,16 @@ WD_CLONES static void hampel_push(wd_hampel *h, const double *x, double *out)
 
 /* ================================================================ expression (StreamingExpression) */
 void wd_expression_init(wd_expression *x, const winded_options *o, double body_mass, double displaced_mass,
-                        double dt_nominal, const winded_face_model *model)
+                        double dt_nominal, const winded_face_model *model, wd_rules_lanes *rules, int lane)
 {
     memset(x, 0, sizeof *x);
-    x->body_mass = body_mass;
-    x->displaced_mass = wd_fmax(displaced_mass, body_mass);
-    x->tl = o->training_level;
+    x->rules = rules;
+    x->lane = lane;
+    rules->power_lp[lane] = rules->strain[lane] = rules->started[lane] = 0.0;
+    for (int k = 0; k < 4; k++) rules->region_lp[k][lane] = 0.0;
+    rules->body_mass[lane] = body_mass;
+    rules->displaced_mass[lane] = wd_fmax(displaced_mass, body_mass);
+    rules->tl[lane] = o->training_level;
     memcpy(x->expr, o->expressiveness, sizeof x->expr);
     int h = (int)rint(0.04 / dt_nominal); /* FilterParams.half_window: Python round, half to even */
     if (h < 1) h = 1;
@@ -688,33 +616,40 @@ static double phase_mod(double phase)
     return r < 0 ? r + 2 * WD_PI : r;
 }
 
-/* the breathing cycle's depth of n lanes: their phases' cosines over the lanes */
-WD_CLONES static void breath_lanes(int n, const double *ph, const double *mb, const double *e1, double *br)
+/* the breathing cycle's depth of lanes l0..l1-1: their phases' cosines over the lanes */
+WD_CLONES static void breath_lanes(int l0, int l1, const double *ph, const double *mb, const double *e1, double *br)
 {
     WD_SIMD
-    for (int l = 0; l < n; l++) {
+    for (int l = l0; l < l1; l++) {
         double cycle = 0.5 * (1.0 - wd_cos(ph[l]));
         br[l] = wd_clip(0.25 * mb[l] * cycle * e1[l], 0.0, 1.0); /* breath_depth */
     }
 }
 
-void wd_expression_push_lanes(int n, wd_expression *const *xs, const double *power_w, const double (*regions)[4],
-                              const double *work_j, const double *nhr, const double *rr, const double *epoc,
-                              const double *dt, wd_expr_frame *const *outs)
+void wd_expression_push_lanes(int l0, int l1, wd_expression *const *xs, const double *power_w,
+                              const double (*regions)[4], const double *work_j, const double *nhr, const double *rr,
+                              const double *epoc, const double *dt, wd_expr_frame *const *outs)
 {
-    rules_out r[WD_LANES];
-    double ph[WD_LANES] = {0}, mbs[WD_LANES] = {0}, e1[WD_LANES] = {0}, br[WD_LANES];
-    for (int l = 0; l < n; l++) {
+    rules_out r;
+    double on[WD_LANES], ph[WD_LANES], mbs[WD_LANES], e1[WD_LANES], br[WD_LANES]; /* at [l0, l1) */
+    wd_rules_lanes *rules = NULL;
+    for (int l = l0; l < l1; l++) {
         wd_expression *x = xs[l];
+        on[l] = ph[l] = mbs[l] = e1[l] = 0.0;
+        if (!x) continue;
         x->time_s = x->started ? x->time_s + dt[l] : 0.0;
         x->started = 1;
+        on[l] = 1.0;
+        rules = x->rules;
     }
-    if (n > 0) rules_lanes(n, xs, power_w, regions, nhr, rr, epoc, dt, r);
-    for (int l = 0; l < n; l++) {
+    if (!rules) return;
+    rules_lanes(rules, l0, l1, on, power_w, regions, nhr, rr, epoc, dt, &r);
+    for (int l = l0; l < l1; l++) {
         wd_expression *x = xs[l];
+        if (!x) continue;
         wd_expr_frame *out = outs[l];
-        double raw[4], mb = r[l].mouth_breathing;
-        memcpy(raw, r[l].comps, sizeof raw);
+        double raw[4], mb = r.mb[l];
+        for (int c = 0; c < 4; c++) raw[c] = r.comps[c][l];
         if (x->model) {
             double f[4] = {work_j[l], power_w[l], nhr[l], epoc[l]};
             model_predict(x->model, f, raw);
@@ -733,8 +668,8 @@ void wd_expression_push_lanes(int n, wd_expression *const *xs, const double *pow
         for (int c = 0; c < 4; c++) out->comps[c] = clean[c] * x->expr[c];
         for (int c = 0; c < 3; c++) out->comps[c] = wd_clip(out->comps[c], 0.0, 1.0);
         out->comps[3] = wd_clip(out->comps[3], -1.0, 1.0);
-        double puff = (PUFF_REST + PUFF_FATIGUE * r[l].fatigue + PUFF_RESP * r[l].resp) / 60.0;
-        double gulp = (GULP_REST + GULP_RATE * r[l].fatigue * r[l].resp) / 60.0;
+        double puff = (PUFF_REST + PUFF_FATIGUE * r.fatigue[l] + PUFF_RESP * r.resp[l]) / 60.0;
+        double gulp = (GULP_REST + GULP_RATE * r.fatigue[l] * r.resp[l]) / 60.0;
         int f0, f1;
         out->puff = events_train(&x->events, 0, puff, x->time_s, dt[l], &f0);
         out->gulp = events_train(&x->events, 1, gulp, x->time_s, dt[l], &f1);
@@ -744,14 +679,29 @@ void wd_expression_push_lanes(int n, wd_expression *const *xs, const double *pow
         mbs[l] = mb;
         e1[l] = x->expr[1];
     }
-    breath_lanes(n, ph, mbs, e1, br);
-    for (int l = 0; l < n; l++) outs[l]->breath = br[l];
+    breath_lanes(l0, l1, ph, mbs, e1, br);
+    for (int l = l0; l < l1; l++)
+        if (xs[l]) outs[l]->breath = br[l];
 }
 
 void wd_expression_push(wd_expression *x, double power_w, const double regions[4], double work_j, double nhr,
                         double rr, double epoc, double dt, wd_expr_frame *out)
 {
-    wd_expression_push_lanes(1, &x, &power_w, (const double (*)[4])regions, &work_j, &nhr, &rr, &epoc, &dt, &out);
+    /* its lane's inputs at [lane] */
+    const int l = x->lane;
+    wd_expression *xs[WD_LANES];
+    wd_expr_frame *outs[WD_LANES];
+    double pw[WD_LANES], reg[WD_LANES][4], work[WD_LANES], n[WD_LANES], r[WD_LANES], e[WD_LANES], d[WD_LANES];
+    xs[l] = x;
+    outs[l] = out;
+    pw[l] = power_w;
+    memcpy(reg[l], regions, sizeof reg[l]);
+    work[l] = work_j;
+    n[l] = nhr;
+    r[l] = rr;
+    e[l] = epoc;
+    d[l] = dt;
+    wd_expression_push_lanes(l, l + 1, xs, pw, (const double (*)[4])reg, work, n, r, e, d, outs);
 }
 
 /* ================================================================ ARKit and FACS (winded.retarget) */
@@ -762,36 +712,76 @@ enum { A_JAW_OPEN = 17, A_MOUTH_CLOSE = 18, A_FUNNEL = 19, A_PUCKER = 20, A_STRE
        A_NOSE_SNEER_R = 50 };
 #define BROW_GAIN 2.0 /* winded.retarget.BROW_GAIN */
 
+/* DEFAULT_ARKIT_MAPPING of n frames: their 14 distinct values over the lanes, then each frame's
+ * 52 weights stored once (runs of zeros as wide stores; a memset of all 52 was a rep stos of 52
+ * steps).  Sources in the mapping's order; each target clipped to 0..1, the others 0. */
+enum { K_STRETCH, K_UPPER_UP, K_JAW, K_EYE_SQUINT, K_CHEEK_SQUINT, K_BLINK, K_BROW_DOWN, K_SNEER, K_BROW_INNER_UP,
+       K_CHEEK_PUFF, K_FUNNEL, K_PUCKER, K_PRESS, K_ROLL_LOWER, K_MOUTH_CLOSE, K_N };
+/* the 14 values of one frame at k[K s] (s: the stride of the lanes' arrays) */
+WD_INLINE void arkit_values(double c0, double c1, double c2, double c3, double p, double g, double b, double *k,
+                            int s)
+{
+    double bd = wd_fmax(c3, 0.0), bu = wd_fmax(-c3, 0.0);
+    k[s * K_STRETCH] = wd_clip(c0 * 1.0, 0.0, 1.0);
+    k[s * K_UPPER_UP] = wd_clip(c0 * 0.3, 0.0, 1.0);
+    double jaw = wd_clip(c1 * 1.0 + b * 1.0, 0.0, 1.0);
+    k[s * K_EYE_SQUINT] = wd_clip(c2 * 1.0, 0.0, 1.0);
+    k[s * K_CHEEK_SQUINT] = wd_clip(c2 * 0.5, 0.0, 1.0);
+    k[s * K_BLINK] = wd_clip(c2 * 0.3, 0.0, 1.0);
+    k[s * K_BROW_DOWN] = wd_clip(bd * BROW_GAIN, 0.0, 1.0);
+    k[s * K_SNEER] = wd_clip(bd * 0.5, 0.0, 1.0);
+    k[s * K_BROW_INNER_UP] = wd_clip(bu * BROW_GAIN, 0.0, 1.0);
+    k[s * K_CHEEK_PUFF] = wd_clip(p * 1.0, 0.0, 1.0);
+    k[s * K_FUNNEL] = wd_clip(p * 0.6, 0.0, 1.0);
+    k[s * K_PUCKER] = wd_clip(p * 0.3, 0.0, 1.0);
+    k[s * K_PRESS] = wd_clip(g * 0.8, 0.0, 1.0);
+    k[s * K_ROLL_LOWER] = wd_clip(g * 0.5, 0.0, 1.0);
+    double mouth_close = wd_clip(g * 0.5, 0.0, 1.0);
+    jaw *= 1.0 - 0.8 * wd_clip(g, 0.0, 1.0); /* GULP_JAW_CLOSE */
+    k[s * K_JAW] = jaw;
+    k[s * K_MOUTH_CLOSE] = wd_fmin(mouth_close, jaw);
+}
+
+/* the 52 weights of one frame from its values k[K s] */
+WD_INLINE void arkit_store(const double *k, int s, double *out)
+{
+    out[A_EYE_BLINK_L] = k[s * K_BLINK]; memset(out + 1, 0, 4 * sizeof(double));
+    out[A_EYE_SQUINT_L] = k[s * K_EYE_SQUINT]; out[6] = 0.0; out[A_EYE_BLINK_R] = k[s * K_BLINK];
+    memset(out + 8, 0, 4 * sizeof(double)); out[A_EYE_SQUINT_R] = k[s * K_EYE_SQUINT];
+    memset(out + 13, 0, 4 * sizeof(double)); out[A_JAW_OPEN] = k[s * K_JAW];
+    out[A_MOUTH_CLOSE] = k[s * K_MOUTH_CLOSE]; out[A_FUNNEL] = k[s * K_FUNNEL]; out[A_PUCKER] = k[s * K_PUCKER];
+    memset(out + 21, 0, 8 * sizeof(double)); out[A_STRETCH_L] = k[s * K_STRETCH];
+    out[A_STRETCH_R] = k[s * K_STRETCH]; out[A_ROLL_LOWER] = k[s * K_ROLL_LOWER];
+    memset(out + 32, 0, 3 * sizeof(double)); out[A_PRESS_L] = k[s * K_PRESS]; out[A_PRESS_R] = k[s * K_PRESS];
+    memset(out + 37, 0, 2 * sizeof(double)); out[A_UPPER_UP_L] = k[s * K_UPPER_UP];
+    out[A_UPPER_UP_R] = k[s * K_UPPER_UP]; out[A_BROW_DOWN_L] = k[s * K_BROW_DOWN];
+    out[A_BROW_DOWN_R] = k[s * K_BROW_DOWN]; out[A_BROW_INNER_UP] = k[s * K_BROW_INNER_UP];
+    memset(out + 44, 0, 2 * sizeof(double)); out[A_CHEEK_PUFF] = k[s * K_CHEEK_PUFF];
+    out[A_CHEEK_SQUINT_L] = k[s * K_CHEEK_SQUINT]; out[A_CHEEK_SQUINT_R] = k[s * K_CHEEK_SQUINT];
+    out[A_NOSE_SNEER_L] = k[s * K_SNEER]; out[A_NOSE_SNEER_R] = k[s * K_SNEER]; out[51] = 0.0;
+}
+
+WD_CLONES static void arkit_lanes(int n, const double (*restrict c)[WD_LANES], const double *restrict puff,
+                                  const double *restrict gulp, const double *restrict breath, double *const *outs)
+{
+    double k[K_N][WD_LANES];
+    WD_SIMD
+    for (int l = 0; l < n; l++)
+        arkit_values(c[0][l], c[1][l], c[2][l], c[3][l], puff[l], gulp[l], breath[l], &k[0][l], WD_LANES);
+    for (int l = 0; l < n; l++) arkit_store(&k[0][l], WD_LANES, outs[l]);
+}
+
+void wd_arkit_lanes(int n, const double (*c)[WD_LANES], const double *puff, const double *gulp, const double *breath,
+                    double *const *out)
+{
+    arkit_lanes(n, c, puff, gulp, breath, out);
+}
+
 void wd_to_arkit(const double c[4], double puff, double gulp, double breath, double out[52])
 {
-    double bd = wd_fmax(c[3], 0.0), bu = wd_fmax(-c[3], 0.0);
-    memset(out, 0, 52 * sizeof(double));
-    /* DEFAULT_ARKIT_MAPPING, sources in its order; each target clipped to 0..1 (the others stay 0) */
-    out[A_STRETCH_L] = wd_clip(c[0] * 1.0, 0.0, 1.0);
-    out[A_STRETCH_R] = wd_clip(c[0] * 1.0, 0.0, 1.0);
-    out[A_UPPER_UP_L] = wd_clip(c[0] * 0.3, 0.0, 1.0);
-    out[A_UPPER_UP_R] = wd_clip(c[0] * 0.3, 0.0, 1.0);
-    out[A_JAW_OPEN] = wd_clip(c[1] * 1.0 + breath * 1.0, 0.0, 1.0);
-    out[A_EYE_SQUINT_L] = wd_clip(c[2] * 1.0, 0.0, 1.0);
-    out[A_EYE_SQUINT_R] = wd_clip(c[2] * 1.0, 0.0, 1.0);
-    out[A_CHEEK_SQUINT_L] = wd_clip(c[2] * 0.5, 0.0, 1.0);
-    out[A_CHEEK_SQUINT_R] = wd_clip(c[2] * 0.5, 0.0, 1.0);
-    out[A_EYE_BLINK_L] = wd_clip(c[2] * 0.3, 0.0, 1.0);
-    out[A_EYE_BLINK_R] = wd_clip(c[2] * 0.3, 0.0, 1.0);
-    out[A_BROW_DOWN_L] = wd_clip(bd * BROW_GAIN, 0.0, 1.0);
-    out[A_BROW_DOWN_R] = wd_clip(bd * BROW_GAIN, 0.0, 1.0);
-    out[A_NOSE_SNEER_L] = wd_clip(bd * 0.5, 0.0, 1.0);
-    out[A_NOSE_SNEER_R] = wd_clip(bd * 0.5, 0.0, 1.0);
-    out[A_BROW_INNER_UP] = wd_clip(bu * BROW_GAIN, 0.0, 1.0);
-    out[A_CHEEK_PUFF] = wd_clip(puff * 1.0, 0.0, 1.0);
-    out[A_FUNNEL] = wd_clip(puff * 0.6, 0.0, 1.0);
-    out[A_PUCKER] = wd_clip(puff * 0.3, 0.0, 1.0);
-    out[A_PRESS_L] = wd_clip(gulp * 0.8, 0.0, 1.0);
-    out[A_PRESS_R] = wd_clip(gulp * 0.8, 0.0, 1.0);
-    out[A_ROLL_LOWER] = wd_clip(gulp * 0.5, 0.0, 1.0);
-    out[A_MOUTH_CLOSE] = wd_clip(gulp * 0.5, 0.0, 1.0);
-    out[A_JAW_OPEN] *= 1.0 - 0.8 * wd_clip(gulp, 0.0, 1.0); /* GULP_JAW_CLOSE */
-    out[A_MOUTH_CLOSE] = wd_fmin(out[A_MOUTH_CLOSE], out[A_JAW_OPEN]);
+    double k[K_N];
+    arkit_values(c[0], c[1], c[2], c[3], puff, gulp, breath, k, 1);
+    arkit_store(k, 1, out);
 }
 
 static const char *const FACS_NAMES[WINDED_N_FACS] = {"AU20", "AU10", "AU26", "AU7",  "AU6",  "AU43",

@@ -20,6 +20,10 @@
 #define WD_MAX_HAMPEL 21    /* window frames: 2 h + 1, h <= 10 (dt_nominal >= 1/240 s) */
 #define WD_WORK_CAP 128     /* ticks in the 1 s work window at 120 Hz: 121 at most */
 #define WD_MAX_PULSES 64    /* visible pulses per event train */
+/* Members stepped together by one crowd call: the per-channel state of WD_LANES members is
+ * interleaved (value i of lane l at [i * L + l]), so the tick loops run over the lanes, which
+ * the compiler vectorizes.  A character alone is one lane (L = 1). */
+#define WD_LANES 8
 
 /* ---------------------------------------------------------------- physiology */
 typedef struct {
@@ -31,24 +35,34 @@ typedef struct {
     double q_rest, q1, q2, q_max, ve_rest, ve1, ve2, ve_max, vt_rest, vt_plateau, ve_plateau;
 } wd_heart_params;
 
+/* The physiology of a block's lanes, lane fastest (lane l: the member in lane l of a crowd block;
+ * lane 0: a character alone, a heart alone): the heart state and the parameters the lane
+ * kernels use, read and written there in place (no gathering into lane arrays and back) */
+#define WD_HEART_STATE(X) X(time_s) X(nhr) X(mets_filtered) X(drift) X(epoc) X(energy) X(strain) X(vo2r) \
+    X(vo2_fast) X(vo2_slow) X(nhr_lp) X(demand)
+#define WD_HEART_LANE_PARAMS(X) X(paper) X(hr_rest) X(hr_max) X(vo2max) X(mass) X(efficiency) X(t_root) X(c_inc) \
+    X(c_dec) X(tau_on) X(tau_off) X(drift_gain) X(epoc_ref) X(tau_vo2_on) X(tau_vo2_off) X(tau_vo2_slow) X(q_rest) \
+    X(q1) X(q2) X(q_max) X(ve_rest) X(ve1) X(ve2) X(ve_max) X(vt_rest) X(vt_plateau) X(ve_plateau)
+#define WD_LANE_ARRAY(f) double f[WD_LANES];
 typedef struct {
-    double time_s, nhr, mets_filtered, drift, epoc, energy, strain, vo2r, vo2_fast, vo2_slow, nhr_lp, demand;
-} wd_heart_state;
+    WD_HEART_STATE(WD_LANE_ARRAY) WD_HEART_LANE_PARAMS(WD_LANE_ARRAY)
+} wd_phys_lanes;
 
+/* a block's physiology frame, lane fastest */
 typedef struct {
-    double nhr, hr_bpm, vo2, resp_bpm, ve, fatigue, epoc, energy;
-} wd_phys_frame;
+    double nhr[WD_LANES], hr_bpm[WD_LANES], vo2[WD_LANES], resp_bpm[WD_LANES], ve[WD_LANES], fatigue[WD_LANES],
+        epoc[WD_LANES], energy[WD_LANES];
+} wd_phys_frames;
 
 int wd_heart_params_init(wd_heart_params *p, const winded_options *o, char *err, size_t n);
-void wd_heart_state_init(wd_heart_state *s);
-/* observed: NaN = none; gain: NaN = replace (recording), else steering gain */
-void wd_heart_step(wd_heart_state *s, double power_w_per_kg, double dt, const wd_heart_params *p,
-                   double observed, double gain);
-void wd_phys_frame_of(const wd_heart_state *s, const wd_heart_params *p, wd_phys_frame *f);
-/* the same for n <= WD_LANES members at once (lane kernels: the same bits as one at a time) */
-void wd_heart_step_lanes(int n, wd_heart_state *const *s, const wd_heart_params *const *p, const double *power_w_per_kg,
+/* lane l takes the parameters p and the initial state */
+void wd_phys_lane_init(wd_phys_lanes *v, int l, const wd_heart_params *p);
+/* The heart step of lanes l0..l1-1 (those with on[l] != 0; the others keep their state): the
+ * inputs at [l]; observed: NaN = none; gain: NaN = replace (recording), else steering gain */
+void wd_heart_step_lanes(wd_phys_lanes *v, int l0, int l1, const double *on, const double *power_w_per_kg,
                          const double *dt, const double *observed, const double *gain);
-void wd_phys_frame_lanes(int n, const wd_heart_state *const *s, const wd_heart_params *const *p, wd_phys_frame *const *f);
+/* the physiology frame of lanes l0..l1-1 into f's [l] */
+void wd_phys_frame_lanes(const wd_phys_lanes *v, int l0, int l1, wd_phys_frames *f);
 
 /* ---------------------------------------------------------------- events */
 typedef struct { uint64_t state; } wd_rng;
@@ -68,10 +82,12 @@ typedef struct {
 void wd_events_init(wd_events *e, uint64_t seed);
 
 /* ---------------------------------------------------------------- expression */
+/* the rules engine's state and parameters of a block's lanes (lane fastest, as wd_phys_lanes),
+ * read and written in place by its lane kernel */
 typedef struct {
-    double power_lp, region_lp[4], strain;
-    int started;
-} wd_rules_state;
+    double power_lp[WD_LANES], region_lp[4][WD_LANES], strain[WD_LANES], started[WD_LANES];
+    double body_mass[WD_LANES], displaced_mass[WD_LANES], tl[WD_LANES];
+} wd_rules_lanes;
 
 typedef struct {
     int h, size, n;
@@ -82,9 +98,9 @@ typedef struct {
 } wd_hampel;
 
 typedef struct {
-    double body_mass, displaced_mass, tl;
+    wd_rules_lanes *rules; /* its rules' state: lane `lane` */
+    int lane;
     double expr[4];
-    wd_rules_state rules;
     wd_hampel hampel;
     double last_out[4];
     int have_last;
@@ -99,15 +115,20 @@ typedef struct {
     int fired;
 } wd_expr_frame;
 
+/* the rules' state in lane `lane` of rules */
 void wd_expression_init(wd_expression *x, const winded_options *o, double body_mass, double displaced_mass,
-                        double dt_nominal, const winded_face_model *model);
+                        double dt_nominal, const winded_face_model *model, wd_rules_lanes *rules, int lane);
 void wd_expression_push(wd_expression *x, double power_w, const double regions[4], double work_j, double nhr,
                         double rr, double epoc, double dt, wd_expr_frame *out);
-/* n <= WD_LANES expressions at once (the rules over the lanes; the same bits as one at a time) */
-void wd_expression_push_lanes(int n, wd_expression *const *x, const double *power_w, const double (*regions)[4],
-                              const double *work_j, const double *nhr, const double *rr, const double *epoc,
-                              const double *dt, wd_expr_frame *const *out);
+/* The expressions x[l] of lanes l0..l1-1 of one rules block (x[l] NULL: that lane does not step),
+ * each input and output at [l]: the rules over the lanes (the same bits as one at a time) */
+void wd_expression_push_lanes(int l0, int l1, wd_expression *const *x, const double *power_w,
+                              const double (*regions)[4], const double *work_j, const double *nhr, const double *rr,
+                              const double *epoc, const double *dt, wd_expr_frame *const *out);
 void wd_to_arkit(const double comps[4], double puff, double gulp, double breath, double out[52]);
+/* the same for n <= WD_LANES frames: comps c[k][l], puff[l]... of frame l into out[l] */
+void wd_arkit_lanes(int n, const double (*c)[WD_LANES], const double *puff, const double *gulp, const double *breath,
+                    double *const *out);
 
 /* ---------------------------------------------------------------- body and mechanics */
 typedef struct {
@@ -146,10 +167,6 @@ typedef double wd_real;
 #define WD_FABS fabs
 #endif
 
-/* Members stepped together by one crowd call: the per-channel state of WD_LANES members is
- * interleaved (value i of lane l at [i * L + l]), so the tick loops run over the lanes, which
- * the compiler vectorizes.  A character alone is one lane (L = 1). */
-#define WD_LANES 8
 
 /* Filter and clock of the mechanics, shared by every member with the same segment layout. */
 typedef struct {
@@ -246,7 +263,14 @@ void wd_mech_push_soa(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *con
 #define WD_PRINTF(f, a)
 #endif
 void wd_set_error(char *buf, size_t n, const char *fmt, ...) WD_PRINTF(3, 4);
-static inline double wd_clip(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
+/* x < lo ? lo : (x > hi ? hi : x) for lo <= hi (every caller's), NaN x kept, in two steps so that
+ * the compiler makes them one max and one min instruction (maxsd / minsd return their second
+ * operand when unordered), not branches */
+static inline double wd_clip(double x, double lo, double hi)
+{
+    double y = lo > x ? lo : x;
+    return hi < y ? hi : y;
+}
 /* fmax and fmin inline (libm's are calls): the same results, a NaN argument gives the other one
  * (only the sign of a zero result may differ, which no output shows) */
 static inline double wd_fmax(double a, double b) { return a > b || b != b ? a : b; }

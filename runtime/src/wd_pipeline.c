@@ -81,7 +81,8 @@ struct winded_character {
     wd_lanes *lanes;        /* the member's block (its own for a character alone) */
     int lane;
     wd_heart_params hp;
-    wd_heart_state hs;
+    wd_phys_lanes *phys;    /* the physiology of the member's block (its own for a character alone), lane `lane` */
+    wd_rules_lanes *rules;  /* the same for the face's rules */
     wd_expression expr;
     const winded_face_model *model;
     int have_expr, have_t, in_gap, have_face_tick, have_t_face;
@@ -93,6 +94,8 @@ struct winded_character {
     /* a character alone: its one lane (crowd members are allocated without it) */
     wd_lanes own;
     double own_buf[WD_LANE_DOUBLES + WD_LANE_REALS];
+    wd_phys_lanes own_phys;
+    wd_rules_lanes own_rules;
 };
 #define MEMBER_BYTES ((offsetof(winded_character, own) + 63) / 64 * 64)
 
@@ -139,10 +142,10 @@ static int check_options(const winded_options *o, char *err, size_t n)
 }
 
 /* lanes NULL: a character alone (its own lane); else a crowd member in lane `lane` of `lanes`
- * (ch is then MEMBER_BYTES long) */
+ * and `phys`, `rules` (ch is then MEMBER_BYTES long) */
 static int init_character(winded_character *ch, const winded_options *opts, int n_bones, const int *bones,
-                          const double *rest_m, int mode, const winded_face_model *model, wd_lanes *lanes, int lane,
-                          char *err, size_t errn)
+                          const double *rest_m, int mode, const winded_face_model *model, wd_lanes *lanes,
+                          wd_phys_lanes *phys, wd_rules_lanes *rules, int lane, char *err, size_t errn)
 {
     memset(ch, 0, lanes ? MEMBER_BYTES : sizeof *ch);
     if (!opts || !bones || !rest_m) return wd_set_error(err, errn, "options, bones and rest_m must not be NULL"), WINDED_ERR_ARGUMENT;
@@ -206,13 +209,17 @@ static int init_character(winded_character *ch, const winded_options *opts, int 
     if (!lanes) {
         wd_lanes_init(&ch->own, 1, ch->own_buf);
         lanes = &ch->own;
+        phys = &ch->own_phys;
+        rules = &ch->own_rules;
         lane = 0;
     }
+    ch->phys = phys;
+    ch->rules = rules;
     ch->lanes = lanes;
     ch->lane = lane;
     wd_mech_params_init(&ch->mp, &ch->body, 6.0, 1.0, 120.0, MAX_BRIDGE_S);
     wd_mech_member_init(&ch->mm, ch->lanes, ch->lane, &ch->body);
-    wd_heart_state_init(&ch->hs);
+    wd_phys_lane_init(ch->phys, lane, &ch->hp);
     ch->measured_hr = ch->target_nhr = ch->target_tau = NAN;
     return WINDED_OK;
 }
@@ -225,7 +232,7 @@ int winded_character_create(const winded_options *opts, int n_bones, const int *
     *out = NULL;
     winded_character *ch = malloc(sizeof *ch);
     if (!ch) return wd_set_error(err, err_len, "out of memory"), WINDED_ERR_ARGUMENT;
-    int rc = init_character(ch, opts, n_bones, bones, rest_m, mode, model, NULL, 0, err, err_len);
+    int rc = init_character(ch, opts, n_bones, bones, rest_m, mode, model, NULL, NULL, NULL, 0, err, err_len);
     if (rc) { free(ch); return rc; }
     *out = ch;
     return WINDED_OK;
@@ -249,24 +256,26 @@ int winded_character_info(const winded_character *ch, winded_info *info)
     info->in_gap = ch->in_gap;
     info->t_last_s = ch->have_t ? ch->t_last : NAN;
     /* a crowd member: its block without the lane of a character alone, and its lane in the crowd's block */
-    info->bytes = ch->lanes == &ch->own ? sizeof *ch : MEMBER_BYTES + (WD_LANE_DOUBLES + WD_LANE_REALS) * sizeof(double);
+    info->bytes = ch->lanes == &ch->own ? sizeof *ch
+                                        : MEMBER_BYTES + (WD_LANE_DOUBLES + WD_LANE_REALS) * sizeof(double)
+                                              + (sizeof(wd_phys_lanes) + sizeof(wd_rules_lanes)) / WD_LANES;
     return WINDED_OK;
 }
 
 /* the frame's physiology and mechanics fields (the face's are set by the caller) */
-static void frame_body(double t, int fired, const wd_mech_frame *mech, const wd_phys_frame *pf, int at_rest,
+static void frame_body(double t, int fired, const wd_mech_frame *mech, const wd_phys_frames *pf, int l, int at_rest,
                        winded_frame *o)
 {
     o->t_s = t;
     o->fired = fired;
     o->at_rest = at_rest;
-    o->nhr = pf->nhr;
-    o->hr_bpm = pf->hr_bpm;
-    o->vo2_ml_kg_min = pf->vo2;
-    o->respiration_rate_bpm = pf->resp_bpm;
-    o->fatigue = pf->fatigue;
-    o->epoc_ml_kg = pf->epoc;
-    o->energy_kcal = pf->energy;
+    o->nhr = pf->nhr[l];
+    o->hr_bpm = pf->hr_bpm[l];
+    o->vo2_ml_kg_min = pf->vo2[l];
+    o->respiration_rate_bpm = pf->resp_bpm[l];
+    o->fatigue = pf->fatigue[l];
+    o->epoc_ml_kg = pf->epoc[l];
+    o->energy_kcal = pf->energy[l];
     o->power_w_per_kg = mech->power_w_per_kg;
     o->power_w = mech->power_w;
     o->work_j = mech->work_j;
@@ -278,101 +287,125 @@ static void frame_face(const double *comps, double puff, double gulp, double bre
     o->breath_puff = puff;
     o->gulp = gulp;
     o->breath_cycle = breath;
-    wd_to_arkit(comps, puff, gulp, breath, o->arkit);
 }
 
-/* One frame's physiology and face for n members (a block's, or one character), each at its time
- * t[l] with its mechanics frame mech[l]: the heart step, the physiology frame and the face run
- * as lane kernels over the members that take them; the per-member decisions (a first frame, the
+/* n members' frames to the host: their last_out without the ARKit weights, which are a function
+ * of the face fields, computed here over the lanes (last_out's arkit is never written: a member
+ * keeps no copy of them) */
+static void frames_out(int n, const winded_frame *const *f, winded_frame *const *o)
+{
+    double c[4][WD_LANES], puff[WD_LANES], gulp[WD_LANES], breath[WD_LANES], *arkit[WD_LANES];
+    int k = 0;
+    for (int l = 0; l < n; l++) {
+        if (!o[l]) continue;
+        memcpy(o[l], f[l], offsetof(winded_frame, arkit));
+        memcpy(&o[l]->breath_puff, &f[l]->breath_puff, sizeof(winded_frame) - offsetof(winded_frame, breath_puff));
+        if (n == 1) { /* one character: no lanes to gather */
+            wd_to_arkit(f[l]->components, f[l]->breath_puff, f[l]->gulp, f[l]->breath_cycle, o[l]->arkit);
+            return;
+        }
+        for (int i = 0; i < 4; i++) c[i][k] = f[l]->components[i];
+        puff[k] = f[l]->breath_puff;
+        gulp[k] = f[l]->gulp;
+        breath[k] = f[l]->breath_cycle;
+        arkit[k++] = o[l]->arkit;
+    }
+    if (k) wd_arkit_lanes(k, (const double (*)[WD_LANES])c, puff, gulp, breath, arkit);
+}
+
+/* One frame's physiology and face for n members in consecutive lanes of one block (a block's,
+ * or one character), all at time t (a crowd's frame has one time), each with its mechanics frame
+ * mech[k]: the heart step and the physiology frame run in place on the block's lanes, the face
+ * as lane kernels over the members that take it; the per-member decisions (a first frame, the
  * face held while the mechanics tick has not moved) stay per member.  The frame goes to each
  * member's last_out. */
-static void advance_lanes(int n, winded_character *const *chs, const double *t, const wd_mech_frame *const *mech,
+static void advance_lanes(int n, winded_character *const *chs, double t, const wd_mech_frame *const *mech,
                           int at_rest)
 {
     if (n < 1) return;
-    /* zeroed: gcc -O3 cannot see that the loops below fill the n entries the kernels read */
-    wd_heart_state *hs[WD_LANES];
-    const wd_heart_params *hp[WD_LANES] = {NULL};
-    double power[WD_LANES], dts[WD_LANES], obs[WD_LANES], gain[WD_LANES];
+    wd_phys_lanes *ph = chs[0]->phys;
+    const int l0 = chs[0]->lane, l1 = l0 + n;
+    /* the inputs at [l] for l0 <= l < l1 only (the kernels read no other lane); a member that does
+     * not step computes on zeros and drops the result */
+    double on[WD_LANES], power[WD_LANES], dts[WD_LANES], obs[WD_LANES], gain[WD_LANES];
     int n_step = 0;
-    for (int l = 0; l < n; l++) {
-        winded_character *ch = chs[l];
+    for (int k = 0; k < n; k++) {
+        winded_character *ch = chs[k];
+        const int l = l0 + k;
+        on[l] = power[l] = dts[l] = obs[l] = gain[l] = 0.0;
         if (!ch->have_t) continue;
-        double dt = t[l] - ch->t_last, o = NAN, g = NAN;
+        double dt = t - ch->t_last, o = NAN, g = NAN;
         if (!isnan(ch->measured_hr)) o = (ch->measured_hr - ch->hp.hr_rest) / (ch->hp.hr_max - ch->hp.hr_rest);
         else if (!isnan(ch->target_nhr)) { o = ch->target_nhr; g = -expm1(-dt / ch->target_tau); }
-        hs[n_step] = &ch->hs;
-        hp[n_step] = &ch->hp;
-        power[n_step] = ch->held_power;
-        dts[n_step] = dt;
-        obs[n_step] = o;
-        gain[n_step] = g;
+        on[l] = 1.0;
+        power[l] = ch->held_power;
+        dts[l] = dt;
+        obs[l] = o;
+        gain[l] = g;
         n_step++;
     }
-    if (n_step) wd_heart_step_lanes(n_step, hs, hp, power, dts, obs, gain);
-    wd_phys_frame pf[WD_LANES], *pfp[WD_LANES] = {NULL};
-    const wd_heart_state *hsc[WD_LANES] = {NULL};
-    for (int l = 0; l < n; l++) {
-        chs[l]->held_power = mech[l]->power_w_per_kg;
-        hsc[l] = &chs[l]->hs;
-        hp[l] = &chs[l]->hp;
-        pfp[l] = &pf[l];
-    }
-    wd_phys_frame_lanes(n, hsc, hp, pfp);
-    /* the face: the members whose mechanics tick moved (or that rest) */
+    if (n_step) wd_heart_step_lanes(ph, l0, l1, on, power, dts, obs, gain);
+    wd_phys_frames pf;
+    wd_phys_frame_lanes(ph, l0, l1, &pf);
+    for (int k = 0; k < n; k++) chs[k]->held_power = mech[k]->power_w_per_kg;
+    /* the face: the members whose mechanics tick moved (or that rest); inputs at their lanes */
     static const double zeros[4] = {0, 0, 0, 0};
     wd_expression *xs[WD_LANES];
-    double pw[WD_LANES], reg[WD_LANES][4], work[WD_LANES], nhr[WD_LANES], rr[WD_LANES], epoc[WD_LANES], dtf[WD_LANES];
+    double pw[WD_LANES], reg[WD_LANES][4], work[WD_LANES], dtf[WD_LANES];
     wd_expr_frame ef[WD_LANES], *efp[WD_LANES];
-    int face[WD_LANES], n_face = 0;
-    for (int l = 0; l < n; l++) {
-        winded_character *ch = chs[l];
-        const wd_mech_frame *m = mech[l];
+    int n_face = 0;
+    for (int k = 0; k < n; k++) {
+        winded_character *ch = chs[k];
+        const wd_mech_frame *m = mech[k];
+        const int l = l0 + k;
+        xs[l] = NULL;
+        pw[l] = work[l] = dtf[l] = reg[l][0] = reg[l][1] = reg[l][2] = reg[l][3] = 0.0;
+        efp[l] = NULL;
         if (!ch->have_expr) {
             if (!ch->have_t) {
-                ch->t_last = t[l];
+                ch->t_last = t;
                 ch->have_t = 1;
-                frame_body(t[l], 0, m, &pf[l], at_rest, &ch->last_out);
+                frame_body(t, 0, m, &pf, l, at_rest, &ch->last_out);
                 frame_face(zeros, 0, 0, 0, &ch->last_out);
                 continue;
             }
-            double dtn = wd_clip(wd_fmax(t[l] - ch->t_last, ch->mp.dt), 1.0 / 240, 1.0 / 15);
-            wd_expression_init(&ch->expr, &ch->opts, ch->body.body_mass, ch->body.total_mass, dtn, ch->model);
+            double dtn = wd_clip(wd_fmax(t - ch->t_last, ch->mp.dt), 1.0 / 240, 1.0 / 15);
+            wd_expression_init(&ch->expr, &ch->opts, ch->body.body_mass, ch->body.total_mass, dtn, ch->model, ch->rules,
+                               ch->lane);
             ch->have_expr = 1;
         }
         if (!at_rest && ch->have_face_tick && m->t_s == ch->face_tick) { /* the face of the last frame */
-            ch->t_last = t[l];
-            frame_body(t[l], 0, m, &pf[l], 0, &ch->last_out);
+            ch->t_last = t;
+            frame_body(t, 0, m, &pf, l, 0, &ch->last_out);
             continue;
         }
-        xs[n_face] = &ch->expr;
-        pw[n_face] = m->power_w;
-        memcpy(reg[n_face], m->regions, sizeof reg[n_face]);
-        work[n_face] = m->work_j;
-        nhr[n_face] = pf[l].nhr;
-        rr[n_face] = pf[l].resp_bpm;
-        epoc[n_face] = pf[l].epoc;
-        dtf[n_face] = t[l] - (ch->have_t_face ? ch->t_face : ch->t_last);
-        efp[n_face] = &ef[n_face];
-        face[n_face++] = l;
+        xs[l] = &ch->expr;
+        pw[l] = m->power_w;
+        memcpy(reg[l], m->regions, sizeof reg[l]);
+        work[l] = m->work_j;
+        dtf[l] = t - (ch->have_t_face ? ch->t_face : ch->t_last);
+        efp[l] = &ef[l];
+        n_face++;
     }
-    if (n_face) wd_expression_push_lanes(n_face, xs, pw, (const double (*)[4])reg, work, nhr, rr, epoc, dtf, efp);
-    for (int k = 0; k < n_face; k++) {
-        int l = face[k];
-        winded_character *ch = chs[l];
-        ch->face_tick = mech[l]->t_s;
+    if (!n_face) return;
+    wd_expression_push_lanes(l0, l1, xs, pw, (const double (*)[4])reg, work, pf.nhr, pf.resp_bpm, pf.epoc, dtf, efp);
+    for (int k = 0; k < n; k++) {
+        const int l = l0 + k;
+        if (!xs[l]) continue;
+        winded_character *ch = chs[k];
+        ch->face_tick = mech[k]->t_s;
         ch->have_face_tick = 1;
-        ch->t_face = t[l];
+        ch->t_face = t;
         ch->have_t_face = 1;
-        ch->t_last = t[l];
-        frame_body(t[l], ef[k].fired, mech[l], &pf[l], at_rest, &ch->last_out);
-        frame_face(ef[k].comps, ef[k].puff, ef[k].gulp, ef[k].breath, &ch->last_out);
+        ch->t_last = t;
+        frame_body(t, ef[l].fired, mech[k], &pf, l, at_rest, &ch->last_out);
+        frame_face(ef[l].comps, ef[l].puff, ef[l].gulp, ef[l].breath, &ch->last_out);
     }
 }
 
 static void advance(winded_character *ch, double t, const wd_mech_frame *mech, int at_rest)
 {
-    advance_lanes(1, &ch, &t, &mech, at_rest);
+    advance_lanes(1, &ch, t, &mech, at_rest);
 }
 
 static void rest_until(winded_character *ch, double t)
@@ -420,13 +453,13 @@ static void before_mech(winded_character *ch, const double *pos, double t, int g
 static void after_mech_lanes(int n, winded_character *const *chs, double t, const wd_mech_frame *const *mech,
                              winded_frame *const *out)
 {
-    double ts[WD_LANES] = {0}; /* zeroed, as below: gcc -O3 does not see that n >= 1 entries are set */
-    for (int l = 0; l < n; l++) ts[l] = t;
-    advance_lanes(n, chs, ts, mech, 0);
+    advance_lanes(n, chs, t, mech, 0);
+    const winded_frame *last[WD_LANES];
     for (int l = 0; l < n; l++) {
         chs[l]->frames++;
-        if (out[l]) *out[l] = chs[l]->last_out;
+        last[l] = &chs[l]->last_out;
     }
+    frames_out(n, last, out);
 }
 
 static void after_mech(winded_character *ch, double t, const wd_mech_frame *mech, winded_frame *out)
@@ -450,13 +483,27 @@ static int push_world_scaled(winded_character *ch, const double *pos, const doub
     return WINDED_OK;
 }
 
-/* no NaN or infinity among n values: v * 0 is 0 for a finite v and NaN otherwise, so the sum is
- * 0 or NaN in any order (a loop the compiler vectorizes; AVX2 where the CPU has it) */
-WD_CLONES static int all_finite(const double *v, int n)
+/* no NaN or infinity among n values.  First their plain sum in 16 partial sums (4 AVX2
+ * registers, one addition per 4 values, in any order; the last 16 values as one more block that
+ * overlaps the one before: adding a value twice changes nothing here): a NaN or an infinity
+ * among them makes the sum NaN or infinite, so a finite sum proves them all finite.  A sum that
+ * is not (that, or finite values overflowing), and fewer than 16 values, are settled exactly:
+ * v * 0 is 0 for a finite v and NaN otherwise (AVX2 where the CPU has it) */
+WD_CLONES static int all_finite(const double *v, size_t n)
 {
+    if (n >= 16) {
+        double acc[16];
+        for (int k = 0; k < 16; k++) acc[k] = v[n - 16 + k];
+        for (size_t i = 0; i + 16 < n; i += 16)
+            for (int k = 0; k < 16; k++) acc[k] += v[i + k];
+        for (int k = 0; k < 8; k++) acc[k] += acc[k + 8];
+        for (int k = 0; k < 4; k++) acc[k] += acc[k + 4];
+        double z = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+        if (z - z == 0.0) return 1;
+    }
     double z = 0.0;
     WD_SIMD_REDUCE(+ : z)
-    for (int i = 0; i < n; i++) z += v[i] * 0.0;
+    for (size_t i = 0; i < n; i++) z += v[i] * 0.0;
     return z == 0.0;
 }
 
@@ -474,16 +521,17 @@ static int finite_rows(const double *v, int n, int w, int allow_nan_rows, int *b
 }
 
 /* checks a world frame and makes its complete rotations and rescaled positions: *Pu and *Qu
- * point to them (the host's arrays when they need no change, else P and Q); no state changes */
-static int prepare_world(winded_character *ch, const double *pos, const double *rot, double t_s, double *P, double *Q,
-                         const double **Pu, const double **Qu)
+ * point to them (the host's arrays when they need no change, else P and Q); no state changes.
+ * finite: the caller found every position and rotation value finite (a crowd block's, at once) */
+static int prepare_world(winded_character *ch, const double *pos, const double *rot, double t_s, int finite, double *P,
+                         double *Q, const double **Pu, const double **Qu)
 {
     if (!pos) return fail(ch, WINDED_ERR_ARGUMENT, "positions must not be NULL", NULL, 0);
     if (ch->mode != WINDED_POSE_WORLD) return fail(ch, WINDED_ERR_STATE, "push_world on a character created for local poses (mode 0)", NULL, 0);
     int rc = check_time(ch, t_s), bad = -1;
     if (rc) return rc;
-    int n = ch->n, rot_full = rot && all_finite(rot, 4 * n);
-    if (!all_finite(pos, 3 * n) && !finite_rows(pos, ch->n, 3, 0, &bad)) { wd_set_error(ch->err, sizeof ch->err, "position of bone %s is not finite", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
+    int n = ch->n, rot_full = rot && (finite || all_finite(rot, 4 * (size_t)n));
+    if (!finite && !all_finite(pos, 3 * (size_t)n) && !finite_rows(pos, ch->n, 3, 0, &bad)) { wd_set_error(ch->err, sizeof ch->err, "position of bone %s is not finite", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
     if (rot && !rot_full && !finite_rows(rot, ch->n, 4, 1, &bad)) { wd_set_error(ch->err, sizeof ch->err, "rotation of bone %s is not finite (a row of NaN means: not given)", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
     *Qu = rot_full ? rot : Q;
     *Pu = ch->scale == 1.0 ? pos : P;
@@ -526,7 +574,7 @@ int winded_character_push_world(winded_character *ch, const double *pos, const d
     if (!ch) return WINDED_ERR_ARGUMENT;
     double P[WINDED_N_BONES * 3], Q[WINDED_N_BONES * 4];
     const double *Pu, *Qu;
-    int rc = prepare_world(ch, pos, rot, t_s, P, Q, &Pu, &Qu);
+    int rc = prepare_world(ch, pos, rot, t_s, 0, P, Q, &Pu, &Qu);
     return rc ? rc : push_world_scaled(ch, Pu, Qu, t_s, gap, out);
 }
 
@@ -566,7 +614,8 @@ int winded_character_idle(winded_character *ch, double t_s, winded_frame *out)
     if (!isfinite(t_s)) return fail(ch, WINDED_ERR_INPUT, "idle time %s is not finite", "t_s", t_s);
     if (!ch->in_gap) { ch->in_gap = 1; ch->gaps++; }
     rest_until(ch, t_s);
-    if (out) *out = ch->last_out;
+    const winded_frame *last = &ch->last_out;
+    frames_out(1, &last, &out);
     return WINDED_OK;
 }
 
@@ -616,7 +665,7 @@ int winded_character_set_loads(winded_character *ch, double left_kg, double righ
     ch->opts.load_left_kg = left_kg;
     ch->opts.load_right_kg = right_kg;
     ch->opts.load_back_kg = back_kg;
-    if (ch->have_expr) ch->expr.displaced_mass = wd_fmax(ch->body.total_mass, ch->body.body_mass);
+    if (ch->have_expr) ch->rules->displaced_mass[ch->lane] = wd_fmax(ch->body.total_mass, ch->body.body_mass);
     return WINDED_OK;
 }
 
@@ -647,6 +696,8 @@ typedef struct {
     int n, member[WD_LANES];
     wd_lanes lanes;
     double *buf;
+    wd_phys_lanes phys; /* the members' physiology and rules, lane l: member[l] */
+    wd_rules_lanes rules;
 } crowd_block;
 
 struct winded_crowd {
@@ -732,7 +783,7 @@ int winded_crowd_create(int n, const winded_options *opts, int n_bones, const in
                 c->n_blocks++;
             }
             rc = init_character(ch, &opts[i], n_bones, bones, rest_m, mode, NULL, &c->blocks[b].lanes,
-                                c->blocks[b].n, sub, sizeof sub);
+                                &c->blocks[b].phys, &c->blocks[b].rules, c->blocks[b].n, sub, sizeof sub);
             /* the layout is known once the body is built: another one (a different scale can change
              * which joint ends a hand) goes to a block of its own */
             if (rc || c->blocks[b].n == 0 || same_layout(&ch->body, &member_at(c, c->blocks[b].member[0])->body)) break;
@@ -767,12 +818,18 @@ int winded_crowd_push_world(winded_crowd *c, const double *pos, const double *ro
         wd_mech_member *mem[WD_LANES] = {NULL};
         const double *P[WD_LANES] = {NULL}, *Q[WD_LANES] = {NULL};
         wd_mech_frame mech[WD_LANES];
+        /* consecutive members (a crowd's blocks, but for members of another layout): their poses
+         * are one range of the host's arrays, checked at once (a bad value: each member's own
+         * check below names it) */
+        const size_t i0 = (size_t)blk->member[0], nb = (size_t)blk->n;
+        int finite = blk->member[nb - 1] == (int)(i0 + nb - 1) && all_finite(pos + 3 * B * i0, 3 * B * nb)
+                     && (!rot || all_finite(rot + 4 * B * i0, 4 * B * nb));
         for (int l = 0; l < blk->n; l++) {
             int i = blk->member[l];
             winded_character *ch = member_at(c, i);
             double *p = c->scratch + 7 * B * l, *q = p + 3 * B;
             const double *pu, *qu;
-            int rc = prepare_world(ch, pos + 3 * B * i, rot ? rot + 4 * B * i : NULL, t_s, p, q, &pu, &qu);
+            int rc = prepare_world(ch, pos + 3 * B * i, rot ? rot + 4 * B * i : NULL, t_s, finite, p, q, &pu, &qu);
             if (rc) {
                 wd_set_error(c->err, sizeof c->err, "member %d: %s", i, ch->err);
                 return rc;
@@ -810,7 +867,7 @@ int winded_crowd_push_world_soa(winded_crowd *c, const double *pos, const double
     for (int w = 0; w < 2; w++) { /* positions, rotations: vectorized, then the first bad value named */
         const double *v = w ? rot : pos;
         const size_t rows = (w ? 4 : 3) * B;
-        if (all_finite(v, (int)(rows * N)) || rows * N > (size_t)INT32_MAX) continue;
+        if (all_finite(v, rows * N) || rows * N > (size_t)INT32_MAX) continue;
         for (size_t r = 0; r < rows; r++)
             for (size_t i = 0; i < N; i++)
                 if (!isfinite(v[r * N + i])) {
@@ -867,6 +924,7 @@ int winded_crowd_push_world_soa(winded_crowd *c, const double *pos, const double
 /* ================================================================ the stages alone */
 struct winded_face {
     wd_expression expr;
+    wd_rules_lanes rules; /* lane 0 */
     char err[WINDED_ERROR_LEN];
 };
 
@@ -886,7 +944,7 @@ int winded_face_create(const winded_options *opts, double body_mass_kg, double d
     if (!(dt_nominal_s >= 1e-4 && dt_nominal_s <= 10)) return wd_set_error(err, err_len, "dt_nominal_s must be 0.0001-10 s, got %g", dt_nominal_s), WINDED_ERR_ARGUMENT;
     winded_face *f = calloc(1, sizeof *f);
     if (!f) return wd_set_error(err, err_len, "out of memory"), WINDED_ERR_ARGUMENT;
-    wd_expression_init(&f->expr, opts, body_mass_kg, displaced_mass_kg, dt_nominal_s, model);
+    wd_expression_init(&f->expr, opts, body_mass_kg, displaced_mass_kg, dt_nominal_s, model, &f->rules, 0);
     *out = f;
     return WINDED_OK;
 }
@@ -919,7 +977,7 @@ int winded_face_push(winded_face *f, double power_w, const double regions[4], do
 
 struct winded_heart {
     wd_heart_params p;
-    wd_heart_state s;
+    wd_phys_lanes s; /* lane 0 */
     char err[WINDED_ERROR_LEN];
 };
 
@@ -932,7 +990,7 @@ int winded_heart_create(const winded_options *opts, winded_heart **out, char *er
     if (!h) return wd_set_error(err, err_len, "out of memory"), WINDED_ERR_ARGUMENT;
     int rc = wd_heart_params_init(&h->p, opts, err, err_len);
     if (rc) { free(h); return rc; }
-    wd_heart_state_init(&h->s);
+    wd_phys_lane_init(&h->s, 0, &h->p);
     *out = h;
     return WINDED_OK;
 }
@@ -947,17 +1005,18 @@ int winded_heart_step(winded_heart *h, double power, double dt_s, double observe
     if (!(dt_s > 0 && dt_s <= 1e6)) { wd_set_error(h->err, sizeof h->err, "dt_s must be > 0 s (and at most 1e6), got %g", dt_s); return WINDED_ERR_INPUT; }
     if (!(power >= 0 && isfinite(power))) { wd_set_error(h->err, sizeof h->err, "power_w_per_kg must be finite and >= 0, got %g", power); return WINDED_ERR_INPUT; }
     if (isinf(observed) || (!isnan(gain) && !(gain >= 0 && gain <= 1))) { wd_set_error(h->err, sizeof h->err, "nhr_observed must be finite or NaN and steer_gain 0..1 or NaN"); return WINDED_ERR_INPUT; }
-    wd_heart_step(&h->s, power, dt_s, &h->p, observed, gain);
-    wd_phys_frame pf;
-    wd_phys_frame_of(&h->s, &h->p, &pf);
-    out->t_s = h->s.time_s;
-    out->nhr = pf.nhr;
-    out->hr_bpm = pf.hr_bpm;
-    out->vo2_ml_kg_min = pf.vo2;
-    out->respiration_rate_bpm = pf.resp_bpm;
-    out->fatigue = pf.fatigue;
-    out->epoc_ml_kg = pf.epoc;
-    out->energy_kcal = pf.energy;
+    const double on = 1.0;
+    wd_heart_step_lanes(&h->s, 0, 1, &on, &power, &dt_s, &observed, &gain);
+    wd_phys_frames pf;
+    wd_phys_frame_lanes(&h->s, 0, 1, &pf);
+    out->t_s = h->s.time_s[0];
+    out->nhr = pf.nhr[0];
+    out->hr_bpm = pf.hr_bpm[0];
+    out->vo2_ml_kg_min = pf.vo2[0];
+    out->respiration_rate_bpm = pf.resp_bpm[0];
+    out->fatigue = pf.fatigue[0];
+    out->epoc_ml_kg = pf.epoc[0];
+    out->energy_kcal = pf.energy[0];
     out->power_w_per_kg = power;
     return WINDED_OK;
 }
