@@ -8,7 +8,7 @@ Prints, on a shared clip's world poses at 60 fps (looped; each crowd member at i
   in the host's order and transposed), the double and the float32 build, and the Python
   `StreamingPipeline` per frame, side by side;
 - the estimated floating-point work per character-frame;
-- where a crowd member's instructions go, by stage (callgrind's inclusive counts);
+- where a crowd member's instructions go, by stage (callgrind's counts by function);
 - times: Python `StreamingPipeline.push_world` per frame, the library per frame (one
   character), the crowd handle for N = 1, 100, 10,000, 100,000 members, the poses in the host's
   order and transposed (`winded_crowd_push_world_soa`), both builds: character-frames per second
@@ -56,35 +56,48 @@ def flops_per_frame(segments: int, ticks_per_frame: float) -> dict:
 
 # the library's push calls only (the bench's own copying of the clip's frames is not counted)
 TOGGLE = "--toggle-collect=winded_crowd_push_world*"
-# where a crowd member's instructions go: callgrind's inclusive counts of these functions
+# where a crowd member's instructions go: callgrind's inclusive counts of these functions (none
+# of a stage's functions calls another of them), by their names in the source: gcc's copies
+# (prepare_world.part.0, events_train.constprop.1, the .avx2 clones) count as the function
 STAGES = {"mechanics (segment state, glitch tests, 120 Hz ticks)": ("wd_mech_push", "wd_mech_push_soa"),
           "face (rules, Hampel, events)": ("wd_expression_push_lanes",),
           "physiology (heart, VO2, breathing)": ("wd_heart_step_lanes", "wd_phys_frame_lanes"),
-          "ARKit": ("wd_to_arkit",), "frame checks": ("prepare_world.part.0", "prepare_world")}
+          "ARKit": ("wd_to_arkit", "wd_arkit_lanes")}
+# ... and the exclusive counts of these (the frame checks' functions call one another, and the
+# crowd's block check calls all_finite outside prepare_world)
+STAGES_SELF = {"frame checks": ("prepare_world", "all_finite", "finite_rows", "check_time")}
+GCC_SUFFIX = re.compile(r"\.(?:part|constprop|isra|cold|avx2|default|lto_priv|resolver)(?:\.\d+)?")
+
+
+def by_function(out: Path, inclusive: bool) -> dict:
+    """callgrind_annotate's counts by function name as in the source (gcc's suffixes dropped,
+    each function's copies summed)."""
+    r = subprocess.run(["callgrind_annotate", f"--inclusive={'yes' if inclusive else 'no'}", "--threshold=100",
+                        str(out)], capture_output=True, text=True)
+    by_fn = {}
+    for ln in r.stdout.splitlines():  # "12,345 ( 1.2%)  file:function [object]"
+        m = re.match(r"\s*([\d,]+)\s+\(\s*[\d.]+%\)\s+(\S+)", ln)
+        if m and ":" in m.group(2):
+            fn = GCC_SUFFIX.sub("", m.group(2).rsplit(":", 1)[1])
+            by_fn[fn] = by_fn.get(fn, 0) + int(m.group(1).replace(",", ""))
+    return by_fn
 
 
 def callgrind_count(cmd, annotate: bool = False):
-    """Instructions of a run inside the push calls; annotate: also the inclusive counts by function."""
+    """Instructions of a run inside the push calls; annotate: also the inclusive and the exclusive
+    counts by function and the run's last JSON line."""
     if shutil.which("valgrind") is None:
         return None
     with tempfile.TemporaryDirectory() as cd:
         out = Path(cd) / "cg.out"
-        subprocess.run(["valgrind", "--tool=callgrind", TOGGLE, f"--callgrind-out-file={out}", *map(str, cmd)],
-                       capture_output=True, text=True, timeout=3600)
+        run = subprocess.run(["valgrind", "--tool=callgrind", TOGGLE, f"--callgrind-out-file={out}", *map(str, cmd)],
+                             capture_output=True, text=True, timeout=3600)
         if not out.exists():
             return None
         total = next(int(ln.split()[1]) for ln in out.read_text().splitlines() if ln.startswith(("summary:", "totals:")))
         if not annotate:
             return total
-        r = subprocess.run(["callgrind_annotate", "--inclusive=yes", "--threshold=100", str(out)], capture_output=True,
-                           text=True)
-        by_fn = {}
-        for ln in r.stdout.splitlines():  # "12,345 ( 1.2%)  file:function [object]"
-            m = re.match(r"\s*([\d,]+)\s+\(\s*[\d.]+%\)\s+(\S+)", ln)
-            if m and ":" in m.group(2):
-                fn = m.group(2).rsplit(":", 1)[1].split(".avx2")[0]
-                by_fn[fn] = by_fn.get(fn, 0) + int(m.group(1).replace(",", ""))
-        return total, by_fn
+        return total, by_function(out, True), by_function(out, False), json.loads(run.stdout.strip().splitlines()[-1])
 
 
 def native_instructions(bench: Path, poses: Path, members: int, frames=(100, 300), soa: bool = False) -> float | None:
@@ -98,13 +111,18 @@ def native_instructions(bench: Path, poses: Path, members: int, frames=(100, 300
 
 
 def stage_instructions(bench: Path, poses: Path, members: int = 64, frames: int = 60) -> dict | None:
-    """Instructions per member-frame by stage (inclusive; the first frames' setup included, a few %)."""
+    """Instructions per member-frame by stage (the first frames' setup included, a few %); a stage
+    none of whose functions is in the profile (renamed, or inlined into its caller) is None."""
     r = callgrind_count([bench, poses, frames * members, members], annotate=True)
     if r is None:
         return None
-    total, by_fn = r
-    n = (frames + 3) * members  # bench_winded runs 3 warm-up frames
-    out = {k: sum(by_fn.get(f, 0) for f in fns) / n for k, fns in STAGES.items()}
+    total, incl, excl, run = r
+    n = (run["frames_per_member"] + run["warm_frames"]) * members  # every push call is counted
+    out = {}
+    for stages, counts in ((STAGES, incl), (STAGES_SELF, excl)):
+        for k, fns in stages.items():
+            found = [counts[f] for f in fns if f in counts]
+            out[k] = sum(found) / n if found else None
     out["all (the push calls)"] = total / n
     return out
 
@@ -189,8 +207,10 @@ for k in range(N):
                   f"{crowd:,.0f} per member of a crowd of 64 ({crowd_soa:,.0f} with the poses transposed, "
                   f"winded_crowd_push_world_soa){ratio}")
         if stages:
-            print("callgrind, where a crowd member's instructions go (double, 64 members, inclusive): "
-                  + "; ".join(f"{k} {v:,.0f}" for k, v in stages.items()))
+            print("callgrind, where a crowd member's instructions go (double, 64 members; the frame checks exclusive, "
+                  "the others inclusive): " + "; ".join(f"{k} {v:,.0f}" if v is not None else
+                                                       f"{k} not measured (its functions are not in the profile)"
+                                                       for k, v in stages.items()))
         print(f"estimated floating-point work: {fl['total']:,.0f} flops per character-frame "
               f"({fl['per_tick']:,} per 120 Hz mechanics tick x {120.0 / fps:g} ticks + {fl['per_frame_fixed']:,}); "
               f"at 1 us per frame a 3 GHz core executes ~3,000-6,000 instructions")

@@ -66,7 +66,7 @@ int main(int argc, char **argv)
         if (winded_crowd_create(N, opts, n, ids, pos, WINDED_POSE_WORLD, &c, err, sizeof err)) { fprintf(stderr, "%s\n", err); return 2; }
         double *P = malloc(sizeof(double) * 3 * n * N), *R = malloc(sizeof(double) * 4 * n * N);
         winded_frame *out = malloc(sizeof *out * N);
-        long member_frames = steps / N > 5 ? steps / N : 5, warm = 3; /* the first frames set up the filter */
+        long member_frames = steps / N > 5 ? steps / N : 5, warm = 3; /* the first frames set up the filter (not timed; printed for callgrind per frame) */
         double t0 = 0, t_work = 0, c0 = 0, c_work = 0;
         for (long k = 0; k < member_frames + warm; k++) {
             for (int i = 0; i < N; i++) { /* each member at its own point of the looped clip */
@@ -94,10 +94,11 @@ int main(int argc, char **argv)
         winded_character_info(winded_crowd_member(c, 0), &info);
         printf("{\"members\": %d, \"layout\": \"%s\", \"frames_per_member\": %ld, \"seconds\": %.6f, \"us_per_character_frame\": %.4f, "
                "\"character_frames_per_s\": %.1f, \"cpu_us_per_character_frame\": %.4f, "
-               "\"character_frames_per_cpu_s\": %.1f, \"bytes_per_character\": %zu, \"last_hr_bpm\": %.4f}\n",
+               "\"character_frames_per_cpu_s\": %.1f, \"bytes_per_character\": %zu, \"last_hr_bpm\": %.4f, "
+               "\"warm_frames\": %ld}\n",
                N, soa ? "soa" : "aos", member_frames, t_work, 1e6 * t_work / ((double)member_frames * N),
                (double)member_frames * N / t_work, 1e6 * c_work / ((double)member_frames * N),
-               (double)member_frames * N / c_work, info.bytes, out[N - 1].hr_bpm);
+               (double)member_frames * N / c_work, info.bytes, out[N - 1].hr_bpm, warm);
         fflush(stdout);
         winded_crowd_destroy(c);
         free(P); free(R); free(out); free(opts);
