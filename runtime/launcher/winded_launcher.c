@@ -404,11 +404,14 @@ static int server_wanted(int argc, char **argv) {
     return 1;
 }
 
-/* Hand the call to the server: returns when it did not take it (nothing ran): 1 when a server of
- * this launcher's key answered and refused, 0 when none was reached (no socket of this key: none
- * runs, or the launcher was built for another version or checkout, so the Python entry must look
- * for a server itself); else exits as the child did. */
-static int forward(const Buf *req) {
+enum { NOT_REACHED, REFUSED, RAN };
+
+/* Hand the call to the server.  NOT_REACHED: no socket of this launcher's key (none runs, or the
+ * launcher was built for another version or checkout, so the Python entry must look for a
+ * server itself); REFUSED: a server of this key answered and refused (nothing ran); RAN: the
+ * child ran, *code is its exit code and *signum the signal it died of (0: none), or the server
+ * failed after the child started (*code 1, the error printed).  req stays the caller's. */
+static int forward(const Buf *req, int *code, int *signum) {
     char path[WL_SUN_PATH_MAX + 64];
     struct sockaddr_un addr;
     struct ucred cred;
@@ -416,9 +419,9 @@ static int forward(const Buf *req) {
     struct timeval timeout = {WL_TIMEOUT_S, 0}, none = {0, 0};
     char *answer;
     int s, cwd;
-    if (!socket_path(path, sizeof path)) return 0;
+    if (!socket_path(path, sizeof path)) return NOT_REACHED;
     s = socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
-    if (s < 0) return 0;
+    if (s < 0) return NOT_REACHED;
     memset(&addr, 0, sizeof addr);
     addr.sun_family = AF_UNIX;
     memcpy(addr.sun_path, path, strlen(path) + 1);
@@ -427,12 +430,12 @@ static int forward(const Buf *req) {
     if (connect(s, (struct sockaddr *)&addr, sizeof addr) != 0 ||
         getsockopt(s, SOL_SOCKET, SO_PEERCRED, &cred, &cred_len) != 0 || cred.uid != getuid()) {
         close(s);
-        return 0;
+        return NOT_REACHED;
     }
     cwd = open(".", O_RDONLY | O_DIRECTORY | O_CLOEXEC);
     if (cwd < 0) {
         close(s);
-        return 0;
+        return NOT_REACHED;
     }
     int sent = send_request(s, req, cwd);
     close(cwd);
@@ -440,7 +443,7 @@ static int forward(const Buf *req) {
     if (!answer || strncmp(answer, "pid ", 4) != 0) { /* refused (or gone): nothing ran */
         free(answer);
         close(s);
-        return 1;
+        return REFUSED;
     }
     char *end;
     long pid = strtol(answer + 4, &end, 10);
@@ -450,7 +453,8 @@ static int forward(const Buf *req) {
         /* never a pid of 0 or less: kill() would signal this process group */
         close(s);
         fprintf(stderr, "winded: error: the server answered without a valid child pid\n");
-        exit(1);
+        *code = 1, *signum = 0;
+        return RAN;
     }
     child = (sig_atomic_t)pid;
     static const int forwarded[] = WL_FORWARDED;
@@ -459,20 +463,12 @@ static int forward(const Buf *req) {
     setsockopt(s, SOL_SOCKET, SO_RCVTIMEO, &none, sizeof none);
     answer = recv_message(s);
     close(s);
-    int code = 0, signum = 0;
-    if (!answer || sscanf(answer, "exit %d %d", &code, &signum) != 2) {
-        free(answer);
+    if (!answer || sscanf(answer, "exit %d %d", code, signum) != 2) {
+        *code = 1, *signum = 0; /* sscanf may have set one of them */
         fprintf(stderr, "winded: error: the server ended before its child (pid %ld) reported\n", (long)child);
-        exit(1);
     }
     free(answer);
-    free(req->p);
-    if (signum) { /* the child died of a signal: so does this process */
-        signal(signum, SIG_DFL);
-        kill(getpid(), signum);
-        exit(128 + signum);
-    }
-    exit(code);
+    return RAN;
 }
 
 int main(int argc, char **argv) {
@@ -484,8 +480,13 @@ int main(int argc, char **argv) {
         free(req.p);
         run_python(0, argc, argv, argv0);
     }
-    int refused = forward(&req);
+    int code = 0, signum = 0, how = forward(&req, &code, &signum);
     free(req.p);
-    run_python(refused, argc, argv, argv0);
-    return 1;
+    if (how != RAN) run_python(how == REFUSED, argc, argv, argv0);
+    if (signum) { /* the child died of a signal: so does this process */
+        signal(signum, SIG_DFL);
+        kill(getpid(), signum);
+        return 128 + signum;
+    }
+    return code;
 }
