@@ -145,7 +145,10 @@ fi
 # C compiler it is replaced by the native launcher (runtime/launcher/, docs/server.md: the same
 # protocol without an interpreter's start; it runs the Python entry whenever no server takes a
 # call).  Built here after every pip run, since pip writes the console script again.
-if command -v "${CC:-cc}" >/dev/null 2>&1 || command -v gcc >/dev/null 2>&1 || command -v clang >/dev/null 2>&1; then
+# the C compiler both builds use: winded.native_launcher.compiler() ($CC, else cc, gcc or clang),
+# one search for the launcher, the runtime and the tests
+c_compiler=$(.venv/bin/python -c 'from winded.native_launcher import compiler; print(compiler() or "")')
+if [ -n "$c_compiler" ]; then
   if .venv/bin/python -m winded.native_launcher install .venv/bin/winded 2>/tmp/winded-launcher-build.$$; then
     say "the winded command: the native launcher (C, runtime/launcher/winded_launcher.c) as .venv/bin/winded"
   else
@@ -157,9 +160,9 @@ else
 fi
 # libwinded, the live pipeline as a C library (runtime/, docs/runtime.md): built when a C
 # compiler and CMake are there; winded live uses it then (--runtime), and works without it
-if command -v cmake >/dev/null 2>&1 && { command -v cc >/dev/null 2>&1 || command -v gcc >/dev/null 2>&1 || command -v clang >/dev/null 2>&1; }; then
+if command -v cmake >/dev/null 2>&1 && [ -n "$c_compiler" ]; then
   say "native runtime (runtime/ -> runtime/build/libwinded.so)"
-  cmake -S runtime -B runtime/build -DCMAKE_BUILD_TYPE=Release >/dev/null
+  CC="$c_compiler" cmake -S runtime -B runtime/build -DCMAKE_BUILD_TYPE=Release >/dev/null
   cmake --build runtime/build -j2 >/dev/null
   # the same library as the Unity package's Linux plugin (engines/unity/Plugins/, docs/runtime.md)
   if [ "$(uname -s)" = Linux ]; then engines/unity/build-plugin.sh --build-dir runtime/build >/dev/null; fi
