@@ -118,7 +118,8 @@ def _run(exe, args, env, **kw):
 BAD_UTF8 = b"caf\xc3\xa9-\xff\xe2\x82-\xed\xa0\x80-\xf4\x90\x80\x80-\xc0\xaf"  # valid, then invalid sequences
 
 
-@pytest.mark.parametrize("case", ["as is", "no locale variables", "LANG=C", "LC_ALL=C", "LC_CTYPE=C", "bytes"])
+@pytest.mark.parametrize("case", ["as is", "no locale variables", "LANG=C", "LC_ALL=C", "LC_CTYPE=C", "bytes",
+                                  "PYTHONUTF8=1", "PYTHONUTF8=0", "PYTHONCOERCECLOCALE=0", "PYTHONCOERCECLOCALE=warn"])
 def test_both_launchers_send_the_same_request(launchers, tmp_path, case):
     """The request as the server sees it: the same key, arguments, environment (os.environ of a
     new interpreter: PEP 538 coerces a C locale's LC_CTYPE; undecodable bytes become
@@ -136,6 +137,9 @@ def test_both_launchers_send_the_same_request(launchers, tmp_path, case):
         env[k] = v
         if k == "LC_CTYPE":
             env["LANG"] = "C.UTF-8"
+    if case.startswith("PYTHON"):  # in the C locale, where both variables change what Python does
+        k, v = case.split("=")
+        env["LANG"], env[k] = "C", v
     if case == "bytes":
         env = {k.encode(): v.encode() for k, v in env.items()}
         env[b"WINDED_TEST_BYTES"] = BAD_UTF8
@@ -171,6 +175,10 @@ def test_both_launchers_send_the_same_request(launchers, tmp_path, case):
         assert nat["env"]["LC_CTYPE"] == "C.UTF-8"  # PEP 538, as in the interpreter
     if case == "LC_ALL=C":
         assert "LC_CTYPE" not in nat["env"]
+    if case == "PYTHONCOERCECLOCALE=0":
+        assert "LC_CTYPE" not in nat["env"]  # coercion off: the interpreter's rule, kept
+    if case == "PYTHONUTF8=1":
+        assert nat["args"][-1] == args[-1]  # UTF-8 mode in the C locale: the arguments decode as UTF-8
     if case == "bytes":
         assert os.fsencode(nat["env"]["WINDED_TEST_BYTES"]) == BAD_UTF8 and os.fsencode(nat["args"][-1]) == BAD_UTF8
 
