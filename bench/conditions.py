@@ -3,16 +3,18 @@ before and after, MET / NOT MET per goal (a bench never exits non-zero because a
 missed a goal), and instruction counts under valgrind's callgrind where a ratio is claimed:
 instructions do not depend on the other processes of a shared machine, CPU time does.
 
-    from conditions import machine_line, load_line, verdict, callgrind_instructions, callgrind_argv
+    from conditions import machine_line, load_line, verdict, best_of, callgrind_instructions, callgrind_argv
 """
 from __future__ import annotations
 
+import gc
 import os
 import platform
 import shutil
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 _LOAD0 = os.getloadavg()
@@ -41,6 +43,27 @@ def load_line() -> str:
 
 def verdict(ok: bool) -> str:
     return "MET" if ok else "NOT MET"
+
+
+def best_of(fn, repeat: int = 3, *, clock=time.process_time, collect: bool = False,
+            gc_while_timing: bool = True):
+    """(best time, the last call's result) of `repeat` calls of fn.  clock: CPU seconds of this
+    process by default (on a shared machine the wall clock mostly measures the other processes).
+    collect: a full garbage collection before each call; gc_while_timing False: the collector
+    off while timing (as `timeit` does)."""
+    best, out = float("inf"), None
+    for _ in range(repeat):
+        if collect:
+            gc.collect()
+        if not gc_while_timing:
+            gc.disable()
+        try:
+            t0 = clock()
+            out = fn()
+            best = min(best, clock() - t0)
+        finally:
+            gc.enable()
+    return best, out
 
 
 def callgrind_instructions(code: str, *, env: dict | None = None, timeout_s: float = 1800) -> int | None:

@@ -32,6 +32,8 @@ from winded.humanoid import map_humanoid
 from winded.mechanics import compute_mechanics
 from winded.motion.bvh import load_bvh
 from winded.physiology import Person, heart_params, initial_state, simulate, step
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from conditions import run, verdict  # noqa: E402
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mocap"
 
@@ -182,9 +184,9 @@ def writing(crowd):
         mb_pq = (Path(d) / "curves.parquet").stat().st_size / 1e6
     print(f"  writing {len(tables)} members' curves (CPU s; computing above):")
     print(f"    CSV text  {mb_csv:8.1f} MB {t_csv:7.2f} s {mb_csv / t_csv:7.1f} MB/s   goal >= {WRITE_GOAL_MB_S:g} MB/s: "
-          f"{'MET' if mb_csv / t_csv >= WRITE_GOAL_MB_S else 'NOT MET'}")
+          f"{verdict(mb_csv / t_csv >= WRITE_GOAL_MB_S)}")
     print(f"    JSON text {mb_json:8.1f} MB {t_json:7.2f} s {mb_json / t_json:7.1f} MB/s   goal >= {WRITE_GOAL_MB_S:g} MB/s: "
-          f"{'MET' if mb_json / t_json >= WRITE_GOAL_MB_S else 'NOT MET'}")
+          f"{verdict(mb_json / t_json >= WRITE_GOAL_MB_S)}")
     print(f"    peer: Python %.9g per row, {len(sample)} members: {mb_peer:.1f} MB {t_peer:.2f} s {mb_peer / t_peer:.1f} MB/s "
           f"(vectorized {mb_csv / t_csv / (mb_peer / t_peer):.2f}x; same text: {same})")
     print(f"    Parquet, one file: {mb_pq:8.1f} MB {t_pq:7.2f} s ({mb_csv / mb_pq:.1f}x smaller than the CSV files)")
@@ -218,7 +220,4 @@ def whole_crowd(args, size, *, peer: bool):
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from conditions import run
-
     run(main)

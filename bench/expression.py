@@ -18,20 +18,14 @@ from winded.character import Character
 from winded.expression import StreamingExpression, express
 from winded.expression.learned import rbf_decision
 from winded.pipeline import ClipSpec, animate
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from conditions import best_of, run  # noqa: E402
 from winded.motion.synth import workout
 
 
 CLOCK = time.process_time  # CPU seconds of this process (all its threads): on a shared machine
                            # wall-clock times mostly measure the other processes
-
-
-def best_of(fn, repeats=3):
-    best = np.inf
-    for _ in range(repeats):
-        t0 = CLOCK()
-        fn()
-        best = min(best, CLOCK() - t0)
-    return best
 
 
 def main():
@@ -44,7 +38,7 @@ def main():
     session = animate([ClipSpec(motion=motion, loop=loops)], char, fps=30.0)
     mech, phys = session.mechanics, session.physiology
     n = len(session.time_s)
-    cpu = best_of(lambda: express(mech, phys, char))
+    cpu, _ = best_of(lambda: express(mech, phys, char), clock=CLOCK)
     print("times: CPU seconds of this process (best of 3)")
     print(f"offline rules engine: {n} frames ({n / 30 / 60:.0f} min at 30 fps) in {cpu * 1e3:.0f} ms "
           f"= {n / cpu:,.0f} frames/s")
@@ -72,8 +66,8 @@ def main():
     y = np.sin(X[:, 0]) + 0.1 * rng.normal(size=2000)
     model = SVR(C=100.0, gamma=0.5).fit(X, y)
     Xq = rng.normal(size=(200_000, 4))
-    ours = best_of(lambda: rbf_decision(Xq, model.support_vectors_, model.dual_coef_[0], float(model.intercept_[0]), 0.5))
-    theirs = best_of(lambda: model.predict(Xq))
+    ours, _ = best_of(lambda: rbf_decision(Xq, model.support_vectors_, model.dual_coef_[0], float(model.intercept_[0]), 0.5), clock=CLOCK)
+    theirs, _ = best_of(lambda: model.predict(Xq), clock=CLOCK)
     diff = np.max(np.abs(rbf_decision(Xq, model.support_vectors_, model.dual_coef_[0], float(model.intercept_[0]), 0.5)
                          - model.predict(Xq)))
     print(f"SVR ({len(model.support_vectors_)} support vectors) on {len(Xq):,} frames: winded {ours * 1e3:.0f} ms, "
@@ -89,7 +83,4 @@ def _phys_frame(phys, i):
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from conditions import run
-
     run(main)

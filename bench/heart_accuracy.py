@@ -40,6 +40,8 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from conditions import run, verdict  # noqa: E402
 
 from winded.physiology.fitting import GRID_S, MEASURED_SMOOTH_S, batch_simulate, fit_paper_tree, fit_simulation, prepare  # noqa: E402
 from winded.physiology.person import Person, with_recorded_extremes  # noqa: E402
@@ -360,7 +362,7 @@ def run_timing(args):
             times.append(time.perf_counter() - t0)
             cpus.append(time.process_time() - c0)
         print(f"simulate(), 1 min at 60 fps, {model}: CPU median {1000 * np.median(cpus):.1f} ms, min "
-              f"{1000 * min(cpus):.1f} ms (goal < 50 ms: {'MET' if np.median(cpus) < 0.05 else 'NOT MET'}); "
+              f"{1000 * min(cpus):.1f} ms (goal < 50 ms: {verdict(np.median(cpus) < 0.05)}); "
               f"wall median {1000 * np.median(times):.1f} ms, min {1000 * min(times):.1f} ms")
 
 
@@ -397,7 +399,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from conditions import run
-
     run(main)

@@ -40,6 +40,8 @@ CLIP = REPO.parent / "shared" / "data" / "mocap" / "cmu_mb" / "13_29.bvh"
 # so bench and tests measure with one piece of code; tests/ is not a package, hence the path insert.
 sys.path.insert(0, str(REPO / "tests"))
 from live_support import free_udp_port, interrupt, kill_if_running, rss_mb, UdpReceiver  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from conditions import run, verdict  # noqa: E402
 
 
 class Receiver(UdpReceiver):
@@ -134,8 +136,8 @@ def main() -> None:
               f"({len(clip.bone_names)} bones, 52 blend shapes):")
         print(f"  median {np.median(lat):.2f} ms   p90 {np.percentile(lat, 90):.2f} ms   "
               f"p99 {np.percentile(lat, 99):.2f} ms   max {lat.max():.2f} ms   unanswered {lost}")
-        print(f"  goal: median < 2 ms {'MET' if np.median(lat) < 2 else 'NOT MET'}, "
-              f"p99 < 10 ms {'MET' if np.percentile(lat, 99) < 10 else 'NOT MET'}")
+        print(f"  goal: median < 2 ms {verdict(np.median(lat) < 2)}, "
+              f"p99 < 10 ms {verdict(np.percentile(lat, 99) < 10)}")
         if llrx is not None:
             sent_of = dict(sent_at)
             if len(llrx.times) != len(rx.order):
@@ -250,7 +252,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from conditions import run
-
     run(main)

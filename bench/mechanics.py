@@ -21,7 +21,7 @@ runs mostly measure the other processes (`--wall` to see them).  Everything here
 single-threaded, so CPU time is the time the work takes on an idle machine.
 Goals (issues 2 and 22): parsing >= 10x readAsBvh, parsing + kinematics >= 50x
 readAsHierarchy, in CPU time at load below 1.  --callgrind also counts instructions of both
-sides (valgrind; bvhio runs ~50x slower under it: on the whole largest clip that took > 12 min
+sides, warm (each call once and twice in a fresh interpreter: the difference; valgrind; bvhio runs ~50x slower under it: on the whole largest clip that took > 12 min
 at load 10-20), which do not depend on the load.  It counts them on the clip's first
 --callgrind-frames frames (default 300; a copy with its Frames line rewritten; a clip of 86
 frames would measure mostly the fixed costs of a call), and prints beside them the CPU-time
@@ -31,7 +31,6 @@ Prints MET / NOT MET with the machine and load; never exits non-zero for a misse
 from __future__ import annotations
 
 import argparse
-import gc
 import os
 import sys
 import time
@@ -39,7 +38,7 @@ import warnings
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conditions import callgrind_instructions, load_line, machine_line, verdict  # noqa: E402
+from conditions import best_of, callgrind_instructions, load_line, machine_line, verdict  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 MOCAP = REPO.parent / "shared" / "data" / "mocap"
@@ -56,18 +55,7 @@ def best_time(fn, repeat: int) -> float:
     """Best of `repeat` calls, each after a full garbage collection.  The collector stays on
     while timing (as for a user; bvhio's millions of objects make it work, which is part of
     that library's cost) unless --no-gc (as `timeit` does)."""
-    best = float("inf")
-    for _ in range(repeat):
-        gc.collect()
-        if not GC_WHILE_TIMING:
-            gc.disable()
-        try:
-            t0 = CLOCK()
-            fn()
-            best = min(best, CLOCK() - t0)
-        finally:
-            gc.enable()
-    return best
+    return best_of(fn, repeat, clock=CLOCK, collect=True, gc_while_timing=GC_WHILE_TIMING)[0]
 
 
 def first_frames(clip: Path, n: int) -> Path:
@@ -217,19 +205,27 @@ def main(argv=None) -> int:
                  "readAsBvh": lambda: bvhio.readAsBvh(str(short)),
                  "readAsHierarchy": lambda: bvhio.readAsHierarchy(str(short))}
         cpu = {k: best_time(fn, args.repeat if k in ("parse", "load") else args.peer_repeat) for k, fn in calls.items()}
-        counts = {name: callgrind_instructions(setup + call, env=env) for name, call in [
-            ("setup", ""), ("parse", f"parse_bvh({str(short)!r})"), ("load", f"load_bvh({str(short)!r})"),
-            ("readAsBvh", f"bvhio.readAsBvh({str(short)!r})"), ("readAsHierarchy", f"bvhio.readAsHierarchy({str(short)!r})")]}
+        # each call once and twice in a fresh interpreter: the second call's count (the
+        # difference) is the warm one, without what the first call imports or sets up
+        exprs = {"parse": f"parse_bvh({str(short)!r})", "load": f"load_bvh({str(short)!r})",
+                 "readAsBvh": f"bvhio.readAsBvh({str(short)!r})",
+                 "readAsHierarchy": f"bvhio.readAsHierarchy({str(short)!r})"}
+        counts = {(name, times): callgrind_instructions(setup + "\n".join([call] * times), env=env)
+                  for name, call in exprs.items() for times in (1, 2)}
+        counts["setup", 1] = callgrind_instructions(setup, env=env)
         if None in counts.values():
             print("instructions (callgrind): valgrind unavailable or failed")
         else:
-            w = {k: v - counts["setup"] for k, v in counts.items()}
-            print(f"instructions (callgrind, imports subtracted) on {short.name} ({len(parse_bvh(short).values)} frames), "
-                  f"with the CPU-time ratio of the same clip in this run:")
+            cold = {k: counts[k, 1] - counts["setup", 1] for k in exprs}
+            warm = {k: counts[k, 2] - counts[k, 1] for k in exprs}
+            print(f"instructions (callgrind) on {short.name} ({len(parse_bvh(short).values)} frames): a warm call "
+                  f"(a second call's count; the first call's, imports subtracted, in brackets), with the CPU-time "
+                  f"ratio of the same clip in this run:")
             for stage, ours, peer in [("parsing", "parse", "readAsBvh"), ("parsing + kinematics", "load", "readAsHierarchy")]:
-                r_ir, r_cpu = w[peer] / w[ours], cpu[peer] / cpu[ours]
-                print(f"  {stage:22s} winded {w[ours] / 1e6:8.0f} M vs bvhio.{peer} {w[peer] / 1e6:8.0f} M = "
-                      f"{r_ir:6.1f}x instructions, {r_cpu:6.1f}x CPU time; goal {GOALS[stage]:g}x: "
+                r_ir, r_cpu = warm[peer] / warm[ours], cpu[peer] / cpu[ours]
+                print(f"  {stage:22s} winded {warm[ours] / 1e6:8.0f} M ({cold[ours] / 1e6:.0f} M) vs bvhio.{peer} "
+                      f"{warm[peer] / 1e6:8.0f} M ({cold[peer] / 1e6:.0f} M) = {r_ir:6.1f}x instructions "
+                      f"({cold[peer] / cold[ours]:.1f}x cold), {r_cpu:6.1f}x CPU time; goal {GOALS[stage]:g}x: "
                       f"{verdict(r_ir >= GOALS[stage])} by instructions, {verdict(r_cpu >= GOALS[stage])} by CPU time")
     elif not args.callgrind:
         print("instructions (callgrind): not counted (--callgrind, several minutes)")

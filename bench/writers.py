@@ -16,26 +16,16 @@ import argparse
 import io
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conditions import run, verdict  # noqa: E402
+from conditions import best_of, run, verdict  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 MOCAP = REPO.parent / "shared" / "data" / "mocap"
 GOAL_MB_S = 50.0
-
-
-def best_cpu(fn, repeat):
-    best, out = float("inf"), None
-    for _ in range(repeat):
-        t0 = time.process_time()
-        out = fn()
-        best = min(best, time.process_time() - t0)
-    return best, out
 
 
 def main(argv=None):
@@ -69,17 +59,17 @@ def one_table(table, label: str, repeat: int):
           f"({100 * zeros:.0f} % zeros)")
     args = argparse.Namespace(repeat=repeat)
 
-    t_csv, csv_out = best_cpu(lambda: csv_bytes(table), args.repeat)
-    t_json, json_out = best_cpu(lambda: json_bytes(table), args.repeat)
+    t_csv, csv_out = best_of(lambda: csv_bytes(table), args.repeat)
+    t_json, json_out = best_of(lambda: json_bytes(table), args.repeat)
     row = ",".join(["%.9g"] * m.shape[1])
-    t_py, py_out = best_cpu(lambda: "\n".join(row % tuple(r) for r in m.tolist()) + "\n", args.repeat)
+    t_py, py_out = best_of(lambda: "\n".join(row % tuple(r) for r in m.tolist()) + "\n", args.repeat)
 
     def savetxt():
         buf = io.BytesIO()
         np.savetxt(buf, m, fmt="%.9g", delimiter=",")
         return buf.getvalue()
-    t_np, np_out = best_cpu(savetxt, args.repeat)
-    t_jd, jd_out = best_cpu(lambda: json.dumps({n: table.columns[n].tolist() for n in table.names}), args.repeat)
+    t_np, np_out = best_of(savetxt, args.repeat)
+    t_jd, jd_out = best_of(lambda: json.dumps({n: table.columns[n].tolist() for n in table.names}), args.repeat)
 
     same_py = py_out.encode() in csv_out
     same_np = np_out in csv_out
