@@ -51,6 +51,10 @@ endif()
 # (MinGW) or macOS (Mach-O), where the kernel is built once (the Unity plugins, engines/unity/)
 if(NOT CMAKE_SYSTEM_NAME STREQUAL "Linux")
   add_compile_definitions(WD_NO_CLONES)
+else()
+  # madvise and MADV_HUGEPAGE in strict C11 (a large crowd asks for transparent huge pages,
+  # wd_pipeline.c); without it the crowd is the same, on 4 KB pages
+  set_source_files_properties(src/wd_pipeline.c PROPERTIES COMPILE_DEFINITIONS _DEFAULT_SOURCE)
 endif()
 if(WINDED_SANITIZE)
   list(APPEND WINDED_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)

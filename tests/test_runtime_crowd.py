@@ -170,6 +170,42 @@ def test_crowd_members_equal_characters_alone_through_set_loads():
     assert crowd.info(2)["n_segments"] == 16 and crowd.info(2)["displaced_mass_kg"] == pytest.approx(chars[2].person.mass_kg + 13.0)
 
 
+def test_members_of_one_body_equal_characters_alone_through_set_loads_in_any_block():
+    """Members of one body (the same sex, mass, stature and loads: runs of blocks of 8 then read
+    one copy of their geometry, docs/runtime.md) and a block that differs (one heavier member)
+    between two runs, against the same characters alone to the last bit; loads picked up by a
+    member of the first block of a run, of a later block of that run and of the second run (its
+    block reads its own geometry again before it is written: the run's other members keep theirs)."""
+    names, P, R, dt = _clip()
+    n = 42  # blocks 0-1 one body, block 2 with a heavier member, blocks 3-4 the first body, 2 single lanes
+    chars = [Character(person=Person(age_years=20 + i, mass_kg=80.0 if i == 20 else 70.0, training_level=1 + i % 7),
+                       seed=300 + i) for i in range(n)]
+    crowd = native.NativeCrowd(chars, names, P[0])
+    alone = [native.NativePipeline(c, names, None, mode="world", rest_world_positions_m=P[0]) for c in chars]
+    lib = native.require()
+    loads_at = {30: 3, 40: 13, 50: 36}
+    t, peak = 0.0, np.zeros(n)
+    for k in range(N_FRAMES):
+        if k in loads_at:
+            i = loads_at[k]
+            assert lib.winded_character_set_loads(lib.winded_crowd_member(crowd.handle, i), 4.0, 0.0, 6.0) == 0
+            alone[i].set_loads(4.0, 0.0, 6.0)
+        if k == GAP_AT:
+            t += 2.0
+        idx = [(k + 5 * i) % len(P) for i in range(n)]
+        out = crowd.push_world(P[idx], R[idx], t)
+        for i, a in enumerate(alone):
+            f = a.push_world(P[idx[i]], R[idx[i]], t)
+            for name in FIELDS:
+                assert np.array_equal(getattr(f, name), out[name][i]), f"member {i} {name} at frame {k}"
+        peak = np.maximum(peak, out["power_w_per_kg"])
+        t += dt
+    # the loads took hold in the three members and in no other
+    displaced = [crowd.info(i)["displaced_mass_kg"] for i in range(n)]
+    assert [i for i in range(n) if displaced[i] > chars[i].person.mass_kg + 1] == sorted(loads_at.values())
+    assert peak.min() > 1.0  # and every member moved
+
+
 def test_transposed_frames_equal_the_host_order():
     """winded_crowd_push_world_soa (poses as (bones, 3, N) and (bones, 4, N), API 1.2) gives the
     frames of winded_crowd_push_world to the last bit: a block of 8 read in place (a rescaled

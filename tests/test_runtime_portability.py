@@ -56,15 +56,15 @@ def _run(cmd, **kw):
     return r
 
 
-def _gnu_guarded_lines(text: str):
+def _gnu_guarded_lines(text: str, macros: str = r"__GNUC__|__clang__"):
     """(line number, line, guarded) for every line: guarded when an enclosing #if / #elif branch
-    tests __GNUC__ or __clang__ (the #else of such a test is not guarded)."""
+    tests __GNUC__ or __clang__ (or `macros`; the #else of such a test is not guarded)."""
     stack = []
     for n, line in enumerate(text.splitlines(), 1):
         d = re.match(r"\s*#\s*(if|ifdef|ifndef|elif|else|endif)\b(.*)", line)
         if d:
             kind, cond = d.groups()
-            gnu = bool(re.search(r"__GNUC__|__clang__", cond)) and kind != "ifndef"
+            gnu = bool(re.search(macros, cond)) and kind != "ifndef"
             if kind in ("if", "ifdef", "ifndef"):
                 stack.append(gnu)
             elif kind == "elif":
@@ -89,9 +89,13 @@ def test_sources_use_nothing_msvc_c_lacks():
     found = []
     for path in SOURCES + HEADERS:
         text = path.read_text()
+        # what only Linux builds see (a crowd's madvise: <sys/mman.h>) may use a POSIX header
+        linux_only = {n for n, _, g in _gnu_guarded_lines(text, r"__linux__") if g}
         for n, line, guarded in _gnu_guarded_lines(text):
             code = re.sub(r"/\*.*?\*/|//.*", "", line)
             for pat, why in forbidden:
+                if why == "a POSIX header" and n in linux_only:
+                    continue
                 if re.search(pat, code):
                     found.append(f"{path.name}:{n}: {why}: {line.strip()}")
             if re.search(gnu_only, code) and not guarded:
@@ -101,6 +105,8 @@ def test_sources_use_nothing_msvc_c_lacks():
     # the scan itself finds what it looks for
     bad = "#if defined(_MSC_VER)\nx __attribute__((y));\n#endif\n#if defined(__GNUC__)\nok __attribute__((y));\n#else\nz __builtin_x();\n#endif\n"
     assert [n for n, line, g in _gnu_guarded_lines(bad) if not g and "__" in line] == [2, 7]
+    linux = "#if defined(__linux__)\n#include <sys/mman.h>\n#else\n#include <unistd.h>\n#endif\n"
+    assert [n for n, line, g in _gnu_guarded_lines(linux, r"__linux__") if g] == [2]
 
 
 def test_sources_compile_in_msvc_mode_without_complex_or_vlas(tmp_path):

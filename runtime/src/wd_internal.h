@@ -176,15 +176,16 @@ typedef struct {
 #define WD_LANE_DOUBLES (WD_MAX_SEG * (WD_MAX_K + 3 + 4 + 1 + 3))
 #define WD_LANE_REALS (WD_MAX_SEG * (1 + 3) + 4 * WD_X_MAX + WD_MAX_SEG * (3 + 4 + 3))
 
-/* The mechanics state of one member that scalar code handles (clock, gaps, glitches, the work window). */
+/* The mechanics state of one member that scalar code handles (clock, gaps, glitches, the work window).
+ * The scalars first and together, the work window's rings last (a frame touches a few of their lines). */
 typedef struct {
     int have_last, have_zi, have_prev, n_hist, glitches, have_last_v, have_dev_mean, n_seg_used;
     long rejected;
     double last_t, tick, dev_mean, body_mass;
-    double work_t[WD_WORK_CAP], work_v[WD_WORK_CAP];
     int work_head, work_n;
     double work_sum;
     wd_mech_frame frame;
+    double work_t[WD_WORK_CAP], work_v[WD_WORK_CAP];
 } wd_mech_member;
 
 void wd_mech_params_init(wd_mech_params *p, const wd_body *body, double cutoff_hz, double window_s, double rate_hz,

@@ -3,6 +3,9 @@
  * step, the face computed at most once per mechanics tick). */
 #include <stdlib.h>
 #include <string.h>
+#if defined(__linux__) && defined(__GNUC__)
+#include <sys/mman.h> /* madvise: a crowd's huge pages (MADV_HUGEPAGE needs _DEFAULT_SOURCE: CMakeLists.txt) */
+#endif
 
 #include "wd_internal.h"
 
@@ -67,28 +70,32 @@ void winded_options_init(winded_options *o)
     o->gap_s = 0.5;
 }
 
+/* Hot first: the fields a frame reads or writes come first and together (a crowd member's
+ * record is ~18 KB, of which a frame touches ~2.5 KB: in a crowd larger than the caches every
+ * line of it comes from memory), then the block's layout (read from its first member only), then
+ * what only creation, set_loads, local poses and errors use. */
 struct winded_character {
-    winded_options opts;
-    int n, mode;
-    int bones[WINDED_N_BONES], parents[WINDED_N_BONES], child[WINDED_N_BONES], dir_ok[WINDED_N_BONES];
-    double rest_local[WINDED_N_BONES * 3], last_pos[WINDED_N_BONES * 3], rest_dirs[WINDED_N_BONES * 3], last_rot[WINDED_N_BONES * 4];
-    double stature, scale;
-    double pos0[WINDED_N_BONES * 3]; /* rest pose in the world, rescaled: the body is built on it */
-    wd_body body;
-    int all_loads;          /* crowd members: the load segments are always there (one layout) */
-    wd_mech_params mp;
-    wd_mech_member mm;
+    int n, mode, lane;
+    int have_expr, have_t, in_gap, have_face_tick, have_t_face;
+    double scale, t_last, held_power, face_tick, t_face;
+    long gaps, frames;
+    double measured_hr, target_nhr, target_tau;
     wd_lanes *lanes;        /* the member's block (its own for a character alone) */
-    int lane;
+    const winded_face_model *model;
+    winded_options opts;    /* gap_s per frame; the rest at the first face frame and set_* */
+    wd_mech_member mm;
     wd_heart_params hp;
     wd_heart_state hs;
     wd_expression expr;
-    const winded_face_model *model;
-    int have_expr, have_t, in_gap, have_face_tick, have_t_face;
-    double t_last, held_power, face_tick, t_face;
-    long gaps, frames;
-    double measured_hr, target_nhr, target_tau;
     winded_frame last_out;
+    double last_pos[WINDED_N_BONES * 3]; /* n x 3 written per frame */
+    wd_mech_params mp;
+    wd_body body;
+    int all_loads;          /* crowd members: the load segments are always there (one layout) */
+    int bones[WINDED_N_BONES], parents[WINDED_N_BONES], child[WINDED_N_BONES], dir_ok[WINDED_N_BONES];
+    double rest_dirs[WINDED_N_BONES * 3], rest_local[WINDED_N_BONES * 3], last_rot[WINDED_N_BONES * 4];
+    double stature;
+    double pos0[WINDED_N_BONES * 3]; /* rest pose in the world, rescaled: the body is built on it */
     char err[WINDED_ERROR_LEN];
     /* a character alone: its one lane (crowd members are allocated without it) */
     wd_lanes own;
@@ -591,6 +598,8 @@ int winded_character_set_expressiveness(winded_character *ch, const double e[4])
     return WINDED_OK;
 }
 
+static void own_geometry(winded_character *ch);
+
 int winded_character_set_loads(winded_character *ch, double left_kg, double right_kg, double back_kg)
 {
     if (!ch) return WINDED_ERR_ARGUMENT;
@@ -611,6 +620,7 @@ int winded_character_set_loads(winded_character *ch, double left_kg, double righ
     long rejected = ch->mm.rejected;
     ch->body = body;
     wd_mech_params_init(&ch->mp, &ch->body, 6.0, 1.0, 120.0, MAX_BRIDGE_S);
+    own_geometry(ch);
     wd_mech_member_init(&ch->mm, ch->lanes, ch->lane, &ch->body); /* crowd members: the same layout (all_loads) */
     ch->mm.rejected = rejected;
     ch->opts.load_left_kg = left_kg;
@@ -642,11 +652,33 @@ int winded_character_set_nhr_target(winded_character *ch, double nhr, double tau
  * Members live in blocks of WD_LANES lanes; members of a block share one segment layout (the
  * body's joints and weights structure; masses, inertias and geometry are per lane), so one
  * call steps a block's mechanics with the lanes in SIMD registers.  Members with another
- * layout (a different skeleton scale can change which joint ends a hand) open their own block. */
+ * layout (a different skeleton scale can change which joint ends a hand) open their own block.
+ *
+ * Placement.  A crowd larger than the caches streams every line a frame touches from memory
+ * (N = 10,000: ~12 KB per member-frame, ~40 % of the frame's time; docs/runtime.md), so:
+ * - the members' records and the blocks' lane arrays are one allocation, aligned to cache lines
+ *   (to 2 MB, with transparent huge pages asked for, on Linux when it is that large: the frame's
+ *   lines are spread over more pages than the TLB holds), the blocks in the order they are stepped;
+ * - the blocks share one x (the segment state of the frame being stepped: scratch, rewritten by
+ *   every block's push before it is read);
+ * - a run of blocks whose geometry (masses, inertias, CoM weights, offsets, frames) is the same,
+ *   bit for bit (members of one body: the same sex, mass, stature and loads), reads one copy of
+ *   it, which stays in the caches; set_loads gives a block its own arrays back before it writes.
+ * Only where bytes are read changes, never a value: members still equal characters alone. */
+typedef struct {
+    double *cw, *offset, *frame_q, *mass_w; /* S*WD_MAX_K, S*3, S*4, S values per lane */
+    wd_real *mass, *inertia;                /* S, S*3 */
+} lane_geom;
+#define GEOM_DOUBLES(L) ((size_t)(L) * WD_MAX_SEG * (WD_MAX_K + 3 + 4 + 1))
+#define GEOM_REALS(L) ((size_t)(L) * WD_MAX_SEG * (1 + 3))
+#define GEOM_BYTES(L) (GEOM_DOUBLES(L) * sizeof(double) + GEOM_REALS(L) * sizeof(wd_real))
+
 typedef struct {
     int n, member[WD_LANES];
     wd_lanes lanes;
-    double *buf;
+    double *buf;        /* its lane arrays: in the crowd's allocation, or (buf_own) one of their own */
+    int buf_own, shares_prev;
+    lane_geom home;     /* its geometry arrays in buf (lanes' point to a shared copy while shared) */
 } crowd_block;
 
 struct winded_crowd {
@@ -654,8 +686,62 @@ struct winded_crowd {
     unsigned char *members; /* n x MEMBER_BYTES */
     crowd_block *blocks;
     double *scratch;        /* WD_LANES x n_bones x 7: one block's prepared poses */
+    wd_real *x;             /* every block's x */
+    void *mem;              /* the one allocation: members, x, blocks' lane arrays */
+    unsigned char *pool, *pool_end; /* its part not yet given to a block */
+    void *geom;             /* the shared geometry copies */
     char err[WINDED_ERROR_LEN];
 };
+
+static lane_geom geom_of(const wd_lanes *ln)
+{
+    lane_geom g = {ln->cw, ln->offset, ln->frame_q, ln->mass_w, ln->mass, ln->inertia};
+    return g;
+}
+
+static void geom_point(wd_lanes *ln, const lane_geom *g)
+{
+    ln->cw = g->cw, ln->offset = g->offset, ln->frame_q = g->frame_q, ln->mass_w = g->mass_w;
+    ln->mass = g->mass, ln->inertia = g->inertia;
+}
+
+static int geom_equal(const lane_geom *a, const lane_geom *b, int L)
+{
+    const size_t G = (size_t)L * WD_MAX_SEG;
+    return !memcmp(a->cw, b->cw, G * WD_MAX_K * sizeof(double)) && !memcmp(a->offset, b->offset, G * 3 * sizeof(double)) &&
+           !memcmp(a->frame_q, b->frame_q, G * 4 * sizeof(double)) && !memcmp(a->mass_w, b->mass_w, G * sizeof(double)) &&
+           !memcmp(a->mass, b->mass, G * sizeof(wd_real)) && !memcmp(a->inertia, b->inertia, G * 3 * sizeof(wd_real));
+}
+
+/* a copy of src's arrays in buf (GEOM_BYTES(L) bytes, 8-byte aligned) */
+static lane_geom geom_copy(void *buf, const lane_geom *src, int L)
+{
+    const size_t G = (size_t)L * WD_MAX_SEG;
+    double *d = buf;
+    lane_geom g;
+    g.cw = d, d += G * WD_MAX_K;
+    g.offset = d, d += G * 3;
+    g.frame_q = d, d += G * 4;
+    g.mass_w = d, d += G;
+    g.mass = (wd_real *)(void *)d;
+    g.inertia = g.mass + G;
+    memcpy(g.cw, src->cw, G * WD_MAX_K * sizeof(double));
+    memcpy(g.offset, src->offset, G * 3 * sizeof(double));
+    memcpy(g.frame_q, src->frame_q, G * 4 * sizeof(double));
+    memcpy(g.mass_w, src->mass_w, G * sizeof(double));
+    memcpy(g.mass, src->mass, G * sizeof(wd_real));
+    memcpy(g.inertia, src->inertia, G * 3 * sizeof(wd_real));
+    return g;
+}
+
+/* before a crowd member's geometry is written (set_loads): its block reads its own arrays again
+ * (they hold what it shared: nothing wrote them since) */
+static void own_geometry(winded_character *ch)
+{
+    if (ch->lanes == &ch->own) return; /* a character alone */
+    crowd_block *blk = (crowd_block *)(void *)((char *)ch->lanes - offsetof(crowd_block, lanes));
+    geom_point(&blk->lanes, &blk->home);
+}
 
 static winded_character *member_at(const winded_crowd *c, int i)
 {
@@ -691,11 +777,89 @@ static int same_layout(const wd_body *a, const wd_body *b)
 void winded_crowd_destroy(winded_crowd *c)
 {
     if (!c) return;
-    for (int b = 0; b < c->n_blocks; b++) free(c->blocks[b].buf);
+    for (int b = 0; b < c->n_blocks; b++) if (c->blocks[b].buf_own) free(c->blocks[b].buf);
     free(c->blocks);
-    free(c->members);
+    free(c->mem);
+    free(c->geom);
     free(c->scratch);
     free(c);
+}
+
+#define LINE_BYTES 64
+#define ROUND_UP(x, a) (((x) + (a) - 1) / (a) * (a))
+static size_t block_bytes(int L) { return ROUND_UP((size_t)L * (WD_LANE_DOUBLES + WD_LANE_REALS) * sizeof(double), LINE_BYTES); }
+
+/* n members' records, the blocks' x and the lane arrays of the blocks that n members of one layout
+ * take (n / WD_LANES blocks of WD_LANES lanes, then one lane each), in one allocation */
+static int crowd_alloc(winded_crowd *c, int n)
+{
+    size_t members = ROUND_UP((size_t)n * MEMBER_BYTES, LINE_BYTES), x = ROUND_UP(WD_LANES * WD_X_MAX * sizeof(wd_real), LINE_BYTES);
+    size_t bytes = members + x + (size_t)(n / WD_LANES) * block_bytes(WD_LANES) + (size_t)(n % WD_LANES) * block_bytes(1);
+    size_t align = LINE_BYTES;
+#if defined(__linux__) && defined(__GNUC__) && defined(MADV_HUGEPAGE)
+    const size_t huge = (size_t)2 << 20;
+    if (bytes >= 2 * huge) align = huge;
+#endif
+    c->mem = malloc(bytes + align);
+    if (!c->mem) return 0;
+    unsigned char *base = (unsigned char *)c->mem + (align - (uintptr_t)c->mem % align) % align;
+#if defined(__linux__) && defined(__GNUC__) && defined(MADV_HUGEPAGE)
+    /* before the pages are first touched (create writes every byte), so they are faulted in as
+     * 2 MB pages where the kernel has them (/sys/kernel/mm/transparent_hugepage: madvise or
+     * always); refused or not, the crowd works the same */
+    if (align == huge) (void)madvise(base, bytes, MADV_HUGEPAGE);
+#endif
+    c->members = base;
+    c->x = (wd_real *)(void *)(base + members);
+    c->pool = base + members + x;
+    c->pool_end = base + bytes;
+    return 1;
+}
+
+/* a new block of L lanes: its arrays from the crowd's allocation (or one of their own when
+ * layouts differ, which opens more blocks than it has room for); x is the crowd's */
+static crowd_block *open_block(winded_crowd *c, int L)
+{
+    crowd_block *blk = &c->blocks[c->n_blocks];
+    size_t bytes = block_bytes(L);
+    if ((size_t)(c->pool_end - c->pool) >= bytes) {
+        blk->buf = (double *)(void *)c->pool;
+        c->pool += bytes;
+    } else if (!(blk->buf = malloc(bytes)))
+        return NULL;
+    else
+        blk->buf_own = 1;
+    wd_lanes_init(&blk->lanes, L, blk->buf);
+    blk->lanes.x = c->x;
+    blk->home = geom_of(&blk->lanes);
+    c->n_blocks++;
+    return blk;
+}
+
+/* runs of consecutive full blocks with the same geometry read one copy of it (not shared when
+ * the copies' memory is not there: the same results) */
+static void share_geometry(winded_crowd *c)
+{
+    int runs = 0;
+    for (int b = 1; b < c->n_blocks; b++) {
+        crowd_block *p = &c->blocks[b - 1], *q = &c->blocks[b];
+        q->shares_prev = p->lanes.L == WD_LANES && q->lanes.L == WD_LANES && p->n == WD_LANES && q->n == WD_LANES &&
+                         geom_equal(&p->home, &q->home, WD_LANES);
+        runs += q->shares_prev && !p->shares_prev;
+    }
+    if (!runs || !(c->geom = malloc((size_t)runs * GEOM_BYTES(WD_LANES)))) return;
+    unsigned char *next = c->geom;
+    lane_geom g = {0};
+    for (int b = 1; b < c->n_blocks; b++) {
+        crowd_block *p = &c->blocks[b - 1], *q = &c->blocks[b];
+        if (!q->shares_prev) continue;
+        if (!p->shares_prev) { /* a run starts at p */
+            g = geom_copy(next, &p->home, WD_LANES);
+            next += GEOM_BYTES(WD_LANES);
+            geom_point(&p->lanes, &g);
+        }
+        geom_point(&q->lanes, &g);
+    }
 }
 
 int winded_crowd_create(int n, const winded_options *opts, int n_bones, const int *bones, const double *rest_m,
@@ -708,43 +872,41 @@ int winded_crowd_create(int n, const winded_options *opts, int n_bones, const in
     if (n_bones < 1 || n_bones > WINDED_N_BONES) return wd_set_error(err, err_len, "n_bones must be 1-%d, got %d", WINDED_N_BONES, n_bones), WINDED_ERR_ARGUMENT;
     winded_crowd *c = calloc(1, sizeof *c);
     if (!c) return wd_set_error(err, err_len, "out of memory"), WINDED_ERR_ARGUMENT;
-    c->members = malloc((size_t)n * MEMBER_BYTES);
     c->blocks = calloc((size_t)n, sizeof *c->blocks); /* at most one block per member */
     c->scratch = malloc(sizeof(double) * WD_LANES * 7 * (size_t)n_bones);
-    if (!c->members || !c->blocks || !c->scratch) {
+    if (!crowd_alloc(c, n) || !c->blocks || !c->scratch) {
         winded_crowd_destroy(c);
         return wd_set_error(err, err_len, "out of memory for %d characters", n), WINDED_ERR_ARGUMENT;
     }
     char sub[WINDED_ERROR_LEN];
-    int open = -1; /* the block that takes the next member */
+    crowd_block *open = NULL; /* the block that takes the next member */
     for (int i = 0; i < n; i++) {
         winded_character *ch = member_at(c, i);
-        int b = open, rc = WINDED_OK;
+        crowd_block *blk = open;
+        int rc = WINDED_OK;
         for (int attempt = 0; attempt < 2; attempt++) {
-            if (attempt || b < 0 || c->blocks[b].n == c->blocks[b].lanes.L) {
+            if (attempt || !blk || blk->n == blk->lanes.L) {
                 /* a new block: WD_LANES lanes, or one lane each for the last few members (a lane
                  * costs the same whether a member is in it or not) */
-                b = c->n_blocks;
-                int L = n - i >= WD_LANES ? WD_LANES : 1;
-                c->blocks[b].buf = malloc((size_t)L * (WD_LANE_DOUBLES + WD_LANE_REALS) * sizeof(double));
-                if (!c->blocks[b].buf) { winded_crowd_destroy(c); return wd_set_error(err, err_len, "out of memory for %d characters", n), WINDED_ERR_ARGUMENT; }
-                wd_lanes_init(&c->blocks[b].lanes, L, c->blocks[b].buf);
-                c->n_blocks++;
+                if (!(blk = open_block(c, n - i >= WD_LANES ? WD_LANES : 1))) {
+                    winded_crowd_destroy(c);
+                    return wd_set_error(err, err_len, "out of memory for %d characters", n), WINDED_ERR_ARGUMENT;
+                }
             }
-            rc = init_character(ch, &opts[i], n_bones, bones, rest_m, mode, NULL, &c->blocks[b].lanes,
-                                c->blocks[b].n, sub, sizeof sub);
+            rc = init_character(ch, &opts[i], n_bones, bones, rest_m, mode, NULL, &blk->lanes, blk->n, sub, sizeof sub);
             /* the layout is known once the body is built: another one (a different scale can change
              * which joint ends a hand) goes to a block of its own */
-            if (rc || c->blocks[b].n == 0 || same_layout(&ch->body, &member_at(c, c->blocks[b].member[0])->body)) break;
+            if (rc || blk->n == 0 || same_layout(&ch->body, &member_at(c, blk->member[0])->body)) break;
         }
         if (rc) {
             wd_set_error(err, err_len, "member %d: %s", i, sub);
             winded_crowd_destroy(c);
             return rc;
         }
-        c->blocks[b].member[c->blocks[b].n++] = i;
-        open = b;
+        blk->member[blk->n++] = i;
+        open = blk;
     }
+    share_geometry(c);
     c->n = n;
     c->n_bones = n_bones;
     *out = c;
