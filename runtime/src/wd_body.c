@@ -1068,15 +1068,21 @@ WD_INLINE void solo_tick(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *
     member_after_tick(p, m, record, tick, total, r4);
 }
 
-/* the filter restarts at this frame (lane_restart for a lane alone: the frame is the last one) */
+/* the frame becomes the last one (x may be a crowd's scratch, which other blocks rewrite) */
+WD_INLINE void solo_keep(wd_lanes *ln)
+{
+    wd_real *restrict d = ln->last_x;
+    const wd_real *restrict x = ln->x;
+    for (int j = 0; j < 7 * SOLO_R; j++) d[j] = x[j];
+}
+
+/* the filter restarts at this frame (lane_restart for a lane alone) */
 WD_INLINE void solo_restart(wd_lanes *ln, wd_mech_member *m, double t)
 {
     wd_mech_member_reset(m);
     m->have_last = 1;
     m->last_t = m->tick = t;
-    wd_real *x = ln->x;
-    ln->x = ln->last_x;
-    ln->last_x = x;
+    solo_keep(ln);
 }
 
 /* one frame of a character alone (SP: its segments padded, a constant in each use) */
@@ -1150,9 +1156,7 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
     if (n > 0) m->tick = m->tick + p->dt * n;
     m->last_t = t;
     *out = m->frame;
-    wd_real *x = ln->x; /* this frame becomes the last one */
-    ln->x = ln->last_x;
-    ln->last_x = x;
+    solo_keep(ln);
 }
 
 /* 14 segments (16 padded) or with loads (up to 17): the loops' lengths known to the compiler */
