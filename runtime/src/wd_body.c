@@ -513,23 +513,45 @@ WD_INLINE void lane_restart(int nx, int L, int l, wd_lanes *ln, wd_mech_member *
     lane_copy(nx, L, l, ln->last_x, ln->x);
 }
 
-/* one biquad step of every channel of every lane (sosfilt, transposed form II).  masked: lanes
- * with act[l] == 0 keep their state (a select per value, so the loop stays in SIMD registers);
- * unmasked, every lane steps (lanes without a member hold nothing that is read) */
+/* the filter's coefficients in the mechanics' real type */
+typedef struct { wd_real b0, b1, a1, a2; } wd_sos;
+
+WD_INLINE wd_sos sos_coefs(const wd_mech_params *p)
+{
+    wd_sos f = {(wd_real)p->b0, (wd_real)p->b1, (wd_real)p->a1, (wd_real)p->a2};
+    return f;
+}
+
+/* one biquad step (sosfilt, transposed form II) of input xn on the state (z0, z1): the output y
+ * and the next state.  (The kernels' helpers return values, never write through pointers to
+ * locals: a local whose address is taken in an OpenMP simd loop becomes a per-lane array, and
+ * the loop stays scalar.) */
+typedef struct { wd_real y, z0, z1; } wd_sos_out;
+
+WD_INLINE wd_sos_out sos_step(const wd_sos f, const wd_real xn, const wd_real z0, const wd_real z1)
+{
+    wd_sos_out o;
+    const wd_real bx = f.b0 * xn; /* b2 xn: b2 is b0 (the numerator is gain (1, 2, 1)) */
+    o.y = bx + z0;
+    o.z0 = f.b1 * xn - f.a1 * o.y + z1;
+    o.z1 = bx - f.a2 * o.y;
+    return o;
+}
+
+/* one biquad step of every channel of every lane.  masked: lanes with act[l] == 0 keep their
+ * state (a select per value, so the loop stays in SIMD registers); unmasked, every lane steps
+ * (lanes without a member hold nothing that is read) */
 WD_INLINE void lanes_filter(const wd_mech_params *p, wd_lanes *ln, const int L, const int masked,
                             const wd_real *restrict xs, const wd_real *restrict act, wd_real *restrict y)
 {
-    const wd_real b0 = (wd_real)p->b0, b1 = (wd_real)p->b1, b2 = (wd_real)p->b2, a1 = (wd_real)p->a1,
-                  a2 = (wd_real)p->a2;
+    const wd_sos f = sos_coefs(p);
     wd_real *restrict zi0 = ln->zi0, *restrict zi1 = ln->zi1;
     const int nx = p->nx;
     if (!masked) {
         WD_SIMD
         for (int j = 0; j < nx * L; j++) {
-            wd_real xn = xs[j], yn = b0 * xn + zi0[j];
-            zi0[j] = b1 * xn - a1 * yn + zi1[j];
-            zi1[j] = b2 * xn - a2 * yn;
-            y[j] = yn;
+            wd_sos_out o = sos_step(f, xs[j], zi0[j], zi1[j]);
+            y[j] = o.y, zi0[j] = o.z0, zi1[j] = o.z1;
         }
         return;
     }
@@ -537,12 +559,76 @@ WD_INLINE void lanes_filter(const wd_mech_params *p, wd_lanes *ln, const int L, 
         WD_SIMD
         for (int l = 0; l < L; l++) {
             const int j = i * L + l;
-            wd_real xn = xs[j], z0 = zi0[j], z1 = zi1[j], yn = b0 * xn + z0;
-            wd_real n0 = b1 * xn - a1 * yn + z1, n1 = b2 * xn - a2 * yn;
-            zi0[j] = act[l] != 0 ? n0 : z0;
-            zi1[j] = act[l] != 0 ? n1 : z1;
-            y[j] = yn;
+            wd_real z0 = zi0[j], z1 = zi1[j];
+            wd_sos_out o = sos_step(f, xs[j], z0, z1);
+            y[j] = o.y;
+            zi0[j] = act[l] != 0 ? o.z0 : z0;
+            zi1[j] = act[l] != 0 ? o.z1 : z1;
         }
+}
+
+/* a filtered sample's rotation against the previous one p: its quaternion (q0..q3) normalised
+ * (q), r = conj(p) q (wd_quat_mul's order) in the hemisphere r3 >= 0, sc the angle's factor
+ * 2 atan2(|r_xyz|, r3) / |r_xyz| as the series in tan(angle / 2); big: the series does not hold
+ * there (rot_big's formula does) */
+typedef struct { wd_real q0, q1, q2, q3, r0, r1, r2, r3, sc, big; } wd_rot;
+
+WD_INLINE wd_rot rot_step(wd_real q0, wd_real q1, wd_real q2, wd_real q3, const wd_real p0, const wd_real p1,
+                          const wd_real p2, const wd_real p3)
+{
+    const wd_real zmax = (wd_real)ANGLE_SERIES_MAX;
+    wd_rot o;
+    wd_real nq = WD_SQRT(((q0 * q0 + q1 * q1) + q2 * q2) + q3 * q3);
+    const wd_real inq = (wd_real)1 / nq;
+    o.q0 = q0 * inq, o.q1 = q1 * inq, o.q2 = q2 * inq, o.q3 = q3 * inq;
+    q0 = o.q0, q1 = o.q1, q2 = o.q2, q3 = o.q3;
+    wd_real ax = -p0, ay = -p1, az = -p2, aw = p3;
+    wd_real r0 = aw * q0 + ax * q3 + ay * q2 - az * q1;
+    wd_real r1 = aw * q1 - ax * q2 + ay * q3 + az * q0;
+    wd_real r2 = aw * q2 + ax * q1 - ay * q0 + az * q3;
+    wd_real r3 = aw * q3 - ax * q0 - ay * q1 - az * q2;
+    wd_real sg = r3 < 0 ? (wd_real)-1 : (wd_real)1;
+    r0 *= sg, r1 *= sg, r2 *= sg, r3 *= sg;
+    wd_real sn = WD_SQRT((r0 * r0 + r1 * r1) + r2 * r2);
+    const wd_real ir3 = (wd_real)1 / r3;
+    wd_real z = sn * ir3, w = z * z; /* tan(angle / 2) */
+    /* atan(z) / z = 1 - z^2/3 + z^4/5 - ... */
+    wd_real at = (wd_real)1
+                 + w * ((wd_real)(-1.0 / 3) + w * ((wd_real)(1.0 / 5) + w * ((wd_real)(-1.0 / 7)
+                 + w * ((wd_real)(1.0 / 9) + w * ((wd_real)(-1.0 / 11) + w * (wd_real)(1.0 / 13))))));
+    o.sc = (wd_real)2 * ir3 * at;
+    o.big = r3 > 0 && z < zmax ? (wd_real)0 : (wd_real)1; /* NaN: big */
+    o.r0 = r0, o.r1 = r1, o.r2 = r2, o.r3 = r3;
+    return o;
+}
+
+/* sc of a large rotation r within one tick: the reference's formula */
+static wd_real rot_big(const wd_real r0, const wd_real r1, const wd_real r2, const wd_real r3)
+{
+    wd_real sn = WD_SQRT((r0 * r0 + r1 * r1) + r2 * r2);
+    double angle = 2.0 * atan2((double)sn, (double)r3);
+    return (wd_real)(sn > 1e-12 ? angle / fmax(sn, 1e-300) : 2.0 / fmax(r3, 1e-12));
+}
+
+/* a sample's energies e (potential, translational, rotational) from its CoM c, the previous
+ * sample's pc and the rotation between them r sc (the angular velocity r sc / dt), of a segment
+ * of mass ms and principal inertias i; ps: the power against the previous energies f */
+typedef struct { wd_real ps, e0, e1, e2; } wd_power;
+
+WD_INLINE wd_power seg_power(const wd_real idt, const wd_real cx, const wd_real cy, const wd_real cz, const wd_real px,
+                             const wd_real py, const wd_real pz, const wd_real r0, const wd_real r1, const wd_real r2,
+                             const wd_real sc, const wd_real ms, const wd_real i0, const wd_real i1, const wd_real i2,
+                             const wd_real f0, const wd_real f1, const wd_real f2)
+{
+    const wd_real g = (wd_real)G_M_S2, half = (wd_real)0.5;
+    wd_real vx = (cx - px) * idt, vy = (cy - py) * idt, vz = (cz - pz) * idt;
+    wd_real ox = r0 * sc * idt, oy = r1 * sc * idt, oz = r2 * sc * idt;
+    wd_power o;
+    o.e0 = ms * g * cy;
+    o.e1 = half * ms * ((vx * vx + vy * vy) + vz * vz);
+    o.e2 = half * ((ox * ox * i0 + oy * oy * i1) + oz * oz * i2);
+    o.ps = ((WD_FABS(o.e0 - f0) + WD_FABS(o.e1 - f1)) + WD_FABS(o.e2 - f2)) * idt;
+    return o;
 }
 
 /* one segment of the filtered sample of every lane: its normalised quaternion, velocity,
@@ -555,88 +641,146 @@ WD_INLINE void seg_energy(const int L, const int masked, const wd_real dt, const
                           wd_real *restrict pe, const wd_real *restrict ms, const wd_real *restrict in,
                           const wd_real *restrict act, wd_real *restrict total, wd_real *restrict rg)
 {
-    const wd_real g = (wd_real)G_M_S2, half = (wd_real)0.5, zmax = (wd_real)ANGLE_SERIES_MAX, idt = (wd_real)1 / dt;
+    const wd_real idt = (wd_real)1 / dt;
     /* L: the lanes of a block, or the segments of a character alone (push_solo) */
     wd_real rq[4][WD_MAX_SEG > WD_LANES ? WD_MAX_SEG : WD_LANES], sc[WD_MAX_SEG > WD_LANES ? WD_MAX_SEG : WD_LANES],
         big[WD_MAX_SEG > WD_LANES ? WD_MAX_SEG : WD_LANES], n_big = 0;
     WD_SIMD_REDUCE(+ : n_big)
     for (int l = 0; l < L; l++) {
-        wd_real q0 = yq[l], q1 = yq[L + l], q2 = yq[2 * L + l], q3 = yq[3 * L + l];
-        wd_real nq = WD_SQRT(((q0 * q0 + q1 * q1) + q2 * q2) + q3 * q3);
-        const wd_real inq = (wd_real)1 / nq;
-        q0 = q0 * inq, q1 = q1 * inq, q2 = q2 * inq, q3 = q3 * inq;
-        /* r = conj(q_prev) q (wd_quat_mul's order) */
         wd_real p0 = pq[l], p1 = pq[L + l], p2 = pq[2 * L + l], p3 = pq[3 * L + l];
-        wd_real ax = -p0, ay = -p1, az = -p2, aw = p3;
-        wd_real r0 = aw * q0 + ax * q3 + ay * q2 - az * q1;
-        wd_real r1 = aw * q1 - ax * q2 + ay * q3 + az * q0;
-        wd_real r2 = aw * q2 + ax * q1 - ay * q0 + az * q3;
-        wd_real r3 = aw * q3 - ax * q0 - ay * q1 - az * q2;
-        wd_real sg = r3 < 0 ? (wd_real)-1 : (wd_real)1;
-        r0 *= sg, r1 *= sg, r2 *= sg, r3 *= sg;
-        wd_real sn = WD_SQRT((r0 * r0 + r1 * r1) + r2 * r2);
-        const wd_real ir3 = (wd_real)1 / r3;
-        wd_real z = sn * ir3, w = z * z; /* tan(angle / 2) */
-        /* atan(z) / z = 1 - z^2/3 + z^4/5 - ... */
-        wd_real at = (wd_real)1
-                     + w * ((wd_real)(-1.0 / 3) + w * ((wd_real)(1.0 / 5) + w * ((wd_real)(-1.0 / 7)
-                     + w * ((wd_real)(1.0 / 9) + w * ((wd_real)(-1.0 / 11) + w * (wd_real)(1.0 / 13))))));
-        sc[l] = (wd_real)2 * ir3 * at;
-        big[l] = r3 > 0 && z < zmax ? (wd_real)0 : (wd_real)1; /* NaN: big */
-        n_big += big[l]; /* a count: exact in any order */
-        rq[0][l] = r0, rq[1][l] = r1, rq[2][l] = r2, rq[3][l] = r3;
+        wd_rot r = rot_step(yq[l], yq[L + l], yq[2 * L + l], yq[3 * L + l], p0, p1, p2, p3);
+        sc[l] = r.sc;
+        big[l] = r.big;
+        n_big += r.big; /* a count: exact in any order */
+        rq[0][l] = r.r0, rq[1][l] = r.r1, rq[2][l] = r.r2, rq[3][l] = r.r3;
         /* the new sample becomes the previous one */
-        if (masked) {
-            const int a = act[l] != 0;
-            pq[l] = a ? q0 : p0, pq[L + l] = a ? q1 : p1, pq[2 * L + l] = a ? q2 : p2, pq[3 * L + l] = a ? q3 : p3;
-        } else
-            pq[l] = q0, pq[L + l] = q1, pq[2 * L + l] = q2, pq[3 * L + l] = q3;
+        const int a = !masked || act[l] != 0;
+        pq[l] = a ? r.q0 : p0, pq[L + l] = a ? r.q1 : p1, pq[2 * L + l] = a ? r.q2 : p2, pq[3 * L + l] = a ? r.q3 : p3;
     }
     if (n_big != 0)
-        for (int l = 0; l < L; l++) { /* large rotations within one tick: the reference's formula */
-            if (act[l] == 0 || big[l] == 0) continue;
-            wd_real r3 = rq[3][l], sn = WD_SQRT((rq[0][l] * rq[0][l] + rq[1][l] * rq[1][l]) + rq[2][l] * rq[2][l]);
-            double angle = 2.0 * atan2((double)sn, (double)r3);
-            sc[l] = (wd_real)(sn > 1e-12 ? angle / fmax(sn, 1e-300) : 2.0 / fmax(r3, 1e-12));
-        }
+        for (int l = 0; l < L; l++) /* large rotations within one tick */
+            if (act[l] != 0 && big[l] != 0) sc[l] = rot_big(rq[0][l], rq[1][l], rq[2][l], rq[3][l]);
     WD_SIMD
     for (int l = 0; l < L; l++) {
         wd_real cx = yc[l], cy = yc[L + l], cz = yc[2 * L + l];
         wd_real px = pc[l], py = pc[L + l], pz = pc[2 * L + l];
-        wd_real vx = (cx - px) * idt, vy = (cy - py) * idt, vz = (cz - pz) * idt;
-        wd_real ox = rq[0][l] * sc[l] * idt, oy = rq[1][l] * sc[l] * idt, oz = rq[2][l] * sc[l] * idt;
-        wd_real mass = ms[l];
-        wd_real e0 = mass * g * cy;
-        wd_real e1 = half * mass * ((vx * vx + vy * vy) + vz * vz);
-        wd_real e2 = half * ((ox * ox * in[l] + oy * oy * in[L + l]) + oz * oz * in[2 * L + l]);
         wd_real f0 = pe[l], f1 = pe[L + l], f2 = pe[2 * L + l];
-        wd_real ps = ((WD_FABS(e0 - f0) + WD_FABS(e1 - f1)) + WD_FABS(e2 - f2)) * idt;
-        total[l] += ps;
-        rg[l] += ps;
-        if (masked) {
-            const int a = act[l] != 0;
-            pe[l] = a ? e0 : f0, pe[L + l] = a ? e1 : f1, pe[2 * L + l] = a ? e2 : f2;
-            pc[l] = a ? cx : px, pc[L + l] = a ? cy : py, pc[2 * L + l] = a ? cz : pz;
-        } else {
-            pe[l] = e0, pe[L + l] = e1, pe[2 * L + l] = e2;
-            pc[l] = cx, pc[L + l] = cy, pc[2 * L + l] = cz;
-        }
+        wd_power e = seg_power(idt, cx, cy, cz, px, py, pz, rq[0][l], rq[1][l], rq[2][l], sc[l], ms[l], in[l],
+                               in[L + l], in[2 * L + l], f0, f1, f2);
+        total[l] += e.ps;
+        rg[l] += e.ps;
+        const int a = !masked || act[l] != 0;
+        pe[l] = a ? e.e0 : f0, pe[L + l] = a ? e.e1 : f1, pe[2 * L + l] = a ? e.e2 : f2;
+        pc[l] = a ? cx : px, pc[L + l] = a ? cy : py, pc[2 * L + l] = a ? cz : pz;
     }
 }
 
-/* the filtered sample y of every lane, segment by segment, summed into total[l] and
- * reg[region * L + l] */
-WD_INLINE void lanes_energy(const wd_mech_params *p, wd_lanes *ln, const int L, const int masked, const wd_real *y,
-                            const wd_real *act, wd_real *total, wd_real *reg)
+/* ticks a block's kernel (block_ticks) runs at once: seg_ticks spells out its ticks 0 and 1 */
+#define WD_TK 2
+
+/* the ticks k < K (1 or 2) of segment s of every lane: the resampling between the lanes' last
+ * and current frames (weights am[k][l], ap[k][l]), the filter, the rotation, energies and power,
+ * added to total[k][l] and reg[k][region L + l]; the filter's state and the previous filtered
+ * sample stay in registers over the ticks.  The caller runs the segments in their order, so the
+ * sums are the reference's.  masked: lanes with act[k][l] == 0 keep their state at tick k;
+ * unmasked, every lane ticks (lanes without a member hold nothing that is read). */
+WD_INLINE void seg_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, const int masked, const int K,
+                         const int s, wd_real (*restrict am)[WD_LANES], wd_real (*restrict ap)[WD_LANES],
+                         wd_real (*restrict act)[WD_LANES], wd_real (*restrict total)[WD_LANES],
+                         wd_real (*restrict reg)[4 * WD_LANES])
 {
-    const wd_body *b = p->body;
     const int S = p->S;
-    for (int l = 0; l < L; l++) total[l] = 0;
-    for (int l = 0; l < 4 * L; l++) reg[l] = 0;
-    for (int s = 0; s < S; s++)
-        seg_energy(L, masked, (wd_real)p->dt, y + 3 * s * L, y + (3 * S + 4 * s) * L, ln->prev_c + 3 * s * L,
-                   ln->prev_q + 4 * s * L, ln->e_prev + 3 * s * L, ln->mass + s * L, ln->inertia + 3 * s * L, act,
-                   total, reg + b->region[s] * L);
+    const wd_sos f = sos_coefs(p);
+    const wd_real idt = (wd_real)1 / (wd_real)p->dt;
+    const wd_real *restrict a0 = act[0], *restrict a1 = act[1];
+    /* y[k][c][l]: the filtered channel c (the segment's CoM's 3 values, then its quaternion's 4) */
+    wd_real y[WD_TK][7][WD_LANES], rq[WD_TK][4][WD_LANES], sc[WD_TK][WD_LANES], big[WD_TK][WD_LANES], n_big = 0;
+    for (int c = 0; c < 7; c++) {
+        /* rows 3 s + c (CoM), 3 S + 4 s + c - 3 (quaternion) */
+        const int o = (c < 3 ? 3 * s : 3 * S + 4 * s - 3) * L + c * L;
+        const wd_real *restrict x0 = ln->last_x + o, *restrict x1 = ln->x + o;
+        wd_real *restrict zi0 = ln->zi0 + o, *restrict zi1 = ln->zi1 + o, *restrict y0 = y[0][c], *restrict y1 = y[1][c];
+        WD_SIMD
+        for (int l = 0; l < L; l++) {
+            wd_real z0 = zi0[l], z1 = zi1[l];
+            wd_sos_out u = sos_step(f, am[0][l] * x0[l] + ap[0][l] * x1[l], z0, z1);
+            const int t0 = !masked || a0[l] != 0;
+            z0 = t0 ? u.z0 : z0, z1 = t0 ? u.z1 : z1;
+            y0[l] = u.y;
+            if (K > 1) {
+                wd_sos_out v = sos_step(f, am[1][l] * x0[l] + ap[1][l] * x1[l], z0, z1);
+                const int t1 = !masked || a1[l] != 0;
+                z0 = t1 ? v.z0 : z0, z1 = t1 ? v.z1 : z1;
+                y1[l] = v.y;
+            }
+            zi0[l] = z0, zi1[l] = z1;
+        }
+    }
+    wd_real *restrict pq = ln->prev_q + 4 * s * L;
+    WD_SIMD_REDUCE(+ : n_big)
+    for (int l = 0; l < L; l++) {
+        wd_real p0 = pq[l], p1 = pq[L + l], p2 = pq[2 * L + l], p3 = pq[3 * L + l];
+        wd_rot r = rot_step(y[0][3][l], y[0][4][l], y[0][5][l], y[0][6][l], p0, p1, p2, p3);
+        rq[0][0][l] = r.r0, rq[0][1][l] = r.r1, rq[0][2][l] = r.r2, rq[0][3][l] = r.r3;
+        sc[0][l] = r.sc;
+        big[0][l] = r.big;
+        n_big += r.big; /* a count: exact in any order */
+        const int t0 = !masked || a0[l] != 0;
+        p0 = t0 ? r.q0 : p0, p1 = t0 ? r.q1 : p1, p2 = t0 ? r.q2 : p2, p3 = t0 ? r.q3 : p3;
+        if (K > 1) {
+            wd_rot v = rot_step(y[1][3][l], y[1][4][l], y[1][5][l], y[1][6][l], p0, p1, p2, p3);
+            rq[1][0][l] = v.r0, rq[1][1][l] = v.r1, rq[1][2][l] = v.r2, rq[1][3][l] = v.r3;
+            sc[1][l] = v.sc;
+            big[1][l] = v.big;
+            n_big += v.big;
+            const int t1 = !masked || a1[l] != 0;
+            p0 = t1 ? v.q0 : p0, p1 = t1 ? v.q1 : p1, p2 = t1 ? v.q2 : p2, p3 = t1 ? v.q3 : p3;
+        }
+        pq[l] = p0, pq[L + l] = p1, pq[2 * L + l] = p2, pq[3 * L + l] = p3;
+    }
+    if (n_big != 0)
+        for (int k = 0; k < K; k++)
+            for (int l = 0; l < L; l++) /* large rotations within one tick */
+                if (act[k][l] != 0 && big[k][l] != 0) sc[k][l] = rot_big(rq[k][0][l], rq[k][1][l], rq[k][2][l], rq[k][3][l]);
+    wd_real *restrict pc = ln->prev_c + 3 * s * L, *restrict pe = ln->e_prev + 3 * s * L;
+    const wd_real *restrict ms = ln->mass + s * L, *restrict in = ln->inertia + 3 * s * L;
+    const int rg = p->body->region[s] * L;
+    wd_real *restrict rg0 = reg[0] + rg, *restrict rg1 = reg[1] + rg, *restrict tt0 = total[0], *restrict tt1 = total[1];
+    WD_SIMD
+    for (int l = 0; l < L; l++) {
+        wd_real px = pc[l], py = pc[L + l], pz = pc[2 * L + l], f0 = pe[l], f1 = pe[L + l], f2 = pe[2 * L + l];
+        wd_real cx = y[0][0][l], cy = y[0][1][l], cz = y[0][2][l];
+        wd_power e = seg_power(idt, cx, cy, cz, px, py, pz, rq[0][0][l], rq[0][1][l], rq[0][2][l], sc[0][l], ms[l], in[l],
+                               in[L + l], in[2 * L + l], f0, f1, f2);
+        tt0[l] += e.ps;
+        rg0[l] += e.ps;
+        const int t0 = !masked || a0[l] != 0;
+        px = t0 ? cx : px, py = t0 ? cy : py, pz = t0 ? cz : pz;
+        f0 = t0 ? e.e0 : f0, f1 = t0 ? e.e1 : f1, f2 = t0 ? e.e2 : f2;
+        if (K > 1) {
+            cx = y[1][0][l], cy = y[1][1][l], cz = y[1][2][l];
+            wd_power g = seg_power(idt, cx, cy, cz, px, py, pz, rq[1][0][l], rq[1][1][l], rq[1][2][l], sc[1][l], ms[l],
+                                   in[l], in[L + l], in[2 * L + l], f0, f1, f2);
+            tt1[l] += g.ps;
+            rg1[l] += g.ps;
+            const int t1 = !masked || a1[l] != 0;
+            px = t1 ? cx : px, py = t1 ? cy : py, pz = t1 ? cz : pz;
+            f0 = t1 ? g.e0 : f0, f1 = t1 ? g.e1 : f1, f2 = t1 ? g.e2 : f2;
+        }
+        pc[l] = px, pc[L + l] = py, pc[2 * L + l] = pz, pe[l] = f0, pe[L + l] = f1, pe[2 * L + l] = f2;
+    }
+}
+
+/* the ticks k < K of every lane (seg_ticks, the segments in their order) */
+WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, const int masked, const int K,
+                           wd_real (*am)[WD_LANES], wd_real (*ap)[WD_LANES], wd_real (*act)[WD_LANES],
+                           wd_real (*total)[WD_LANES], wd_real (*reg)[4 * WD_LANES])
+{
+    for (int k = 0; k < K; k++) {
+        for (int l = 0; l < L; l++) total[k][l] = 0;
+        for (int l = 0; l < 4 * L; l++) reg[k][l] = 0;
+    }
+    for (int s = 0; s < p->S; s++) seg_ticks(p, ln, L, masked, K, s, am, ap, act, total, reg);
 }
 
 /* after a tick of lane l: the sample counters, and the power into the work window and the frame */
@@ -671,26 +815,48 @@ static void member_after_tick(const wd_mech_params *p, wd_mech_member *m, int re
     m->frame.t_s = tick;
 }
 
-/* one tick of the lanes with act[l]: xs resampled input (NULL: y is the filtered sample already).
- * When a member's lane does not tick now, the loops keep its state by selects (masked). */
-WD_INLINE void lanes_tick(const wd_mech_params *p, wd_lanes *ln, const int L, wd_mech_member *const *mem,
-                          const wd_real *xs, const wd_real *act, int record, const double *tick, wd_real *y)
+/* the filter's history of lane l (member m, its last frame at t0, this one at t): the first two
+ * frames' line extended 0.5 s back (PREROLL_S), in closed form (wd_mech_params.pre_z, pre_y).
+ * Of the three samples the reference passes through the differences (unrecorded) only the last
+ * two leave anything: the second one's CoM and quaternion become the previous sample of the
+ * third, whose energies and sample stay (the first one's are overwritten by the second's, which
+ * do not depend on them; the second's energies only enter the third's power, never recorded).
+ * One lane alone: the others keep computing in the block. */
+static void lane_preroll(const wd_mech_params *p, wd_lanes *ln, const int L, const int l, wd_mech_member *m,
+                         double t0, double t)
 {
-    wd_real total[WD_LANES], reg[4 * WD_LANES];
-    int masked = 0;
-    for (int l = 0; l < L; l++) masked |= mem[l] && act[l] == 0;
-    if (masked) {
-        if (xs) lanes_filter(p, ln, L, 1, xs, act, y);
-        lanes_energy(p, ln, L, 1, y, act, total, reg);
-    } else {
-        if (xs) lanes_filter(p, ln, L, 0, xs, act, y);
-        lanes_energy(p, ln, L, 0, y, act, total, reg);
+    const int S = p->S, nx = p->nx;
+    const wd_real idt = (wd_real)1 / (wd_real)p->dt, rt = (wd_real)(t - t0);
+    const wd_real c10 = (wd_real)p->pre_y[1][0], c11 = (wd_real)p->pre_y[1][1], c20 = (wd_real)p->pre_y[2][0],
+                  c21 = (wd_real)p->pre_y[2][1];
+    const wd_real z00 = (wd_real)p->pre_z[0][0], z01 = (wd_real)p->pre_z[0][1], z10 = (wd_real)p->pre_z[1][0],
+                  z11 = (wd_real)p->pre_z[1][1];
+    wd_real y1[WD_X_MAX], y2[WD_X_MAX];
+    for (int i = 0; i < nx; i++) {
+        const int j = i * L + l;
+        wd_real x0 = ln->last_x[j], sl = (ln->x[j] - x0) / rt;
+        y1[i] = c10 * x0 + c11 * sl;
+        y2[i] = c20 * x0 + c21 * sl;
+        ln->zi0[j] = z00 * x0 + z01 * sl;
+        ln->zi1[j] = z10 * x0 + z11 * sl;
     }
-    for (int l = 0; l < L; l++)
-        if (act[l] != 0) {
-            double r4[4] = {reg[l], reg[L + l], reg[2 * L + l], reg[3 * L + l]};
-            member_after_tick(p, mem[l], record, tick[l], total[l], r4);
-        }
+    for (int s = 0; s < S; s++) {
+        const wd_real *c1 = y1 + 3 * s, *q1 = y1 + 3 * S + 4 * s, *c2 = y2 + 3 * s, *q2 = y2 + 3 * S + 4 * s;
+        wd_rot r1 = rot_step(q1[0], q1[1], q1[2], q1[3], 0, 0, 0, 1);
+        wd_rot r2 = rot_step(q2[0], q2[1], q2[2], q2[3], r1.q0, r1.q1, r1.q2, r1.q3);
+        wd_real sc = r2.big != 0 ? rot_big(r2.r0, r2.r1, r2.r2, r2.r3) : r2.sc;
+        const wd_real *in = ln->inertia + 3 * s * L + l;
+        wd_power e = seg_power(idt, c2[0], c2[1], c2[2], c1[0], c1[1], c1[2], r2.r0, r2.r1, r2.r2, sc,
+                               ln->mass[s * L + l], in[0], in[L], in[2 * L], 0, 0, 0);
+        wd_real *pc = ln->prev_c + 3 * s * L + l, *pq = ln->prev_q + 4 * s * L + l, *pe = ln->e_prev + 3 * s * L + l;
+        pc[0] = c2[0], pc[L] = c2[1], pc[2 * L] = c2[2];
+        pq[0] = r2.q0, pq[L] = r2.q1, pq[2 * L] = r2.q2, pq[3 * L] = r2.q3;
+        pe[0] = e.e0, pe[L] = e.e1, pe[2 * L] = e.e2;
+    }
+    const double none[4] = {0, 0, 0, 0};
+    for (int k = 0; k < 3; k++) member_after_tick(p, m, 0, t0, 0.0, none); /* the sample counters */
+    m->tick = t0;
+    m->have_zi = 1;
 }
 
 enum { LANE_IDLE, LANE_TICK };
@@ -730,9 +896,7 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
                           wd_mech_frame *out)
 {
     const int S = p->S, nx = p->nx;
-    int state[WD_LANES], n[WD_LANES], kmax = 0, any_pre = 0;
-    wd_real pre[WD_LANES], act[WD_LANES];
-    double tick[WD_LANES] = {0};
+    int state[WD_LANES], n[WD_LANES], kmax = 0;
     /* the lanes that take this frame; the others (no member, an old frame) compute on a copy of
      * the first one's pose and keep their state */
     int live[WD_LANES], first = -1;
@@ -740,7 +904,6 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
     for (int l = 0; l < L; l++) {
         wd_mech_member *m = mem[l];
         state[l] = LANE_IDLE;
-        pre[l] = 0;
         n[l] = 0;
         live[l] = m && !(m->have_last && t <= m->last_t);
         if (m && !live[l]) out[l] = m->frame;
@@ -790,7 +953,7 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
         ok[l] = 1.0;
         m->have_last_v = 1;
         state[l] = LANE_TICK;
-        if (!m->have_zi) { pre[l] = 1; any_pre = 1; m->tick = m->last_t; }
+        if (!m->have_zi) lane_preroll(p, ln, L, l, m, m->last_t, t);
         n[l] = (int)floor((t - m->tick) / p->dt + 1e-9);
         if (n[l] > kmax) kmax = n[l];
     }
@@ -803,59 +966,38 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
             lv[l] = ok[l] != 0 ? v : lv[l];
         }
     }
-    wd_real xs[WD_X_MAX * WD_LANES], y[WD_X_MAX * WD_LANES];
-    if (any_pre) { /* the filter's history: the first two frames' line extended 0.5 s back (PREROLL_S) */
-        wd_real slope[WD_X_MAX * WD_LANES];
-        double t0[WD_LANES];
-        for (int l = 0; l < L; l++) t0[l] = pre[l] != 0 ? mem[l]->last_t : t - 1.0;
-        for (int i = 0; i < nx; i++)
+    for (int k0 = 0; k0 < kmax; k0 += WD_TK) { /* the ticks, WD_TK at a time */
+        const int K = kmax - k0 < WD_TK ? kmax - k0 : WD_TK;
+        wd_real am[WD_TK][WD_LANES], ap[WD_TK][WD_LANES], act[WD_TK][WD_LANES], total[WD_TK][WD_LANES],
+            reg[WD_TK][4 * WD_LANES];
+        double tick[WD_TK][WD_LANES];
+        int masked = 0;
+        for (int k = 0; k < K; k++)
             for (int l = 0; l < L; l++) {
-                int j = i * L + l;
-                slope[j] = (ln->x[j] - ln->last_x[j]) / (wd_real)(t - t0[l]);
-            }
-        for (int k = 0; k < 3; k++) { /* its last three samples go through the differences */
-            const wd_real c0 = (wd_real)p->pre_y[k][0], c1 = (wd_real)p->pre_y[k][1];
-            for (int i = 0; i < nx; i++)
-                for (int l = 0; l < L; l++) {
-                    int j = i * L + l;
-                    y[j] = c0 * ln->last_x[j] + c1 * slope[j];
+                act[k][l] = state[l] == LANE_TICK && k0 + k + 1 <= n[l];
+                double a = 0.0;
+                tick[k][l] = 0.0;
+                if (act[k][l] != 0) {
+                    tick[k][l] = mem[l]->tick + p->dt * (k0 + k + 1);
+                    a = (tick[k][l] - mem[l]->last_t) / (t - mem[l]->last_t);
                 }
-            lanes_tick(p, ln, L, mem, NULL, pre, 0, t0, y);
-        }
-        const wd_real z00 = (wd_real)p->pre_z[0][0], z01 = (wd_real)p->pre_z[0][1], z10 = (wd_real)p->pre_z[1][0],
-                      z11 = (wd_real)p->pre_z[1][1];
-        for (int i = 0; i < nx; i++)
-            for (int l = 0; l < L; l++) {
-                int j = i * L + l;
-                wd_real x0 = ln->last_x[j], sl = slope[j];
-                xs[j] = pre[l] != 0 ? z00 * x0 + z01 * sl : ln->zi0[j];
-                y[j] = pre[l] != 0 ? z10 * x0 + z11 * sl : ln->zi1[j];
+                am[k][l] = (wd_real)(1 - a);
+                ap[k][l] = (wd_real)a;
+                masked |= mem[l] && act[k][l] == 0;
             }
-        for (int j = 0; j < nx * L; j++) {
-            ln->zi0[j] = xs[j];
-            ln->zi1[j] = y[j];
+        if (masked) {
+            if (K == 1) block_ticks(p, ln, L, 1, 1, am, ap, act, total, reg);
+            else block_ticks(p, ln, L, 1, WD_TK, am, ap, act, total, reg);
+        } else {
+            if (K == 1) block_ticks(p, ln, L, 0, 1, am, ap, act, total, reg);
+            else block_ticks(p, ln, L, 0, WD_TK, am, ap, act, total, reg);
         }
-        for (int l = 0; l < L; l++)
-            if (pre[l] != 0) { mem[l]->tick = t0[l]; mem[l]->have_zi = 1; }
-    }
-    for (int k = 1; k <= kmax; k++) {
-        wd_real am[WD_LANES], ap[WD_LANES];
-        for (int l = 0; l < L; l++) {
-            act[l] = state[l] == LANE_TICK && k <= n[l];
-            double a = 0.0;
-            if (act[l] != 0) {
-                tick[l] = mem[l]->tick + p->dt * k;
-                a = (tick[l] - mem[l]->last_t) / (t - mem[l]->last_t);
-            }
-            am[l] = (wd_real)(1 - a);
-            ap[l] = (wd_real)a;
-        }
-        for (int i = 0; i < nx; i++)
-            for (int l = 0; l < L; l++) {
-                int j = i * L + l;
-                xs[j] = am[l] * ln->last_x[j] + ap[l] * ln->x[j];
-            }
-        lanes_tick(p, ln, L, mem, xs, act, 1, tick, y);
+        for (int k = 0; k < K; k++)
+            for (int l = 0; l < L; l++)
+                if (act[k][l] != 0) {
+                    double r4[4] = {reg[k][l], reg[k][L + l], reg[k][2 * L + l], reg[k][3 * L + l]};
+                    member_after_tick(p, mem[l], 1, tick[k][l], total[k][l], r4);
+                }
     }
     int n_upd = 0;
     for (int l = 0; l < L; l++) {
