@@ -549,35 +549,6 @@ WD_INLINE wd_sos_out sos_step(const wd_sos f, const wd_real xn, const wd_real z0
     return o;
 }
 
-/* one biquad step of every channel of every lane.  masked: lanes with act[l] == 0 keep their
- * state (a select per value, so the loop stays in SIMD registers); unmasked, every lane steps
- * (lanes without a member hold nothing that is read) */
-WD_INLINE void lanes_filter(const wd_mech_params *p, wd_lanes *ln, const int L, const int masked,
-                            const wd_real *restrict xs, const wd_real *restrict act, wd_real *restrict y)
-{
-    const wd_sos f = sos_coefs(p);
-    wd_real *restrict zi0 = ln->zi0, *restrict zi1 = ln->zi1;
-    const int nx = p->nx;
-    if (!masked) {
-        WD_SIMD
-        for (int j = 0; j < nx * L; j++) {
-            wd_sos_out o = sos_step(f, xs[j], zi0[j], zi1[j]);
-            y[j] = o.y, zi0[j] = o.z0, zi1[j] = o.z1;
-        }
-        return;
-    }
-    for (int i = 0; i < nx; i++)
-        WD_SIMD
-        for (int l = 0; l < L; l++) {
-            const int j = i * L + l;
-            wd_real z0 = zi0[j], z1 = zi1[j];
-            wd_sos_out o = sos_step(f, xs[j], z0, z1);
-            y[j] = o.y;
-            zi0[j] = act[l] != 0 ? o.z0 : z0;
-            zi1[j] = act[l] != 0 ? o.z1 : z1;
-        }
-}
-
 /* a filtered sample's rotation against the previous one p: its quaternion (q0..q3) normalised
  * (q), r = conj(p) q (wd_quat_mul's order) in the hemisphere r3 >= 0, sc the angle's factor
  * 2 atan2(|r_xyz|, r3) / |r_xyz| as the series in tan(angle / 2); big: the series does not hold
@@ -640,50 +611,6 @@ WD_INLINE wd_power seg_power(const wd_real idt, const wd_real cx, const wd_real 
     o.e2 = half * ((ox * ox * i0 + oy * oy * i1) + oz * oz * i2);
     o.ps = ((WD_FABS(o.e0 - f0) + WD_FABS(o.e1 - f1)) + WD_FABS(o.e2 - f2)) * idt;
     return o;
-}
-
-/* one segment of the filtered sample of every lane: its normalised quaternion, velocity,
- * angular velocity, energies and power against the previous sample, added to total[l] and
- * rg[l] (meaningful where the lane has a previous sample and previous energies:
- * member_after_tick decides); the sample and its energies become the previous ones (masked:
- * only in lanes with act[l]).  Separate restrict pointers: the loops vectorize over the lanes. */
-WD_INLINE void seg_energy(const int L, const int masked, const wd_real dt, const wd_real *restrict yc,
-                          const wd_real *restrict yq, wd_real *restrict pc, wd_real *restrict pq,
-                          wd_real *restrict pe, const wd_real *restrict ms, const wd_real *restrict in,
-                          const wd_real *restrict act, wd_real *restrict total, wd_real *restrict rg)
-{
-    const wd_real idt = (wd_real)1 / dt;
-    /* L: the lanes of a block, or the segments of a character alone (push_solo) */
-    wd_real rq[4][WD_MAX_SEG > WD_LANES ? WD_MAX_SEG : WD_LANES], sc[WD_MAX_SEG > WD_LANES ? WD_MAX_SEG : WD_LANES],
-        big[WD_MAX_SEG > WD_LANES ? WD_MAX_SEG : WD_LANES], n_big = 0;
-    WD_SIMD_REDUCE(+ : n_big)
-    for (int l = 0; l < L; l++) {
-        wd_real p0 = pq[l], p1 = pq[L + l], p2 = pq[2 * L + l], p3 = pq[3 * L + l];
-        wd_rot r = rot_step(yq[l], yq[L + l], yq[2 * L + l], yq[3 * L + l], p0, p1, p2, p3);
-        sc[l] = r.sc;
-        big[l] = r.big;
-        n_big += r.big; /* a count: exact in any order */
-        rq[0][l] = r.r0, rq[1][l] = r.r1, rq[2][l] = r.r2, rq[3][l] = r.r3;
-        /* the new sample becomes the previous one */
-        const int a = !masked || act[l] != 0;
-        pq[l] = a ? r.q0 : p0, pq[L + l] = a ? r.q1 : p1, pq[2 * L + l] = a ? r.q2 : p2, pq[3 * L + l] = a ? r.q3 : p3;
-    }
-    if (n_big != 0)
-        for (int l = 0; l < L; l++) /* large rotations within one tick */
-            if (act[l] != 0 && big[l] != 0) sc[l] = rot_big(rq[0][l], rq[1][l], rq[2][l], rq[3][l]);
-    WD_SIMD
-    for (int l = 0; l < L; l++) {
-        wd_real cx = yc[l], cy = yc[L + l], cz = yc[2 * L + l];
-        wd_real px = pc[l], py = pc[L + l], pz = pc[2 * L + l];
-        wd_real f0 = pe[l], f1 = pe[L + l], f2 = pe[2 * L + l];
-        wd_power e = seg_power(idt, cx, cy, cz, px, py, pz, rq[0][l], rq[1][l], rq[2][l], sc[l], ms[l], in[l],
-                               in[L + l], in[2 * L + l], f0, f1, f2);
-        total[l] += e.ps;
-        rg[l] += e.ps;
-        const int a = !masked || act[l] != 0;
-        pe[l] = a ? e.e0 : f0, pe[L + l] = a ? e.e1 : f1, pe[2 * L + l] = a ? e.e2 : f2;
-        pc[l] = a ? cx : px, pc[L + l] = a ? cy : py, pc[2 * L + l] = a ? cz : pz;
-    }
 }
 
 /* ticks a block's kernel (block_ticks) runs at once: seg_ticks spells out its ticks 0 and 1 */
