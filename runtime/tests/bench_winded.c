@@ -1,8 +1,10 @@
 #define _POSIX_C_SOURCE 199309L
-/* bench_winded POSES FRAMES [--soa] N...: per-frame cost of libwinded on a clip's world poses
- * (the text poses of runtime/examples/bvh_character.c), crowds of N members (each member starts
- * at its own offset in the clip; N = 1: one character); --soa: the poses handed over transposed
- * (winded_crowd_push_world_soa).  Prints one JSON object per line; bench/runtime.py runs it (and
+/* bench_winded POSES FRAMES [--soa] [--varied] N...: per-frame cost of libwinded on a clip's world
+ * poses (the text poses of runtime/examples/bvh_character.c), crowds of N members (each member
+ * starts at its own offset in the clip; N = 1: one character); --soa: the poses handed over
+ * transposed (winded_crowd_push_world_soa); --varied: every member a body of its own (mass 55-95 kg,
+ * the three sexes, age 20-60, training level 1-9: no two consecutive blocks share geometry),
+ * else one body (the same options but the seed).  Prints one JSON object per line; bench/runtime.py runs it (and
  * under callgrind for instruction counts). */
 #include <stdio.h>
 #include <stdlib.h>
@@ -55,13 +57,29 @@ int main(int argc, char **argv)
             if (fscanf(f, "%lf", i < 3 * n ? &pos[3 * n * k + i] : &rot[4 * n * k + i - 3 * n]) != 1) return 2;
     fclose(f);
     long steps = atol(argv[2]);
-    int soa = argc > 3 && strcmp(argv[3], "--soa") == 0;
+    int a = 3, soa = 0, varied = 0;
+    for (; a < argc && argv[a][0] == '-'; a++) {
+        if (strcmp(argv[a], "--soa") == 0) soa = 1;
+        else if (strcmp(argv[a], "--varied") == 0) varied = 1;
+        else return 2;
+    }
     winded_options o;
     winded_options_init(&o);
-    for (int a = 3 + soa; a < argc; a++) {
+    for (; a < argc; a++) {
         int N = atoi(argv[a]);
         winded_options *opts = malloc(sizeof *opts * N);
-        for (int i = 0; i < N; i++) { opts[i] = o; opts[i].seed = (uint64_t)i; }
+        for (int i = 0; i < N; i++) {
+            opts[i] = o;
+            opts[i].seed = (uint64_t)i;
+            if (varied) { /* a low-discrepancy walk over the ranges (golden-ratio steps) */
+                double u = (double)i * 0.6180339887498949;
+                u -= (double)(long)u;
+                opts[i].mass_kg = 55.0 + 40.0 * u;
+                opts[i].sex = i % 3;
+                opts[i].age_years = 20.0 + (double)(i * 7 % 41);
+                opts[i].training_level = 1.0 + (double)(i % 9);
+            }
+        }
         winded_crowd *c = NULL;
         if (winded_crowd_create(N, opts, n, ids, pos, WINDED_POSE_WORLD, &c, err, sizeof err)) { fprintf(stderr, "%s\n", err); return 2; }
         double *P = malloc(sizeof(double) * 3 * n * N), *R = malloc(sizeof(double) * 4 * n * N);
@@ -92,11 +110,11 @@ int main(int argc, char **argv)
         }
         winded_info info;
         winded_character_info(winded_crowd_member(c, 0), &info);
-        printf("{\"members\": %d, \"layout\": \"%s\", \"frames_per_member\": %ld, \"seconds\": %.6f, \"us_per_character_frame\": %.4f, "
+        printf("{\"members\": %d, \"layout\": \"%s\", \"bodies\": \"%s\", \"frames_per_member\": %ld, \"seconds\": %.6f, \"us_per_character_frame\": %.4f, "
                "\"character_frames_per_s\": %.1f, \"cpu_us_per_character_frame\": %.4f, "
                "\"character_frames_per_cpu_s\": %.1f, \"bytes_per_character\": %zu, \"last_hr_bpm\": %.4f, "
                "\"warm_frames\": %ld}\n",
-               N, soa ? "soa" : "aos", member_frames, t_work, 1e6 * t_work / ((double)member_frames * N),
+               N, soa ? "soa" : "aos", varied ? "varied" : "one", member_frames, t_work, 1e6 * t_work / ((double)member_frames * N),
                (double)member_frames * N / t_work, 1e6 * c_work / ((double)member_frames * N),
                (double)member_frames * N / c_work, info.bytes, out[N - 1].hr_bpm, warm);
         fflush(stdout);
