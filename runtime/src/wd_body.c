@@ -965,8 +965,7 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
  * SP = S rounded up to WD_SOLO_V segments (pads: no mass, the identity frame, attached to joint
  * 0, no CoM term; computed and never summed), so the loops over the segments are whole SIMD
  * vectors with no remainder.  The CoM terms and rotations are gathered by the joint indices
- * solo_layout stores.  A tick is one pass over the segments: resampling, the Butterworth step
- * and the energies (seg_energy's arithmetic) with no intermediate arrays; the sums over
+ * solo_layout stores.  The ticks run two at a time over the segments (solo_ticks); the sums over
  * segments (the power, the regions, the cut test) are then taken in the segments' order, the
  * reference's, so the values are the crowd's to the last bit. */
 #define SOLO_R WD_SOLO_SEG
@@ -1040,101 +1039,87 @@ WD_INLINE void solo_state(const wd_body *b, wd_lanes *ln, const int SP, const do
     }
 }
 
-/* one tick of a character alone: the sample (filt: am last_x + ap x through the filter; else
- * the filtered sample yg, the preroll's), its segments' energies and power (seg_energy's
- * arithmetic, unmasked), summed in the segments' order into member_after_tick.  In stages over
- * all the segments (each a few short dependency chains per vector, so the vectors' chains
- * overlap in the CPU: one pass with the whole chain per vector ran at half the speed) */
-WD_INLINE void solo_tick(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const int SP, const int filt,
-                         const wd_real am, const wd_real ap, const wd_real *restrict yg, int record, double tick)
+/* the ticks k < K (1 or 2) of a character alone: the resampled input am[k] last_x + ap[k] x
+ * through the filter (or, yg, the filtered sample given: the preroll's, K = 1), the rotations,
+ * energies and power of every segment (the crowd's helpers: sos_step, rot_step, seg_power), each
+ * tick's summed in the segments' order into member_after_tick.  In stages over all the segments,
+ * the filter's state and the previous sample kept over the ticks within a stage: a stage's
+ * chains are short, so the segment vectors overlap in the CPU (one pass per vector with the
+ * whole chain ran at 1.60 us per frame, the stages at 1.46). */
+WD_INLINE void solo_ticks(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const int SP, const int K,
+                          const wd_real *am, const wd_real *ap, const wd_real *restrict yg, int record,
+                          const double *tick)
 {
     const int S = p->S, R = SOLO_R;
-    const wd_real b0 = (wd_real)p->b0, b1 = (wd_real)p->b1, b2 = (wd_real)p->b2, a1 = (wd_real)p->a1,
-                  a2 = (wd_real)p->a2;
-    const wd_real g = (wd_real)G_M_S2, half = (wd_real)0.5, zmax = (wd_real)ANGLE_SERIES_MAX,
-                  idt = (wd_real)1 / (wd_real)p->dt;
+    const wd_sos f = sos_coefs(p);
+    const wd_real idt = (wd_real)1 / (wd_real)p->dt;
     const wd_real *restrict lx = ln->last_x, *restrict xx = ln->x, *restrict ms = ln->mass, *restrict in = ln->inertia;
     wd_real *restrict zi0 = ln->zi0, *restrict zi1 = ln->zi1, *restrict pc = ln->prev_c, *restrict pq = ln->prev_q,
             *restrict pe = ln->e_prev;
-    wd_real yb[7 * SOLO_R], rq[4][SOLO_R], sc[SOLO_R], big[SOLO_R], part[SOLO_R], ps[SOLO_R], n_big = 0;
-    const wd_real *restrict y = yg;
-    if (filt) { /* the resampled input through the filter (lanes_filter's arithmetic) */
+    wd_real yb[WD_TK][7 * SOLO_R], rq[WD_TK][4][SOLO_R], sc[WD_TK][SOLO_R], big[WD_TK][SOLO_R], ps[WD_TK][SOLO_R],
+        n_big = 0;
+    const wd_real *restrict y0 = yg ? yg : yb[0], *restrict y1 = yb[1];
+    if (!yg) {
+        const wd_real am0 = am[0], ap0 = ap[0], am1 = am[K - 1], ap1 = ap[K - 1];
+        wd_real *restrict u0 = yb[0], *restrict u1 = yb[1];
         for (int c = 0; c < 7; c++) {
             WD_SIMD
             for (int s = 0; s < SP; s++) {
                 const int j = c * R + s;
-                wd_real xn = am * lx[j] + ap * xx[j], yn = b0 * xn + zi0[j];
-                zi0[j] = b1 * xn - a1 * yn + zi1[j];
-                zi1[j] = b2 * xn - a2 * yn;
-                yb[j] = yn;
+                wd_sos_out u = sos_step(f, am0 * lx[j] + ap0 * xx[j], zi0[j], zi1[j]);
+                u0[j] = u.y;
+                if (K > 1) {
+                    u = sos_step(f, am1 * lx[j] + ap1 * xx[j], u.z0, u.z1);
+                    u1[j] = u.y;
+                }
+                zi0[j] = u.z0, zi1[j] = u.z1;
             }
         }
-        y = yb;
-    }
-    WD_SIMD
-    for (int s = 0; s < SP; s++) { /* the translational energies */
-        wd_real cx = y[s], cy = y[R + s], cz = y[2 * R + s];
-        wd_real px = pc[s], py = pc[R + s], pz = pc[2 * R + s];
-        wd_real vx = (cx - px) * idt, vy = (cy - py) * idt, vz = (cz - pz) * idt;
-        wd_real mass = ms[s];
-        wd_real e0 = mass * g * cy;
-        wd_real e1 = half * mass * ((vx * vx + vy * vy) + vz * vz);
-        wd_real f0 = pe[s], f1 = pe[R + s];
-        part[s] = WD_FABS(e0 - f0) + WD_FABS(e1 - f1);
-        pe[s] = e0, pe[R + s] = e1;
-        pc[s] = cx, pc[R + s] = cy, pc[2 * R + s] = cz;
-    }
-    WD_SIMD
-    for (int s = 0; s < SP; s++) { /* the normalised quaternion, r = conj(q_prev) q (wd_quat_mul's order) */
-        wd_real q0 = y[3 * R + s], q1 = y[4 * R + s], q2 = y[5 * R + s], q3 = y[6 * R + s];
-        wd_real nq = WD_SQRT(((q0 * q0 + q1 * q1) + q2 * q2) + q3 * q3);
-        const wd_real inq = (wd_real)1 / nq;
-        q0 = q0 * inq, q1 = q1 * inq, q2 = q2 * inq, q3 = q3 * inq;
-        wd_real p0 = pq[s], p1 = pq[R + s], p2 = pq[2 * R + s], p3 = pq[3 * R + s];
-        wd_real ax = -p0, ay = -p1, az = -p2, aw = p3;
-        wd_real r0 = aw * q0 + ax * q3 + ay * q2 - az * q1;
-        wd_real r1 = aw * q1 - ax * q2 + ay * q3 + az * q0;
-        wd_real r2 = aw * q2 + ax * q1 - ay * q0 + az * q3;
-        wd_real r3 = aw * q3 - ax * q0 - ay * q1 - az * q2;
-        wd_real sg = r3 < 0 ? (wd_real)-1 : (wd_real)1;
-        rq[0][s] = r0 * sg, rq[1][s] = r1 * sg, rq[2][s] = r2 * sg, rq[3][s] = r3 * sg;
-        pq[s] = q0, pq[R + s] = q1, pq[2 * R + s] = q2, pq[3 * R + s] = q3;
     }
     WD_SIMD_REDUCE(+ : n_big)
-    for (int s = 0; s < SP; s++) { /* the rotation angle over |v|: atan(z) / z = 1 - z^2/3 + z^4/5 - ... */
-        wd_real r0 = rq[0][s], r1 = rq[1][s], r2 = rq[2][s], r3 = rq[3][s];
-        wd_real sn = WD_SQRT((r0 * r0 + r1 * r1) + r2 * r2);
-        const wd_real ir3 = (wd_real)1 / r3;
-        wd_real z = sn * ir3, w = z * z; /* tan(angle / 2) */
-        wd_real at = (wd_real)1
-                     + w * ((wd_real)(-1.0 / 3) + w * ((wd_real)(1.0 / 5) + w * ((wd_real)(-1.0 / 7)
-                     + w * ((wd_real)(1.0 / 9) + w * ((wd_real)(-1.0 / 11) + w * (wd_real)(1.0 / 13))))));
-        sc[s] = (wd_real)2 * ir3 * at;
-        big[s] = r3 > 0 && z < zmax ? (wd_real)0 : (wd_real)1; /* NaN: big */
-        n_big += big[s]; /* a count: exact in any order */
+    for (int s = 0; s < SP; s++) {
+        wd_rot r = rot_step(y0[3 * R + s], y0[4 * R + s], y0[5 * R + s], y0[6 * R + s], pq[s], pq[R + s], pq[2 * R + s],
+                            pq[3 * R + s]);
+        rq[0][0][s] = r.r0, rq[0][1][s] = r.r1, rq[0][2][s] = r.r2, rq[0][3][s] = r.r3;
+        sc[0][s] = r.sc;
+        big[0][s] = r.big;
+        n_big += r.big; /* a count: exact in any order */
+        if (K > 1) {
+            r = rot_step(y1[3 * R + s], y1[4 * R + s], y1[5 * R + s], y1[6 * R + s], r.q0, r.q1, r.q2, r.q3);
+            rq[1][0][s] = r.r0, rq[1][1][s] = r.r1, rq[1][2][s] = r.r2, rq[1][3][s] = r.r3;
+            sc[1][s] = r.sc;
+            big[1][s] = r.big;
+            n_big += r.big;
+        }
+        pq[s] = r.q0, pq[R + s] = r.q1, pq[2 * R + s] = r.q2, pq[3 * R + s] = r.q3;
     }
     if (n_big != 0)
-        for (int s = 0; s < S; s++) { /* large rotations within one tick: the reference's formula */
-            if (big[s] == 0) continue;
-            wd_real r3 = rq[3][s], sn = WD_SQRT((rq[0][s] * rq[0][s] + rq[1][s] * rq[1][s]) + rq[2][s] * rq[2][s]);
-            double angle = 2.0 * atan2((double)sn, (double)r3);
-            sc[s] = (wd_real)(sn > 1e-12 ? angle / fmax(sn, 1e-300) : 2.0 / fmax(r3, 1e-12));
-        }
+        for (int k = 0; k < K; k++)
+            for (int s = 0; s < S && s < SP; s++) /* large rotations within one tick */
+                if (big[k][s] != 0) sc[k][s] = rot_big(rq[k][0][s], rq[k][1][s], rq[k][2][s], rq[k][3][s]);
     WD_SIMD
-    for (int s = 0; s < SP; s++) { /* the rotational energy, the power */
-        wd_real ox = rq[0][s] * sc[s] * idt, oy = rq[1][s] * sc[s] * idt, oz = rq[2][s] * sc[s] * idt;
-        wd_real e2 = half * ((ox * ox * in[s] + oy * oy * in[R + s]) + oz * oz * in[2 * R + s]);
-        wd_real f2 = pe[2 * R + s];
-        ps[s] = (part[s] + WD_FABS(e2 - f2)) * idt;
-        pe[2 * R + s] = e2;
+    for (int s = 0; s < SP; s++) {
+        wd_real px = pc[s], py = pc[R + s], pz = pc[2 * R + s], cx = y0[s], cy = y0[R + s], cz = y0[2 * R + s];
+        wd_power e = seg_power(idt, cx, cy, cz, px, py, pz, rq[0][0][s], rq[0][1][s], rq[0][2][s], sc[0][s], ms[s],
+                               in[s], in[R + s], in[2 * R + s], pe[s], pe[R + s], pe[2 * R + s]);
+        ps[0][s] = e.ps;
+        if (K > 1) {
+            px = cx, py = cy, pz = cz, cx = y1[s], cy = y1[R + s], cz = y1[2 * R + s];
+            e = seg_power(idt, cx, cy, cz, px, py, pz, rq[1][0][s], rq[1][1][s], rq[1][2][s], sc[1][s], ms[s], in[s],
+                          in[R + s], in[2 * R + s], e.e0, e.e1, e.e2);
+            ps[1][s] = e.ps;
+        }
+        pc[s] = cx, pc[R + s] = cy, pc[2 * R + s] = cz, pe[s] = e.e0, pe[R + s] = e.e1, pe[2 * R + s] = e.e2;
     }
-    wd_real total = 0, reg[4] = {0, 0, 0, 0};
-    for (int s = 0; s < S && s < SP; s++) {
-        total += ps[s];
-        reg[p->body->region[s]] += ps[s];
+    for (int k = 0; k < K; k++) {
+        wd_real total = 0, reg[4] = {0, 0, 0, 0};
+        for (int s = 0; s < S && s < SP; s++) {
+            total += ps[k][s];
+            reg[p->body->region[s]] += ps[k][s];
+        }
+        double r4[4] = {reg[0], reg[1], reg[2], reg[3]};
+        member_after_tick(p, m, record, tick[k], total, r4);
     }
-    double r4[4] = {reg[0], reg[1], reg[2], reg[3]};
-    member_after_tick(p, m, record, tick, total, r4);
 }
 
 /* the frame becomes the last one (x may be a crowd's scratch, which other blocks rewrite) */
@@ -1205,7 +1190,7 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
             const wd_real c0 = (wd_real)p->pre_y[k][0], c1 = (wd_real)p->pre_y[k][1];
             WD_SIMD
             for (int j = 0; j < 7 * R; j++) y[j] = c0 * ln->last_x[j] + c1 * slope[j];
-            solo_tick(p, ln, m, SP, 0, 0, 0, y, 0, t0s);
+            solo_ticks(p, ln, m, SP, 1, NULL, NULL, y, 0, &t0s);
         }
         const wd_real z00 = (wd_real)p->pre_z[0][0], z01 = (wd_real)p->pre_z[0][1], z10 = (wd_real)p->pre_z[1][0],
                       z11 = (wd_real)p->pre_z[1][1];
@@ -1218,9 +1203,17 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
         m->have_zi = 1;
     }
     const int n = (int)floor((t - m->tick) / p->dt + 1e-9);
-    for (int k = 1; k <= n; k++) {
-        double tick = m->tick + p->dt * k, a = (tick - m->last_t) / (t - m->last_t);
-        solo_tick(p, ln, m, SP, 1, (wd_real)(1 - a), (wd_real)a, NULL, 1, tick);
+    for (int k = 1; k <= n; k += WD_TK) { /* the ticks two at a time (60 fps: a frame's two) */
+        const int K = n - k + 1 < WD_TK ? n - k + 1 : WD_TK;
+        double tick[WD_TK];
+        wd_real am[WD_TK], ap[WD_TK];
+        for (int i = 0; i < K; i++) {
+            tick[i] = m->tick + p->dt * (k + i);
+            const double a = (tick[i] - m->last_t) / (t - m->last_t);
+            am[i] = (wd_real)(1 - a), ap[i] = (wd_real)a;
+        }
+        if (K == WD_TK) solo_ticks(p, ln, m, SP, WD_TK, am, ap, NULL, 1, tick);
+        else solo_ticks(p, ln, m, SP, 1, am, ap, NULL, 1, tick);
     }
     if (n > 0) m->tick = m->tick + p->dt * n;
     m->last_t = t;
