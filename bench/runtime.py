@@ -63,9 +63,10 @@ STAGES = {"mechanics (segment state, glitch tests, 120 Hz ticks)": ("wd_mech_pus
           "face (rules, Hampel, events)": ("wd_expression_push_lanes",),
           "physiology (heart, VO2, breathing)": ("wd_heart_step_lanes", "wd_phys_frame_lanes"),
           "ARKit": ("wd_to_arkit", "wd_arkit_lanes")}
-# ... and the exclusive counts of these (the frame checks' functions call one another, and the
-# crowd's block check calls all_finite outside prepare_world)
-STAGES_SELF = {"frame checks": ("prepare_world", "all_finite", "finite_rows", "check_time")}
+# ... and the instructions on the source lines of these functions, wherever gcc put them (inlined
+# or not; the frame checks' functions call one another, and the crowd's block check calls
+# all_finite outside prepare_world); needs the build's line tables (-g)
+STAGES_LINES = {"frame checks": ("prepare_world", "all_finite", "finite_rows", "check_time")}
 GCC_SUFFIX = re.compile(r"\.(?:part|constprop|isra|cold|avx2|default|lto_priv|resolver)(?:\.\d+)?")
 
 
@@ -83,9 +84,42 @@ def by_function(out: Path, inclusive: bool) -> dict:
     return by_fn
 
 
+def by_line(out: Path) -> dict:
+    """callgrind_annotate's own counts by source line: {(file name, line): instructions}."""
+    r = subprocess.run(["callgrind_annotate", "--auto=yes", "--show-percs=no", "--threshold=100", str(out)],
+                       capture_output=True, text=True)
+    counts, name, line = {}, None, None
+    for ln in r.stdout.splitlines():
+        if ln.startswith("-- Auto-annotated source: "):
+            name, line = Path(ln.split(": ", 1)[1].strip()).name, None
+        elif m := re.match(r"-- line (\d+) -", ln):
+            line = int(m.group(1))
+        elif ln.startswith("--"):
+            line = None
+        elif name and line is not None and "=>" not in ln:  # "  12,345  source text"; "=>" lines are calls
+            m = re.match(r"\s*([\d,]+|\.)\s", ln)
+            if m:
+                if m.group(1) != ".":
+                    counts[(name, line)] = counts.get((name, line), 0) + int(m.group(1).replace(",", ""))
+                line += 1
+    return counts
+
+
+def source_lines(fn: str) -> tuple[str, range] | None:
+    """The file and line range of a C function's definition in runtime/src (its signature to its
+    closing brace)."""
+    for src in sorted((REPO / "runtime" / "src").glob("*.c")):
+        text = src.read_text().splitlines()
+        for i, ln in enumerate(text):
+            if re.match(rf"[A-Za-z_].*\b{fn}\(", ln) and not ln.rstrip().endswith(";"):
+                end = next(j for j in range(i, len(text)) if text[j] == "}")
+                return src.name, range(i + 1, end + 2)
+    return None
+
+
 def callgrind_count(cmd, annotate: bool = False):
-    """Instructions of a run inside the push calls; annotate: also the inclusive and the exclusive
-    counts by function and the run's last JSON line."""
+    """Instructions of a run inside the push calls; annotate: also the inclusive counts by
+    function, the counts by source line and the run's last JSON line."""
     if shutil.which("valgrind") is None:
         return None
     with tempfile.TemporaryDirectory() as cd:
@@ -97,7 +131,7 @@ def callgrind_count(cmd, annotate: bool = False):
         total = next(int(ln.split()[1]) for ln in out.read_text().splitlines() if ln.startswith(("summary:", "totals:")))
         if not annotate:
             return total
-        return total, by_function(out, True), by_function(out, False), json.loads(run.stdout.strip().splitlines()[-1])
+        return total, by_function(out, True), by_line(out), json.loads(run.stdout.strip().splitlines()[-1])
 
 
 def native_instructions(bench: Path, poses: Path, members: int, frames=(100, 300), soa: bool = False) -> float | None:
@@ -116,13 +150,16 @@ def stage_instructions(bench: Path, poses: Path, members: int = 64, frames: int 
     r = callgrind_count([bench, poses, frames * members, members], annotate=True)
     if r is None:
         return None
-    total, incl, excl, run = r
+    total, incl, lines, run = r
     n = (run["frames_per_member"] + run["warm_frames"]) * members  # every push call is counted
     out = {}
-    for stages, counts in ((STAGES, incl), (STAGES_SELF, excl)):
-        for k, fns in stages.items():
-            found = [counts[f] for f in fns if f in counts]
-            out[k] = sum(found) / n if found else None
+    for k, fns in STAGES.items():
+        found = [incl[f] for f in fns if f in incl]
+        out[k] = sum(found) / n if found else None
+    for k, fns in STAGES_LINES.items():
+        spans = [sp for sp in map(source_lines, fns) if sp]
+        found = [c for (name, line), c in lines.items() for f, rg in spans if name == f and line in rg]
+        out[k] = sum(found) / n if found else None
     out["all (the push calls)"] = total / n
     return out
 
@@ -147,7 +184,8 @@ def main(argv=None) -> int:
     if not a.no_float32:
         builds["float32"] = Path(tempfile.gettempdir()) / f"winded-bench-runtime-f32-{key}"
     for kind, d in builds.items():
-        native.build(d, extra=("-DWINDED_FLOAT32=ON",) if kind == "float32" else ("-DWINDED_FLOAT32=OFF",),
+        # -g: line tables for the by-stage counts (the code is the same)
+        native.build(d, extra=("-DWINDED_FLOAT32=ON" if kind == "float32" else "-DWINDED_FLOAT32=OFF", "-DCMAKE_C_FLAGS=-g"),
                      targets=("winded", "bench_winded"))
     with tempfile.TemporaryDirectory() as d:
         poses = Path(d) / "clip.poses"
@@ -207,8 +245,8 @@ for k in range(N):
                   f"{crowd:,.0f} per member of a crowd of 64 ({crowd_soa:,.0f} with the poses transposed, "
                   f"winded_crowd_push_world_soa){ratio}")
         if stages:
-            print("callgrind, where a crowd member's instructions go (double, 64 members; the frame checks exclusive, "
-                  "the others inclusive): " + "; ".join(f"{k} {v:,.0f}" if v is not None else
+            print("callgrind, where a crowd member's instructions go (double, 64 members; inclusive, the frame checks "
+                  "their functions' own lines): " + "; ".join(f"{k} {v:,.0f}" if v is not None else
                                                        f"{k} not measured (its functions are not in the profile)"
                                                        for k, v in stages.items()))
         print(f"estimated floating-point work: {fl['total']:,.0f} flops per character-frame "

@@ -522,9 +522,10 @@ static int finite_rows(const double *v, int n, int w, int allow_nan_rows, int *b
 
 /* checks a world frame and makes its complete rotations and rescaled positions: *Pu and *Qu
  * point to them (the host's arrays when they need no change, else P and Q); no state changes.
- * finite: the caller found every position and rotation value finite (a crowd block's, at once) */
-static int prepare_world(winded_character *ch, const double *pos, const double *rot, double t_s, int finite, double *P,
-                         double *Q, const double **Pu, const double **Qu)
+ * finite: the caller found every position and rotation value finite (a crowd block's, at once).
+ * Inline: a crowd member's call, with the block's poses checked, is a few tests (-26 a member) */
+WD_INLINE int prepare_world(winded_character *ch, const double *pos, const double *rot, double t_s, int finite,
+                            double *P, double *Q, const double **Pu, const double **Qu)
 {
     if (!pos) return fail(ch, WINDED_ERR_ARGUMENT, "positions must not be NULL", NULL, 0);
     if (ch->mode != WINDED_POSE_WORLD) return fail(ch, WINDED_ERR_STATE, "push_world on a character created for local poses (mode 0)", NULL, 0);
