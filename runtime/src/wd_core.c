@@ -399,14 +399,15 @@ static const double REGION_MASS_FRACTION[4] = {
 
 /* decay_recursion for one frame: the closed form's arithmetic, not a y0 + u.  The factors of
  * a decay a = exp(y), exp(-L) and exp(L) with L = max(log a, -50), are computed once for the
- * five sums that share it, from y: log(exp(y)) is y within an ulp of y, so L = max(y, -50) and
- * exp(L) is a itself when y >= -50 (two of the reference's four transcendentals a decay saved,
- * each within an ulp of the reference's; its clip of a to 1e-300 only matters below L = -50) */
+ * five sums that share it, from y: log(exp(y)) is y within an ulp of y, so L = max(y, -50),
+ * exp(L) is a itself when y >= -50 and exp(-L) its reciprocal (within 1.5 ulp of the
+ * reference's exp: three of its four transcendentals a decay saved; its clip of a to 1e-300
+ * only matters below L = -50, where the factors are constants) */
 typedef struct { double up, down; } decay_factors;
 WD_INLINE decay_factors decay_of(double y, double a)
 {
-    double L = wd_fmax(y, -50.0);
-    decay_factors f = {wd_exp(-L), y >= -50.0 ? a : wd_exp(-50.0)};
+    const int in = y >= -50.0;
+    decay_factors f = {in ? 1.0 / a : wd_exp(50.0), in ? a : wd_exp(-50.0)};
     return f;
 }
 WD_INLINE double decay_sum(decay_factors f, double u, double prev) { return (prev + u * f.up) * f.down; }
