@@ -233,3 +233,31 @@ def test_transposed_frames_equal_the_host_order():
     with pytest.raises(native.InputError, match=r"expected positions \(22, 3, 9\)"):
         soa.push_world_soa(pos[:, :, :4], rot, t + 0.1)
     assert [soa.info(i)["frames"] for i in range(soa.n)] == frames  # nothing stepped
+
+
+def test_a_crowds_single_lane_equals_the_character_alone_as_loads_change():
+    """A crowd of one is one lane of its own, laid out with its segments padded to whole SIMD
+    vectors and its loads of 0 kg left out (they add exactly 0 to every sum): the same frames as
+    the character alone (which has no such segments) to the last bit, also after a load is picked
+    up (the layout changes: 14 -> 15 segments) and dropped again between frames."""
+    names, P, R, dt = _clip()
+    char = _characters()[1]
+    crowd = native.NativeCrowd([char], names, P[0])
+    alone = native.NativePipeline(char, names, None, mode="world", rest_world_positions_m=P[0])
+    lib = native.require()
+    powers = []
+    for k in range(120):
+        t = k * dt
+        if k == 40:
+            assert lib.winded_character_set_loads(lib.winded_crowd_member(crowd.handle, 0), 0.0, 6.0, 0.0) == 0
+            alone.set_loads(0.0, 6.0, 0.0)
+        if k == 80:
+            assert lib.winded_character_set_loads(lib.winded_crowd_member(crowd.handle, 0), 0.0, 0.0, 0.0) == 0
+            alone.set_loads(0.0, 0.0, 0.0)
+        i = (k * 3) % len(P)  # every third frame of the clip: fast motion, seams
+        out = crowd.push_world(P[i][None], R[i][None], t)
+        f = alone.push_world(P[i], R[i], t)
+        for name in FIELDS:
+            assert np.array_equal(getattr(f, name), out[name][0]), f"{name} at frame {k}"
+        powers.append(f.power_w_per_kg)
+    assert crowd.info(0)["n_segments"] == 14 and max(powers[45:80]) > 1.0  # the load was carried, power flowed

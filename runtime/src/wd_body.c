@@ -399,7 +399,7 @@ void wd_lanes_init(wd_lanes *ln, int L, double *buf)
     ln->frame_q = d, d += G * 4;
     ln->mass_w = d, d += G;
     ln->last_v = d, d += G * 3;
-    if (L == 1) d += WD_SOLO_SEG * (WD_MAX_K + 1) + 4;
+    if (L == 1) d += WD_SOLO_SEG * (WD_MAX_K + 3) + 4;
     wd_real *r = (wd_real *)d;
     ln->mass = r, r += G;
     ln->inertia = r, r += G * 3;
@@ -412,11 +412,13 @@ void wd_lanes_init(wd_lanes *ln, int L, double *buf)
     ln->e_prev = r;
 }
 
-/* a lane alone's joint indices (doubles holding small integers, so the buffer stays one type):
- * [k WD_SOLO_SEG + s] 3 x the joint of CoM term k of segment s (none, and pads: 0, its weight 0),
- * [WD_MAX_K WD_SOLO_SEG + s] 4 x its attached joint, then the most terms of a segment */
+/* a lane alone's segment table (doubles holding small integers, so the buffer stays one type):
+ * [k WD_SOLO_SEG + i] 3 x the joint of CoM term k of its segment i (none, and pads: 0, its
+ * weight 0), [WD_MAX_K WD_SOLO_SEG + i] 4 x its attached joint, [(WD_MAX_K + 1) WD_SOLO_SEG + i]
+ * its region, [(WD_MAX_K + 2) WD_SOLO_SEG + i] its number of terms, then the most terms of a
+ * segment and the number of segments */
 static double *solo_index(const wd_lanes *ln) { return ln->last_v + 3 * WD_SOLO_SEG; }
-static void solo_layout(const wd_lanes *ln, const wd_body *b);
+static void solo_layout(const wd_lanes *ln, const wd_body *b, double total);
 
 void wd_mech_member_reset(wd_mech_member *m)
 {
@@ -436,13 +438,14 @@ void wd_mech_member_init(wd_mech_member *m, const wd_lanes *ln, int l, const wd_
     double total = 0.0;
     for (int s = 0; s < b->n_seg; s++) total += b->mass[s];
     const int S = b->n_seg;
-    /* value r of segment s: at [(s R + r) L + l] in a block (R values per segment), at [r
-     * WD_SOLO_SEG + s] in a lane of its own (push_solo) */
-#define AT(R, r) (L == 1 ? (r) * WD_SOLO_SEG + s : (s * (R) + (r)) * L + l)
-    if (L == 1) solo_layout(ln, b);
+    /* value r of segment s: at [(s R + r) L + l] in a block (R values per segment); a lane of
+     * its own is laid out by solo_layout */
+#define AT(R, r) ((s * (R) + (r)) * L + l)
+    if (L == 1) solo_layout(ln, b, total);
     for (int s = 0; s < S; s++) {
-        ln->mass_w[AT(1, 0)] = b->mass[s] / total;
         m->n_seg_used += b->mass[s] > 0;
+        if (L == 1) continue;
+        ln->mass_w[AT(1, 0)] = b->mass[s] / total;
         for (int k = 0; k < WD_MAX_K; k++) ln->cw[AT(WD_MAX_K, k)] = k < b->nk[s] ? b->cw[s][k] : 0.0;
         for (int c = 0; c < 3; c++) ln->offset[AT(3, c)] = b->offset[s][c];
         for (int c = 0; c < 4; c++) ln->frame_q[AT(4, c)] = b->frame_q[s][c];
@@ -970,34 +973,49 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
  * reference's, so the values are the crowd's to the last bit. */
 #define SOLO_R WD_SOLO_SEG
 
-static void solo_layout(const wd_lanes *ln, const wd_body *b)
+static void solo_layout(const wd_lanes *ln, const wd_body *b, double total)
 {
     double *ix = solo_index(ln);
-    int nk_max = 0;
-    for (int s = 0; s < SOLO_R; s++) {
-        const int real = s < b->n_seg;
+    int nk_max = 0, n = 0;
+    for (int s = 0; s < b->n_seg; s++) {
+        if (!(b->mass[s] > 0)) continue; /* a load of 0 kg: it adds exactly 0 to every sum */
         for (int k = 0; k < WD_MAX_K; k++) {
-            const int on = real && k < b->nk[s];
-            ix[k * SOLO_R + s] = on ? 3 * b->cidx[s][k] : 0;
-            if (!on) ln->cw[k * SOLO_R + s] = 0.0;
+            const int on = k < b->nk[s];
+            ix[k * SOLO_R + n] = on ? 3 * b->cidx[s][k] : 0;
+            ln->cw[k * SOLO_R + n] = on ? b->cw[s][k] : 0.0;
         }
-        ix[WD_MAX_K * SOLO_R + s] = real ? 4 * b->attach[s] : 0;
-        if (real) { if (b->nk[s] > nk_max) nk_max = b->nk[s]; continue; }
-        ln->mass_w[s] = 0.0;
-        ln->mass[s] = 0;
-        for (int c = 0; c < 3; c++) ln->offset[c * SOLO_R + s] = 0.0, ln->inertia[c * SOLO_R + s] = 0;
-        for (int c = 0; c < 4; c++) ln->frame_q[c * SOLO_R + s] = c == 3;
+        ix[WD_MAX_K * SOLO_R + n] = 4 * b->attach[s];
+        ix[(WD_MAX_K + 1) * SOLO_R + n] = b->region[s];
+        ix[(WD_MAX_K + 2) * SOLO_R + n] = b->nk[s];
+        if (b->nk[s] > nk_max) nk_max = b->nk[s];
+        ln->mass_w[n] = b->mass[s] / total;
+        ln->mass[n] = (wd_real)b->mass[s];
+        for (int c = 0; c < 3; c++) {
+            ln->offset[c * SOLO_R + n] = b->offset[s][c];
+            ln->inertia[c * SOLO_R + n] = (wd_real)b->inertia[s][c];
+        }
+        for (int c = 0; c < 4; c++) ln->frame_q[c * SOLO_R + n] = b->frame_q[s][c];
+        n++;
     }
-    ix[(WD_MAX_K + 1) * SOLO_R] = nk_max;
+    for (int i = n; i < SOLO_R; i++) { /* the pads */
+        for (int k = 0; k < WD_MAX_K; k++) ix[k * SOLO_R + i] = 0, ln->cw[k * SOLO_R + i] = 0.0;
+        ix[WD_MAX_K * SOLO_R + i] = ix[(WD_MAX_K + 1) * SOLO_R + i] = ix[(WD_MAX_K + 2) * SOLO_R + i] = 0;
+        ln->mass_w[i] = 0.0;
+        ln->mass[i] = 0;
+        for (int c = 0; c < 3; c++) ln->offset[c * SOLO_R + i] = 0.0, ln->inertia[c * SOLO_R + i] = 0;
+        for (int c = 0; c < 4; c++) ln->frame_q[c * SOLO_R + i] = c == 3;
+    }
+    ix[(WD_MAX_K + 3) * SOLO_R] = nk_max;
+    ix[(WD_MAX_K + 3) * SOLO_R + 1] = n;
 }
 
 /* the segments' CoMs and orientations (body.segment_state, lanes_state's arithmetic) into x */
-WD_INLINE void solo_state(const wd_body *b, wd_lanes *ln, const int SP, const double *restrict pos,
+WD_INLINE void solo_state(wd_lanes *ln, const int SP, const double *restrict pos,
                           const double *restrict rot, int have_last)
 {
     const double *restrict cw = ln->cw, *restrict off = ln->offset, *restrict fq = ln->frame_q,
                  *restrict ix = solo_index(ln);
-    const int nk = (int)ix[(WD_MAX_K + 1) * SOLO_R];
+    const int nk = (int)ix[(WD_MAX_K + 3) * SOLO_R];
     const int hl = have_last != 0;
     const wd_real *restrict pq = ln->last_x + 3 * SOLO_R;
     wd_real *restrict xc = ln->x, *restrict xq = ln->x + 3 * SOLO_R;
@@ -1023,10 +1041,11 @@ WD_INLINE void solo_state(const wd_body *b, wd_lanes *ln, const int SP, const do
     WD_SIMD_REDUCE(| : bad)
     for (int s = 0; s < SP; s++) bad |= !(com[0][s] - com[0][s] == 0 && com[1][s] - com[1][s] == 0 && com[2][s] - com[2][s] == 0);
     if (bad)
-        for (int s = 0; s < b->n_seg; s++)
+        for (int s = 0; s < SP; s++)
             for (int c = 0; c < 3; c++) {
                 double acc = 0.0;
-                for (int k = 0; k < b->nk[s]; k++) acc += pos[3 * b->cidx[s][k] + c] * cw[k * SOLO_R + s];
+                for (int k = 0; k < ix[(WD_MAX_K + 2) * SOLO_R + s]; k++)
+                    acc += pos[(int)ix[k * SOLO_R + s] + c] * cw[k * SOLO_R + s];
                 com[c][s] = acc;
             }
     const double *restrict ir = ix + WD_MAX_K * SOLO_R;
@@ -1046,11 +1065,12 @@ WD_INLINE void solo_state(const wd_body *b, wd_lanes *ln, const int SP, const do
  * the filter's state and the previous sample kept over the ticks within a stage: a stage's
  * chains are short, so the segment vectors overlap in the CPU (one pass per vector with the
  * whole chain ran at 1.60 us per frame, the stages at 1.46). */
-WD_INLINE void solo_ticks(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const int SP, const int K,
-                          const wd_real *am, const wd_real *ap, const wd_real *restrict yg, int record,
+WD_INLINE void solo_ticks(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const int S, const int SP,
+                          const int K, const wd_real *am, const wd_real *ap, const wd_real *restrict yg, int record,
                           const double *tick)
 {
-    const int S = p->S, R = SOLO_R;
+    const int R = SOLO_R;
+    const double *rg = solo_index(ln) + (WD_MAX_K + 1) * SOLO_R;
     const wd_sos f = sos_coefs(p);
     const wd_real idt = (wd_real)1 / (wd_real)p->dt;
     const wd_real *restrict lx = ln->last_x, *restrict xx = ln->x, *restrict ms = ln->mass, *restrict in = ln->inertia;
@@ -1115,7 +1135,7 @@ WD_INLINE void solo_ticks(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
         wd_real total = 0, reg[4] = {0, 0, 0, 0};
         for (int s = 0; s < S && s < SP; s++) {
             total += ps[k][s];
-            reg[p->body->region[s]] += ps[k][s];
+            reg[(int)rg[s]] += ps[k][s];
         }
         double r4[4] = {reg[0], reg[1], reg[2], reg[3]};
         member_after_tick(p, m, record, tick[k], total, r4);
@@ -1143,9 +1163,9 @@ WD_INLINE void solo_restart(wd_lanes *ln, wd_mech_member *m, double t)
 WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const double *pos,
                           const double *rot, double t, wd_mech_frame *out, const int SP)
 {
-    const int S = p->S, R = SOLO_R;
+    const int S = (int)solo_index(ln)[(WD_MAX_K + 3) * SOLO_R + 1], R = SOLO_R;
     if (m->have_last && t <= m->last_t) { *out = m->frame; return; }
-    solo_state(p->body, ln, SP, pos, rot, m->have_last);
+    solo_state(ln, SP, pos, rot, m->have_last);
     if (!m->have_last || t - m->last_t > p->max_gap_s) {
         solo_restart(ln, m, t);
         *out = m->frame;
@@ -1190,7 +1210,7 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
             const wd_real c0 = (wd_real)p->pre_y[k][0], c1 = (wd_real)p->pre_y[k][1];
             WD_SIMD
             for (int j = 0; j < 7 * R; j++) y[j] = c0 * ln->last_x[j] + c1 * slope[j];
-            solo_ticks(p, ln, m, SP, 1, NULL, NULL, y, 0, &t0s);
+            solo_ticks(p, ln, m, S, SP, 1, NULL, NULL, y, 0, &t0s);
         }
         const wd_real z00 = (wd_real)p->pre_z[0][0], z01 = (wd_real)p->pre_z[0][1], z10 = (wd_real)p->pre_z[1][0],
                       z11 = (wd_real)p->pre_z[1][1];
@@ -1212,8 +1232,8 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
             const double a = (tick[i] - m->last_t) / (t - m->last_t);
             am[i] = (wd_real)(1 - a), ap[i] = (wd_real)a;
         }
-        if (K == WD_TK) solo_ticks(p, ln, m, SP, WD_TK, am, ap, NULL, 1, tick);
-        else solo_ticks(p, ln, m, SP, 1, am, ap, NULL, 1, tick);
+        if (K == WD_TK) solo_ticks(p, ln, m, S, SP, WD_TK, am, ap, NULL, 1, tick);
+        else solo_ticks(p, ln, m, S, SP, 1, am, ap, NULL, 1, tick);
     }
     if (n > 0) m->tick = m->tick + p->dt * n;
     m->last_t = t;
@@ -1225,7 +1245,7 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
 WD_CLONES static void push_solo(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const double *pos,
                                 const double *rot, double t, wd_mech_frame *out)
 {
-    if (p->S <= 16) solo_frame(p, ln, m, pos, rot, t, out, 16);
+    if (solo_index(ln)[(WD_MAX_K + 3) * SOLO_R + 1] <= 16) solo_frame(p, ln, m, pos, rot, t, out, 16);
     else solo_frame(p, ln, m, pos, rot, t, out, SOLO_R);
 }
 

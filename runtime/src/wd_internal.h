@@ -198,7 +198,7 @@ typedef struct {
 #define WD_SOLO_V (32 / (int)sizeof(wd_real))
 #define WD_SOLO_SEG ((WD_MAX_SEG + WD_SOLO_V - 1) / WD_SOLO_V * WD_SOLO_V)
 #define WD_SOLO_DOUBLES                                                                                          \
-    (WD_SOLO_SEG * (WD_MAX_K + 3 + 4 + 1 + 3) + WD_SOLO_SEG * (WD_MAX_K + 1) + 4 +                                \
+    (WD_SOLO_SEG * (WD_MAX_K + 3 + 4 + 1 + 3) + WD_SOLO_SEG * (WD_MAX_K + 3) + 4 +                                \
      (WD_SOLO_SEG * (1 + 3 + 4 * 7 + 3 + 4 + 3) * sizeof(wd_real) + sizeof(double) - 1) / sizeof(double))
 /* doubles of the buffer of a block of L lanes (wd_lanes_init) */
 #define WD_LANES_BUF(L) ((L) == 1 ? WD_SOLO_DOUBLES : (size_t)(L) * (WD_LANE_DOUBLES + WD_LANE_REALS))
