@@ -678,49 +678,28 @@ WD_INLINE void seg_energy(const int L, const int masked, const wd_real dt, const
 /* ticks a block's kernel (block_ticks) runs at once: seg_ticks spells out its ticks 0 and 1 */
 #define WD_TK 2
 
-/* the ticks k < K (1 or 2) of segment s of every lane: the resampling between the lanes' last
- * and current frames (weights am[k][l], ap[k][l]), the filter, the rotation, energies and power,
- * added to total[k][l] and reg[k][region L + l]; the filter's state and the previous filtered
- * sample stay in registers over the ticks.  The caller runs the segments in their order, so the
- * sums are the reference's.  masked: lanes with act[k][l] == 0 keep their state at tick k;
- * unmasked, every lane ticks (lanes without a member hold nothing that is read). */
+/* the ticks k < K (1 or 2) of segment s of every lane from its filtered sample (rows of
+ * yf[k], block_ticks): the rotation, energies and power, added to total[k][l] and
+ * reg[k][region L + l]; the previous filtered sample stays in registers over the ticks.  The
+ * caller runs the segments in their order, so the sums are the reference's.  masked: lanes
+ * with act[k][l] == 0 keep their state at tick k; unmasked, every lane ticks (lanes without a
+ * member hold nothing that is read). */
 WD_INLINE void seg_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, const int masked, const int K,
-                         const int s, wd_real (*restrict am)[WD_LANES], wd_real (*restrict ap)[WD_LANES],
-                         wd_real (*restrict act)[WD_LANES], wd_real (*restrict total)[WD_LANES],
-                         wd_real (*restrict reg)[4 * WD_LANES])
+                         const int s, wd_real (*restrict yf)[WD_X_MAX][WD_LANES], wd_real (*restrict act)[WD_LANES],
+                         wd_real (*restrict total)[WD_LANES], wd_real (*restrict reg)[4 * WD_LANES])
 {
     const int S = p->S;
-    const wd_sos f = sos_coefs(p);
     const wd_real idt = (wd_real)1 / (wd_real)p->dt;
     const wd_real *restrict a0 = act[0], *restrict a1 = act[1];
-    /* y[k][c][l]: the filtered channel c (the segment's CoM's 3 values, then its quaternion's 4) */
-    wd_real y[WD_TK][7][WD_LANES], rq[WD_TK][4][WD_LANES], sc[WD_TK][WD_LANES], big[WD_TK][WD_LANES], n_big = 0;
-    for (int c = 0; c < 7; c++) {
-        /* rows 3 s + c (CoM), 3 S + 4 s + c - 3 (quaternion) */
-        const int o = (c < 3 ? 3 * s : 3 * S + 4 * s - 3) * L + c * L;
-        const wd_real *restrict x0 = ln->last_x + o, *restrict x1 = ln->x + o;
-        wd_real *restrict zi0 = ln->zi0 + o, *restrict zi1 = ln->zi1 + o, *restrict y0 = y[0][c], *restrict y1 = y[1][c];
-        WD_SIMD
-        for (int l = 0; l < L; l++) {
-            wd_real z0 = zi0[l], z1 = zi1[l];
-            wd_sos_out u = sos_step(f, am[0][l] * x0[l] + ap[0][l] * x1[l], z0, z1);
-            const int t0 = !masked || a0[l] != 0;
-            z0 = t0 ? u.z0 : z0, z1 = t0 ? u.z1 : z1;
-            y0[l] = u.y;
-            if (K > 1) {
-                wd_sos_out v = sos_step(f, am[1][l] * x0[l] + ap[1][l] * x1[l], z0, z1);
-                const int t1 = !masked || a1[l] != 0;
-                z0 = t1 ? v.z0 : z0, z1 = t1 ? v.z1 : z1;
-                y1[l] = v.y;
-            }
-            zi0[l] = z0, zi1[l] = z1;
-        }
-    }
+    /* the segment's rows of the filtered sample yf[k][row][l]: its CoM's 3 values, then its quaternion's 4 */
+    const wd_real *restrict c0 = yf[0][3 * s], *restrict q0 = yf[0][3 * S + 4 * s], *restrict c1 = yf[1][3 * s],
+                            *restrict q1 = yf[1][3 * S + 4 * s];
+    wd_real rq[WD_TK][4][WD_LANES], sc[WD_TK][WD_LANES], big[WD_TK][WD_LANES], n_big = 0;
     wd_real *restrict pq = ln->prev_q + 4 * s * L;
     WD_SIMD_REDUCE(+ : n_big)
     for (int l = 0; l < L; l++) {
         wd_real p0 = pq[l], p1 = pq[L + l], p2 = pq[2 * L + l], p3 = pq[3 * L + l];
-        wd_rot r = rot_step(y[0][3][l], y[0][4][l], y[0][5][l], y[0][6][l], p0, p1, p2, p3);
+        wd_rot r = rot_step(q0[l], q0[WD_LANES + l], q0[2 * WD_LANES + l], q0[3 * WD_LANES + l], p0, p1, p2, p3);
         rq[0][0][l] = r.r0, rq[0][1][l] = r.r1, rq[0][2][l] = r.r2, rq[0][3][l] = r.r3;
         sc[0][l] = r.sc;
         big[0][l] = r.big;
@@ -728,7 +707,7 @@ WD_INLINE void seg_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, con
         const int t0 = !masked || a0[l] != 0;
         p0 = t0 ? r.q0 : p0, p1 = t0 ? r.q1 : p1, p2 = t0 ? r.q2 : p2, p3 = t0 ? r.q3 : p3;
         if (K > 1) {
-            wd_rot v = rot_step(y[1][3][l], y[1][4][l], y[1][5][l], y[1][6][l], p0, p1, p2, p3);
+            wd_rot v = rot_step(q1[l], q1[WD_LANES + l], q1[2 * WD_LANES + l], q1[3 * WD_LANES + l], p0, p1, p2, p3);
             rq[1][0][l] = v.r0, rq[1][1][l] = v.r1, rq[1][2][l] = v.r2, rq[1][3][l] = v.r3;
             sc[1][l] = v.sc;
             big[1][l] = v.big;
@@ -749,7 +728,7 @@ WD_INLINE void seg_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, con
     WD_SIMD
     for (int l = 0; l < L; l++) {
         wd_real px = pc[l], py = pc[L + l], pz = pc[2 * L + l], f0 = pe[l], f1 = pe[L + l], f2 = pe[2 * L + l];
-        wd_real cx = y[0][0][l], cy = y[0][1][l], cz = y[0][2][l];
+        wd_real cx = c0[l], cy = c0[WD_LANES + l], cz = c0[2 * WD_LANES + l];
         wd_power e = seg_power(idt, cx, cy, cz, px, py, pz, rq[0][0][l], rq[0][1][l], rq[0][2][l], sc[0][l], ms[l], in[l],
                                in[L + l], in[2 * L + l], f0, f1, f2);
         tt0[l] += e.ps;
@@ -758,7 +737,7 @@ WD_INLINE void seg_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, con
         px = t0 ? cx : px, py = t0 ? cy : py, pz = t0 ? cz : pz;
         f0 = t0 ? e.e0 : f0, f1 = t0 ? e.e1 : f1, f2 = t0 ? e.e2 : f2;
         if (K > 1) {
-            cx = y[1][0][l], cy = y[1][1][l], cz = y[1][2][l];
+            cx = c1[l], cy = c1[WD_LANES + l], cz = c1[2 * WD_LANES + l];
             wd_power g = seg_power(idt, cx, cy, cz, px, py, pz, rq[1][0][l], rq[1][1][l], rq[1][2][l], sc[1][l], ms[l],
                                    in[l], in[L + l], in[2 * L + l], f0, f1, f2);
             tt1[l] += g.ps;
@@ -771,7 +750,8 @@ WD_INLINE void seg_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, con
     }
 }
 
-/* the ticks k < K of every lane (seg_ticks, the segments in their order) */
+/* the ticks k < K (1 or 2) of every lane: every channel's resampling and filter over the ticks
+ * (one pass over the rows, the filter's state in registers), then seg_ticks segment by segment */
 WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, const int masked, const int K,
                            wd_real (*am)[WD_LANES], wd_real (*ap)[WD_LANES], wd_real (*act)[WD_LANES],
                            wd_real (*total)[WD_LANES], wd_real (*reg)[4 * WD_LANES])
@@ -780,7 +760,32 @@ WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, c
         for (int l = 0; l < L; l++) total[k][l] = 0;
         for (int l = 0; l < 4 * L; l++) reg[k][l] = 0;
     }
-    for (int s = 0; s < p->S; s++) seg_ticks(p, ln, L, masked, K, s, am, ap, act, total, reg);
+    /* every row of every lane: the resampling between the last and current frames (weights
+     * am[k][l], ap[k][l]) and the filter (kept where act[k][l] == 0 when masked) */
+    const wd_sos f = sos_coefs(p);
+    const wd_real *restrict a0 = act[0], *restrict a1 = act[1];
+    wd_real y[WD_TK][WD_X_MAX][WD_LANES];
+    for (int i = 0; i < p->nx; i++) {
+        const wd_real *restrict x0 = ln->last_x + i * L, *restrict x1 = ln->x + i * L;
+        wd_real *restrict zi0 = ln->zi0 + i * L, *restrict zi1 = ln->zi1 + i * L, *restrict y0 = y[0][i],
+                          *restrict y1 = y[1][i];
+        WD_SIMD
+        for (int l = 0; l < L; l++) {
+            wd_real z0 = zi0[l], z1 = zi1[l];
+            wd_sos_out u = sos_step(f, am[0][l] * x0[l] + ap[0][l] * x1[l], z0, z1);
+            const int t0 = !masked || a0[l] != 0;
+            z0 = t0 ? u.z0 : z0, z1 = t0 ? u.z1 : z1;
+            y0[l] = u.y;
+            if (K > 1) {
+                wd_sos_out v = sos_step(f, am[1][l] * x0[l] + ap[1][l] * x1[l], z0, z1);
+                const int t1 = !masked || a1[l] != 0;
+                z0 = t1 ? v.z0 : z0, z1 = t1 ? v.z1 : z1;
+                y1[l] = v.y;
+            }
+            zi0[l] = z0, zi1[l] = z1;
+        }
+    }
+    for (int s = 0; s < p->S; s++) seg_ticks(p, ln, L, masked, K, s, y, act, total, reg);
 }
 
 /* after a tick of lane l: the sample counters, and the power into the work window and the frame */
@@ -1144,6 +1149,19 @@ WD_CLONES static void push_solo(const wd_mech_params *p, wd_lanes *ln, wd_mech_m
     memcpy(ln->last_x, ln->x, (size_t)nx * sizeof(wd_real));
 }
 
+/* four lanes' values a[i], b[i], c[i], e[i] (i < n) into d[i L + 0..3], four values of each at a
+ * time: the compiler loads them as vectors (one value at a time: ~3 instructions a value) */
+WD_INLINE void transpose4(double *restrict d, const int L, const double *restrict a, const double *restrict b,
+                          const double *restrict c, const double *restrict e, const int n)
+{
+    int i = 0;
+    for (; i + 3 < n; i += 4)
+        for (int r = 0; r < 4; r++)
+            d[(i + r) * L] = a[i + r], d[(i + r) * L + 1] = b[i + r], d[(i + r) * L + 2] = c[i + r],
+                        d[(i + r) * L + 3] = e[i + r];
+    for (; i < n; i++) d[i * L] = a[i], d[i * L + 1] = b[i], d[i * L + 2] = c[i], d[i * L + 3] = e[i];
+}
+
 WD_CLONES static void push_lanes(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem,
                                  const double *const *pos, const double *const *rot, double t, wd_mech_frame *out)
 {
@@ -1153,10 +1171,11 @@ WD_CLONES static void push_lanes(const wd_mech_params *p, wd_lanes *ln, wd_mech_
     for (int l = 0; l < L && first < 0; l++) if (mem[l]) first = l;
     if (first < 0) return;
     double gp[WINDED_N_BONES * 3 * WD_LANES], gr[WINDED_N_BONES * 4 * WD_LANES];
-    for (int l = 0; l < L; l++) { /* the poses transposed: joints' values with the lanes fastest */
-        const double *P = pos[mem[l] ? l : first], *R = rot[mem[l] ? l : first];
-        for (int i = 0; i < 3 * J; i++) gp[i * L + l] = P[i];
-        for (int i = 0; i < 4 * J; i++) gr[i * L + l] = R[i];
+    for (int l = 0; l < L; l += 4) { /* the poses transposed: joints' values with the lanes fastest */
+        const double *P[4], *R[4];
+        for (int k = 0; k < 4; k++) P[k] = pos[mem[l + k] ? l + k : first], R[k] = rot[mem[l + k] ? l + k : first];
+        transpose4(gp + l, L, P[0], P[1], P[2], P[3], 3 * J);
+        transpose4(gr + l, L, R[0], R[1], R[2], R[3], 4 * J);
     }
     push_block(p, ln, L, mem, gp, gr, (size_t)L, ones, t, out);
 }
