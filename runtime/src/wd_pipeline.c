@@ -100,7 +100,7 @@ struct winded_character {
     char err[WINDED_ERROR_LEN];
     /* a character alone: its one lane (crowd members are allocated without it) */
     wd_lanes own;
-    double own_buf[WD_LANE_DOUBLES + WD_LANE_REALS];
+    double own_buf[WD_LANES_BUF(1)];
     wd_phys_lanes own_phys;
     wd_rules_lanes own_rules;
 };
@@ -838,7 +838,7 @@ void winded_crowd_destroy(winded_crowd *c)
 
 #define LINE_BYTES 64
 #define ROUND_UP(x, a) (((x) + (a) - 1) / (a) * (a))
-static size_t block_bytes(int L) { return ROUND_UP((size_t)L * (WD_LANE_DOUBLES + WD_LANE_REALS) * sizeof(double), LINE_BYTES); }
+static size_t block_bytes(int L) { return ROUND_UP(WD_LANES_BUF(L) * sizeof(double), LINE_BYTES); }
 
 /* n members' records, the blocks' x and the lane arrays of the blocks that n members of one layout
  * take (n / WD_LANES blocks of WD_LANES lanes, then one lane each), in one allocation */
