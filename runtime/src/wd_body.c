@@ -564,11 +564,12 @@ WD_INLINE wd_rot rot_step(wd_real q0, wd_real q1, wd_real q2, wd_real q3, const 
     const wd_real inq = (wd_real)1 / nq;
     o.q0 = q0 * inq, o.q1 = q1 * inq, o.q2 = q2 * inq, o.q3 = q3 * inq;
     q0 = o.q0, q1 = o.q1, q2 = o.q2, q3 = o.q3;
-    wd_real ax = -p0, ay = -p1, az = -p2, aw = p3;
-    wd_real r0 = aw * q0 + ax * q3 + ay * q2 - az * q1;
-    wd_real r1 = aw * q1 - ax * q2 + ay * q3 + az * q0;
-    wd_real r2 = aw * q2 + ax * q1 - ay * q0 + az * q3;
-    wd_real r3 = aw * q3 - ax * q0 - ay * q1 - az * q2;
+    /* conj(p) = (-p0, -p1, -p2, p3): its negations folded into the sums ((-a) b = -(a b) and
+     * x + (-y) = x - y exactly) */
+    wd_real r0 = p3 * q0 - p0 * q3 - p1 * q2 + p2 * q1;
+    wd_real r1 = p3 * q1 + p0 * q2 - p1 * q3 - p2 * q0;
+    wd_real r2 = p3 * q2 - p0 * q1 + p1 * q0 - p2 * q3;
+    wd_real r3 = p3 * q3 + p0 * q0 + p1 * q1 + p2 * q2;
     wd_real sg = r3 < 0 ? (wd_real)-1 : (wd_real)1;
     r0 *= sg, r1 *= sg, r2 *= sg, r3 *= sg;
     wd_real sn = WD_SQRT((r0 * r0 + r1 * r1) + r2 * r2);
@@ -623,11 +624,11 @@ WD_INLINE wd_power seg_power(const wd_real idt, const wd_real cx, const wd_real 
  * with act[k][l] == 0 keep their state at tick k; unmasked, every lane ticks (lanes without a
  * member hold nothing that is read). */
 WD_INLINE void seg_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, const int masked, const int K,
-                         const int s, wd_real (*restrict yf)[WD_X_MAX][WD_LANES], wd_real (*restrict act)[WD_LANES],
-                         wd_real (*restrict total)[WD_LANES], wd_real (*restrict reg)[4 * WD_LANES])
+                         const int s, const wd_real idt, wd_real (*restrict yf)[WD_X_MAX][WD_LANES],
+                         wd_real (*restrict act)[WD_LANES], wd_real (*restrict total)[WD_LANES],
+                         wd_real (*restrict reg)[4 * WD_LANES])
 {
     const int S = p->S;
-    const wd_real idt = (wd_real)1 / (wd_real)p->dt;
     const wd_real *restrict a0 = act[0], *restrict a1 = act[1];
     /* the segment's rows of the filtered sample yf[k][row][l]: its CoM's 3 values, then its quaternion's 4 */
     const wd_real *restrict c0 = yf[0][3 * s], *restrict q0 = yf[0][3 * S + 4 * s], *restrict c1 = yf[1][3 * s],
@@ -723,7 +724,8 @@ WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, c
             zi0[l] = z0, zi1[l] = z1;
         }
     }
-    for (int s = 0; s < p->S; s++) seg_ticks(p, ln, L, masked, K, s, y, act, total, reg);
+    const wd_real idt = (wd_real)1 / (wd_real)p->dt;
+    for (int s = 0; s < p->S; s++) seg_ticks(p, ln, L, masked, K, s, idt, y, act, total, reg);
 }
 
 /* after a tick of lane l: the sample counters, and the power into the work window and the frame */
@@ -738,22 +740,22 @@ static void member_after_tick(const wd_mech_params *p, wd_mech_member *m, int re
     double dt = p->dt, pdt = total * dt;
     if (m->work_n == WD_WORK_CAP) { /* cannot happen at window_s * rate < WD_WORK_CAP */
         m->work_sum -= m->work_v[m->work_head];
-        m->work_head = (m->work_head + 1) % WD_WORK_CAP;
+        m->work_head = (int)((unsigned)(m->work_head + 1) % WD_WORK_CAP);
         m->work_n--;
     }
-    int slot = (m->work_head + m->work_n) % WD_WORK_CAP;
+    int slot = (int)((unsigned)(m->work_head + m->work_n) % WD_WORK_CAP); /* indices >= 0: a mask */
     m->work_t[slot] = tick;
     m->work_v[slot] = pdt;
     m->work_n++;
     m->work_sum += pdt;
     while (m->work_n && m->work_t[m->work_head] <= tick - p->window_s + 1e-6 * dt) {
         m->work_sum -= m->work_v[m->work_head];
-        m->work_head = (m->work_head + 1) % WD_WORK_CAP;
+        m->work_head = (int)((unsigned)(m->work_head + 1) % WD_WORK_CAP);
         m->work_n--;
     }
     m->frame.power_w = total;
     m->frame.power_w_per_kg = total / m->body_mass;
-    m->frame.work_j = fmax(m->work_sum, 0.0);
+    m->frame.work_j = wd_fmax(m->work_sum, 0.0);
     memcpy(m->frame.regions, reg, 4 * sizeof(double));
     m->frame.t_s = tick;
 }
