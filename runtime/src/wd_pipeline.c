@@ -475,6 +475,8 @@ static void after_mech(winded_character *ch, double t, const wd_mech_frame *mech
 }
 
 
+static const wd_mech_params *mech_params(winded_character *ch);
+
 static int push_world_scaled(winded_character *ch, const double *pos, const double *rot, double t, int gap,
                              winded_frame *out)
 {
@@ -485,7 +487,7 @@ static int push_world_scaled(winded_character *ch, const double *pos, const doub
     mem[ch->lane] = &ch->mm;
     P[ch->lane] = pos;
     Q[ch->lane] = rot;
-    wd_mech_push(&ch->mp, ch->lanes, mem, P, Q, t, mech);
+    wd_mech_push(mech_params(ch), ch->lanes, mem, P, Q, t, mech);
     after_mech(ch, t, &mech[ch->lane], out);
     return WINDED_OK;
 }
@@ -648,6 +650,7 @@ int winded_character_set_expressiveness(winded_character *ch, const double e[4])
 }
 
 static void own_geometry(winded_character *ch);
+static void loads_changed(winded_character *ch);
 
 int winded_character_set_loads(winded_character *ch, double left_kg, double right_kg, double back_kg)
 {
@@ -672,6 +675,7 @@ int winded_character_set_loads(winded_character *ch, double left_kg, double righ
     own_geometry(ch);
     wd_mech_member_init(&ch->mm, ch->lanes, ch->lane, &ch->body); /* crowd members: the same layout (all_loads) */
     ch->mm.rejected = rejected;
+    loads_changed(ch);
     ch->opts.load_left_kg = left_kg;
     ch->opts.load_right_kg = right_kg;
     ch->opts.load_back_kg = back_kg;
@@ -728,6 +732,8 @@ typedef struct {
     double *buf;        /* its lane arrays: in the crowd's allocation, or (buf_own) one of their own */
     int buf_own, shares_prev;
     lane_geom home;     /* its geometry arrays in buf (lanes' point to a shared copy while shared) */
+    wd_mech_params mp;  /* its first member's, with S the block's segments (seg_count) */
+    const struct winded_crowd *crowd;
     wd_phys_lanes phys; /* the members' physiology and rules, lane l: member[l] */
     wd_rules_lanes rules;
 } crowd_block;
@@ -785,18 +791,65 @@ static lane_geom geom_copy(void *buf, const lane_geom *src, int L)
     return g;
 }
 
+static crowd_block *block_of(winded_character *ch)
+{
+    return ch->lanes == &ch->own ? NULL : (crowd_block *)(void *)((char *)ch->lanes - offsetof(crowd_block, lanes));
+}
+
+/* the mechanics' parameters a member is stepped with: its block's (a crowd member's segments are the block's) */
+static const wd_mech_params *mech_params(winded_character *ch)
+{
+    crowd_block *blk = block_of(ch);
+    return blk ? &blk->mp : &ch->mp;
+}
+
 /* before a crowd member's geometry is written (set_loads): its block reads its own arrays again
  * (they hold what it shared: nothing wrote them since) */
 static void own_geometry(winded_character *ch)
 {
-    if (ch->lanes == &ch->own) return; /* a character alone */
-    crowd_block *blk = (crowd_block *)(void *)((char *)ch->lanes - offsetof(crowd_block, lanes));
-    geom_point(&blk->lanes, &blk->home);
+    crowd_block *blk = block_of(ch);
+    if (blk) geom_point(&blk->lanes, &blk->home);
 }
+
 
 static winded_character *member_at(const winded_crowd *c, int i)
 {
     return (winded_character *)(void *)(c->members + (size_t)i * MEMBER_BYTES); /* MEMBER_BYTES: a multiple of 64 */
+}
+
+/* The segments a block of WD_LANES lanes steps: up to the last one with mass in one of its
+ * lanes.  Members of a crowd all have the three load segments (one layout), mostly with no
+ * load: a segment of mass 0 adds exactly 0 to every sum (its energies are 0, the glitch test
+ * skips it, the cut test weighs it 0), so leaving the last ones out changes no value and saves
+ * 3 of 17 segments' ticks and state where no member carries anything.  A lane alone keeps them
+ * all (its layout is the segment count's). */
+static int seg_count(const crowd_block *blk, const winded_crowd *c)
+{
+    int S = 1;
+    for (int l = 0; l < blk->n; l++) {
+        const wd_body *b = &member_at(c, blk->member[l])->body;
+        for (int s = b->n_seg; s > S; s--)
+            if (b->mass[s - 1] > 0) { S = s; break; }
+    }
+    return blk->lanes.L == 1 ? blk->mp.S : S;
+}
+
+/* a block's segments grow from S0 to S1 (a load picked up): the rows of its state that follow
+ * the segment count move, the kernel's layout (wd_body.c: row 3 s + c of segment s's CoM, 3 S
+ * + 4 s + c of its quaternion, L lanes a row); the new segments' rows start at 0, which their
+ * mass of 0 makes harmless, and the member with the load restarts its filter anyway */
+static void grow_segments(crowd_block *blk, int S1)
+{
+    const int S0 = blk->mp.S, L = blk->lanes.L;
+    wd_real *rows[3] = {blk->lanes.last_x, blk->lanes.zi0, blk->lanes.zi1};
+    for (int a = 0; a < 3; a++) {
+        wd_real *r = rows[a];
+        memmove(r + (size_t)3 * S1 * L, r + (size_t)3 * S0 * L, (size_t)4 * S0 * L * sizeof(wd_real));
+        memset(r + (size_t)3 * S0 * L, 0, (size_t)3 * (S1 - S0) * L * sizeof(wd_real));
+        memset(r + (size_t)(3 * S1 + 4 * S0) * L, 0, (size_t)4 * (S1 - S0) * L * sizeof(wd_real));
+    }
+    blk->mp.S = S1;
+    blk->mp.nx = 7 * S1;
 }
 
 /* a crowd block's members after its mechanics: their frames into out (the crowd's, by member index) */
@@ -913,6 +966,15 @@ static void share_geometry(winded_crowd *c)
     }
 }
 
+/* after set_loads on a crowd member: its block steps the segments its members' loads need */
+static void loads_changed(winded_character *ch)
+{
+    crowd_block *blk = block_of(ch);
+    if (!blk || blk->lanes.L == 1) return;
+    const int S = seg_count(blk, blk->crowd);
+    if (S > blk->mp.S) grow_segments(blk, S);
+}
+
 int winded_crowd_create(int n, const winded_options *opts, int n_bones, const int *bones, const double *rest_m,
                         int mode, winded_crowd **out, char *err, size_t err_len)
 {
@@ -957,6 +1019,13 @@ int winded_crowd_create(int n, const winded_options *opts, int n_bones, const in
         }
         blk->member[blk->n++] = i;
         open = blk;
+    }
+    for (int b = 0; b < c->n_blocks; b++) {
+        crowd_block *blk = &c->blocks[b];
+        blk->crowd = c;
+        blk->mp = member_at(c, blk->member[0])->mp;
+        blk->mp.S = seg_count(blk, c);
+        blk->mp.nx = 7 * blk->mp.S;
     }
     share_geometry(c);
     c->n = n;
@@ -1005,8 +1074,7 @@ int winded_crowd_push_world(winded_crowd *c, const double *pos, const double *ro
             winded_character *ch = member_at(c, blk->member[l]);
             before_mech(ch, P[ch->lane], t_s, -1);
         }
-        winded_character *first = member_at(c, blk->member[0]);
-        wd_mech_push(&first->mp, &blk->lanes, mem, P, Q, t_s, mech);
+        wd_mech_push(&blk->mp, &blk->lanes, mem, P, Q, t_s, mech);
         after_mech_block(c, blk, t_s, mech, out);
     }
     return WINDED_OK;
@@ -1066,9 +1134,9 @@ int winded_crowd_push_world_soa(winded_crowd *c, const double *pos, const double
             const double *P[WD_LANES] = {p}, *Q[WD_LANES] = {q};
             for (size_t r = 0; r < 4 * B; r++) q[r] = rot[r * N + (size_t)blk->member[0]];
             memcpy(p, first->last_pos, 3 * B * sizeof(double));
-            wd_mech_push(&first->mp, &blk->lanes, mem, P, Q, t_s, mech);
+            wd_mech_push(&blk->mp, &blk->lanes, mem, P, Q, t_s, mech);
         } else if (consecutive)
-            wd_mech_push_soa(&first->mp, &blk->lanes, mem, pos + blk->member[0], rot + blk->member[0], N, sc, t_s, mech);
+            wd_mech_push_soa(&blk->mp, &blk->lanes, mem, pos + blk->member[0], rot + blk->member[0], N, sc, t_s, mech);
         else { /* the block's members gathered, lanes without a member on the first one's pose */
             double *gp = c->scratch, *gr = gp + 3 * B * WD_LANES;
             for (int l = 0; l < L; l++) {
@@ -1077,7 +1145,7 @@ int winded_crowd_push_world_soa(winded_crowd *c, const double *pos, const double
                 for (size_t r = 0; r < 3 * B; r++) gp[r * WD_LANES + l] = pos[r * N + i];
                 for (size_t r = 0; r < 4 * B; r++) gr[r * WD_LANES + l] = rot[r * N + i];
             }
-            wd_mech_push_soa(&first->mp, &blk->lanes, mem, gp, gr, WD_LANES, sc, t_s, mech);
+            wd_mech_push_soa(&blk->mp, &blk->lanes, mem, gp, gr, WD_LANES, sc, t_s, mech);
         }
         after_mech_block(c, blk, t_s, mech, out);
     }
