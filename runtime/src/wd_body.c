@@ -732,7 +732,7 @@ WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, c
 }
 
 /* after a tick of lane l: the sample counters, and the power into the work window and the frame */
-static void member_after_tick(const wd_mech_params *p, wd_mech_member *m, int record, double tick, double total,
+WD_INLINE void member_after_tick(const wd_mech_params *p, wd_mech_member *m, int record, double tick, double total,
                               const double reg[4])
 {
     int ok = m->n_hist >= 1, had = m->have_prev;
@@ -813,7 +813,7 @@ enum { LANE_IDLE, LANE_TICK };
  * with mass), acc the mass-weighted sum of its squared deviations from the last velocity.  1:
  * the frame is taken (the cut test's running mean updated); 0: dropped (counted; at the third in a
  * row the caller restarts the member) */
-static int member_verdict(wd_mech_member *m, double jump, double acc, double dt_f)
+WD_INLINE int member_verdict(wd_mech_member *m, double jump, double acc, double dt_f)
 {
     double dev_m = 0.0;
     int cut = 0;
@@ -1138,32 +1138,38 @@ WD_INLINE void solo_ticks(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
         }
         pc[s] = cx, pc[R + s] = cy, pc[2 * R + s] = cz, pe[s] = e.e0, pe[R + s] = e.e1, pe[2 * R + s] = e.e2;
     }
-    for (int k = 0; k < K; k++) {
-        wd_real total = 0, reg[4] = {0, 0, 0, 0};
-        for (int s = 0; s < S && s < SP; s++) {
-            total += ps[k][s];
-            reg[(int)rg[s]] += ps[k][s];
+    wd_real total[WD_TK] = {0, 0}, reg[WD_TK][4] = {{0, 0, 0, 0}, {0, 0, 0, 0}};
+    for (int s = 0; s < S && s < SP; s++) { /* both ticks' sums in one pass */
+        const int r = (int)rg[s];
+        total[0] += ps[0][s];
+        reg[0][r] += ps[0][s];
+        if (K > 1) {
+            total[1] += ps[1][s];
+            reg[1][r] += ps[1][s];
         }
-        double r4[4] = {reg[0], reg[1], reg[2], reg[3]};
-        member_after_tick(p, m, record, tick[k], total, r4);
+    }
+    for (int k = 0; k < K; k++) {
+        double r4[4] = {reg[k][0], reg[k][1], reg[k][2], reg[k][3]};
+        member_after_tick(p, m, record, tick[k], total[k], r4);
     }
 }
 
 /* the frame becomes the last one (x may be a crowd's scratch, which other blocks rewrite) */
-WD_INLINE void solo_keep(wd_lanes *ln)
+WD_INLINE void solo_keep(wd_lanes *ln, const int SP)
 {
     wd_real *restrict d = ln->last_x;
     const wd_real *restrict x = ln->x;
+    (void)SP; /* one contiguous copy (per row of SP values: scalar code here, measured slower) */
     for (int j = 0; j < 7 * SOLO_R; j++) d[j] = x[j];
 }
 
 /* the filter restarts at this frame (lane_restart for a lane alone) */
-WD_INLINE void solo_restart(wd_lanes *ln, wd_mech_member *m, double t)
+WD_INLINE void solo_restart(wd_lanes *ln, wd_mech_member *m, double t, const int SP)
 {
     wd_mech_member_reset(m);
     m->have_last = 1;
     m->last_t = m->tick = t;
-    solo_keep(ln);
+    solo_keep(ln, SP);
 }
 
 /* one frame of a character alone (SP: its segments padded, a constant in each use) */
@@ -1174,7 +1180,7 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
     if (m->have_last && t <= m->last_t) { *out = m->frame; return; }
     solo_state(ln, SP, pos, rot, m->have_last);
     if (!m->have_last || t - m->last_t > p->max_gap_s) {
-        solo_restart(ln, m, t);
+        solo_restart(ln, m, t, SP);
         *out = m->frame;
         return;
     }
@@ -1198,7 +1204,7 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
         acc = ((acc + t0[s]) + t1[s]) + t2[s];
     }
     if (!member_verdict(m, jump, acc, dt_f)) {
-        if (m->glitches >= 3) solo_restart(ln, m, t);
+        if (m->glitches >= 3) solo_restart(ln, m, t, SP);
         *out = m->frame;
         return;
     }
@@ -1245,15 +1251,23 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
     if (n > 0) m->tick = m->tick + p->dt * n;
     m->last_t = t;
     *out = m->frame;
-    solo_keep(ln);
+    solo_keep(ln, SP);
 }
 
-/* 14 segments (16 padded) or with loads (up to 17): the loops' lengths known to the compiler */
+/* 14 segments (16 padded: up to two loads) or 17 (three loads), the loops' lengths known to the
+ * compiler; the rare second case in a function of its own, so the common one's code is half as
+ * large (with both in one function, its CPU time depended on where the code fell by 20 %) */
+WD_CLONES static void push_solo_17(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const double *pos,
+                                   const double *rot, double t, wd_mech_frame *out)
+{
+    solo_frame(p, ln, m, pos, rot, t, out, SOLO_R);
+}
+
 WD_CLONES static void push_solo(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const double *pos,
                                 const double *rot, double t, wd_mech_frame *out)
 {
     if (solo_index(ln)[(WD_MAX_K + 3) * SOLO_R + 1] <= 16) solo_frame(p, ln, m, pos, rot, t, out, 16);
-    else solo_frame(p, ln, m, pos, rot, t, out, SOLO_R);
+    else push_solo_17(p, ln, m, pos, rot, t, out);
 }
 
 /* four lanes' values a[i], b[i], c[i], e[i] (i < n) into d[i L + 0..3], four values of each at a
