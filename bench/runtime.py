@@ -73,11 +73,18 @@ GCC_SUFFIX = re.compile(r"\.(?:part|constprop|isra|cold|avx2|default|lto_priv|re
 def by_function(out: Path, inclusive: bool) -> dict:
     """callgrind_annotate's counts by function name as in the source (gcc's suffixes dropped,
     each function's copies summed)."""
+    # run away from the sources: callgrind_annotate spells paths under its working directory
+    # relative, and then splits a function's entry in two (counting the inlined headers' lines
+    # only in the absolute one)
     r = subprocess.run(["callgrind_annotate", f"--inclusive={'yes' if inclusive else 'no'}", "--threshold=100",
-                        str(out)], capture_output=True, text=True)
+                        str(out)], capture_output=True, text=True, cwd=out.parent)
+    # "12,345 ( 1.2%)  file:function [object]": one such line per function (gcc's copies, e.g. the
+    # .avx2 clones, are functions of their own), its whole inclusive cost; with line tables the
+    # same function also appears without [object] once per header its inlined helpers came
+    # from: parts of the first line, not counted
     by_fn = {}
-    for ln in r.stdout.splitlines():  # "12,345 ( 1.2%)  file:function [object]"
-        m = re.match(r"\s*([\d,]+)\s+\(\s*[\d.]+%\)\s+(\S+)", ln)
+    for ln in r.stdout.splitlines():
+        m = re.match(r"\s*([\d,]+)\s+\(\s*[\d.]+%\)\s+(\S+)\s+\[", ln)
         if m and ":" in m.group(2):
             fn = GCC_SUFFIX.sub("", m.group(2).rsplit(":", 1)[1])
             by_fn[fn] = by_fn.get(fn, 0) + int(m.group(1).replace(",", ""))
@@ -87,7 +94,7 @@ def by_function(out: Path, inclusive: bool) -> dict:
 def by_line(out: Path) -> dict:
     """callgrind_annotate's own counts by source line: {(file name, line): instructions}."""
     r = subprocess.run(["callgrind_annotate", "--auto=yes", "--show-percs=no", "--threshold=100", str(out)],
-                       capture_output=True, text=True)
+                       capture_output=True, text=True, cwd=out.parent)
     counts, name, line = {}, None, None
     for ln in r.stdout.splitlines():
         if ln.startswith("-- Auto-annotated source: "):
