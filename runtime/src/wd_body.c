@@ -399,7 +399,7 @@ void wd_lanes_init(wd_lanes *ln, int L, double *buf)
     ln->frame_q = d, d += G * 4;
     ln->mass_w = d, d += G;
     ln->last_v = d, d += G * 3;
-    if (L == 1) d += WD_SOLO_SEG * (WD_MAX_K + 1) + 4;
+    if (L == 1) d += WD_SOLO_SEG * (WD_MAX_K + 3) + 4;
     wd_real *r = (wd_real *)d;
     ln->mass = r, r += G;
     ln->inertia = r, r += G * 3;
@@ -412,11 +412,13 @@ void wd_lanes_init(wd_lanes *ln, int L, double *buf)
     ln->e_prev = r;
 }
 
-/* a lane alone's joint indices (doubles holding small integers, so the buffer stays one type):
- * [k WD_SOLO_SEG + s] 3 x the joint of CoM term k of segment s (none, and pads: 0, its weight 0),
- * [WD_MAX_K WD_SOLO_SEG + s] 4 x its attached joint, then the most terms of a segment */
+/* a lane alone's segment table (doubles holding small integers, so the buffer stays one type):
+ * [k WD_SOLO_SEG + i] 3 x the joint of CoM term k of its segment i (none, and pads: 0, its
+ * weight 0), [WD_MAX_K WD_SOLO_SEG + i] 4 x its attached joint, [(WD_MAX_K + 1) WD_SOLO_SEG + i]
+ * its region, [(WD_MAX_K + 2) WD_SOLO_SEG + i] its number of terms, then the most terms of a
+ * segment and the number of segments */
 static double *solo_index(const wd_lanes *ln) { return ln->last_v + 3 * WD_SOLO_SEG; }
-static void solo_layout(const wd_lanes *ln, const wd_body *b);
+static void solo_layout(const wd_lanes *ln, const wd_body *b, double total);
 
 void wd_mech_member_reset(wd_mech_member *m)
 {
@@ -436,13 +438,14 @@ void wd_mech_member_init(wd_mech_member *m, const wd_lanes *ln, int l, const wd_
     double total = 0.0;
     for (int s = 0; s < b->n_seg; s++) total += b->mass[s];
     const int S = b->n_seg;
-    /* value r of segment s: at [(s R + r) L + l] in a block (R values per segment), at [r
-     * WD_SOLO_SEG + s] in a lane of its own (push_solo) */
-#define AT(R, r) (L == 1 ? (r) * WD_SOLO_SEG + s : (s * (R) + (r)) * L + l)
-    if (L == 1) solo_layout(ln, b);
+    /* value r of segment s: at [(s R + r) L + l] in a block (R values per segment); a lane of
+     * its own is laid out by solo_layout */
+#define AT(R, r) ((s * (R) + (r)) * L + l)
+    if (L == 1) solo_layout(ln, b, total);
     for (int s = 0; s < S; s++) {
-        ln->mass_w[AT(1, 0)] = b->mass[s] / total;
         m->n_seg_used += b->mass[s] > 0;
+        if (L == 1) continue;
+        ln->mass_w[AT(1, 0)] = b->mass[s] / total;
         for (int k = 0; k < WD_MAX_K; k++) ln->cw[AT(WD_MAX_K, k)] = k < b->nk[s] ? b->cw[s][k] : 0.0;
         for (int c = 0; c < 3; c++) ln->offset[AT(3, c)] = b->offset[s][c];
         for (int c = 0; c < 4; c++) ln->frame_q[AT(4, c)] = b->frame_q[s][c];
@@ -564,11 +567,12 @@ WD_INLINE wd_rot rot_step(wd_real q0, wd_real q1, wd_real q2, wd_real q3, const 
     const wd_real inq = (wd_real)1 / nq;
     o.q0 = q0 * inq, o.q1 = q1 * inq, o.q2 = q2 * inq, o.q3 = q3 * inq;
     q0 = o.q0, q1 = o.q1, q2 = o.q2, q3 = o.q3;
-    wd_real ax = -p0, ay = -p1, az = -p2, aw = p3;
-    wd_real r0 = aw * q0 + ax * q3 + ay * q2 - az * q1;
-    wd_real r1 = aw * q1 - ax * q2 + ay * q3 + az * q0;
-    wd_real r2 = aw * q2 + ax * q1 - ay * q0 + az * q3;
-    wd_real r3 = aw * q3 - ax * q0 - ay * q1 - az * q2;
+    /* conj(p) = (-p0, -p1, -p2, p3): its negations folded into the sums ((-a) b = -(a b) and
+     * x + (-y) = x - y exactly) */
+    wd_real r0 = p3 * q0 - p0 * q3 - p1 * q2 + p2 * q1;
+    wd_real r1 = p3 * q1 + p0 * q2 - p1 * q3 - p2 * q0;
+    wd_real r2 = p3 * q2 - p0 * q1 + p1 * q0 - p2 * q3;
+    wd_real r3 = p3 * q3 + p0 * q0 + p1 * q1 + p2 * q2;
     wd_real sg = r3 < 0 ? (wd_real)-1 : (wd_real)1;
     r0 *= sg, r1 *= sg, r2 *= sg, r3 *= sg;
     wd_real sn = WD_SQRT((r0 * r0 + r1 * r1) + r2 * r2);
@@ -616,49 +620,28 @@ WD_INLINE wd_power seg_power(const wd_real idt, const wd_real cx, const wd_real 
 /* ticks a block's kernel (block_ticks) runs at once: seg_ticks spells out its ticks 0 and 1 */
 #define WD_TK 2
 
-/* the ticks k < K (1 or 2) of segment s of every lane: the resampling between the lanes' last
- * and current frames (weights am[k][l], ap[k][l]), the filter, the rotation, energies and power,
- * added to total[k][l] and reg[k][region L + l]; the filter's state and the previous filtered
- * sample stay in registers over the ticks.  The caller runs the segments in their order, so the
- * sums are the reference's.  masked: lanes with act[k][l] == 0 keep their state at tick k;
- * unmasked, every lane ticks (lanes without a member hold nothing that is read). */
+/* the ticks k < K (1 or 2) of segment s of every lane from its filtered sample (rows of
+ * yf[k], block_ticks): the rotation, energies and power, added to total[k][l] and
+ * reg[k][region L + l]; the previous filtered sample stays in registers over the ticks.  The
+ * caller runs the segments in their order, so the sums are the reference's.  masked: lanes
+ * with act[k][l] == 0 keep their state at tick k; unmasked, every lane ticks (lanes without a
+ * member hold nothing that is read). */
 WD_INLINE void seg_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, const int masked, const int K,
-                         const int s, wd_real (*restrict am)[WD_LANES], wd_real (*restrict ap)[WD_LANES],
+                         const int s, const wd_real idt, wd_real (*restrict yf)[WD_X_MAX][WD_LANES],
                          wd_real (*restrict act)[WD_LANES], wd_real (*restrict total)[WD_LANES],
                          wd_real (*restrict reg)[4 * WD_LANES])
 {
     const int S = p->S;
-    const wd_sos f = sos_coefs(p);
-    const wd_real idt = (wd_real)1 / (wd_real)p->dt;
     const wd_real *restrict a0 = act[0], *restrict a1 = act[1];
-    /* y[k][c][l]: the filtered channel c (the segment's CoM's 3 values, then its quaternion's 4) */
-    wd_real y[WD_TK][7][WD_LANES], rq[WD_TK][4][WD_LANES], sc[WD_TK][WD_LANES], big[WD_TK][WD_LANES], n_big = 0;
-    for (int c = 0; c < 7; c++) {
-        /* rows 3 s + c (CoM), 3 S + 4 s + c - 3 (quaternion) */
-        const int o = (c < 3 ? 3 * s : 3 * S + 4 * s - 3) * L + c * L;
-        const wd_real *restrict x0 = ln->last_x + o, *restrict x1 = ln->x + o;
-        wd_real *restrict zi0 = ln->zi0 + o, *restrict zi1 = ln->zi1 + o, *restrict y0 = y[0][c], *restrict y1 = y[1][c];
-        WD_SIMD
-        for (int l = 0; l < L; l++) {
-            wd_real z0 = zi0[l], z1 = zi1[l];
-            wd_sos_out u = sos_step(f, am[0][l] * x0[l] + ap[0][l] * x1[l], z0, z1);
-            const int t0 = !masked || a0[l] != 0;
-            z0 = t0 ? u.z0 : z0, z1 = t0 ? u.z1 : z1;
-            y0[l] = u.y;
-            if (K > 1) {
-                wd_sos_out v = sos_step(f, am[1][l] * x0[l] + ap[1][l] * x1[l], z0, z1);
-                const int t1 = !masked || a1[l] != 0;
-                z0 = t1 ? v.z0 : z0, z1 = t1 ? v.z1 : z1;
-                y1[l] = v.y;
-            }
-            zi0[l] = z0, zi1[l] = z1;
-        }
-    }
+    /* the segment's rows of the filtered sample yf[k][row][l]: its CoM's 3 values, then its quaternion's 4 */
+    const wd_real *restrict c0 = yf[0][3 * s], *restrict q0 = yf[0][3 * S + 4 * s], *restrict c1 = yf[1][3 * s],
+                            *restrict q1 = yf[1][3 * S + 4 * s];
+    wd_real rq[WD_TK][4][WD_LANES], sc[WD_TK][WD_LANES], big[WD_TK][WD_LANES], n_big = 0;
     wd_real *restrict pq = ln->prev_q + 4 * s * L;
     WD_SIMD_REDUCE(+ : n_big)
     for (int l = 0; l < L; l++) {
         wd_real p0 = pq[l], p1 = pq[L + l], p2 = pq[2 * L + l], p3 = pq[3 * L + l];
-        wd_rot r = rot_step(y[0][3][l], y[0][4][l], y[0][5][l], y[0][6][l], p0, p1, p2, p3);
+        wd_rot r = rot_step(q0[l], q0[WD_LANES + l], q0[2 * WD_LANES + l], q0[3 * WD_LANES + l], p0, p1, p2, p3);
         rq[0][0][l] = r.r0, rq[0][1][l] = r.r1, rq[0][2][l] = r.r2, rq[0][3][l] = r.r3;
         sc[0][l] = r.sc;
         big[0][l] = r.big;
@@ -666,7 +649,7 @@ WD_INLINE void seg_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, con
         const int t0 = !masked || a0[l] != 0;
         p0 = t0 ? r.q0 : p0, p1 = t0 ? r.q1 : p1, p2 = t0 ? r.q2 : p2, p3 = t0 ? r.q3 : p3;
         if (K > 1) {
-            wd_rot v = rot_step(y[1][3][l], y[1][4][l], y[1][5][l], y[1][6][l], p0, p1, p2, p3);
+            wd_rot v = rot_step(q1[l], q1[WD_LANES + l], q1[2 * WD_LANES + l], q1[3 * WD_LANES + l], p0, p1, p2, p3);
             rq[1][0][l] = v.r0, rq[1][1][l] = v.r1, rq[1][2][l] = v.r2, rq[1][3][l] = v.r3;
             sc[1][l] = v.sc;
             big[1][l] = v.big;
@@ -687,7 +670,7 @@ WD_INLINE void seg_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, con
     WD_SIMD
     for (int l = 0; l < L; l++) {
         wd_real px = pc[l], py = pc[L + l], pz = pc[2 * L + l], f0 = pe[l], f1 = pe[L + l], f2 = pe[2 * L + l];
-        wd_real cx = y[0][0][l], cy = y[0][1][l], cz = y[0][2][l];
+        wd_real cx = c0[l], cy = c0[WD_LANES + l], cz = c0[2 * WD_LANES + l];
         wd_power e = seg_power(idt, cx, cy, cz, px, py, pz, rq[0][0][l], rq[0][1][l], rq[0][2][l], sc[0][l], ms[l], in[l],
                                in[L + l], in[2 * L + l], f0, f1, f2);
         tt0[l] += e.ps;
@@ -696,7 +679,7 @@ WD_INLINE void seg_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, con
         px = t0 ? cx : px, py = t0 ? cy : py, pz = t0 ? cz : pz;
         f0 = t0 ? e.e0 : f0, f1 = t0 ? e.e1 : f1, f2 = t0 ? e.e2 : f2;
         if (K > 1) {
-            cx = y[1][0][l], cy = y[1][1][l], cz = y[1][2][l];
+            cx = c1[l], cy = c1[WD_LANES + l], cz = c1[2 * WD_LANES + l];
             wd_power g = seg_power(idt, cx, cy, cz, px, py, pz, rq[1][0][l], rq[1][1][l], rq[1][2][l], sc[1][l], ms[l],
                                    in[l], in[L + l], in[2 * L + l], f0, f1, f2);
             tt1[l] += g.ps;
@@ -709,7 +692,8 @@ WD_INLINE void seg_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, con
     }
 }
 
-/* the ticks k < K of every lane (seg_ticks, the segments in their order) */
+/* the ticks k < K (1 or 2) of every lane: every channel's resampling and filter over the ticks
+ * (one pass over the rows, the filter's state in registers), then seg_ticks segment by segment */
 WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, const int masked, const int K,
                            wd_real (*am)[WD_LANES], wd_real (*ap)[WD_LANES], wd_real (*act)[WD_LANES],
                            wd_real (*total)[WD_LANES], wd_real (*reg)[4 * WD_LANES])
@@ -718,7 +702,33 @@ WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, c
         for (int l = 0; l < L; l++) total[k][l] = 0;
         for (int l = 0; l < 4 * L; l++) reg[k][l] = 0;
     }
-    for (int s = 0; s < p->S; s++) seg_ticks(p, ln, L, masked, K, s, am, ap, act, total, reg);
+    /* every row of every lane: the resampling between the last and current frames (weights
+     * am[k][l], ap[k][l]) and the filter (kept where act[k][l] == 0 when masked) */
+    const wd_sos f = sos_coefs(p);
+    const wd_real *restrict a0 = act[0], *restrict a1 = act[1];
+    wd_real y[WD_TK][WD_X_MAX][WD_LANES];
+    for (int i = 0; i < p->nx; i++) {
+        const wd_real *restrict x0 = ln->last_x + i * L, *restrict x1 = ln->x + i * L;
+        wd_real *restrict zi0 = ln->zi0 + i * L, *restrict zi1 = ln->zi1 + i * L, *restrict y0 = y[0][i],
+                          *restrict y1 = y[1][i];
+        WD_SIMD
+        for (int l = 0; l < L; l++) {
+            wd_real z0 = zi0[l], z1 = zi1[l];
+            wd_sos_out u = sos_step(f, am[0][l] * x0[l] + ap[0][l] * x1[l], z0, z1);
+            const int t0 = !masked || a0[l] != 0;
+            z0 = t0 ? u.z0 : z0, z1 = t0 ? u.z1 : z1;
+            y0[l] = u.y;
+            if (K > 1) {
+                wd_sos_out v = sos_step(f, am[1][l] * x0[l] + ap[1][l] * x1[l], z0, z1);
+                const int t1 = !masked || a1[l] != 0;
+                z0 = t1 ? v.z0 : z0, z1 = t1 ? v.z1 : z1;
+                y1[l] = v.y;
+            }
+            zi0[l] = z0, zi1[l] = z1;
+        }
+    }
+    const wd_real idt = (wd_real)1 / (wd_real)p->dt;
+    for (int s = 0; s < p->S; s++) seg_ticks(p, ln, L, masked, K, s, idt, y, act, total, reg);
 }
 
 /* after a tick of lane l: the sample counters, and the power into the work window and the frame */
@@ -733,22 +743,22 @@ static void member_after_tick(const wd_mech_params *p, wd_mech_member *m, int re
     double dt = p->dt, pdt = total * dt;
     if (m->work_n == WD_WORK_CAP) { /* cannot happen at window_s * rate < WD_WORK_CAP */
         m->work_sum -= m->work_v[m->work_head];
-        m->work_head = (m->work_head + 1) % WD_WORK_CAP;
+        m->work_head = (int)((unsigned)(m->work_head + 1) % WD_WORK_CAP);
         m->work_n--;
     }
-    int slot = (m->work_head + m->work_n) % WD_WORK_CAP;
+    int slot = (int)((unsigned)(m->work_head + m->work_n) % WD_WORK_CAP); /* indices >= 0: a mask */
     m->work_t[slot] = tick;
     m->work_v[slot] = pdt;
     m->work_n++;
     m->work_sum += pdt;
     while (m->work_n && m->work_t[m->work_head] <= tick - p->window_s + 1e-6 * dt) {
         m->work_sum -= m->work_v[m->work_head];
-        m->work_head = (m->work_head + 1) % WD_WORK_CAP;
+        m->work_head = (int)((unsigned)(m->work_head + 1) % WD_WORK_CAP);
         m->work_n--;
     }
     m->frame.power_w = total;
     m->frame.power_w_per_kg = total / m->body_mass;
-    m->frame.work_j = fmax(m->work_sum, 0.0);
+    m->frame.work_j = wd_fmax(m->work_sum, 0.0);
     memcpy(m->frame.regions, reg, 4 * sizeof(double));
     m->frame.t_s = tick;
 }
@@ -965,40 +975,54 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
  * SP = S rounded up to WD_SOLO_V segments (pads: no mass, the identity frame, attached to joint
  * 0, no CoM term; computed and never summed), so the loops over the segments are whole SIMD
  * vectors with no remainder.  The CoM terms and rotations are gathered by the joint indices
- * solo_layout stores.  A tick is one pass over the segments: resampling, the Butterworth step
- * and the energies (seg_energy's arithmetic) with no intermediate arrays; the sums over
+ * solo_layout stores.  The ticks run two at a time over the segments (solo_ticks); the sums over
  * segments (the power, the regions, the cut test) are then taken in the segments' order, the
  * reference's, so the values are the crowd's to the last bit. */
 #define SOLO_R WD_SOLO_SEG
 
-static void solo_layout(const wd_lanes *ln, const wd_body *b)
+static void solo_layout(const wd_lanes *ln, const wd_body *b, double total)
 {
     double *ix = solo_index(ln);
-    int nk_max = 0;
-    for (int s = 0; s < SOLO_R; s++) {
-        const int real = s < b->n_seg;
+    int nk_max = 0, n = 0;
+    for (int s = 0; s < b->n_seg; s++) {
+        if (!(b->mass[s] > 0)) continue; /* a load of 0 kg: it adds exactly 0 to every sum */
         for (int k = 0; k < WD_MAX_K; k++) {
-            const int on = real && k < b->nk[s];
-            ix[k * SOLO_R + s] = on ? 3 * b->cidx[s][k] : 0;
-            if (!on) ln->cw[k * SOLO_R + s] = 0.0;
+            const int on = k < b->nk[s];
+            ix[k * SOLO_R + n] = on ? 3 * b->cidx[s][k] : 0;
+            ln->cw[k * SOLO_R + n] = on ? b->cw[s][k] : 0.0;
         }
-        ix[WD_MAX_K * SOLO_R + s] = real ? 4 * b->attach[s] : 0;
-        if (real) { if (b->nk[s] > nk_max) nk_max = b->nk[s]; continue; }
-        ln->mass_w[s] = 0.0;
-        ln->mass[s] = 0;
-        for (int c = 0; c < 3; c++) ln->offset[c * SOLO_R + s] = 0.0, ln->inertia[c * SOLO_R + s] = 0;
-        for (int c = 0; c < 4; c++) ln->frame_q[c * SOLO_R + s] = c == 3;
+        ix[WD_MAX_K * SOLO_R + n] = 4 * b->attach[s];
+        ix[(WD_MAX_K + 1) * SOLO_R + n] = b->region[s];
+        ix[(WD_MAX_K + 2) * SOLO_R + n] = b->nk[s];
+        if (b->nk[s] > nk_max) nk_max = b->nk[s];
+        ln->mass_w[n] = b->mass[s] / total;
+        ln->mass[n] = (wd_real)b->mass[s];
+        for (int c = 0; c < 3; c++) {
+            ln->offset[c * SOLO_R + n] = b->offset[s][c];
+            ln->inertia[c * SOLO_R + n] = (wd_real)b->inertia[s][c];
+        }
+        for (int c = 0; c < 4; c++) ln->frame_q[c * SOLO_R + n] = b->frame_q[s][c];
+        n++;
     }
-    ix[(WD_MAX_K + 1) * SOLO_R] = nk_max;
+    for (int i = n; i < SOLO_R; i++) { /* the pads */
+        for (int k = 0; k < WD_MAX_K; k++) ix[k * SOLO_R + i] = 0, ln->cw[k * SOLO_R + i] = 0.0;
+        ix[WD_MAX_K * SOLO_R + i] = ix[(WD_MAX_K + 1) * SOLO_R + i] = ix[(WD_MAX_K + 2) * SOLO_R + i] = 0;
+        ln->mass_w[i] = 0.0;
+        ln->mass[i] = 0;
+        for (int c = 0; c < 3; c++) ln->offset[c * SOLO_R + i] = 0.0, ln->inertia[c * SOLO_R + i] = 0;
+        for (int c = 0; c < 4; c++) ln->frame_q[c * SOLO_R + i] = c == 3;
+    }
+    ix[(WD_MAX_K + 3) * SOLO_R] = nk_max;
+    ix[(WD_MAX_K + 3) * SOLO_R + 1] = n;
 }
 
 /* the segments' CoMs and orientations (body.segment_state, lanes_state's arithmetic) into x */
-WD_INLINE void solo_state(const wd_body *b, wd_lanes *ln, const int SP, const double *restrict pos,
+WD_INLINE void solo_state(wd_lanes *ln, const int SP, const double *restrict pos,
                           const double *restrict rot, int have_last)
 {
     const double *restrict cw = ln->cw, *restrict off = ln->offset, *restrict fq = ln->frame_q,
                  *restrict ix = solo_index(ln);
-    const int nk = (int)ix[(WD_MAX_K + 1) * SOLO_R];
+    const int nk = (int)ix[(WD_MAX_K + 3) * SOLO_R];
     const int hl = have_last != 0;
     const wd_real *restrict pq = ln->last_x + 3 * SOLO_R;
     wd_real *restrict xc = ln->x, *restrict xq = ln->x + 3 * SOLO_R;
@@ -1024,10 +1048,11 @@ WD_INLINE void solo_state(const wd_body *b, wd_lanes *ln, const int SP, const do
     WD_SIMD_REDUCE(| : bad)
     for (int s = 0; s < SP; s++) bad |= !(com[0][s] - com[0][s] == 0 && com[1][s] - com[1][s] == 0 && com[2][s] - com[2][s] == 0);
     if (bad)
-        for (int s = 0; s < b->n_seg; s++)
+        for (int s = 0; s < SP; s++)
             for (int c = 0; c < 3; c++) {
                 double acc = 0.0;
-                for (int k = 0; k < b->nk[s]; k++) acc += pos[3 * b->cidx[s][k] + c] * cw[k * SOLO_R + s];
+                for (int k = 0; k < ix[(WD_MAX_K + 2) * SOLO_R + s]; k++)
+                    acc += pos[(int)ix[k * SOLO_R + s] + c] * cw[k * SOLO_R + s];
                 com[c][s] = acc;
             }
     const double *restrict ir = ix + WD_MAX_K * SOLO_R;
@@ -1040,101 +1065,88 @@ WD_INLINE void solo_state(const wd_body *b, wd_lanes *ln, const int SP, const do
     }
 }
 
-/* one tick of a character alone: the sample (filt: am last_x + ap x through the filter; else
- * the filtered sample yg, the preroll's), its segments' energies and power (seg_energy's
- * arithmetic, unmasked), summed in the segments' order into member_after_tick.  In stages over
- * all the segments (each a few short dependency chains per vector, so the vectors' chains
- * overlap in the CPU: one pass with the whole chain per vector ran at half the speed) */
-WD_INLINE void solo_tick(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const int SP, const int filt,
-                         const wd_real am, const wd_real ap, const wd_real *restrict yg, int record, double tick)
+/* the ticks k < K (1 or 2) of a character alone: the resampled input am[k] last_x + ap[k] x
+ * through the filter (or, yg, the filtered sample given: the preroll's, K = 1), the rotations,
+ * energies and power of every segment (the crowd's helpers: sos_step, rot_step, seg_power), each
+ * tick's summed in the segments' order into member_after_tick.  In stages over all the segments,
+ * the filter's state and the previous sample kept over the ticks within a stage: a stage's
+ * chains are short, so the segment vectors overlap in the CPU (one pass per vector with the
+ * whole chain ran at 1.60 us per frame, the stages at 1.46). */
+WD_INLINE void solo_ticks(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const int S, const int SP,
+                          const int K, const wd_real *am, const wd_real *ap, const wd_real *restrict yg, int record,
+                          const double *tick)
 {
-    const int S = p->S, R = SOLO_R;
-    const wd_real b0 = (wd_real)p->b0, b1 = (wd_real)p->b1, b2 = (wd_real)p->b2, a1 = (wd_real)p->a1,
-                  a2 = (wd_real)p->a2;
-    const wd_real g = (wd_real)G_M_S2, half = (wd_real)0.5, zmax = (wd_real)ANGLE_SERIES_MAX,
-                  idt = (wd_real)1 / (wd_real)p->dt;
+    const int R = SOLO_R;
+    const double *rg = solo_index(ln) + (WD_MAX_K + 1) * SOLO_R;
+    const wd_sos f = sos_coefs(p);
+    const wd_real idt = (wd_real)1 / (wd_real)p->dt;
     const wd_real *restrict lx = ln->last_x, *restrict xx = ln->x, *restrict ms = ln->mass, *restrict in = ln->inertia;
     wd_real *restrict zi0 = ln->zi0, *restrict zi1 = ln->zi1, *restrict pc = ln->prev_c, *restrict pq = ln->prev_q,
             *restrict pe = ln->e_prev;
-    wd_real yb[7 * SOLO_R], rq[4][SOLO_R], sc[SOLO_R], big[SOLO_R], part[SOLO_R], ps[SOLO_R], n_big = 0;
-    const wd_real *restrict y = yg;
-    if (filt) { /* the resampled input through the filter (lanes_filter's arithmetic) */
+    wd_real yb[WD_TK][7 * SOLO_R], rq[WD_TK][4][SOLO_R], sc[WD_TK][SOLO_R], big[WD_TK][SOLO_R], ps[WD_TK][SOLO_R],
+        n_big = 0;
+    const wd_real *restrict y0 = yg ? yg : yb[0], *restrict y1 = yb[1];
+    if (!yg) {
+        const wd_real am0 = am[0], ap0 = ap[0], am1 = am[K - 1], ap1 = ap[K - 1];
+        wd_real *restrict u0 = yb[0], *restrict u1 = yb[1];
         for (int c = 0; c < 7; c++) {
             WD_SIMD
             for (int s = 0; s < SP; s++) {
                 const int j = c * R + s;
-                wd_real xn = am * lx[j] + ap * xx[j], yn = b0 * xn + zi0[j];
-                zi0[j] = b1 * xn - a1 * yn + zi1[j];
-                zi1[j] = b2 * xn - a2 * yn;
-                yb[j] = yn;
+                wd_sos_out u = sos_step(f, am0 * lx[j] + ap0 * xx[j], zi0[j], zi1[j]);
+                u0[j] = u.y;
+                if (K > 1) {
+                    u = sos_step(f, am1 * lx[j] + ap1 * xx[j], u.z0, u.z1);
+                    u1[j] = u.y;
+                }
+                zi0[j] = u.z0, zi1[j] = u.z1;
             }
         }
-        y = yb;
-    }
-    WD_SIMD
-    for (int s = 0; s < SP; s++) { /* the translational energies */
-        wd_real cx = y[s], cy = y[R + s], cz = y[2 * R + s];
-        wd_real px = pc[s], py = pc[R + s], pz = pc[2 * R + s];
-        wd_real vx = (cx - px) * idt, vy = (cy - py) * idt, vz = (cz - pz) * idt;
-        wd_real mass = ms[s];
-        wd_real e0 = mass * g * cy;
-        wd_real e1 = half * mass * ((vx * vx + vy * vy) + vz * vz);
-        wd_real f0 = pe[s], f1 = pe[R + s];
-        part[s] = WD_FABS(e0 - f0) + WD_FABS(e1 - f1);
-        pe[s] = e0, pe[R + s] = e1;
-        pc[s] = cx, pc[R + s] = cy, pc[2 * R + s] = cz;
-    }
-    WD_SIMD
-    for (int s = 0; s < SP; s++) { /* the normalised quaternion, r = conj(q_prev) q (wd_quat_mul's order) */
-        wd_real q0 = y[3 * R + s], q1 = y[4 * R + s], q2 = y[5 * R + s], q3 = y[6 * R + s];
-        wd_real nq = WD_SQRT(((q0 * q0 + q1 * q1) + q2 * q2) + q3 * q3);
-        const wd_real inq = (wd_real)1 / nq;
-        q0 = q0 * inq, q1 = q1 * inq, q2 = q2 * inq, q3 = q3 * inq;
-        wd_real p0 = pq[s], p1 = pq[R + s], p2 = pq[2 * R + s], p3 = pq[3 * R + s];
-        wd_real ax = -p0, ay = -p1, az = -p2, aw = p3;
-        wd_real r0 = aw * q0 + ax * q3 + ay * q2 - az * q1;
-        wd_real r1 = aw * q1 - ax * q2 + ay * q3 + az * q0;
-        wd_real r2 = aw * q2 + ax * q1 - ay * q0 + az * q3;
-        wd_real r3 = aw * q3 - ax * q0 - ay * q1 - az * q2;
-        wd_real sg = r3 < 0 ? (wd_real)-1 : (wd_real)1;
-        rq[0][s] = r0 * sg, rq[1][s] = r1 * sg, rq[2][s] = r2 * sg, rq[3][s] = r3 * sg;
-        pq[s] = q0, pq[R + s] = q1, pq[2 * R + s] = q2, pq[3 * R + s] = q3;
     }
     WD_SIMD_REDUCE(+ : n_big)
-    for (int s = 0; s < SP; s++) { /* the rotation angle over |v|: atan(z) / z = 1 - z^2/3 + z^4/5 - ... */
-        wd_real r0 = rq[0][s], r1 = rq[1][s], r2 = rq[2][s], r3 = rq[3][s];
-        wd_real sn = WD_SQRT((r0 * r0 + r1 * r1) + r2 * r2);
-        const wd_real ir3 = (wd_real)1 / r3;
-        wd_real z = sn * ir3, w = z * z; /* tan(angle / 2) */
-        wd_real at = (wd_real)1
-                     + w * ((wd_real)(-1.0 / 3) + w * ((wd_real)(1.0 / 5) + w * ((wd_real)(-1.0 / 7)
-                     + w * ((wd_real)(1.0 / 9) + w * ((wd_real)(-1.0 / 11) + w * (wd_real)(1.0 / 13))))));
-        sc[s] = (wd_real)2 * ir3 * at;
-        big[s] = r3 > 0 && z < zmax ? (wd_real)0 : (wd_real)1; /* NaN: big */
-        n_big += big[s]; /* a count: exact in any order */
+    for (int s = 0; s < SP; s++) {
+        wd_rot r = rot_step(y0[3 * R + s], y0[4 * R + s], y0[5 * R + s], y0[6 * R + s], pq[s], pq[R + s], pq[2 * R + s],
+                            pq[3 * R + s]);
+        rq[0][0][s] = r.r0, rq[0][1][s] = r.r1, rq[0][2][s] = r.r2, rq[0][3][s] = r.r3;
+        sc[0][s] = r.sc;
+        big[0][s] = r.big;
+        n_big += r.big; /* a count: exact in any order */
+        if (K > 1) {
+            r = rot_step(y1[3 * R + s], y1[4 * R + s], y1[5 * R + s], y1[6 * R + s], r.q0, r.q1, r.q2, r.q3);
+            rq[1][0][s] = r.r0, rq[1][1][s] = r.r1, rq[1][2][s] = r.r2, rq[1][3][s] = r.r3;
+            sc[1][s] = r.sc;
+            big[1][s] = r.big;
+            n_big += r.big;
+        }
+        pq[s] = r.q0, pq[R + s] = r.q1, pq[2 * R + s] = r.q2, pq[3 * R + s] = r.q3;
     }
     if (n_big != 0)
-        for (int s = 0; s < S; s++) { /* large rotations within one tick: the reference's formula */
-            if (big[s] == 0) continue;
-            wd_real r3 = rq[3][s], sn = WD_SQRT((rq[0][s] * rq[0][s] + rq[1][s] * rq[1][s]) + rq[2][s] * rq[2][s]);
-            double angle = 2.0 * atan2((double)sn, (double)r3);
-            sc[s] = (wd_real)(sn > 1e-12 ? angle / fmax(sn, 1e-300) : 2.0 / fmax(r3, 1e-12));
-        }
+        for (int k = 0; k < K; k++)
+            for (int s = 0; s < S && s < SP; s++) /* large rotations within one tick */
+                if (big[k][s] != 0) sc[k][s] = rot_big(rq[k][0][s], rq[k][1][s], rq[k][2][s], rq[k][3][s]);
     WD_SIMD
-    for (int s = 0; s < SP; s++) { /* the rotational energy, the power */
-        wd_real ox = rq[0][s] * sc[s] * idt, oy = rq[1][s] * sc[s] * idt, oz = rq[2][s] * sc[s] * idt;
-        wd_real e2 = half * ((ox * ox * in[s] + oy * oy * in[R + s]) + oz * oz * in[2 * R + s]);
-        wd_real f2 = pe[2 * R + s];
-        ps[s] = (part[s] + WD_FABS(e2 - f2)) * idt;
-        pe[2 * R + s] = e2;
+    for (int s = 0; s < SP; s++) {
+        wd_real px = pc[s], py = pc[R + s], pz = pc[2 * R + s], cx = y0[s], cy = y0[R + s], cz = y0[2 * R + s];
+        wd_power e = seg_power(idt, cx, cy, cz, px, py, pz, rq[0][0][s], rq[0][1][s], rq[0][2][s], sc[0][s], ms[s],
+                               in[s], in[R + s], in[2 * R + s], pe[s], pe[R + s], pe[2 * R + s]);
+        ps[0][s] = e.ps;
+        if (K > 1) {
+            px = cx, py = cy, pz = cz, cx = y1[s], cy = y1[R + s], cz = y1[2 * R + s];
+            e = seg_power(idt, cx, cy, cz, px, py, pz, rq[1][0][s], rq[1][1][s], rq[1][2][s], sc[1][s], ms[s], in[s],
+                          in[R + s], in[2 * R + s], e.e0, e.e1, e.e2);
+            ps[1][s] = e.ps;
+        }
+        pc[s] = cx, pc[R + s] = cy, pc[2 * R + s] = cz, pe[s] = e.e0, pe[R + s] = e.e1, pe[2 * R + s] = e.e2;
     }
-    wd_real total = 0, reg[4] = {0, 0, 0, 0};
-    for (int s = 0; s < S && s < SP; s++) {
-        total += ps[s];
-        reg[p->body->region[s]] += ps[s];
+    for (int k = 0; k < K; k++) {
+        wd_real total = 0, reg[4] = {0, 0, 0, 0};
+        for (int s = 0; s < S && s < SP; s++) {
+            total += ps[k][s];
+            reg[(int)rg[s]] += ps[k][s];
+        }
+        double r4[4] = {reg[0], reg[1], reg[2], reg[3]};
+        member_after_tick(p, m, record, tick[k], total, r4);
     }
-    double r4[4] = {reg[0], reg[1], reg[2], reg[3]};
-    member_after_tick(p, m, record, tick, total, r4);
 }
 
 /* the frame becomes the last one (x may be a crowd's scratch, which other blocks rewrite) */
@@ -1158,9 +1170,9 @@ WD_INLINE void solo_restart(wd_lanes *ln, wd_mech_member *m, double t)
 WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const double *pos,
                           const double *rot, double t, wd_mech_frame *out, const int SP)
 {
-    const int S = p->S, R = SOLO_R;
+    const int S = (int)solo_index(ln)[(WD_MAX_K + 3) * SOLO_R + 1], R = SOLO_R;
     if (m->have_last && t <= m->last_t) { *out = m->frame; return; }
-    solo_state(p->body, ln, SP, pos, rot, m->have_last);
+    solo_state(ln, SP, pos, rot, m->have_last);
     if (!m->have_last || t - m->last_t > p->max_gap_s) {
         solo_restart(ln, m, t);
         *out = m->frame;
@@ -1205,7 +1217,7 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
             const wd_real c0 = (wd_real)p->pre_y[k][0], c1 = (wd_real)p->pre_y[k][1];
             WD_SIMD
             for (int j = 0; j < 7 * R; j++) y[j] = c0 * ln->last_x[j] + c1 * slope[j];
-            solo_tick(p, ln, m, SP, 0, 0, 0, y, 0, t0s);
+            solo_ticks(p, ln, m, S, SP, 1, NULL, NULL, y, 0, &t0s);
         }
         const wd_real z00 = (wd_real)p->pre_z[0][0], z01 = (wd_real)p->pre_z[0][1], z10 = (wd_real)p->pre_z[1][0],
                       z11 = (wd_real)p->pre_z[1][1];
@@ -1218,9 +1230,17 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
         m->have_zi = 1;
     }
     const int n = (int)floor((t - m->tick) / p->dt + 1e-9);
-    for (int k = 1; k <= n; k++) {
-        double tick = m->tick + p->dt * k, a = (tick - m->last_t) / (t - m->last_t);
-        solo_tick(p, ln, m, SP, 1, (wd_real)(1 - a), (wd_real)a, NULL, 1, tick);
+    for (int k = 1; k <= n; k += WD_TK) { /* the ticks two at a time (60 fps: a frame's two) */
+        const int K = n - k + 1 < WD_TK ? n - k + 1 : WD_TK;
+        double tick[WD_TK];
+        wd_real am[WD_TK], ap[WD_TK];
+        for (int i = 0; i < K; i++) {
+            tick[i] = m->tick + p->dt * (k + i);
+            const double a = (tick[i] - m->last_t) / (t - m->last_t);
+            am[i] = (wd_real)(1 - a), ap[i] = (wd_real)a;
+        }
+        if (K == WD_TK) solo_ticks(p, ln, m, S, SP, WD_TK, am, ap, NULL, 1, tick);
+        else solo_ticks(p, ln, m, S, SP, 1, am, ap, NULL, 1, tick);
     }
     if (n > 0) m->tick = m->tick + p->dt * n;
     m->last_t = t;
@@ -1232,8 +1252,21 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
 WD_CLONES static void push_solo(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const double *pos,
                                 const double *rot, double t, wd_mech_frame *out)
 {
-    if (p->S <= 16) solo_frame(p, ln, m, pos, rot, t, out, 16);
+    if (solo_index(ln)[(WD_MAX_K + 3) * SOLO_R + 1] <= 16) solo_frame(p, ln, m, pos, rot, t, out, 16);
     else solo_frame(p, ln, m, pos, rot, t, out, SOLO_R);
+}
+
+/* four lanes' values a[i], b[i], c[i], e[i] (i < n) into d[i L + 0..3], four values of each at a
+ * time: the compiler loads them as vectors (one value at a time: ~3 instructions a value) */
+WD_INLINE void transpose4(double *restrict d, const int L, const double *restrict a, const double *restrict b,
+                          const double *restrict c, const double *restrict e, const int n)
+{
+    int i = 0;
+    for (; i + 3 < n; i += 4)
+        for (int r = 0; r < 4; r++)
+            d[(i + r) * L] = a[i + r], d[(i + r) * L + 1] = b[i + r], d[(i + r) * L + 2] = c[i + r],
+                        d[(i + r) * L + 3] = e[i + r];
+    for (; i < n; i++) d[i * L] = a[i], d[i * L + 1] = b[i], d[i * L + 2] = c[i], d[i * L + 3] = e[i];
 }
 
 WD_CLONES static void push_lanes(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem,
@@ -1245,10 +1278,11 @@ WD_CLONES static void push_lanes(const wd_mech_params *p, wd_lanes *ln, wd_mech_
     for (int l = 0; l < L && first < 0; l++) if (mem[l]) first = l;
     if (first < 0) return;
     double gp[WINDED_N_BONES * 3 * WD_LANES], gr[WINDED_N_BONES * 4 * WD_LANES];
-    for (int l = 0; l < L; l++) { /* the poses transposed: joints' values with the lanes fastest */
-        const double *P = pos[mem[l] ? l : first], *R = rot[mem[l] ? l : first];
-        for (int i = 0; i < 3 * J; i++) gp[i * L + l] = P[i];
-        for (int i = 0; i < 4 * J; i++) gr[i * L + l] = R[i];
+    for (int l = 0; l < L; l += 4) { /* the poses transposed: joints' values with the lanes fastest */
+        const double *P[4], *R[4];
+        for (int k = 0; k < 4; k++) P[k] = pos[mem[l + k] ? l + k : first], R[k] = rot[mem[l + k] ? l + k : first];
+        transpose4(gp + l, L, P[0], P[1], P[2], P[3], 3 * J);
+        transpose4(gr + l, L, R[0], R[1], R[2], R[3], 4 * J);
     }
     push_block(p, ln, L, mem, gp, gr, (size_t)L, ones, t, out);
 }
