@@ -755,7 +755,9 @@ static void member_after_tick(const wd_mech_params *p, wd_mech_member *m, int re
     }
     m->frame.power_w = total;
     m->frame.power_w_per_kg = total / m->body_mass;
-    m->frame.work_j = wd_fmax(m->work_sum, 0.0);
+    /* libm's fmax: the inline wd_fmax here, 33 instructions fewer a crowd member, measured 20 %
+     * more CPU time (N = 100, side by side; the cause not found) */
+    m->frame.work_j = fmax(m->work_sum, 0.0);
     memcpy(m->frame.regions, reg, 4 * sizeof(double));
     m->frame.t_s = tick;
 }
