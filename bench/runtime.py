@@ -259,7 +259,10 @@ for k in range(N):
             res[kind] = []
             for n in [int(x) for x in a.crowd.split(",")]:
                 steps = max(30_000, 5 * n) if n == 1 else max(200_000, 5 * n)
-                for flag in ([], ["--soa"]) if n > 1 else ([],):
+                # --varied: every member a body of its own (no two blocks share their geometry:
+                # docs/runtime.md, "Thread-safety and memory"), the double build's host order
+                flags = ([], ["--soa"]) + ((["--varied"],) if kind == "double" else ()) if n > 1 else ([],)
+                for flag in flags:
                     r = subprocess.run([str(bd / "bench_winded"), str(poses), str(steps), *flag, str(n)],
                                        capture_output=True, text=True, timeout=3600)
                     if r.returncode:
@@ -276,7 +279,8 @@ for k in range(N):
         print(f"goal <= 1 us per character-frame (CPU time): {verdict(one['cpu_us_per_character_frame'] <= 1.0)}")
         for kind, rs in res.items():
             for x in rs:
-                print(f"crowd {kind:7s} {x['layout']} N={x['members']:>7}: {x['character_frames_per_cpu_s'] / 1e6:7.3f} M "
+                bodies = "varied bodies" if x.get("bodies") == "varied" else "one body"
+                print(f"crowd {kind:7s} {x['layout']} {bodies:13s} N={x['members']:>7}: {x['character_frames_per_cpu_s'] / 1e6:7.3f} M "
                       f"character-frames per CPU-second ({x['cpu_us_per_character_frame']:.3f} us), wall "
                       f"{x['character_frames_per_s'] / 1e6:.3f} M/s ({x['us_per_character_frame']:.3f} us) "
                       f"({x['frames_per_member']} frames each)")
