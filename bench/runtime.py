@@ -279,7 +279,8 @@ for k in range(N):
         one = res["double"][0]
         print(f"python StreamingPipeline.push_world: {py_us:9.1f} us per frame ({a.frames} frames, wall time)")
         print(f"libwinded push_world (1 character):  {one['us_per_character_frame']:9.3f} us per frame wall time, "
-              f"{one['cpu_us_per_character_frame']:.3f} us of the thread's CPU time ({one['frames_per_member']} frames); "
+              f"{one['cpu_us_per_character_frame']:.3f} us of the thread's CPU time ({one['frames_per_member']} frames, "
+              f"clock read {one.get('timing', 'each push')}; one read of the CPU clock costs {one.get('cpu_clock_read_us', float('nan')):.2f} us here); "
               f"python / native = {py_us / one['us_per_character_frame']:.0f}x (wall, same clip, same machine, this run)")
         # on a shared machine the wall time counts the other processes' turns on the core; the
         # thread's CPU time is the time it ran, the per-core figure the goals are about
@@ -290,7 +291,7 @@ for k in range(N):
                 print(f"crowd {kind:7s} {x['layout']} {bodies:13s} N={x['members']:>7}: {x['character_frames_per_cpu_s'] / 1e6:7.3f} M "
                       f"character-frames per CPU-second ({x['cpu_us_per_character_frame']:.3f} us), wall "
                       f"{x['character_frames_per_s'] / 1e6:.3f} M/s ({x['us_per_character_frame']:.3f} us) "
-                      f"({x['frames_per_member']} frames each)")
+                      f"({x['frames_per_member']} frames each, clock read {x.get('timing', 'each push')})")
         best = max(x["character_frames_per_cpu_s"] for rs in res.values() for x in rs)
         print(f"goal >= 2 M character-frames/s per core (CPU time): {verdict(best >= 2e6)} (one thread; best {best / 1e6:.3f} M)")
         print(f"memory per crowd member: {res['double'][-1]['bytes_per_character']} bytes (its share of the lanes "

@@ -82,41 +82,61 @@ int main(int argc, char **argv)
         }
         winded_crowd *c = NULL;
         if (winded_crowd_create(N, opts, n, ids, pos, WINDED_POSE_WORLD, &c, err, sizeof err)) { fprintf(stderr, "%s\n", err); return 2; }
-        double *P = malloc(sizeof(double) * 3 * n * N), *R = malloc(sizeof(double) * 4 * n * N);
-        winded_frame *out = malloc(sizeof *out * N);
         long member_frames = steps / N > 5 ? steps / N : 5, warm = 3; /* the first frames set up the filter (not timed; printed for callgrind per frame) */
+        /* Small crowds: every frame's poses laid out before the clock starts, and one pair of clock
+         * reads around the whole timed loop (a read of the thread's CPU clock is a system call
+         * on some VMs, ~0.5 us: per frame it would double a character alone's figure).  Larger
+         * crowds: the poses copied in per frame outside the timed push (as a host writes them),
+         * the clock read around each push (its cost divided by N). */
+        const size_t pose_doubles = (size_t)7 * n * N;
+        const int whole_loop = pose_doubles * (size_t)frames * sizeof(double) <= ((size_t)4 << 20);
+        const int cycle = whole_loop ? frames : 1;
+        double *P = malloc(sizeof(double) * 3 * n * N * (size_t)cycle), *R = malloc(sizeof(double) * 4 * n * N * (size_t)cycle);
+        winded_frame *out = malloc(sizeof *out * N);
         double t0 = 0, t_work = 0, c0 = 0, c_work = 0;
         for (long k = 0; k < member_frames + warm; k++) {
-            for (int i = 0; i < N; i++) { /* each member at its own point of the looped clip */
-                int fk = (int)((k + i * 7) % frames);
-                if (soa) { /* value c of bone j of member i at [(3 j + c) N + i] */
-                    for (int r = 0; r < 3 * n; r++) P[(size_t)r * N + i] = pos[3 * n * fk + r];
-                    for (int r = 0; r < 4 * n; r++) R[(size_t)r * N + i] = rot[4 * n * fk + r];
-                } else {
-                    memcpy(P + 3 * n * i, pos + 3 * n * fk, sizeof(double) * 3 * n);
-                    memcpy(R + 4 * n * i, rot + 4 * n * fk, sizeof(double) * 4 * n);
+            double *Pk = P + (size_t)3 * n * N * (size_t)(k % cycle), *Rk = R + (size_t)4 * n * N * (size_t)(k % cycle);
+            /* the poses of frame kk: of every frame of the cycle at the first one (small crowds), else of this one */
+            for (long kk = k; kk < (whole_loop ? (k == 0 ? cycle : 0) : k + 1); kk++) {
+                double *Pf = P + (size_t)3 * n * N * (size_t)(kk % cycle), *Rf = R + (size_t)4 * n * N * (size_t)(kk % cycle);
+                for (int i = 0; i < N; i++) { /* each member at its own point of the looped clip */
+                    int fk = (int)((kk + i * 7) % frames);
+                    if (soa) { /* value c of bone j of member i at [(3 j + c) N + i] */
+                        for (int r = 0; r < 3 * n; r++) Pf[(size_t)r * N + i] = pos[3 * n * fk + r];
+                        for (int r = 0; r < 4 * n; r++) Rf[(size_t)r * N + i] = rot[4 * n * fk + r];
+                    } else {
+                        memcpy(Pf + 3 * n * i, pos + 3 * n * fk, sizeof(double) * 3 * n);
+                        memcpy(Rf + 4 * n * i, rot + 4 * n * fk, sizeof(double) * 4 * n);
+                    }
                 }
             }
-            t0 = now();
-            c0 = cpu_now();
-            if ((soa ? winded_crowd_push_world_soa : winded_crowd_push_world)(c, P, R, k / fps, out)) {
+            if (k == warm || (!whole_loop && k > warm)) {
+                t0 = now();
+                c0 = cpu_now();
+            }
+            if ((soa ? winded_crowd_push_world_soa : winded_crowd_push_world)(c, Pk, Rk, k / fps, out)) {
                 fprintf(stderr, "%s\n", winded_crowd_error(c));
                 return 2;
             }
-            if (k >= warm) {
+            if (k >= warm && (!whole_loop || k == member_frames + warm - 1)) {
                 c_work += cpu_now() - c0;
                 t_work += now() - t0;
             }
         }
+        /* what one read of the CPU clock costs here (printed: it is in the per-push figures) */
+        double r0 = now();
+        for (int i = 0; i < 1000; i++) (void)cpu_now();
+        double clock_read_us = 1e3 * (now() - r0);
         winded_info info;
         winded_character_info(winded_crowd_member(c, 0), &info);
         printf("{\"members\": %d, \"layout\": \"%s\", \"bodies\": \"%s\", \"frames_per_member\": %ld, \"seconds\": %.6f, \"us_per_character_frame\": %.4f, "
                "\"character_frames_per_s\": %.1f, \"cpu_us_per_character_frame\": %.4f, "
                "\"character_frames_per_cpu_s\": %.1f, \"bytes_per_character\": %zu, \"last_hr_bpm\": %.4f, "
-               "\"warm_frames\": %ld}\n",
+               "\"warm_frames\": %ld, \"timing\": \"%s\", \"cpu_clock_read_us\": %.3f}\n",
                N, soa ? "soa" : "aos", varied ? "varied" : "one", member_frames, t_work, 1e6 * t_work / ((double)member_frames * N),
                (double)member_frames * N / t_work, 1e6 * c_work / ((double)member_frames * N),
-               (double)member_frames * N / c_work, info.bytes, out[N - 1].hr_bpm, warm);
+               (double)member_frames * N / c_work, info.bytes, out[N - 1].hr_bpm, warm,
+               whole_loop ? "whole loop" : "each push", clock_read_us);
         fflush(stdout);
         winded_crowd_destroy(c);
         free(P); free(R); free(out); free(opts);
