@@ -318,7 +318,11 @@ int wd_body_build(wd_body *b, int n, const int *bones, const int *parents, const
  * the rotation angle: 2 atan2(|v|, w) / |v| is a series in tan(angle / 2) below 0.08 (the
  * truncation is below 1e-17 relative; libm's atan2 above, per lane), and the divisions by the
  * tick dt, the quaternion's norm and its w, which are multiplications by their reciprocals (an
- * ulp each; a division costs ~10x a multiplication in SIMD registers). */
+ * ulp each; a division costs ~10x a multiplication in SIMD registers), and a segment's power,
+ * where the reference sums |dE| / dt over the three energies and this sums |dE| and multiplies
+ * once by 1 / dt (the sum rounds before the scaling instead of after each division: a few ulps
+ * of the power, inside the conformance test's 1e-6 and the float32 bound; crowd members and
+ * characters alone do it alike). */
 /* WD_INLINE, WD_CLONES (the AVX2 clones of the kernels): wd_internal.h */
 
 #define ANGLE_SERIES_MAX 0.08
