@@ -43,6 +43,23 @@ static double now(void) { return clock_s(CLOCK_MONOTONIC); }
 static double cpu_now(void) { return clock_s(CLOCK_THREAD_CPUTIME_ID); }
 #endif
 
+/* the N members' poses of frame k, each member at its own point of the looped clip (soa: value c
+ * of bone j of member i at [(3 j + c) N + i]) */
+static void fill_poses(long k, int N, int n, int frames, int soa, const double *pos, const double *rot, double *P,
+                       double *R)
+{
+    for (int i = 0; i < N; i++) {
+        int fk = (int)((k + i * 7) % frames);
+        if (soa) {
+            for (int r = 0; r < 3 * n; r++) P[(size_t)r * N + i] = pos[3 * n * fk + r];
+            for (int r = 0; r < 4 * n; r++) R[(size_t)r * N + i] = rot[4 * n * fk + r];
+        } else {
+            memcpy(P + 3 * n * i, pos + 3 * n * fk, sizeof(double) * 3 * n);
+            memcpy(R + 4 * n * i, rot + 4 * n * fk, sizeof(double) * 4 * n);
+        }
+    }
+}
+
 int main(int argc, char **argv)
 {
     int n, frames, ids[WINDED_N_BONES];
@@ -85,31 +102,23 @@ int main(int argc, char **argv)
         long member_frames = steps / N > 5 ? steps / N : 5, warm = 3; /* the first frames set up the filter (not timed; printed for callgrind per frame) */
         /* Small crowds: every frame's poses laid out before the clock starts, and one pair of clock
          * reads around the whole timed loop (a read of the thread's CPU clock is a system call
-         * on some VMs, ~0.5 us: per frame it would double a character alone's figure).  Larger
-         * crowds: the poses copied in per frame outside the timed push (as a host writes them),
-         * the clock read around each push (its cost divided by N). */
+         * on some VMs: ~1.0 us on the 2-core EPYC VM of docs/runtime.md, printed as
+         * cpu_clock_read_us; per frame it doubled a character alone's figure).  Up to 4 MB of
+         * poses (the 22-bone clip's 86 frames: up to ~35 members) stay in the caches as a host's
+         * freshly written poses would; larger crowds: the poses copied in per frame outside the
+         * timed push, the clock read around each push (its cost divided by N). */
         const size_t pose_doubles = (size_t)7 * n * N;
         const int whole_loop = pose_doubles * (size_t)frames * sizeof(double) <= ((size_t)4 << 20);
         const int cycle = whole_loop ? frames : 1;
         double *P = malloc(sizeof(double) * 3 * n * N * (size_t)cycle), *R = malloc(sizeof(double) * 4 * n * N * (size_t)cycle);
         winded_frame *out = malloc(sizeof *out * N);
         double t0 = 0, t_work = 0, c0 = 0, c_work = 0;
+        if (whole_loop)
+            for (long k = 0; k < cycle; k++)
+                fill_poses(k, N, n, frames, soa, pos, rot, P + (size_t)3 * n * N * (size_t)k, R + (size_t)4 * n * N * (size_t)k);
         for (long k = 0; k < member_frames + warm; k++) {
             double *Pk = P + (size_t)3 * n * N * (size_t)(k % cycle), *Rk = R + (size_t)4 * n * N * (size_t)(k % cycle);
-            /* the poses of frame kk: of every frame of the cycle at the first one (small crowds), else of this one */
-            for (long kk = k; kk < (whole_loop ? (k == 0 ? cycle : 0) : k + 1); kk++) {
-                double *Pf = P + (size_t)3 * n * N * (size_t)(kk % cycle), *Rf = R + (size_t)4 * n * N * (size_t)(kk % cycle);
-                for (int i = 0; i < N; i++) { /* each member at its own point of the looped clip */
-                    int fk = (int)((kk + i * 7) % frames);
-                    if (soa) { /* value c of bone j of member i at [(3 j + c) N + i] */
-                        for (int r = 0; r < 3 * n; r++) Pf[(size_t)r * N + i] = pos[3 * n * fk + r];
-                        for (int r = 0; r < 4 * n; r++) Rf[(size_t)r * N + i] = rot[4 * n * fk + r];
-                    } else {
-                        memcpy(Pf + 3 * n * i, pos + 3 * n * fk, sizeof(double) * 3 * n);
-                        memcpy(Rf + 4 * n * i, rot + 4 * n * fk, sizeof(double) * 4 * n);
-                    }
-                }
-            }
+            if (!whole_loop) fill_poses(k, N, n, frames, soa, pos, rot, Pk, Rk);
             if (k == warm || (!whole_loop && k > warm)) {
                 t0 = now();
                 c0 = cpu_now();
