@@ -18,12 +18,11 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO, wait_for
+from conftest import REPO, WAIT_DEADLINE_S as DEADLINE_S, wait_for  # waited for, never slept on
 from runtime_support import native_launcher
 
 from winded import launcher as L
 
-from conftest import WAIT_DEADLINE_S as DEADLINE_S  # noqa: E402  a busy machine: waited for, never slept on
 
 # pip's console script for `winded = "winded.launcher:main"` (pip/_vendor/distlib/scripts.py)
 CONSOLE_SCRIPT = """#!{python}

@@ -20,10 +20,10 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from conftest import REPO
 from winded import dsp
+from winded.native_launcher import compiler
 
 RUNTIME = REPO / "runtime"
 SOURCES = sorted((RUNTIME / "src").glob("*.c"))
@@ -179,7 +179,7 @@ def test_filter_design_without_complex_equals_the_python_reference(tmp_path):
     src = tmp_path / "filter.c"
     src.write_text(FILTER_PROGRAM)
     exe = tmp_path / "filter"
-    _run(["cc", "-std=c11", "-O0", "-ffp-contract=off", f"-I{RUNTIME / 'include'}", f"-I{RUNTIME / 'src'}", "-o", str(exe),
+    _run([compiler(), "-std=c11", "-O0", "-ffp-contract=off", f"-I{RUNTIME / 'include'}", f"-I{RUNTIME / 'src'}", "-o", str(exe),
           str(src), *map(str, SOURCES), "-lm"])
     grid = [(6, 120), (6, 60), (6, 30), (1, 120), (10, 120), (3, 100), (20, 240), (0.5, 120), (13, 90), (7.7, 121),
             (2, 1000), (40, 90)]

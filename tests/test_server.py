@@ -15,11 +15,10 @@ from pathlib import Path
 
 import pytest
 
-from conftest import MOCAP, REPO, wait_for
+from conftest import MOCAP, REPO, WAIT_DEADLINE_S as DEADLINE_S, wait_for  # waited for, never slept on
 from runtime_support import native_launcher
 
 CLIP = MOCAP / "cmu_iclone" / "002_03.bvh"
-from conftest import WAIT_DEADLINE_S as DEADLINE_S  # noqa: E402  a busy machine: waited for, never slept on
 
 
 def _env(runtime: str, **extra) -> dict:
