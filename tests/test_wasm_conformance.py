@@ -80,12 +80,13 @@ def test_node_replays_the_conformance_vectors_within_1e_6_with_and_without_simd(
 def test_load_picks_the_simd_module_where_the_engine_has_simd128(wasm_dir):
     """load() with no source: the SIMD128 build where WebAssembly.validate accepts the probe
     (Node 20), the scalar build where it does not (an engine without SIMD128, simulated by a
-    validate that refuses SIMD modules); each module reports what it is."""
+    validate that refuses the 31-byte SIMD probe and passes anything else to the real one, so
+    simdSupported() must ask about the probe itself); each module reports what it is."""
     script = r"""
     const { load, simdSupported } = await import(%s);
     const res = { supported: simdSupported(), picked: (await load()).simd };
     const validate = WebAssembly.validate;
-    WebAssembly.validate = (b) => false;  // an engine without SIMD128
+    WebAssembly.validate = (b) => b.byteLength !== 31 && validate(b);  // an engine without SIMD128
     res.supportedOff = simdSupported();
     const rt = await load();
     res.pickedOff = rt.simd;
