@@ -735,6 +735,9 @@ WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, c
     for (int s = 0; s < p->S; s++) seg_ticks(p, ln, L, masked, K, s, idt, y, act, total, reg);
 }
 
+/* a work-window ring index (>= 0, so the modulo of a power of two is a mask) */
+WD_INLINE int work_wrap(int i) { return (int)((unsigned)i % WD_WORK_CAP); }
+
 /* after a tick of lane l: the sample counters, and the power into the work window and the frame */
 WD_INLINE void member_after_tick(const wd_mech_params *p, wd_mech_member *m, int record, double tick, double total,
                               const double reg[4])
@@ -747,17 +750,17 @@ WD_INLINE void member_after_tick(const wd_mech_params *p, wd_mech_member *m, int
     double dt = p->dt, pdt = total * dt;
     if (m->work_n == WD_WORK_CAP) { /* cannot happen at window_s * rate < WD_WORK_CAP */
         m->work_sum -= m->work_v[m->work_head];
-        m->work_head = (int)((unsigned)(m->work_head + 1) % WD_WORK_CAP);
+        m->work_head = work_wrap(m->work_head + 1);
         m->work_n--;
     }
-    int slot = (int)((unsigned)(m->work_head + m->work_n) % WD_WORK_CAP); /* indices >= 0: a mask */
+    int slot = work_wrap(m->work_head + m->work_n);
     m->work_t[slot] = tick;
     m->work_v[slot] = pdt;
     m->work_n++;
     m->work_sum += pdt;
     while (m->work_n && m->work_t[m->work_head] <= tick - p->window_s + 1e-6 * dt) {
         m->work_sum -= m->work_v[m->work_head];
-        m->work_head = (int)((unsigned)(m->work_head + 1) % WD_WORK_CAP);
+        m->work_head = work_wrap(m->work_head + 1);
         m->work_n--;
     }
     m->frame.power_w = total;
@@ -985,6 +988,13 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
  * segments (the power, the regions, the cut test) are then taken in the segments' order, the
  * reference's, so the values are the crowd's to the last bit. */
 #define SOLO_R WD_SOLO_SEG
+/* after the per-segment rows of the solo index: the most CoM terms of a segment, and the segments
+ * stepped (those with mass, in their order) */
+#define SOLO_IX_NK_MAX ((WD_MAX_K + 3) * SOLO_R)
+#define SOLO_IX_N_SEG (SOLO_IX_NK_MAX + 1)
+/* the padded length of the common case: 14 de Leva segments and up to two loads */
+#define SOLO_SP_COMMON 16
+_Static_assert(SOLO_SP_COMMON % WD_SOLO_V == 0 && SOLO_SP_COMMON <= WD_SOLO_SEG, "whole vectors of segments");
 
 static void solo_layout(const wd_lanes *ln, const wd_body *b, double total)
 {
@@ -1018,8 +1028,8 @@ static void solo_layout(const wd_lanes *ln, const wd_body *b, double total)
         for (int c = 0; c < 3; c++) ln->offset[c * SOLO_R + i] = 0.0, ln->inertia[c * SOLO_R + i] = 0;
         for (int c = 0; c < 4; c++) ln->frame_q[c * SOLO_R + i] = c == 3;
     }
-    ix[(WD_MAX_K + 3) * SOLO_R] = nk_max;
-    ix[(WD_MAX_K + 3) * SOLO_R + 1] = n;
+    ix[SOLO_IX_NK_MAX] = nk_max;
+    ix[SOLO_IX_N_SEG] = n;
 }
 
 /* the segments' CoMs and orientations (body.segment_state, lanes_state's arithmetic) into x */
@@ -1028,7 +1038,7 @@ WD_INLINE void solo_state(wd_lanes *ln, const int SP, const double *restrict pos
 {
     const double *restrict cw = ln->cw, *restrict off = ln->offset, *restrict fq = ln->frame_q,
                  *restrict ix = solo_index(ln);
-    const int nk = (int)ix[(WD_MAX_K + 3) * SOLO_R];
+    const int nk = (int)ix[SOLO_IX_NK_MAX];
     const int hl = have_last != 0;
     const wd_real *restrict pq = ln->last_x + 3 * SOLO_R;
     wd_real *restrict xc = ln->x, *restrict xq = ln->x + 3 * SOLO_R;
@@ -1161,32 +1171,32 @@ WD_INLINE void solo_ticks(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
 }
 
 /* the frame becomes the last one (x may be a crowd's scratch, which other blocks rewrite) */
-WD_INLINE void solo_keep(wd_lanes *ln, const int SP)
+WD_INLINE void solo_keep(wd_lanes *ln)
 {
     wd_real *restrict d = ln->last_x;
     const wd_real *restrict x = ln->x;
-    (void)SP; /* one contiguous copy (per row of SP values: scalar code here, measured slower) */
+    /* one contiguous copy (per row of the padded SP values: scalar code here, measured slower) */
     for (int j = 0; j < 7 * SOLO_R; j++) d[j] = x[j];
 }
 
 /* the filter restarts at this frame (lane_restart for a lane alone) */
-WD_INLINE void solo_restart(wd_lanes *ln, wd_mech_member *m, double t, const int SP)
+WD_INLINE void solo_restart(wd_lanes *ln, wd_mech_member *m, double t)
 {
     wd_mech_member_reset(m);
     m->have_last = 1;
     m->last_t = m->tick = t;
-    solo_keep(ln, SP);
+    solo_keep(ln);
 }
 
 /* one frame of a character alone (SP: its segments padded, a constant in each use) */
 WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const double *pos,
                           const double *rot, double t, wd_mech_frame *out, const int SP)
 {
-    const int S = (int)solo_index(ln)[(WD_MAX_K + 3) * SOLO_R + 1], R = SOLO_R;
+    const int S = (int)solo_index(ln)[SOLO_IX_N_SEG], R = SOLO_R;
     if (m->have_last && t <= m->last_t) { *out = m->frame; return; }
     solo_state(ln, SP, pos, rot, m->have_last);
     if (!m->have_last || t - m->last_t > p->max_gap_s) {
-        solo_restart(ln, m, t, SP);
+        solo_restart(ln, m, t);
         *out = m->frame;
         return;
     }
@@ -1210,7 +1220,7 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
         acc = ((acc + t0[s]) + t1[s]) + t2[s];
     }
     if (!member_verdict(m, jump, acc, dt_f)) {
-        if (m->glitches >= 3) solo_restart(ln, m, t, SP);
+        if (m->glitches >= 3) solo_restart(ln, m, t);
         *out = m->frame;
         return;
     }
@@ -1257,7 +1267,7 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
     if (n > 0) m->tick = m->tick + p->dt * n;
     m->last_t = t;
     *out = m->frame;
-    solo_keep(ln, SP);
+    solo_keep(ln);
 }
 
 /* 14 segments (16 padded: up to two loads) or 17 (three loads), the loops' lengths known to the
@@ -1272,7 +1282,7 @@ WD_CLONES static void push_solo_17(const wd_mech_params *p, wd_lanes *ln, wd_mec
 WD_CLONES static void push_solo(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const double *pos,
                                 const double *rot, double t, wd_mech_frame *out)
 {
-    if (solo_index(ln)[(WD_MAX_K + 3) * SOLO_R + 1] <= 16) solo_frame(p, ln, m, pos, rot, t, out, 16);
+    if (solo_index(ln)[SOLO_IX_N_SEG] <= SOLO_SP_COMMON) solo_frame(p, ln, m, pos, rot, t, out, SOLO_SP_COMMON);
     else push_solo_17(p, ln, m, pos, rot, t, out);
 }
 
@@ -1298,6 +1308,7 @@ WD_CLONES static void push_lanes(const wd_mech_params *p, wd_lanes *ln, wd_mech_
     for (int l = 0; l < L && first < 0; l++) if (mem[l]) first = l;
     if (first < 0) return;
     double gp[WINDED_N_BONES * 3 * WD_LANES], gr[WINDED_N_BONES * 4 * WD_LANES];
+    _Static_assert(WD_LANES % 4 == 0, "the poses are transposed four lanes at a time");
     for (int l = 0; l < L; l += 4) { /* the poses transposed: joints' values with the lanes fastest */
         const double *P[4], *R[4];
         for (int k = 0; k < 4; k++) P[k] = pos[mem[l + k] ? l + k : first], R[k] = rot[mem[l + k] ? l + k : first];

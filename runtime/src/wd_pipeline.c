@@ -828,13 +828,14 @@ static winded_character *member_at(const winded_crowd *c, int i)
  * all (its layout is the segment count's). */
 static int seg_count(const crowd_block *blk, const winded_crowd *c)
 {
+    if (blk->lanes.L == 1) return blk->mp.S; /* a lane alone leaves its 0-kg loads out itself (wd_body.c) */
     int S = 1;
     for (int l = 0; l < blk->n; l++) {
         const wd_body *b = &member_at(c, blk->member[l])->body;
         for (int s = b->n_seg; s > S; s--)
             if (b->mass[s - 1] > 0) { S = s; break; }
     }
-    return blk->lanes.L == 1 ? blk->mp.S : S;
+    return S;
 }
 
 /* a block's segments grow from S0 to S1 (a load picked up): the rows of its state that follow
