@@ -388,6 +388,26 @@ void wd_mech_params_init(wd_mech_params *m, const wd_body *body, double cutoff_h
         m->pre_z[0][basis] = z0;
         m->pre_z[1][basis] = z1;
     }
+    /* the pose values lanes_state reads, for push_lanes' transposition (every segment's, also
+     * those a block may leave out) */
+    unsigned char used[2][4 * WINDED_N_BONES] = {{0}};
+    for (int s = 0; s < body->n_seg; s++) {
+        for (int k = 0; k < body->nk[s]; k++)
+            for (int c = 0; c < 3; c++) used[0][3 * body->cidx[s][k] + c] = 1;
+        for (int c = 0; c < 4; c++) used[1][4 * body->attach[s] + c] = 1;
+    }
+    const int nv[2] = {3 * body->n_joints, 4 * body->n_joints};
+    m->tp_last = -1;
+    for (int w = 0; w < 2; w++) {
+        m->n_tp[w] = 0;
+        for (int q = 0, run = 0; 2 * q < nv[w]; q++) {
+            const int use = used[w][2 * q] || used[w][2 * q + 1];
+            if (use && 2 * q + 1 == nv[w]) m->tp_last = 2 * q;
+            else if (use && run) m->tp[w][2 * m->n_tp[w] - 1]++;
+            else if (use) m->tp[w][2 * m->n_tp[w]] = (unsigned char)q, m->tp[w][2 * m->n_tp[w]++ + 1] = 1;
+            run = use && 2 * q + 1 < nv[w];
+        }
+    }
 }
 
 void wd_lanes_init(wd_lanes *ln, int L, double *buf)
@@ -1286,34 +1306,61 @@ WD_CLONES static void push_solo(const wd_mech_params *p, wd_lanes *ln, wd_mech_m
     else push_solo_17(p, ln, m, pos, rot, t, out);
 }
 
-/* four lanes' values a[i], b[i], c[i], e[i] (i < n) into d[i L + 0..3], four values of each at a
- * time: the compiler loads them as vectors (one value at a time: ~3 instructions a value) */
-WD_INLINE void transpose4(double *restrict d, const int L, const double *restrict a, const double *restrict b,
-                          const double *restrict c, const double *restrict e, const int n)
+/* pairs of values: 2 doubles in one SIMD register (SSE2, SIMD128; AVX2's clones too) */
+#if defined(__GNUC__) && defined(__has_builtin)
+#if __has_builtin(__builtin_shufflevector)
+#define WD_PAIRS 1
+typedef double wd_pair __attribute__((vector_size(16)));
+WD_INLINE wd_pair pair_load(const double *p)
 {
-    int i = 0;
-    for (; i + 3 < n; i += 4)
-        for (int r = 0; r < 4; r++)
-            d[(i + r) * L] = a[i + r], d[(i + r) * L + 1] = b[i + r], d[(i + r) * L + 2] = c[i + r],
-                        d[(i + r) * L + 3] = e[i + r];
-    for (; i < n; i++) d[i * L] = a[i], d[i * L + 1] = b[i], d[i * L + 2] = c[i], d[i * L + 3] = e[i];
+    wd_pair v;
+    memcpy(&v, p, sizeof v);
+    return v;
+}
+WD_INLINE void pair_store(double *p, const wd_pair v) { memcpy(p, &v, sizeof v); }
+#endif
+#endif
+
+/* four lanes' values a[i], b[i], c[i], e[i] into d[i L + 0..3], i = 2 q, 2 q + 1 of the pairs q
+ * of the runs of tq (wd_mech_params.tp, n runs) and i = last when last >= 0: a pair of each lane
+ * loaded as a vector and transposed two by two, the values the kernel does not read left out
+ * (every value one at a time: ~2 instructions a value; the pairs: ~1.6) */
+WD_INLINE void transpose4(double *restrict d, const int L, const double *restrict a, const double *restrict b,
+                          const double *restrict c, const double *restrict e, const unsigned char *tq, const int n,
+                          const int last)
+{
+    for (int r = 0; r < n; r++)
+        for (int i = 2 * tq[2 * r]; i < 2 * (tq[2 * r] + tq[2 * r + 1]); i += 2) {
+            double *restrict o = d + i * L;
+#ifdef WD_PAIRS
+            const wd_pair va = pair_load(a + i), vb = pair_load(b + i), vc = pair_load(c + i), ve = pair_load(e + i);
+            pair_store(o, __builtin_shufflevector(va, vb, 0, 2));
+            pair_store(o + 2, __builtin_shufflevector(vc, ve, 0, 2));
+            pair_store(o + L, __builtin_shufflevector(va, vb, 1, 3));
+            pair_store(o + L + 2, __builtin_shufflevector(vc, ve, 1, 3));
+#else
+            o[0] = a[i], o[1] = b[i], o[2] = c[i], o[3] = e[i];
+            o[L] = a[i + 1], o[L + 1] = b[i + 1], o[L + 2] = c[i + 1], o[L + 3] = e[i + 1];
+#endif
+        }
+    if (last >= 0) d[last * L] = a[last], d[last * L + 1] = b[last], d[last * L + 2] = c[last], d[last * L + 3] = e[last];
 }
 
 WD_CLONES static void push_lanes(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem,
                                  const double *const *pos, const double *const *rot, double t, wd_mech_frame *out)
 {
     static const double ones[WD_LANES] = {1, 1, 1, 1, 1, 1, 1, 1};
-    const int L = WD_LANES, J = p->body->n_joints;
+    const int L = WD_LANES;
     int first = -1;
     for (int l = 0; l < L && first < 0; l++) if (mem[l]) first = l;
     if (first < 0) return;
     double gp[WINDED_N_BONES * 3 * WD_LANES], gr[WINDED_N_BONES * 4 * WD_LANES];
     _Static_assert(WD_LANES % 4 == 0, "the poses are transposed four lanes at a time");
-    for (int l = 0; l < L; l += 4) { /* the poses transposed: joints' values with the lanes fastest */
+    for (int l = 0; l < L; l += 4) { /* the poses transposed: joints' values with the lanes fastest (those read) */
         const double *P[4], *R[4];
         for (int k = 0; k < 4; k++) P[k] = pos[mem[l + k] ? l + k : first], R[k] = rot[mem[l + k] ? l + k : first];
-        transpose4(gp + l, L, P[0], P[1], P[2], P[3], 3 * J);
-        transpose4(gr + l, L, R[0], R[1], R[2], R[3], 4 * J);
+        transpose4(gp + l, L, P[0], P[1], P[2], P[3], p->tp[0], p->n_tp[0], p->tp_last);
+        transpose4(gr + l, L, R[0], R[1], R[2], R[3], p->tp[1], p->n_tp[1], -1);
     }
     push_block(p, ln, L, mem, gp, gr, (size_t)L, ones, t, out);
 }

@@ -177,6 +177,12 @@ typedef struct {
      * filter is linear, so its final state and last three outputs are c[0] x0 + c[1] slope */
     double pre_z[2][2], pre_y[3][2];
     int S, nx;
+    /* the pose values a crowd block reads (the CoM terms' positions, the attached joints'
+     * rotations) as runs of pairs of a member's positions (tp[0]) and rotations (tp[1]): run r
+     * the pairs q = tp[w][2 r] .. + tp[w][2 r + 1] - 1, values 2 q and 2 q + 1; tp_last: position
+     * value 3 n_joints - 1 alone (an odd count's last pair would read past the pose), or -1 */
+    unsigned char tp[2][4 * WINDED_N_BONES / 2];
+    int n_tp[2], tp_last;
 } wd_mech_params;
 
 /* Per-lane arrays of L lanes (lane fastest).  Geometry in double (used per frame), tick state in wd_real. */
