@@ -717,9 +717,11 @@ WD_INLINE void seg_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, con
 }
 
 /* the ticks k < K (1 or 2) of every lane: every channel's resampling and filter over the ticks
- * (one pass over the rows, the filter's state in registers), then seg_ticks segment by segment */
+ * (one pass over the rows, the filter's state in registers), then seg_ticks segment by segment.
+ * keep (unmasked, the frame's last ticks): every lane's frame becomes its last one (last_x = x),
+ * in the same pass */
 WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, const int masked, const int K,
-                           wd_real (*am)[WD_LANES], wd_real (*ap)[WD_LANES], wd_real (*act)[WD_LANES],
+                           const int keep, wd_real (*am)[WD_LANES], wd_real (*ap)[WD_LANES], wd_real (*act)[WD_LANES],
                            wd_real (*total)[WD_LANES], wd_real (*reg)[4 * WD_LANES])
 {
     for (int k = 0; k < K; k++) {
@@ -732,7 +734,8 @@ WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, c
     const wd_real *restrict a0 = act[0], *restrict a1 = act[1];
     wd_real y[WD_TK][WD_X_MAX][WD_LANES];
     for (int i = 0; i < p->nx; i++) {
-        const wd_real *restrict x0 = ln->last_x + i * L, *restrict x1 = ln->x + i * L;
+        wd_real *restrict x0 = ln->last_x + i * L;
+        const wd_real *restrict x1 = ln->x + i * L;
         wd_real *restrict zi0 = ln->zi0 + i * L, *restrict zi1 = ln->zi1 + i * L, *restrict y0 = y[0][i],
                           *restrict y1 = y[1][i];
         WD_SIMD
@@ -749,6 +752,7 @@ WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, c
                 y1[l] = v.y;
             }
             zi0[l] = z0, zi1[l] = z1;
+            if (keep) x0[l] = x1[l];
         }
     }
     const wd_real idt = (wd_real)1 / (wd_real)p->dt;
@@ -943,6 +947,7 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
             lv[l] = ok[l] != 0 ? v : lv[l];
         }
     }
+    int kept = 0; /* last_x = x done by the last ticks' pass */
     for (int k0 = 0; k0 < kmax; k0 += WD_TK) { /* the ticks, WD_TK at a time */
         const int K = kmax - k0 < WD_TK ? kmax - k0 : WD_TK;
         wd_real am[WD_TK][WD_LANES], ap[WD_TK][WD_LANES], act[WD_TK][WD_LANES], total[WD_TK][WD_LANES],
@@ -963,11 +968,14 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
                 masked |= mem[l] && act[k][l] == 0;
             }
         if (masked) {
-            if (K == 1) block_ticks(p, ln, L, 1, 1, am, ap, act, total, reg);
-            else block_ticks(p, ln, L, 1, WD_TK, am, ap, act, total, reg);
-        } else {
-            if (K == 1) block_ticks(p, ln, L, 0, 1, am, ap, act, total, reg);
-            else block_ticks(p, ln, L, 0, WD_TK, am, ap, act, total, reg);
+            if (K == 1) block_ticks(p, ln, L, 1, 1, 0, am, ap, act, total, reg);
+            else block_ticks(p, ln, L, 1, WD_TK, 0, am, ap, act, total, reg);
+        } else if (k0 + K < kmax) /* ticks follow in another pass */
+            block_ticks(p, ln, L, 0, WD_TK, 0, am, ap, act, total, reg);
+        else { /* every member ticks at the frame's last ticks, so every one takes the frame */
+            if (K == 1) block_ticks(p, ln, L, 0, 1, 1, am, ap, act, total, reg);
+            else block_ticks(p, ln, L, 0, WD_TK, 1, am, ap, act, total, reg);
+            kept = 1;
         }
         for (int k = 0; k < K; k++)
             for (int l = 0; l < L; l++)
@@ -985,6 +993,7 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
         out[l] = m->frame;
         n_upd++;
     }
+    if (kept) return;
     if (n_upd == L) memcpy(ln->last_x, ln->x, (size_t)(nx * L) * sizeof(wd_real));
     else if (n_upd) { /* the lanes that took the frame keep it as their last one (a select) */
         double tk[WD_LANES];
