@@ -506,8 +506,9 @@ WD_INLINE void seg_pose(double x, double y, double z, double w, double v0, doubl
 /* segment CoMs and orientations of every lane (body.segment_state), into the lanes' x (pack).
  * gp, gr: the lanes' joint positions and rotations, value c of joint j of lane l at
  * [(3 j + c) gs + l] and [(4 j + c) gs + l]; positions in the world are gp sc[l] (the
- * stature's rescaling; 1: as given); hl[l]: the lane has a previous frame (its quaternions take
- * that frame's hemisphere). */
+ * stature's rescaling; sc NULL: 1 in every lane, as given, the same bits without the
+ * multiplications); hl[l]: the lane has a previous frame (its quaternions take that frame's
+ * hemisphere). */
 WD_INLINE void lanes_state(const wd_mech_params *p, wd_lanes *ln, const int L, const double *restrict gp,
                            const double *restrict gr, const size_t gs, const double *restrict sc,
                            const double *restrict hl)
@@ -525,8 +526,13 @@ WD_INLINE void lanes_state(const wd_mech_params *p, wd_lanes *ln, const int L, c
         for (int k = 0; k < b->nk[s]; k++)
             for (int c = 0; c < 3; c++) {
                 const double *restrict g = gp + (3 * b->cidx[s][k] + c) * gs, *restrict w = cw + k * L;
-                WD_SIMD
-                for (int l = 0; l < L; l++) com[c][l] += (g[l] * sc[l]) * w[l];
+                if (sc) {
+                    WD_SIMD
+                    for (int l = 0; l < L; l++) com[c][l] += (g[l] * sc[l]) * w[l];
+                } else {
+                    WD_SIMD
+                    for (int l = 0; l < L; l++) com[c][l] += g[l] * w[l];
+                }
             }
         WD_SIMD
         for (int l = 0; l < L; l++) {
@@ -953,7 +959,11 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
         wd_real am[WD_TK][WD_LANES], ap[WD_TK][WD_LANES], act[WD_TK][WD_LANES], total[WD_TK][WD_LANES],
             reg[WD_TK][4 * WD_LANES];
         double tick[WD_TK][WD_LANES];
-        int masked = 0;
+        /* masked: a member with a filter state does not tick at one of these ticks (the
+         * kernel's selects keep its state); all: every member ticks at every one.  A member
+         * without a state (have_zi 0: restarted, its preroll to come, which rewrites it) is
+         * stepped with the others, its state unread until then. */
+        int masked = 0, all = 1;
         for (int k = 0; k < K; k++)
             for (int l = 0; l < L; l++) {
                 act[k][l] = state[l] == LANE_TICK && k0 + k + 1 <= n[l];
@@ -965,12 +975,13 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
                 }
                 am[k][l] = (wd_real)(1 - a);
                 ap[k][l] = (wd_real)a;
-                masked |= mem[l] && act[k][l] == 0;
+                masked |= mem[l] && mem[l]->have_zi && act[k][l] == 0;
+                all &= !mem[l] || act[k][l] != 0;
             }
-        if (masked) {
+        if (masked || (!all && K == 1)) {
             if (K == 1) block_ticks(p, ln, L, 1, 1, 0, am, ap, act, total, reg);
             else block_ticks(p, ln, L, 1, WD_TK, 0, am, ap, act, total, reg);
-        } else if (k0 + K < kmax) /* ticks follow in another pass */
+        } else if (!all || k0 + K < kmax) /* not every member takes the frame, or ticks follow in another pass */
             block_ticks(p, ln, L, 0, WD_TK, 0, am, ap, act, total, reg);
         else { /* every member ticks at the frame's last ticks, so every one takes the frame */
             if (K == 1) block_ticks(p, ln, L, 0, 1, 1, am, ap, act, total, reg);
@@ -1358,7 +1369,6 @@ WD_INLINE void transpose4(double *restrict d, const int L, const double *restric
 WD_CLONES static void push_lanes(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem,
                                  const double *const *pos, const double *const *rot, double t, wd_mech_frame *out)
 {
-    static const double ones[WD_LANES] = {1, 1, 1, 1, 1, 1, 1, 1};
     const int L = WD_LANES;
     int first = -1;
     for (int l = 0; l < L && first < 0; l++) if (mem[l]) first = l;
@@ -1371,7 +1381,7 @@ WD_CLONES static void push_lanes(const wd_mech_params *p, wd_lanes *ln, wd_mech_
         transpose4(gp + l, L, P[0], P[1], P[2], P[3], p->tp[0], p->n_tp[0], p->tp_last);
         transpose4(gr + l, L, R[0], R[1], R[2], R[3], p->tp[1], p->n_tp[1], -1);
     }
-    push_block(p, ln, L, mem, gp, gr, (size_t)L, ones, t, out);
+    push_block(p, ln, L, mem, gp, gr, (size_t)L, NULL, t, out);
 }
 
 WD_CLONES static void push_lanes_soa(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem,
