@@ -129,38 +129,46 @@ void wd_phys_lane_init(wd_phys_lanes *v, int l, const wd_heart_params *p)
 #define EPOC_K0 0.08419
 #define EPOC_I_HALF 0.55077
 #define EPOC_S 0.11145
+/* exp(EPOC_B (0.15 - 1)): wd_exp's value, printed with 17 digits (a constant, not a call the
+ * compiler may or may not fold) */
+#define EPOC_A_FLOOR 0.030580629296430697
 
 WD_INLINE double epoc_k(double i) { return EPOC_K0 / (1.0 + wd_exp((i - EPOC_I_HALF) / EPOC_S)); }
 
-WD_INLINE double epoc_step(double e, double i, double dt_s)
+/* near: dt_s <= HEART_NEAR_DT (the decay's argument is then below 1e-3, and its gain's below 0.25) */
+WD_INLINE double epoc_step(double e, double i, double dt_s, const int near)
 {
-    double a_floor = wd_exp(EPOC_B * (0.15 - 1.0));
+    const double a_floor = EPOC_A_FLOOR;
     double a = EPOC_A * wd_fmax(wd_exp(EPOC_B * (i - 1.0)) - a_floor, 0.0);
     double k = epoc_k(i);
-    double dt_min = dt_s / 60.0, kdt = k * dt_min, decay = wd_exp(-kdt);
+    double dt_min = dt_s / 60.0, kdt = k * dt_min, decay = near ? wd_exp_near0(-kdt) : wd_exp_any(-kdt);
     /* -expm1(-kdt) / kdt */
-    double gain = (kdt > 1e-9 ? wd_one_minus_exp_neg_over(kdt) : 1.0) * a * dt_min;
+    double g = near ? wd_one_minus_exp_neg_over_series(kdt) : wd_one_minus_exp_neg_over(kdt);
+    double gain = (kdt > 1e-9 ? g : 1.0) * a * dt_min;
     return e * decay + gain;
 }
 
-/* The physiology step (winded.physiology.heart.step) of lanes l0..l1-1 of a block, its state
- * and parameters read and written in place (the lanes whose on[l] is 0 keep theirs): one loop
- * over the lanes (branches as selects, both heart models computed, the observed-NHR paths picked
- * per lane).  A character alone is one lane of the same code, so crowd members and characters
- * alone agree to the bit. */
-WD_CLONES static void heart_step_lanes(wd_phys_lanes *restrict v, int l0, int l1, const double *restrict on_in,
-                                       const double *restrict power_in, const double *restrict dt_in,
-                                       const double *restrict obs_in, const double *restrict gain_in)
+/* The decays exp(-dt / tau) of the heart step: every tau is at least 2 s (tau_vo2_off = 4 s x
+ * train >= 3.2 s, train >= 0.8 for training levels up to 10; the others are longer), so for dt
+ * up to HEART_NEAR_DT every such argument is within wd_exp_near0's range (`near`: the loop over
+ * lanes that all have such a dt calls it directly; otherwise wd_exp_any picks it per lane: the
+ * same bits for a lane either way) */
+#define HEART_NEAR_DT (2.0 * WD_EXP_NEAR0_MAX)
+#define HEART_DECAY(x) (near ? wd_exp_near0(x) : wd_exp_any(x))
+
+/* one lane of the heart step (heart_near_lanes, heart_any_lanes) */
+WD_INLINE void heart_lane(wd_phys_lanes *restrict v, int l, const double *restrict on_in,
+                          const double *restrict power_in, const double *restrict dt_in,
+                          const double *restrict obs_in, const double *restrict gain_in, const int near)
 {
-    WD_SIMD
-    for (int l = l0; l < l1; l++) {
+    {
         const double w_per_kg_per_met = 3.5 * 20.92 / 60.0;
         const double dt = dt_in[l], power = power_in[l], observed = obs_in[l], gain = gain_in[l];
         const double vo2max = v->vo2max[l], reserve = vo2max - VO2_REST, mets = v->mets_filtered[l];
         const double n0 = v->nhr[l], drift0 = v->drift[l], epoc0 = v->epoc[l];
         const int has_obs = observed == observed, has_gain = gain == gain, on = on_in[l] != 0.0;
         double w_in = wd_fmin(1.0 + wd_fmax(power, 0.0) / (v->efficiency[l] * w_per_kg_per_met), 40.0);
-        double a_in = wd_exp(-dt / 2.0);
+        double a_in = HEART_DECAY(-dt / 2.0);
         double w_f = w_in + (mets - w_in) * a_in;
         double w = 0.5 * (mets + w_f);
         /* EPOC's repayment rate at the present intensity (used twice below, as in the reference) */
@@ -175,12 +183,12 @@ WD_CLONES static void heart_step_lanes(wd_phys_lanes *restrict v, int l0, int l1
         /* the improved model */
         double x = (w - 1.0) * VO2_REST / (vo2max - VO2_REST);
         x = x + 1.0 * k_now * epoc0 / (vo2max - VO2_REST);
-        double a = wd_exp(-dt / 420.0);
+        double a = HEART_DECAY(-dt / 420.0);
         double drift_ss = v->drift_gain[l] * wd_fmax(x - 0.5, 0.0);
         double drift_imp = drift_ss + (drift0 - drift_ss) * a;
         double target = wd_clip01(x + 0.5 * (drift0 + drift_imp));
         double tau = target > n0 ? v->tau_on[l] * (0.4 + (1.0 - 0.4) * target) : v->tau_off[l];
-        double n1_imp = target + (n0 - target) * wd_exp(-dt / tau);
+        double n1_imp = target + (n0 - target) * HEART_DECAY(-dt / tau);
         const int paper = v->paper[l] != 0;
         double n1 = paper ? n1_paper : n1_imp, drift1 = paper ? drift0 : drift_imp;
         double obs01 = wd_clip01(observed);
@@ -192,7 +200,7 @@ WD_CLONES static void heart_step_lanes(wd_phys_lanes *restrict v, int l0, int l1
         double x_work = (w - 1.0) * VO2_REST / reserve;
         double repay = k_now * epoc0 / reserve;
         double xd = x_work + repay;
-        double lp1 = n1 + (v->nhr_lp[l] - n1) * wd_exp(-dt / 15.0);
+        double lp1 = n1 + (v->nhr_lp[l] - n1) * HEART_DECAY(-dt / 15.0);
         double tau_hr = n1 > lp1 ? v->tau_on[l] * (0.4 + (1.0 - 0.4) * n1) : v->tau_off[l];
         double x_hr = n1 + tau_hr * (n1 - lp1) / 15.0;
         double x_obs = 0.5 * x_hr + (1.0 - 0.5) * xd;
@@ -201,15 +209,15 @@ WD_CLONES static void heart_step_lanes(wd_phys_lanes *restrict v, int l0, int l1
         xd = has_obs ? x_obs : xd;
         double v_target = wd_clip01(xd);
         double tau_f = v_target > v->vo2_fast[l] ? v->tau_vo2_on[l] : v->tau_vo2_off[l];
-        double f1 = v_target + (v->vo2_fast[l] - v_target) * wd_exp(-dt / tau_f);
-        double sl1 = v_target + (v->vo2_slow[l] - v_target) * wd_exp(-dt / v->tau_vo2_slow[l]);
+        double f1 = v_target + (v->vo2_fast[l] - v_target) * HEART_DECAY(-dt / tau_f);
+        double sl1 = v_target + (v->vo2_slow[l] - v_target) * HEART_DECAY(-dt / v->tau_vo2_slow[l]);
         double v1 = (1.0 - 0.6) * f1 + 0.6 * sl1;
         double vm = 0.5 * (v->vo2r[l] + v1);
         double vo2 = VO2_REST + vm * reserve;
         double i_demand = (VO2_REST + wd_clip01(x_work) * reserve) / vo2max;
-        double epoc1 = epoc_step(epoc0, i_demand, dt);
+        double epoc1 = epoc_step(epoc0, i_demand, dt, near);
         double energy1 = v->energy[l] + vo2 * v->mass[l] * 1e-3 * 5.0 * dt / 60.0;
-        double strain1 = nm + (v->strain[l] - nm) * wd_exp(-dt / 60.0);
+        double strain1 = nm + (v->strain[l] - nm) * HEART_DECAY(-dt / 60.0);
         double time1 = v->time_s[l] + dt;
         demand1 = wd_fmax(demand1, 0.0);
         v->epoc[l] = on ? epoc1 : epoc0;
@@ -227,10 +235,42 @@ WD_CLONES static void heart_step_lanes(wd_phys_lanes *restrict v, int l0, int l1
     }
 }
 
+/* The physiology step (winded.physiology.heart.step) of lanes l0..l1-1 of a block, its state
+ * and parameters read and written in place (the lanes whose on[l] is 0 keep theirs): one loop
+ * over the lanes (branches as selects, both heart models computed, the observed-NHR paths picked
+ * per lane).  A character alone is one lane of the same code, so crowd members and characters
+ * alone agree to the bit.  Two copies: every lane's decays near 0, or any (one function each:
+ * as two loops of one function their register allocation was worse, +145 instructions a block) */
+#define HEART_KERNEL(name, near)                                                                            \
+    WD_CLONES static void name(wd_phys_lanes *restrict v, int l0, int l1, const double *restrict on_in,     \
+                               const double *restrict power_in, const double *restrict dt_in,               \
+                               const double *restrict obs_in, const double *restrict gain_in)               \
+    {                                                                                                       \
+        WD_SIMD                                                                                             \
+        for (int l = l0; l < l1; l++) heart_lane(v, l, on_in, power_in, dt_in, obs_in, gain_in, near);      \
+    }
+HEART_KERNEL(heart_near_lanes, 1)
+HEART_KERNEL(heart_any_lanes, 0)
+
+/* the largest of n >= 0 values */
+static double max_of(const double *v, int n)
+{
+    double m = 0.0;
+    for (int l = 0; l < n; l++) m = v[l] > m ? v[l] : m;
+    return m;
+}
+
+/* The forwarding wrappers (this one and the others around WD_CLONES kernels): a target_clones
+ * function is an ifunc (its AVX2 or baseline copy picked by the CPU at load time); kept static,
+ * its resolver and copies stay inside this file and the interface of wd_internal.h is one plain
+ * declaration for every compiler and build (WD_CLONES is empty off Linux and gcc/clang, where
+ * the kernel is one function).  A wrapper costs a call; bench/runtime.py's stage table counts
+ * by these names. */
 void wd_heart_step_lanes(wd_phys_lanes *v, int l0, int l1, const double *on, const double *power, const double *dt,
                          const double *observed, const double *gain)
 {
-    heart_step_lanes(v, l0, l1, on, power, dt, observed, gain);
+    if (max_of(dt + l0, l1 - l0) <= HEART_NEAR_DT) heart_near_lanes(v, l0, l1, on, power, dt, observed, gain);
+    else heart_any_lanes(v, l0, l1, on, power, dt, observed, gain);
 }
 
 /* the frame of lanes l0..l1-1 (winded.physiology.metabolic.ventilation and .breathing, fatigue) */
@@ -404,16 +444,20 @@ static const double REGION_MASS_FRACTION[4] = {
  * reference's exp: three of its four transcendentals a decay saved; its clip of a to 1e-300
  * only matters below L = -50, where the factors are constants) */
 typedef struct { double up, down; } decay_factors;
+/* wd_exp(50) and wd_exp(-50), printed with 17 digits (constants, not calls the compiler may or
+ * may not fold) */
+#define EXP_50 5.184705528587072e+21
+#define EXP_MINUS_50 1.9287498479639178e-22
 WD_INLINE decay_factors decay_of(double y, double a)
 {
     const int in = y >= -50.0;
-    decay_factors f = {in ? 1.0 / a : wd_exp(50.0), in ? a : wd_exp(-50.0)};
+    decay_factors f = {in ? 1.0 / a : EXP_50, in ? a : EXP_MINUS_50};
     return f;
 }
 WD_INLINE double decay_sum(decay_factors f, double u, double prev) { return (prev + u * f.up) * f.down; }
-WD_INLINE double decay_max(double y, double u, double prev)
+WD_INLINE double decay_max(double y, double a, double u, double prev)
 {
-    decay_factors f = decay_of(y, wd_exp(y));
+    decay_factors f = decay_of(y, a);
     return wd_fmax(prev, u * f.up) * f.down;
 }
 
@@ -425,25 +469,29 @@ WD_INLINE double smoothstep(double x, double lo, double hi)
 
 typedef struct { double comps[4][WD_LANES], fatigue[WD_LANES], resp[WD_LANES], mb[WD_LANES]; } rules_out;
 
-/* the rules engine for lanes l0..l1-1 of a block (those with on[l] != 0; the others keep their
- * state): one loop over the lanes, the state and parameters read and written in place, the
- * inputs and outputs at [l] (a character alone: one lane of the same code) */
-WD_CLONES static void rules_lanes(wd_rules_lanes *restrict v, int l0, int l1, const double *restrict on_in,
-                                  const double *restrict power_w, const double (*restrict regions)[4],
-                                  const double *restrict nhr, const double *restrict rr, const double *restrict epoc,
-                                  const double *restrict dt, rules_out *restrict o)
+/* The rules' two decays, exp(-dt / 0.35) and exp(-dt / tau_rec) with tau_rec >= 3 / (1 + 0.15 x
+ * 10) = 1.2 s: within wd_exp_near0's range for dt up to RULES_NEAR_DT (23 frames per second and
+ * more; as the heart's HEART_DECAY) */
+#define RULES_NEAR_DT (0.35 * WD_EXP_NEAR0_MAX)
+#define RULES_DECAY(x) (near ? wd_exp_near0(x) : wd_exp_any(x))
+
+/* one lane of the rules engine (rules_near_lanes, rules_any_lanes); on[l]: 0 the lane keeps its state, 1 it steps,
+ * 2 it steps for the first time (its filters start at the frame's values) */
+WD_INLINE void rules_lane(wd_rules_lanes *restrict v, int l, const double *restrict on_in,
+                          const double *restrict power_w, const double (*restrict regions)[4],
+                          const double *restrict nhr, const double *restrict rr, const double *restrict epoc,
+                          const double *restrict dt, rules_out *restrict o, const int near)
 {
-    WD_SIMD
-    for (int l = l0; l < l1; l++) {
+    {
         const double dtl = dt[l], P = wd_fmax(power_w[l], 0.0);
-        const int on = on_in[l] != 0.0, started = v->started[l] != 0.0;
+        const int on = on_in[l] != 0.0, started = on_in[l] != 2.0;
         const double Q0 = wd_fmax(regions[l][0], 0.0), Q1 = wd_fmax(regions[l][1], 0.0);
         const double Q2 = wd_fmax(regions[l][2], 0.0), Q3 = wd_fmax(regions[l][3], 0.0);
         /* the first frame starts the filters at its values */
         const double P_lp0 = started ? v->power_lp[l] : P;
         const double R_lp0 = started ? v->region_lp[0][l] : Q0, R_lp1 = started ? v->region_lp[1][l] : Q1;
         const double R_lp2 = started ? v->region_lp[2][l] : Q2, R_lp3 = started ? v->region_lp[3][l] : Q3;
-        const double ya = -dtl / 0.35, a = wd_exp(ya); /* exertion_smoothing_s */
+        const double ya = -dtl / 0.35, a = RULES_DECAY(ya); /* exertion_smoothing_s */
         decay_factors fa = decay_of(ya, a);
         double P_lp = decay_sum(fa, (1 - a) * P, P_lp0);
         double R0 = decay_sum(fa, (1 - a) * Q0, R_lp0);
@@ -463,7 +511,8 @@ WD_CLONES static void rules_lanes(wd_rules_lanes *restrict v, int l0, int l1, co
         double drive = 1.0 * wd_clip(nhr[l], 0.0, 1.0) + 0.6 * wd_fmax(epoc[l], 0.0) / 50.0;
         double fatigue = 1.0 - wd_exp(-drive);
         double tau_rec = 3.0 * (1.0 + 6.0 * fatigue) / (1.0 + 0.15 * v->tl[l]);
-        double strain = decay_max(-dtl / tau_rec, exertion, v->strain[l]);
+        const double ys = -dtl / tau_rec;
+        double strain = decay_max(ys, RULES_DECAY(ys), exertion, v->strain[l]);
         double resp = wd_clip((rr[l] - 12.0) / (50.0 - 12.0), 0.0, 1.0);
         double stretch = 1.0 - (1.0 - 0.85 * strain) * (1.0 - 0.45 * fatigue);
         double demand = 0.6 * resp + 0.6 * fatigue;
@@ -478,7 +527,6 @@ WD_CLONES static void rules_lanes(wd_rules_lanes *restrict v, int l0, int l1, co
         v->region_lp[2][l] = on ? R2 : v->region_lp[2][l];
         v->region_lp[3][l] = on ? R3 : v->region_lp[3][l];
         v->strain[l] = on ? strain : v->strain[l];
-        v->started[l] = on ? 1.0 : v->started[l];
         o->comps[0][l] = wd_clip(stretch, 0, 1);
         o->comps[1][l] = wd_clip(mouth_open, 0, 1);
         o->comps[2][l] = wd_clip(squint, 0, 1);
@@ -488,6 +536,22 @@ WD_CLONES static void rules_lanes(wd_rules_lanes *restrict v, int l0, int l1, co
         o->mb[l] = mb;
     }
 }
+
+/* the rules engine for lanes l0..l1-1 of a block (those with on[l] != 0; the others keep their
+ * state): one loop over the lanes, the state and parameters read and written in place, the
+ * inputs and outputs at [l] (a character alone: one lane of the same code); two copies, as the
+ * heart's */
+#define RULES_KERNEL(name, near)                                                                             \
+    WD_CLONES static void name(wd_rules_lanes *restrict v, int l0, int l1, const double *restrict on_in,     \
+                               const double *restrict power_w, const double (*restrict regions)[4],         \
+                               const double *restrict nhr, const double *restrict rr,                       \
+                               const double *restrict epoc, const double *restrict dt, rules_out *restrict o) \
+    {                                                                                                        \
+        WD_SIMD                                                                                              \
+        for (int l = l0; l < l1; l++) rules_lane(v, l, on_in, power_w, regions, nhr, rr, epoc, dt, o, near); \
+    }
+RULES_KERNEL(rules_near_lanes, 1)
+RULES_KERNEL(rules_any_lanes, 0)
 
 /* ================================================================ Hampel (filters.StreamingHampel) */
 static double median_of(const double *v, int n)
@@ -571,7 +635,7 @@ void wd_expression_init(wd_expression *x, const winded_options *o, double body_m
     memset(x, 0, sizeof *x);
     x->rules = rules;
     x->lane = lane;
-    rules->power_lp[lane] = rules->strain[lane] = rules->started[lane] = 0.0;
+    rules->power_lp[lane] = rules->strain[lane] = 0.0;
     for (int k = 0; k < 4; k++) rules->region_lp[k][lane] = 0.0;
     rules->body_mass[lane] = body_mass;
     rules->displaced_mass[lane] = wd_fmax(displaced_mass, body_mass);
@@ -639,12 +703,13 @@ void wd_expression_push_lanes(int l0, int l1, wd_expression *const *xs, const do
         on[l] = ph[l] = mbs[l] = e1[l] = 0.0;
         if (!x) continue;
         x->time_s = x->started ? x->time_s + dt[l] : 0.0;
+        on[l] = x->started ? 1.0 : 2.0; /* 2: the rules' first frame */
         x->started = 1;
-        on[l] = 1.0;
         rules = x->rules;
     }
     if (!rules) return;
-    rules_lanes(rules, l0, l1, on, power_w, regions, nhr, rr, epoc, dt, &r);
+    if (max_of(dt + l0, l1 - l0) <= RULES_NEAR_DT) rules_near_lanes(rules, l0, l1, on, power_w, regions, nhr, rr, epoc, dt, &r);
+    else rules_any_lanes(rules, l0, l1, on, power_w, regions, nhr, rr, epoc, dt, &r);
     for (int l = l0; l < l1; l++) {
         wd_expression *x = xs[l];
         if (!x) continue;

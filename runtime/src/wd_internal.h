@@ -85,7 +85,7 @@ void wd_events_init(wd_events *e, uint64_t seed);
 /* the rules engine's state and parameters of a block's lanes (lane fastest, as wd_phys_lanes),
  * read and written in place by its lane kernel */
 typedef struct {
-    double power_lp[WD_LANES], region_lp[4][WD_LANES], strain[WD_LANES], started[WD_LANES];
+    double power_lp[WD_LANES], region_lp[4][WD_LANES], strain[WD_LANES]; /* started: wd_expression's */
     double body_mass[WD_LANES], displaced_mass[WD_LANES], tl[WD_LANES];
 } wd_rules_lanes;
 

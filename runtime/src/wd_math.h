@@ -92,8 +92,37 @@ WD_MATH_INLINE double wd_cos(double x)
     return ((q + 1u) & 2u) ? -v : v;
 }
 
-/* (1 - exp(-x)) / x for x >= 0 (the EPOC gain's -expm1(-x) / x) */
-WD_MATH_INLINE double wd_one_minus_exp_neg_over(double x)
+/* exp(x) for |x| <= 1/8 (WD_EXP_NEAR0_MAX) only: its Taylor series to degree 10 (truncation
+ * < 3e-18 relative), no range reduction and no scaling, ~20 operations instead of wd_exp's ~50.
+ * The decays exp(-dt / tau) of the lane kernels have such arguments at any frame rate above a
+ * few frames per second; wd_exp_any picks it per argument, so a lane's result depends on its own
+ * argument only (a crowd member's equals its character's alone).  <= 1 ulp from libm
+ * (test_winded.c, like wd_exp). */
+#define WD_EXP_NEAR0_MAX 0.125
+WD_MATH_INLINE double wd_exp_near0(double x)
+{
+    double p = 1.0 / 3628800.0;
+    p = p * x + 1.0 / 362880.0;
+    p = p * x + 1.0 / 40320.0;
+    p = p * x + 1.0 / 5040.0;
+    p = p * x + 1.0 / 720.0;
+    p = p * x + 1.0 / 120.0;
+    p = p * x + 1.0 / 24.0;
+    p = p * x + 1.0 / 6.0;
+    p = p * x + 0.5;
+    p = p * x + 1.0;
+    return p * x + 1.0;
+}
+/* exp(x): wd_exp_near0 where it holds, else wd_exp (both computed where a loop vectorizes: the
+ * kernels call wd_exp_near0 directly when every lane's argument is known to be near 0) */
+WD_MATH_INLINE double wd_exp_any(double x)
+{
+    double near = wd_exp_near0(x), far = wd_exp(x);
+    return (x >= -WD_EXP_NEAR0_MAX && x <= WD_EXP_NEAR0_MAX) ? near : far;
+}
+
+/* (1 - exp(-x)) / x for 0 <= x < 0.25: its series */
+WD_MATH_INLINE double wd_one_minus_exp_neg_over_series(double x)
 {
     /* sum over n of (-x)^n / (n + 1)!, n = 0..12 */
     double p = 1.0 / 6227020800.0;
@@ -109,6 +138,13 @@ WD_MATH_INLINE double wd_one_minus_exp_neg_over(double x)
     p = -x * p + 1.0 / 6.0;
     p = -x * p + 0.5;
     p = -x * p + 1.0;
+    return p;
+}
+
+/* (1 - exp(-x)) / x for x >= 0 (the EPOC gain's -expm1(-x) / x) */
+WD_MATH_INLINE double wd_one_minus_exp_neg_over(double x)
+{
+    double p = wd_one_minus_exp_neg_over_series(x);
     double big = (1.0 - wd_exp(-x)) / (x >= 0.25 ? x : 1.0);
     return x < 0.25 ? p : big;
 }

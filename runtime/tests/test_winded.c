@@ -59,11 +59,17 @@ static double uniform01(void) /* xorshift64 (Marsaglia 2003): reproducible sampl
  * use and beyond: random arguments plus the ends of the ranges */
 static void test_math(long n)
 {
-    int64_t e_exp = 0, e_g = 0;
+    int64_t e_exp = 0, e_g = 0, e_near = 0;
     double e_cos = 0.0;
     for (long i = 0; i < n; i++) {
         double x = i % 2 ? -745.0 + uniform01() * (709.7 + 745.0) : -50.0 + 100.0 * uniform01();
         int64_t d = ulps(wd_exp(x), exp(x));
+        e_exp = d > e_exp ? d : e_exp;
+        /* the short exp on its whole range, and near 0 (the decays' arguments at high frame rates) */
+        x = (2.0 * uniform01() - 1.0) * WD_EXP_NEAR0_MAX * (i % 4 ? 1.0 : 1e-3);
+        d = ulps(wd_exp_near0(x), exp(x));
+        e_near = d > e_near ? d : e_near;
+        d = ulps(wd_exp_any(x * 1e3), exp(x * 1e3)); /* both sides of its range */
         e_exp = d > e_exp ? d : e_exp;
         x = i % 2 ? 400.0 * uniform01() : -1000.0 + 2000.0 * uniform01();
         double dc = fabs(wd_cos(x) - cos(x));
@@ -79,12 +85,19 @@ static void test_math(long n)
         int64_t d = ulps(wd_exp(ends[i]), exp(ends[i]));
         e_exp = d > e_exp ? d : e_exp;
     }
+    static const double near_ends[] = {-WD_EXP_NEAR0_MAX, -0.1249999999, -1e-300, -0.0, 0.0, 1e-300, 0.1249999999, WD_EXP_NEAR0_MAX};
+    for (size_t i = 0; i < sizeof near_ends / sizeof *near_ends; i++) {
+        int64_t d = ulps(wd_exp_near0(near_ends[i]), exp(near_ends[i]));
+        e_near = d > e_near ? d : e_near;
+    }
     CHECK(wd_exp(0.0) == 1.0 && wd_cos(0.0) == 1.0 && wd_one_minus_exp_neg_over(0.0) == 1.0, "exact points");
     CHECK(e_exp <= 1, "wd_exp within 1 ulp of libm, got %lld", (long long)e_exp);
+    CHECK(e_near <= 1, "wd_exp_near0 within 1 ulp of libm on |x| <= 1/8, got %lld", (long long)e_near);
+    CHECK(wd_exp_near0(0.0) == 1.0 && wd_exp_any(0.0) == 1.0, "exact points of the short exp");
     CHECK(e_cos <= 2.3e-16, "wd_cos within 2.3e-16 of libm, got %g", e_cos);
     CHECK(e_g <= 4, "(1 - exp(-x)) / x within 4 ulp of -expm1(-x) / x, got %lld", (long long)e_g);
-    printf("wd_math against libm (%ld arguments each): exp %lld ulp, cos %.2g absolute, (1 - exp(-x)) / x %lld ulp\n",
-           n, (long long)e_exp, e_cos, (long long)e_g);
+    printf("wd_math against libm (%ld arguments each): exp %lld ulp, near-0 exp %lld ulp, cos %.2g absolute, (1 - exp(-x)) / x %lld ulp\n",
+           n, (long long)e_exp, (long long)e_near, e_cos, (long long)e_g);
 }
 
 int main(int argc, char **argv)
