@@ -91,7 +91,6 @@ struct winded_character {
     double last_pos[WINDED_N_BONES * 3]; /* n x 3 written per frame */
     wd_mech_params mp;
     wd_body body;
-    wd_heart_params hp;     /* in the block's phys lanes; here for a measured HR */
     int all_loads;          /* crowd members: the load segments are always there (one layout) */
     int bones[WINDED_N_BONES], parents[WINDED_N_BONES], child[WINDED_N_BONES], dir_ok[WINDED_N_BONES];
     double rest_dirs[WINDED_N_BONES * 3], rest_local[WINDED_N_BONES * 3], last_rot[WINDED_N_BONES * 4];
@@ -164,7 +163,8 @@ static int init_character(winded_character *ch, const winded_options *opts, int 
             return wd_set_error(err, errn, "bones[%d] = %d: ids must be strictly increasing and below %d (winded_bone_id order)", i, bones[i], WINDED_N_BONES), WINDED_ERR_ARGUMENT;
     for (int i = 0; i < 3 * n_bones; i++)
         if (!isfinite(rest_m[i])) return wd_set_error(err, errn, "rest_m[%d] (bone %s) is not finite", i, wd_bone_names[bones[i / 3]]), WINDED_ERR_ARGUMENT;
-    int rc = wd_heart_params_init(&ch->hp, opts, err, errn);
+    wd_heart_params hp; /* into the block's phys lanes (wd_phys_lane_init): a frame reads them there */
+    int rc = wd_heart_params_init(&hp, opts, err, errn);
     if (rc) return rc;
     if ((rc = check_options(opts, err, errn))) return rc;
     ch->opts = *opts;
@@ -226,7 +226,7 @@ static int init_character(winded_character *ch, const winded_options *opts, int 
     ch->lane = lane;
     wd_mech_params_init(&ch->mp, &ch->body, 6.0, 1.0, 120.0, MAX_BRIDGE_S);
     wd_mech_member_init(&ch->mm, ch->lanes, ch->lane, &ch->body);
-    wd_phys_lane_init(ch->phys, lane, &ch->hp);
+    wd_phys_lane_init(ch->phys, lane, &hp);
     ch->measured_hr = ch->target_nhr = ch->target_tau = NAN;
     return WINDED_OK;
 }
@@ -299,18 +299,25 @@ static void frame_face(const double *comps, double puff, double gulp, double bre
 /* n members' frames to the host: their last_out without the ARKit weights, which are a function
  * of the face fields, computed here over the lanes (last_out's arkit is never written: a member
  * keeps no copy of them) */
+WD_INLINE void frame_out(const winded_frame *f, winded_frame *o)
+{
+    memcpy(o, f, offsetof(winded_frame, arkit));
+    memcpy(&o->breath_puff, &f->breath_puff, sizeof(winded_frame) - offsetof(winded_frame, breath_puff));
+}
 static void frames_out(int n, const winded_frame *const *f, winded_frame *const *o)
 {
+    if (n == 1) { /* one character: no lanes to gather */
+        if (o[0]) {
+            frame_out(f[0], o[0]);
+            wd_to_arkit(f[0]->components, f[0]->breath_puff, f[0]->gulp, f[0]->breath_cycle, o[0]->arkit);
+        }
+        return;
+    }
     double c[4][WD_LANES], puff[WD_LANES], gulp[WD_LANES], breath[WD_LANES], *arkit[WD_LANES];
     int k = 0;
     for (int l = 0; l < n; l++) {
         if (!o[l]) continue;
-        memcpy(o[l], f[l], offsetof(winded_frame, arkit));
-        memcpy(&o[l]->breath_puff, &f[l]->breath_puff, sizeof(winded_frame) - offsetof(winded_frame, breath_puff));
-        if (n == 1) { /* one character: no lanes to gather */
-            wd_to_arkit(f[l]->components, f[l]->breath_puff, f[l]->gulp, f[l]->breath_cycle, o[l]->arkit);
-            return;
-        }
+        frame_out(f[l], o[l]);
         for (int i = 0; i < 4; i++) c[i][k] = f[l]->components[i];
         puff[k] = f[l]->breath_puff;
         gulp[k] = f[l]->gulp;
@@ -342,7 +349,7 @@ static void advance_lanes(int n, winded_character *const *chs, double t, const w
         on[l] = power[l] = dts[l] = obs[l] = gain[l] = 0.0;
         if (!ch->have_t) continue;
         double dt = t - ch->t_last, o = NAN, g = NAN;
-        if (!isnan(ch->measured_hr)) o = (ch->measured_hr - ch->hp.hr_rest) / (ch->hp.hr_max - ch->hp.hr_rest);
+        if (!isnan(ch->measured_hr)) o = (ch->measured_hr - ph->hr_rest[l]) / (ph->hr_max[l] - ph->hr_rest[l]);
         else if (!isnan(ch->target_nhr)) { o = ch->target_nhr; g = -expm1(-dt / ch->target_tau); }
         on[l] = 1.0;
         power[l] = ch->held_power;
@@ -497,14 +504,18 @@ static int push_world_scaled(winded_character *ch, const double *pos, const doub
  * overlaps the one before: adding a value twice changes nothing here): a NaN or an infinity
  * among them makes the sum NaN or infinite, so a finite sum proves them all finite.  A sum that
  * is not (that, or finite values overflowing), and fewer than 16 values, are settled exactly:
- * v * 0 is 0 for a finite v and NaN otherwise (AVX2 where the CPU has it) */
+ * v * 0 is 0 for a finite v and NaN otherwise (AVX2 where the CPU has it).  The sums start at
+ * 0 (started from the last block's values, gcc copied them through the stack: ~40 instructions
+ * a call) */
 WD_CLONES static int all_finite(const double *v, size_t n)
 {
     if (n >= 16) {
-        double acc[16];
-        for (int k = 0; k < 16; k++) acc[k] = v[n - 16 + k];
-        for (size_t i = 0; i + 16 < n; i += 16)
+        double acc[16] = {0};
+        size_t i = 0;
+        for (; i + 16 <= n; i += 16)
             for (int k = 0; k < 16; k++) acc[k] += v[i + k];
+        if (i < n)
+            for (int k = 0; k < 16; k++) acc[k] += v[n - 16 + k];
         for (int k = 0; k < 8; k++) acc[k] += acc[k + 8];
         for (int k = 0; k < 4; k++) acc[k] += acc[k + 4];
         double z = (acc[0] + acc[1]) + (acc[2] + acc[3]);
@@ -531,17 +542,19 @@ static int finite_rows(const double *v, int n, int w, int allow_nan_rows, int *b
 
 /* checks a world frame and makes its complete rotations and rescaled positions: *Pu and *Qu
  * point to them (the host's arrays when they need no change, else P and Q); no state changes.
- * finite: the caller found every position and rotation value finite (a crowd block's, at once).
- * Inline: a crowd member's call, with the block's poses checked, is a few tests (-26 a member) */
-WD_INLINE int prepare_world(winded_character *ch, const double *pos, const double *rot, double t_s, int finite,
-                            double *P, double *Q, const double **Pu, const double **Qu)
+ * pos_finite, rot_finite: the caller found every position, every rotation value finite (a crowd
+ * block's, at once; apart, so that rotations left out (NaN rows) do not make every member check
+ * its positions again).  Inline: a crowd member's call, with the block's poses checked, is a few
+ * tests (-26 a member) */
+WD_INLINE int prepare_world(winded_character *ch, const double *pos, const double *rot, double t_s, int pos_finite,
+                            int rot_finite, double *P, double *Q, const double **Pu, const double **Qu)
 {
     if (!pos) return fail(ch, WINDED_ERR_ARGUMENT, "positions must not be NULL", NULL, 0);
     if (ch->mode != WINDED_POSE_WORLD) return fail(ch, WINDED_ERR_STATE, "push_world on a character created for local poses (mode 0)", NULL, 0);
     int rc = check_time(ch, t_s), bad = -1;
     if (rc) return rc;
-    int n = ch->n, rot_full = rot && (finite || all_finite(rot, 4 * (size_t)n));
-    if (!finite && !all_finite(pos, 3 * (size_t)n) && !finite_rows(pos, ch->n, 3, 0, &bad)) { wd_set_error(ch->err, sizeof ch->err, "position of bone %s is not finite", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
+    int n = ch->n, rot_full = rot && (rot_finite || all_finite(rot, 4 * (size_t)n));
+    if (!pos_finite && !all_finite(pos, 3 * (size_t)n) && !finite_rows(pos, ch->n, 3, 0, &bad)) { wd_set_error(ch->err, sizeof ch->err, "position of bone %s is not finite", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
     if (rot && !rot_full && !finite_rows(rot, ch->n, 4, 1, &bad)) { wd_set_error(ch->err, sizeof ch->err, "rotation of bone %s is not finite (a row of NaN means: not given)", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
     *Qu = rot_full ? rot : Q;
     *Pu = ch->scale == 1.0 ? pos : P;
@@ -584,7 +597,7 @@ int winded_character_push_world(winded_character *ch, const double *pos, const d
     if (!ch) return WINDED_ERR_ARGUMENT;
     double P[WINDED_N_BONES * 3], Q[WINDED_N_BONES * 4];
     const double *Pu, *Qu;
-    int rc = prepare_world(ch, pos, rot, t_s, 0, P, Q, &Pu, &Qu);
+    int rc = prepare_world(ch, pos, rot, t_s, 0, 0, P, Q, &Pu, &Qu);
     return rc ? rc : push_world_scaled(ch, Pu, Qu, t_s, gap, out);
 }
 
@@ -1058,14 +1071,16 @@ int winded_crowd_push_world(winded_crowd *c, const double *pos, const double *ro
          * are one range of the host's arrays, checked at once (a bad value: each member's own
          * check below names it) */
         const size_t i0 = (size_t)blk->member[0], nb = (size_t)blk->n;
-        int finite = blk->member[nb - 1] == (int)(i0 + nb - 1) && all_finite(pos + 3 * B * i0, 3 * B * nb)
-                     && (!rot || all_finite(rot + 4 * B * i0, 4 * B * nb));
+        const int consecutive = blk->member[nb - 1] == (int)(i0 + nb - 1);
+        const int pos_finite = consecutive && all_finite(pos + 3 * B * i0, 3 * B * nb);
+        const int rot_finite = consecutive && rot && all_finite(rot + 4 * B * i0, 4 * B * nb);
         for (int l = 0; l < blk->n; l++) {
             int i = blk->member[l];
             winded_character *ch = member_at(c, i);
             double *p = c->scratch + 7 * B * l, *q = p + 3 * B;
             const double *pu, *qu;
-            int rc = prepare_world(ch, pos + 3 * B * i, rot ? rot + 4 * B * i : NULL, t_s, finite, p, q, &pu, &qu);
+            int rc = prepare_world(ch, pos + 3 * B * i, rot ? rot + 4 * B * i : NULL, t_s, pos_finite, rot_finite, p,
+                                   q, &pu, &qu);
             if (rc) {
                 wd_set_error(c->err, sizeof c->err, "member %d: %s", i, ch->err);
                 return rc;
