@@ -19,7 +19,7 @@ if(MSVC)
   # with MSVC itself): /fp:precise does not contract into fused multiply-adds (Visual Studio 2022);
   # the C runtime has the math functions (no libm)
   set(WINDED_WARN /W3)
-  set(WINDED_FLAGS /W3 /fp:precise)
+  set(WINDED_FLAGS /fp:precise)
   set(WINDED_LIBM)
 else()
   set(WINDED_WARN -Wall -Wextra)
@@ -27,18 +27,18 @@ else()
   # errno; results are the same, sqrt is correctly rounded).  -fno-trapping-math: the lane loops
   # may compute values they then drop (no FP traps are enabled; it allows no reassociation, the
   # values do not change; clang's default).
-  set(WINDED_FLAGS -Wall -Wextra -ffp-contract=off -fno-math-errno -fno-trapping-math -fvisibility=hidden -fopenmp-simd -DWD_OPENMP_SIMD)
+  set(WINDED_FLAGS -ffp-contract=off -fno-math-errno -fno-trapping-math -fvisibility=hidden -fopenmp-simd -DWD_OPENMP_SIMD)
   set(WINDED_LIBM m)
 endif()
 if(WINDED_WERROR)
   if(MSVC)
-    list(APPEND WINDED_FLAGS /WX)
     list(APPEND WINDED_WARN /WX)
   else()
-    list(APPEND WINDED_FLAGS -Werror)
     list(APPEND WINDED_WARN -Werror)
   endif()
 endif()
+# the library: the warnings every target gets, then its own code-generation flags
+set(WINDED_FLAGS ${WINDED_WARN} ${WINDED_FLAGS})
 # mingw-w64: its own C99 printf family (msvcrt.dll's knows no %zu, which the error messages use;
 # MSVC's UCRT does)
 if(MINGW)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import re
 import tempfile
 from pathlib import Path
 
@@ -49,3 +50,17 @@ def native_launcher() -> Path:
     from winded import native_launcher as NL
 
     return NL.build(Path(tempfile.mkdtemp(prefix="winded-launcher-")) / "winded")
+
+
+def c_declarations(text: str | None = None) -> dict:
+    """{function: (return type, [argument declarations])} of winded.h's WINDED_API functions
+    (`text`: a header's text, winded.h by default), comments left out: the one reading of the
+    header that the portability and binding tests compare the DLL's exports and C# against."""
+    if text is None:
+        text = (native.RUNTIME_DIR / "include" / "winded.h").read_text()
+    text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+    out = {}
+    for m in re.finditer(r"WINDED_API\s+([\w\s\*]+?)\b(winded_\w+)\s*\(([^)]*)\)", text):
+        args = m.group(3).strip()
+        out[m.group(2)] = (m.group(1).strip(), [] if args in ("", "void") else [a.strip() for a in args.split(",")])
+    return out

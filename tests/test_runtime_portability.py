@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from conftest import REPO
+from runtime_support import c_declarations
 from winded import dsp
 from winded.native_launcher import compiler
 
@@ -146,8 +147,7 @@ def test_windows_dll_cross_builds_with_mingw_and_exports_the_api(tmp_path):
     dump = _run(["x86_64-w64-mingw32-objdump", "-p", str(dll)]).stdout
     table = dump.split("[Ordinal/Name Pointer] Table", 1)[1].split("\n\n", 1)[0]
     exported = set(re.findall(r"\]\s+(\w+)", table))
-    header = re.sub(r"/\*.*?\*/", "", (RUNTIME / "include" / "winded.h").read_text(), flags=re.S)
-    declared = set(re.findall(r"WINDED_API\s+[\w\s\*]+?\b(winded_\w+)\s*\(", header))
+    declared = set(c_declarations())
     assert len(declared) >= 40 and exported == declared, (sorted(declared - exported), sorted(exported - declared))
     imports = set(re.findall(r"DLL Name: (\S+)", dump))
     assert imports <= {"KERNEL32.dll", "msvcrt.dll"}, imports  # nothing a player's machine lacks

@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 from conftest import MOCAP, REPO
-from runtime_support import built, library
+from runtime_support import built, c_declarations, library
 from winded import native
 from winded.body import Loads
 from winded.character import Character
@@ -212,12 +212,7 @@ def character(**kw):
 
 # ------------------------------------------------------------------ the API surface
 def _c_functions():
-    text = re.sub(r"/\*.*?\*/", "", (REPO / "runtime" / "include" / "winded.h").read_text(), flags=re.S)
-    out = {}
-    for m in re.finditer(r"WINDED_API\s+[\w\s\*]+?\b(winded_\w+)\s*\(([^)]*)\)", text):
-        args = m.group(2).strip()
-        out[m.group(1)] = 0 if args in ("", "void") else args.count(",") + 1
-    return out
+    return {name: len(args) for name, (_, args) in c_declarations().items()}
 
 
 def test_binding_declares_every_function_of_the_c_api_with_its_arguments():
@@ -262,13 +257,8 @@ def _c_type(decl: str, returned=False) -> str:
 
 
 def _c_signatures(text: str) -> dict:
-    text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
-    out = {}
-    for m in re.finditer(r"WINDED_API\s+([\w\s\*]+?)\b(winded_\w+)\s*\(([^)]*)\)", text):
-        args = m.group(3).strip()
-        out[m.group(2)] = (_c_type(m.group(1), returned=True),
-                           [] if args in ("", "void") else [_c_type(a) for a in args.split(",")])
-    return out
+    return {name: (_c_type(ret, returned=True), [_c_type(a) for a in args])
+            for name, (ret, args) in c_declarations(text).items()}
 
 
 def _cs_signatures(text: str) -> dict:
