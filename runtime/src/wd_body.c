@@ -400,12 +400,12 @@ void wd_mech_params_init(wd_mech_params *m, const wd_body *body, double cutoff_h
     m->tp_last = -1;
     for (int w = 0; w < 2; w++) {
         m->n_tp[w] = 0;
-        for (int q = 0, run = 0; 2 * q < nv[w]; q++) {
-            const int use = used[w][2 * q] || used[w][2 * q + 1];
-            if (use && 2 * q + 1 == nv[w]) m->tp_last = 2 * q;
+        for (int pr = 0, run = 0; 2 * pr < nv[w]; pr++) {
+            const int use = used[w][2 * pr] || used[w][2 * pr + 1];
+            if (use && 2 * pr + 1 == nv[w]) m->tp_last = 2 * pr;
             else if (use && run) m->tp[w][2 * m->n_tp[w] - 1]++;
-            else if (use) m->tp[w][2 * m->n_tp[w]] = (unsigned char)q, m->tp[w][2 * m->n_tp[w]++ + 1] = 1;
-            run = use && 2 * q + 1 < nv[w];
+            else if (use) m->tp[w][2 * m->n_tp[w]] = (unsigned char)pr, m->tp[w][2 * m->n_tp[w]++ + 1] = 1;
+            run = use && 2 * pr + 1 < nv[w];
         }
     }
 }
@@ -1338,6 +1338,16 @@ WD_INLINE wd_pair pair_load(const double *p)
     return v;
 }
 WD_INLINE void pair_store(double *p, const wd_pair v) { memcpy(p, &v, sizeof v); }
+/* values i, i + 1 of four lanes a, b, c, e into o[0..3] and o[L + 0..3] (transposed two by two) */
+WD_INLINE void pair_transpose(double *restrict o, const int L, const double *restrict a, const double *restrict b,
+                              const double *restrict c, const double *restrict e)
+{
+    const wd_pair va = pair_load(a), vb = pair_load(b), vc = pair_load(c), ve = pair_load(e);
+    pair_store(o, __builtin_shufflevector(va, vb, 0, 2));
+    pair_store(o + 2, __builtin_shufflevector(vc, ve, 0, 2));
+    pair_store(o + L, __builtin_shufflevector(va, vb, 1, 3));
+    pair_store(o + L + 2, __builtin_shufflevector(vc, ve, 1, 3));
+}
 #endif
 #endif
 
@@ -1353,11 +1363,7 @@ WD_INLINE void transpose4(double *restrict d, const int L, const double *restric
         for (int i = 2 * tq[2 * r]; i < 2 * (tq[2 * r] + tq[2 * r + 1]); i += 2) {
             double *restrict o = d + i * L;
 #ifdef WD_PAIRS
-            const wd_pair va = pair_load(a + i), vb = pair_load(b + i), vc = pair_load(c + i), ve = pair_load(e + i);
-            pair_store(o, __builtin_shufflevector(va, vb, 0, 2));
-            pair_store(o + 2, __builtin_shufflevector(vc, ve, 0, 2));
-            pair_store(o + L, __builtin_shufflevector(va, vb, 1, 3));
-            pair_store(o + L + 2, __builtin_shufflevector(vc, ve, 1, 3));
+            pair_transpose(o, L, a + i, b + i, c + i, e + i);
 #else
             o[0] = a[i], o[1] = b[i], o[2] = c[i], o[3] = e[i];
             o[L] = a[i + 1], o[L + 1] = b[i + 1], o[L + 2] = c[i + 1], o[L + 3] = e[i + 1];
