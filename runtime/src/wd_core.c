@@ -252,12 +252,13 @@ WD_INLINE void heart_lane(wd_phys_lanes *restrict v, int l, const double *restri
 HEART_KERNEL(heart_near_lanes, 1)
 HEART_KERNEL(heart_any_lanes, 0)
 
-/* the largest of n >= 0 values */
-static double max_of(const double *v, int n)
+/* every one of n values at most lim (a loop with an exit: not vectorized, ~3 instructions a
+ * lane; gcc's vectorized reduction cost ~30 for one lane) */
+static int all_at_most(const double *v, int n, double lim)
 {
-    double m = 0.0;
-    for (int l = 0; l < n; l++) m = v[l] > m ? v[l] : m;
-    return m;
+    for (int l = 0; l < n; l++)
+        if (!(v[l] <= lim)) return 0;
+    return 1;
 }
 
 /* The forwarding wrappers (this one and the others around WD_CLONES kernels): a target_clones
@@ -269,25 +270,27 @@ static double max_of(const double *v, int n)
 void wd_heart_step_lanes(wd_phys_lanes *v, int l0, int l1, const double *on, const double *power, const double *dt,
                          const double *observed, const double *gain)
 {
-    if (max_of(dt + l0, l1 - l0) <= HEART_NEAR_DT) heart_near_lanes(v, l0, l1, on, power, dt, observed, gain);
+    if (all_at_most(dt + l0, l1 - l0, HEART_NEAR_DT)) heart_near_lanes(v, l0, l1, on, power, dt, observed, gain);
     else heart_any_lanes(v, l0, l1, on, power, dt, observed, gain);
 }
 
 /* the frame of lanes l0..l1-1 (winded.physiology.metabolic.ventilation and .breathing, fatigue) */
-WD_CLONES static void phys_frame_lanes(const wd_phys_lanes *restrict v, int l0, int l1, wd_phys_frames *restrict fr)
+WD_INLINE void phys_frame_lane(const wd_phys_lanes *restrict v, int l, wd_phys_frames *restrict fr)
 {
-    WD_SIMD
-    for (int l = l0; l < l1; l++) {
+    {
         double nn = v->nhr[l];
         fr->nhr[l] = nn;
         fr->hr_bpm[l] = v->hr_rest[l] + nn * (v->hr_max[l] - v->hr_rest[l]);
         double vo2 = VO2_REST + v->vo2r[l] * (v->vo2max[l] - VO2_REST);
         fr->vo2[l] = vo2;
         double q = vo2 * v->mass[l] * 1e-3;
-        double ve_a = v->ve_rest[l] + (v->ve1[l] - v->ve_rest[l]) * (q - v->q_rest[l]) / (v->q1[l] - v->q_rest[l]);
-        double ve_b = v->ve1[l] + (v->ve2[l] - v->ve1[l]) * (q - v->q1[l]) / (v->q2[l] - v->q1[l]);
-        double ve_c = v->ve2[l] + (v->ve_max[l] - v->ve2[l]) * (q - v->q2[l]) / (v->q_max[l] - v->q2[l]);
-        double ve = q < v->q1[l] ? ve_a : (q < v->q2[l] ? ve_b : ve_c);
+        /* the piece of the ventilation curve that q is on, then its line (one division, not three) */
+        const int below1 = q < v->q1[l], below2 = q < v->q2[l];
+        const double ve_lo = below1 ? v->ve_rest[l] : (below2 ? v->ve1[l] : v->ve2[l]);
+        const double ve_hi = below1 ? v->ve1[l] : (below2 ? v->ve2[l] : v->ve_max[l]);
+        const double q_lo = below1 ? v->q_rest[l] : (below2 ? v->q1[l] : v->q2[l]);
+        const double q_hi = below1 ? v->q1[l] : (below2 ? v->q2[l] : v->q_max[l]);
+        double ve = ve_lo + (ve_hi - ve_lo) * (q - q_lo) / (q_hi - q_lo);
         ve = wd_fmin(wd_fmax(ve, v->ve_rest[l]), v->ve_max[l]);
         double vt = wd_fmin(v->vt_rest[l] + (v->vt_plateau[l] - v->vt_rest[l]) * (ve - v->ve_rest[l])
                                                 / (v->ve_plateau[l] - v->ve_rest[l]),
@@ -302,6 +305,15 @@ WD_CLONES static void phys_frame_lanes(const wd_phys_lanes *restrict v, int l0, 
         double f_strain = 0.6 * (u * u);
         fr->fatigue[l] = wd_clip(1.0 - (1.0 - f_epoc) * (1.0 - f_strain), 0.0, 1.0);
     }
+}
+WD_CLONES static void phys_frame_lanes(const wd_phys_lanes *restrict v, int l0, int l1, wd_phys_frames *restrict fr)
+{
+    if (l1 - l0 == 1) { /* a character alone: no loop to set up */
+        phys_frame_lane(v, l0, fr);
+        return;
+    }
+    WD_SIMD
+    for (int l = l0; l < l1; l++) phys_frame_lane(v, l, fr);
 }
 
 void wd_phys_frame_lanes(const wd_phys_lanes *v, int l0, int l1, wd_phys_frames *f) { phys_frame_lanes(v, l0, l1, f); }
@@ -682,13 +694,19 @@ static double phase_mod(double phase)
 }
 
 /* the breathing cycle's depth of lanes l0..l1-1: their phases' cosines over the lanes */
+WD_INLINE double breath_depth(double ph, double mb, double e1)
+{
+    double cycle = 0.5 * (1.0 - wd_cos(ph));
+    return wd_clip(0.25 * mb * cycle * e1, 0.0, 1.0);
+}
 WD_CLONES static void breath_lanes(int l0, int l1, const double *ph, const double *mb, const double *e1, double *br)
 {
-    WD_SIMD
-    for (int l = l0; l < l1; l++) {
-        double cycle = 0.5 * (1.0 - wd_cos(ph[l]));
-        br[l] = wd_clip(0.25 * mb[l] * cycle * e1[l], 0.0, 1.0); /* breath_depth */
+    if (l1 - l0 == 1) { /* a character alone: no loop to set up */
+        br[l0] = breath_depth(ph[l0], mb[l0], e1[l0]);
+        return;
     }
+    WD_SIMD
+    for (int l = l0; l < l1; l++) br[l] = breath_depth(ph[l], mb[l], e1[l]);
 }
 
 void wd_expression_push_lanes(int l0, int l1, wd_expression *const *xs, const double *power_w,
@@ -708,7 +726,7 @@ void wd_expression_push_lanes(int l0, int l1, wd_expression *const *xs, const do
         rules = x->rules;
     }
     if (!rules) return;
-    if (max_of(dt + l0, l1 - l0) <= RULES_NEAR_DT) rules_near_lanes(rules, l0, l1, on, power_w, regions, nhr, rr, epoc, dt, &r);
+    if (all_at_most(dt + l0, l1 - l0, RULES_NEAR_DT)) rules_near_lanes(rules, l0, l1, on, power_w, regions, nhr, rr, epoc, dt, &r);
     else rules_any_lanes(rules, l0, l1, on, power_w, regions, nhr, rr, epoc, dt, &r);
     for (int l = l0; l < l1; l++) {
         wd_expression *x = xs[l];
