@@ -304,7 +304,7 @@ WD_INLINE void frame_out(const winded_frame *f, winded_frame *o)
     memcpy(o, f, offsetof(winded_frame, arkit));
     memcpy(&o->breath_puff, &f->breath_puff, sizeof(winded_frame) - offsetof(winded_frame, breath_puff));
 }
-static void frames_out(int n, const winded_frame *const *f, winded_frame *const *o)
+WD_INLINE void frames_out(int n, const winded_frame *const *f, winded_frame *const *o)
 {
     if (n == 1) { /* one character: no lanes to gather */
         if (o[0]) {
@@ -333,8 +333,8 @@ static void frames_out(int n, const winded_frame *const *f, winded_frame *const 
  * as lane kernels over the members that take it; the per-member decisions (a first frame, the
  * face held while the mechanics tick has not moved) stay per member.  The frame goes to each
  * member's last_out. */
-static void advance_lanes(int n, winded_character *const *chs, double t, const wd_mech_frame *const *mech,
-                          int at_rest)
+WD_INLINE void advance_lanes(int n, winded_character *const *chs, double t, const wd_mech_frame *const *mech,
+                             int at_rest)
 {
     if (n < 1) return;
     wd_phys_lanes *ph = chs[0]->phys;
@@ -464,8 +464,8 @@ static void before_mech(winded_character *ch, const double *pos, double t, int g
 }
 
 /* after the mechanics of a block (or of one character): the n members' physiology and faces */
-static void after_mech_lanes(int n, winded_character *const *chs, double t, const wd_mech_frame *const *mech,
-                             winded_frame *const *out)
+WD_INLINE void after_mech_lanes(int n, winded_character *const *chs, double t, const wd_mech_frame *const *mech,
+                                winded_frame *const *out)
 {
     advance_lanes(n, chs, t, mech, 0);
     const winded_frame *last[WD_LANES];
@@ -507,24 +507,42 @@ static int push_world_scaled(winded_character *ch, const double *pos, const doub
  * v * 0 is 0 for a finite v and NaN otherwise (AVX2 where the CPU has it).  The sums start at
  * 0 (started from the last block's values, gcc copied them through the stack: ~40 instructions
  * a call) */
+WD_INLINE void sum16(const double *v, size_t n, double acc[16]) /* n >= 16 */
+{
+    size_t i = 0;
+    for (; i + 16 <= n; i += 16)
+        for (int k = 0; k < 16; k++) acc[k] += v[i + k];
+    if (i < n)
+        for (int k = 0; k < 16; k++) acc[k] += v[n - 16 + k];
+}
+WD_INLINE int sum16_finite(double acc[16])
+{
+    for (int k = 0; k < 8; k++) acc[k] += acc[k + 8];
+    for (int k = 0; k < 4; k++) acc[k] += acc[k + 4];
+    double z = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    return z - z == 0.0;
+}
 WD_CLONES static int all_finite(const double *v, size_t n)
 {
     if (n >= 16) {
         double acc[16] = {0};
-        size_t i = 0;
-        for (; i + 16 <= n; i += 16)
-            for (int k = 0; k < 16; k++) acc[k] += v[i + k];
-        if (i < n)
-            for (int k = 0; k < 16; k++) acc[k] += v[n - 16 + k];
-        for (int k = 0; k < 8; k++) acc[k] += acc[k + 8];
-        for (int k = 0; k < 4; k++) acc[k] += acc[k + 4];
-        double z = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-        if (z - z == 0.0) return 1;
+        sum16(v, n, acc);
+        if (sum16_finite(acc)) return 1;
     }
     double z = 0.0;
     WD_SIMD_REDUCE(+ : z)
     for (size_t i = 0; i < n; i++) z += v[i] * 0.0;
     return z == 0.0;
+}
+/* all_finite of both a (na values) and b (nb) in one pass and one reduction (a frame's positions
+ * and rotations); 0 when the sums say nothing (then all_finite of each tells) */
+WD_CLONES static int all_finite_pair(const double *a, size_t na, const double *b, size_t nb)
+{
+    if (na < 16 || nb < 16) return 0;
+    double acc[16] = {0};
+    sum16(a, na, acc);
+    sum16(b, nb, acc);
+    return sum16_finite(acc);
 }
 
 static int finite_rows(const double *v, int n, int w, int allow_nan_rows, int *bad)
@@ -553,6 +571,8 @@ WD_INLINE int prepare_world(winded_character *ch, const double *pos, const doubl
     if (ch->mode != WINDED_POSE_WORLD) return fail(ch, WINDED_ERR_STATE, "push_world on a character created for local poses (mode 0)", NULL, 0);
     int rc = check_time(ch, t_s), bad = -1;
     if (rc) return rc;
+    if (rot && !pos_finite && !rot_finite && all_finite_pair(pos, 3 * (size_t)ch->n, rot, 4 * (size_t)ch->n))
+        pos_finite = rot_finite = 1;
     int n = ch->n, rot_full = rot && (rot_finite || all_finite(rot, 4 * (size_t)n));
     if (!pos_finite && !all_finite(pos, 3 * (size_t)n) && !finite_rows(pos, ch->n, 3, 0, &bad)) { wd_set_error(ch->err, sizeof ch->err, "position of bone %s is not finite", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
     if (rot && !rot_full && !finite_rows(rot, ch->n, 4, 1, &bad)) { wd_set_error(ch->err, sizeof ch->err, "rotation of bone %s is not finite (a row of NaN means: not given)", wd_bone_names[ch->bones[bad]]); return WINDED_ERR_INPUT; }
@@ -882,7 +902,8 @@ static void after_mech_block(winded_crowd *c, const crowd_block *blk, double t, 
         mf[l] = &mech[chs[l]->lane];
         o[l] = out + i;
     }
-    if (blk->n) after_mech_lanes(blk->n, chs, t, mf, o);
+    if (blk->n == 1) after_mech(chs[0], t, mf[0], o[0]); /* a lane alone: the copy compiled for one */
+    else if (blk->n) after_mech_lanes(blk->n, chs, t, mf, o);
 }
 
 static int same_layout(const wd_body *a, const wd_body *b)
@@ -1072,8 +1093,9 @@ int winded_crowd_push_world(winded_crowd *c, const double *pos, const double *ro
          * check below names it) */
         const size_t i0 = (size_t)blk->member[0], nb = (size_t)blk->n;
         const int consecutive = blk->member[nb - 1] == (int)(i0 + nb - 1);
-        const int pos_finite = consecutive && all_finite(pos + 3 * B * i0, 3 * B * nb);
-        const int rot_finite = consecutive && rot && all_finite(rot + 4 * B * i0, 4 * B * nb);
+        const int pair = consecutive && rot && all_finite_pair(pos + 3 * B * i0, 3 * B * nb, rot + 4 * B * i0, 4 * B * nb);
+        const int pos_finite = pair || (consecutive && all_finite(pos + 3 * B * i0, 3 * B * nb));
+        const int rot_finite = pair || (consecutive && rot && all_finite(rot + 4 * B * i0, 4 * B * nb));
         for (int l = 0; l < blk->n; l++) {
             int i = blk->member[l];
             winded_character *ch = member_at(c, i);
