@@ -123,6 +123,11 @@ void wd_phys_lane_init(wd_phys_lanes *v, int l, const wd_heart_params *p)
 #undef X
 }
 
+/* exp(x) for x <= 0 where only 1 - exp(x) is used: below -WD_EXP_MID_MAX, exp(x) < 1e-304 and
+ * 1 - exp(x) is 1 exactly, as it is for x clamped there; so wd_exp_mid of the clamped x gives
+ * the same 1 - exp(x) as wd_exp, bit for bit */
+WD_INLINE double exp_neg_from_1(double x) { return wd_exp_mid(wd_fmax(x, -WD_EXP_MID_MAX)); }
+
 /* winded.physiology.epoc */
 #define EPOC_A 14.06391
 #define EPOC_B 4.10281
@@ -133,13 +138,14 @@ void wd_phys_lane_init(wd_phys_lanes *v, int l, const wd_heart_params *p)
  * compiler may or may not fold) */
 #define EPOC_A_FLOOR 0.030580629296430697
 
-WD_INLINE double epoc_k(double i) { return EPOC_K0 / (1.0 + wd_exp((i - EPOC_I_HALF) / EPOC_S)); }
+/* i: an intensity in (0, 1] (VO2 over VO2max), so exp's argument is within -5..5: wd_exp_mid */
+WD_INLINE double epoc_k(double i) { return EPOC_K0 / (1.0 + wd_exp_mid((i - EPOC_I_HALF) / EPOC_S)); }
 
 /* near: dt_s <= HEART_NEAR_DT (the decay's argument is then below 1e-3, and its gain's below 0.25) */
 WD_INLINE double epoc_step(double e, double i, double dt_s, const int near)
 {
     const double a_floor = EPOC_A_FLOOR;
-    double a = EPOC_A * wd_fmax(wd_exp(EPOC_B * (i - 1.0)) - a_floor, 0.0);
+    double a = EPOC_A * wd_fmax(wd_exp_mid(EPOC_B * (i - 1.0)) - a_floor, 0.0);
     double k = epoc_k(i);
     double dt_min = dt_s / 60.0, kdt = k * dt_min, decay = near ? wd_exp_near0(-kdt) : wd_exp_any(-kdt);
     /* -expm1(-kdt) / kdt */
@@ -300,7 +306,7 @@ WD_INLINE void phys_frame_lane(const wd_phys_lanes *restrict v, int l, wd_phys_f
         fr->resp_bpm[l] = ve / vt;
         fr->epoc[l] = v->epoc[l];
         fr->energy[l] = v->energy[l];
-        double f_epoc = 1.0 - wd_exp(-v->epoc[l] / (3.0 * v->epoc_ref[l]));
+        double f_epoc = 1.0 - exp_neg_from_1(-v->epoc[l] / (3.0 * v->epoc_ref[l]));
         double u = wd_clip((v->strain[l] - 0.6) / 0.4, 0.0, 1.0);
         double f_strain = 0.6 * (u * u);
         fr->fatigue[l] = wd_clip(1.0 - (1.0 - f_epoc) * (1.0 - f_strain), 0.0, 1.0);
@@ -428,7 +434,7 @@ static double events_train(wd_events *e, int i, double rate, double t, double dt
         if (t >= te && t < te + length) {
             double tau = t - te;
             double x = wd_fmax(tau / PEAK[i], 0.0);
-            double g = tau >= 0 ? powk_frame(x, SHAPE[i]) * wd_exp(SHAPE[i] * (1.0 - x)) : 0.0;
+            double g = tau >= 0 ? powk_frame(x, SHAPE[i]) * wd_exp_mid(SHAPE[i] * (1.0 - x)) : 0.0; /* x <= 60 */
             if (!(tau < length)) g = 0.0;
             out += (AMPLITUDE_MIN + (1.0 - AMPLITUDE_MIN) * uu) * g;
         }
@@ -519,9 +525,9 @@ WD_INLINE void rules_lane(wd_rules_lanes *restrict v, int l, const double *restr
         double load = v->displaced_mass[l] / v->body_mass[l];           /* load_exponent 1 */
         double power_eff = P_lp / v->body_mass[l] * load * muscle;
         double e = power_eff / 10.0;                                    /* exertion_ref_w_per_kg */
-        double exertion = 1.0 - wd_exp(-(e * e));                       /* exertion_shape 2 */
+        double exertion = 1.0 - exp_neg_from_1(-(e * e));               /* exertion_shape 2 */
         double drive = 1.0 * wd_clip(nhr[l], 0.0, 1.0) + 0.6 * wd_fmax(epoc[l], 0.0) / 50.0;
-        double fatigue = 1.0 - wd_exp(-drive);
+        double fatigue = 1.0 - exp_neg_from_1(-drive);
         double tau_rec = 3.0 * (1.0 + 6.0 * fatigue) / (1.0 + 0.15 * v->tl[l]);
         const double ys = -dtl / tau_rec;
         double strain = decay_max(ys, RULES_DECAY(ys), exertion, v->strain[l]);

@@ -43,11 +43,12 @@ WD_MATH_INLINE double wd_from_bits(uint64_t u)
 
 #define WD_SHIFTER 6755399441055744.0 /* 1.5 * 2^52: x + it rounds x to an integer held in the low bits */
 
-WD_MATH_INLINE double wd_exp(double x)
+/* exp(r) for x = n ln2 + r (Cody & Waite), *k: x log2e + WD_SHIFTER, n in its low bits */
+WD_MATH_INLINE double wd_exp_reduced(double x, double *k)
 {
     const double log2e = 1.4426950408889634, ln2_hi = 6.93147180369123816490e-01, ln2_lo = 1.90821492927058770002e-10;
-    x = x < -746.0 ? -746.0 : (x > 710.0 ? 710.0 : x); /* beyond: 0 and inf all the same */
-    double k = x * log2e + WD_SHIFTER, n = k - WD_SHIFTER;
+    *k = x * log2e + WD_SHIFTER;
+    double n = *k - WD_SHIFTER;
     double r = (x - n * ln2_hi) - n * ln2_lo;
     double p = 1.0 / 6227020800.0;
     p = p * r + 1.0 / 479001600.0;
@@ -63,11 +64,28 @@ WD_MATH_INLINE double wd_exp(double x)
     p = p * r + 0.5;
     p = p * r + 1.0;
     p = p * r + 1.0;
+    return p;
+}
+
+WD_MATH_INLINE double wd_exp(double x)
+{
+    x = x < -746.0 ? -746.0 : (x > 710.0 ? 710.0 : x); /* beyond: 0 and inf all the same */
+    double k, p = wd_exp_reduced(x, &k), n = k - WD_SHIFTER;
     /* 2^n = 2^h 2^(n - h), h ~ n / 2: both factors normal for |n| <= 1077 */
     double kh = n * 0.5 + WD_SHIFTER, h = kh - WD_SHIFTER;
     double kl = (n - h) + WD_SHIFTER;
     double s1 = wd_from_bits((wd_bits(kh) + 1023u) << 52), s2 = wd_from_bits((wd_bits(kl) + 1023u) << 52);
     return (p * s1) * s2;
+}
+
+/* wd_exp for |x| <= WD_EXP_MID_MAX only, bit for bit (the result is normal: 2^n applied as one
+ * factor is exact, as wd_exp's two are), without the clamp and the split of 2^n (~8 operations
+ * fewer) */
+#define WD_EXP_MID_MAX 700.0
+WD_MATH_INLINE double wd_exp_mid(double x)
+{
+    double k, p = wd_exp_reduced(x, &k);
+    return p * wd_from_bits((wd_bits(k) + 1023u) << 52);
 }
 
 WD_MATH_INLINE double wd_cos(double x)

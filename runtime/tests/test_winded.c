@@ -60,6 +60,7 @@ static double uniform01(void) /* xorshift64 (Marsaglia 2003): reproducible sampl
 static void test_math(long n)
 {
     int64_t e_exp = 0, e_g = 0, e_near = 0;
+    long mid_differs = 0;
     double e_cos = 0.0;
     for (long i = 0; i < n; i++) {
         double x = i % 2 ? -745.0 + uniform01() * (709.7 + 745.0) : -50.0 + 100.0 * uniform01();
@@ -71,6 +72,8 @@ static void test_math(long n)
         e_near = d > e_near ? d : e_near;
         d = ulps(wd_exp_any(x * 1e3), exp(x * 1e3)); /* both sides of its range */
         e_exp = d > e_exp ? d : e_exp;
+        x = i % 3 ? (2.0 * uniform01() - 1.0) * WD_EXP_MID_MAX : (2.0 * uniform01() - 1.0) * 8.0;
+        mid_differs += wd_bits(wd_exp_mid(x)) != wd_bits(wd_exp(x));
         x = i % 2 ? 400.0 * uniform01() : -1000.0 + 2000.0 * uniform01();
         double dc = fabs(wd_cos(x) - cos(x));
         e_cos = dc > e_cos ? dc : e_cos;
@@ -94,6 +97,8 @@ static void test_math(long n)
     CHECK(e_exp <= 1, "wd_exp within 1 ulp of libm, got %lld", (long long)e_exp);
     CHECK(e_near <= 1, "wd_exp_near0 within 1 ulp of libm on |x| <= 1/8, got %lld", (long long)e_near);
     CHECK(wd_exp_near0(0.0) == 1.0 && wd_exp_any(0.0) == 1.0, "exact points of the short exp");
+    for (int e = -700; e <= 700; e += 50) mid_differs += wd_bits(wd_exp_mid(e)) != wd_bits(wd_exp(e));
+    CHECK(mid_differs == 0, "wd_exp_mid equals wd_exp bit for bit on |x| <= 700, %ld arguments differ", mid_differs);
     CHECK(e_cos <= 2.3e-16, "wd_cos within 2.3e-16 of libm, got %g", e_cos);
     CHECK(e_g <= 4, "(1 - exp(-x)) / x within 4 ulp of -expm1(-x) / x, got %lld", (long long)e_g);
     printf("wd_math against libm (%ld arguments each): exp %lld ulp, near-0 exp %lld ulp, cos %.2g absolute, (1 - exp(-x)) / x %lld ulp\n",
