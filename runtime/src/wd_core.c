@@ -627,7 +627,7 @@ WD_CLONES static void hampel_push(wd_hampel *h, const double *x, double *out)
     } else {
         slot = h->head;                 /* overwrite the oldest */
         memcpy(h->buf[slot], x, 4 * sizeof(double));
-        h->head = (h->head + 1) % size;
+        h->head = h->head + 1 == size ? 0 : h->head + 1; /* not % size: an integer division */
     }
     double med[4], dev[4], mad[4];
     medians4((const double (*)[4])h->buf, size, med);
