@@ -123,6 +123,11 @@ void wd_phys_lane_init(wd_phys_lanes *v, int l, const wd_heart_params *p)
 #undef X
 }
 
+/* exp(x) for x <= 0 where only 1 - exp(x) is used: below -WD_EXP_MID_MAX, exp(x) < 1e-304 and
+ * 1 - exp(x) is 1 exactly, as it is for x clamped there; so wd_exp_mid of the clamped x gives
+ * the same 1 - exp(x) as wd_exp, bit for bit */
+WD_INLINE double exp_neg_from_1(double x) { return wd_exp_mid(wd_fmax(x, -WD_EXP_MID_MAX)); }
+
 /* winded.physiology.epoc */
 #define EPOC_A 14.06391
 #define EPOC_B 4.10281
@@ -133,13 +138,14 @@ void wd_phys_lane_init(wd_phys_lanes *v, int l, const wd_heart_params *p)
  * compiler may or may not fold) */
 #define EPOC_A_FLOOR 0.030580629296430697
 
-WD_INLINE double epoc_k(double i) { return EPOC_K0 / (1.0 + wd_exp((i - EPOC_I_HALF) / EPOC_S)); }
+/* i: an intensity in (0, 1] (VO2 over VO2max), so exp's argument is within -5..5: wd_exp_mid */
+WD_INLINE double epoc_k(double i) { return EPOC_K0 / (1.0 + wd_exp_mid((i - EPOC_I_HALF) / EPOC_S)); }
 
 /* near: dt_s <= HEART_NEAR_DT (the decay's argument is then below 1e-3, and its gain's below 0.25) */
 WD_INLINE double epoc_step(double e, double i, double dt_s, const int near)
 {
     const double a_floor = EPOC_A_FLOOR;
-    double a = EPOC_A * wd_fmax(wd_exp(EPOC_B * (i - 1.0)) - a_floor, 0.0);
+    double a = EPOC_A * wd_fmax(wd_exp_mid(EPOC_B * (i - 1.0)) - a_floor, 0.0);
     double k = epoc_k(i);
     double dt_min = dt_s / 60.0, kdt = k * dt_min, decay = near ? wd_exp_near0(-kdt) : wd_exp_any(-kdt);
     /* -expm1(-kdt) / kdt */
@@ -252,12 +258,13 @@ WD_INLINE void heart_lane(wd_phys_lanes *restrict v, int l, const double *restri
 HEART_KERNEL(heart_near_lanes, 1)
 HEART_KERNEL(heart_any_lanes, 0)
 
-/* the largest of n >= 0 values */
-static double max_of(const double *v, int n)
+/* every one of n values at most lim (a loop with an exit: not vectorized, ~3 instructions a
+ * lane; gcc's vectorized reduction cost ~30 for one lane) */
+static int all_at_most(const double *v, int n, double lim)
 {
-    double m = 0.0;
-    for (int l = 0; l < n; l++) m = v[l] > m ? v[l] : m;
-    return m;
+    for (int l = 0; l < n; l++)
+        if (!(v[l] <= lim)) return 0;
+    return 1;
 }
 
 /* The forwarding wrappers (this one and the others around WD_CLONES kernels): a target_clones
@@ -269,25 +276,27 @@ static double max_of(const double *v, int n)
 void wd_heart_step_lanes(wd_phys_lanes *v, int l0, int l1, const double *on, const double *power, const double *dt,
                          const double *observed, const double *gain)
 {
-    if (max_of(dt + l0, l1 - l0) <= HEART_NEAR_DT) heart_near_lanes(v, l0, l1, on, power, dt, observed, gain);
+    if (all_at_most(dt + l0, l1 - l0, HEART_NEAR_DT)) heart_near_lanes(v, l0, l1, on, power, dt, observed, gain);
     else heart_any_lanes(v, l0, l1, on, power, dt, observed, gain);
 }
 
 /* the frame of lanes l0..l1-1 (winded.physiology.metabolic.ventilation and .breathing, fatigue) */
-WD_CLONES static void phys_frame_lanes(const wd_phys_lanes *restrict v, int l0, int l1, wd_phys_frames *restrict fr)
+WD_INLINE void phys_frame_lane(const wd_phys_lanes *restrict v, int l, wd_phys_frames *restrict fr)
 {
-    WD_SIMD
-    for (int l = l0; l < l1; l++) {
+    {
         double nn = v->nhr[l];
         fr->nhr[l] = nn;
         fr->hr_bpm[l] = v->hr_rest[l] + nn * (v->hr_max[l] - v->hr_rest[l]);
         double vo2 = VO2_REST + v->vo2r[l] * (v->vo2max[l] - VO2_REST);
         fr->vo2[l] = vo2;
         double q = vo2 * v->mass[l] * 1e-3;
-        double ve_a = v->ve_rest[l] + (v->ve1[l] - v->ve_rest[l]) * (q - v->q_rest[l]) / (v->q1[l] - v->q_rest[l]);
-        double ve_b = v->ve1[l] + (v->ve2[l] - v->ve1[l]) * (q - v->q1[l]) / (v->q2[l] - v->q1[l]);
-        double ve_c = v->ve2[l] + (v->ve_max[l] - v->ve2[l]) * (q - v->q2[l]) / (v->q_max[l] - v->q2[l]);
-        double ve = q < v->q1[l] ? ve_a : (q < v->q2[l] ? ve_b : ve_c);
+        /* the piece of the ventilation curve that q is on, then its line (one division, not three) */
+        const int below1 = q < v->q1[l], below2 = q < v->q2[l];
+        const double ve_lo = below1 ? v->ve_rest[l] : (below2 ? v->ve1[l] : v->ve2[l]);
+        const double ve_hi = below1 ? v->ve1[l] : (below2 ? v->ve2[l] : v->ve_max[l]);
+        const double q_lo = below1 ? v->q_rest[l] : (below2 ? v->q1[l] : v->q2[l]);
+        const double q_hi = below1 ? v->q1[l] : (below2 ? v->q2[l] : v->q_max[l]);
+        double ve = ve_lo + (ve_hi - ve_lo) * (q - q_lo) / (q_hi - q_lo);
         ve = wd_fmin(wd_fmax(ve, v->ve_rest[l]), v->ve_max[l]);
         double vt = wd_fmin(v->vt_rest[l] + (v->vt_plateau[l] - v->vt_rest[l]) * (ve - v->ve_rest[l])
                                                 / (v->ve_plateau[l] - v->ve_rest[l]),
@@ -297,11 +306,20 @@ WD_CLONES static void phys_frame_lanes(const wd_phys_lanes *restrict v, int l0, 
         fr->resp_bpm[l] = ve / vt;
         fr->epoc[l] = v->epoc[l];
         fr->energy[l] = v->energy[l];
-        double f_epoc = 1.0 - wd_exp(-v->epoc[l] / (3.0 * v->epoc_ref[l]));
+        double f_epoc = 1.0 - exp_neg_from_1(-v->epoc[l] / (3.0 * v->epoc_ref[l]));
         double u = wd_clip((v->strain[l] - 0.6) / 0.4, 0.0, 1.0);
         double f_strain = 0.6 * (u * u);
         fr->fatigue[l] = wd_clip(1.0 - (1.0 - f_epoc) * (1.0 - f_strain), 0.0, 1.0);
     }
+}
+WD_CLONES static void phys_frame_lanes(const wd_phys_lanes *restrict v, int l0, int l1, wd_phys_frames *restrict fr)
+{
+    if (l1 - l0 == 1) { /* a character alone: no loop to set up */
+        phys_frame_lane(v, l0, fr);
+        return;
+    }
+    WD_SIMD
+    for (int l = l0; l < l1; l++) phys_frame_lane(v, l, fr);
 }
 
 void wd_phys_frame_lanes(const wd_phys_lanes *v, int l0, int l1, wd_phys_frames *f) { phys_frame_lanes(v, l0, l1, f); }
@@ -416,7 +434,7 @@ static double events_train(wd_events *e, int i, double rate, double t, double dt
         if (t >= te && t < te + length) {
             double tau = t - te;
             double x = wd_fmax(tau / PEAK[i], 0.0);
-            double g = tau >= 0 ? powk_frame(x, SHAPE[i]) * wd_exp(SHAPE[i] * (1.0 - x)) : 0.0;
+            double g = tau >= 0 ? powk_frame(x, SHAPE[i]) * wd_exp_mid(SHAPE[i] * (1.0 - x)) : 0.0; /* x <= 60 */
             if (!(tau < length)) g = 0.0;
             out += (AMPLITUDE_MIN + (1.0 - AMPLITUDE_MIN) * uu) * g;
         }
@@ -507,9 +525,9 @@ WD_INLINE void rules_lane(wd_rules_lanes *restrict v, int l, const double *restr
         double load = v->displaced_mass[l] / v->body_mass[l];           /* load_exponent 1 */
         double power_eff = P_lp / v->body_mass[l] * load * muscle;
         double e = power_eff / 10.0;                                    /* exertion_ref_w_per_kg */
-        double exertion = 1.0 - wd_exp(-(e * e));                       /* exertion_shape 2 */
+        double exertion = 1.0 - exp_neg_from_1(-(e * e));               /* exertion_shape 2 */
         double drive = 1.0 * wd_clip(nhr[l], 0.0, 1.0) + 0.6 * wd_fmax(epoc[l], 0.0) / 50.0;
-        double fatigue = 1.0 - wd_exp(-drive);
+        double fatigue = 1.0 - exp_neg_from_1(-drive);
         double tau_rec = 3.0 * (1.0 + 6.0 * fatigue) / (1.0 + 0.15 * v->tl[l]);
         const double ys = -dtl / tau_rec;
         double strain = decay_max(ys, RULES_DECAY(ys), exertion, v->strain[l]);
@@ -609,7 +627,7 @@ WD_CLONES static void hampel_push(wd_hampel *h, const double *x, double *out)
     } else {
         slot = h->head;                 /* overwrite the oldest */
         memcpy(h->buf[slot], x, 4 * sizeof(double));
-        h->head = (h->head + 1) % size;
+        h->head = h->head + 1 == size ? 0 : h->head + 1; /* not % size: an integer division */
     }
     double med[4], dev[4], mad[4];
     medians4((const double (*)[4])h->buf, size, med);
@@ -682,13 +700,19 @@ static double phase_mod(double phase)
 }
 
 /* the breathing cycle's depth of lanes l0..l1-1: their phases' cosines over the lanes */
+WD_INLINE double breath_depth(double ph, double mb, double e1)
+{
+    double cycle = 0.5 * (1.0 - wd_cos(ph));
+    return wd_clip(0.25 * mb * cycle * e1, 0.0, 1.0);
+}
 WD_CLONES static void breath_lanes(int l0, int l1, const double *ph, const double *mb, const double *e1, double *br)
 {
-    WD_SIMD
-    for (int l = l0; l < l1; l++) {
-        double cycle = 0.5 * (1.0 - wd_cos(ph[l]));
-        br[l] = wd_clip(0.25 * mb[l] * cycle * e1[l], 0.0, 1.0); /* breath_depth */
+    if (l1 - l0 == 1) { /* a character alone: no loop to set up */
+        br[l0] = breath_depth(ph[l0], mb[l0], e1[l0]);
+        return;
     }
+    WD_SIMD
+    for (int l = l0; l < l1; l++) br[l] = breath_depth(ph[l], mb[l], e1[l]);
 }
 
 void wd_expression_push_lanes(int l0, int l1, wd_expression *const *xs, const double *power_w,
@@ -708,7 +732,7 @@ void wd_expression_push_lanes(int l0, int l1, wd_expression *const *xs, const do
         rules = x->rules;
     }
     if (!rules) return;
-    if (max_of(dt + l0, l1 - l0) <= RULES_NEAR_DT) rules_near_lanes(rules, l0, l1, on, power_w, regions, nhr, rr, epoc, dt, &r);
+    if (all_at_most(dt + l0, l1 - l0, RULES_NEAR_DT)) rules_near_lanes(rules, l0, l1, on, power_w, regions, nhr, rr, epoc, dt, &r);
     else rules_any_lanes(rules, l0, l1, on, power_w, regions, nhr, rr, epoc, dt, &r);
     for (int l = l0; l < l1; l++) {
         wd_expression *x = xs[l];
