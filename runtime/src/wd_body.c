@@ -1348,6 +1348,12 @@ WD_INLINE void pair_transpose(double *restrict o, const int L, const double *res
     pair_store(o + L, __builtin_shufflevector(va, vb, 1, 3));
     pair_store(o + L + 2, __builtin_shufflevector(vc, ve, 1, 3));
 }
+#if defined(WD_HAVE_CLONES)
+/* the same for four values i..i+3 at a time in AVX registers (into o[0..3], o[L..], o[2 L..],
+ * o[3 L..]): AVX2 machines (where the kernels' AVX2 clones run) take this one (push_lanes) */
+#define WD_QUADS 1
+typedef double wd_quad __attribute__((vector_size(32)));
+#endif
 #endif
 #endif
 
@@ -1372,6 +1378,40 @@ WD_INLINE void transpose4(double *restrict d, const int L, const double *restric
     if (last >= 0) d[last * L] = a[last], d[last * L + 1] = b[last], d[last * L + 2] = c[last], d[last * L + 3] = e[last];
 }
 
+#ifdef WD_QUADS
+/* transpose4 four values at a time (a run's last pair two at a time) */
+__attribute__((target("avx2"))) static void transpose4_avx2(double *restrict d, const int L, const double *restrict a,
+                                                            const double *restrict b, const double *restrict c,
+                                                            const double *restrict e, const unsigned char *tq,
+                                                            const int n, const int last)
+{
+    for (int r = 0; r < n; r++) {
+        int i = 2 * tq[2 * r];
+        const int end = 2 * (tq[2 * r] + tq[2 * r + 1]);
+        for (; i + 4 <= end; i += 4) {
+            const wd_pair a0 = pair_load(a + i), a1 = pair_load(a + i + 2), b0 = pair_load(b + i),
+                          b1 = pair_load(b + i + 2), c0 = pair_load(c + i), c1 = pair_load(c + i + 2),
+                          e0 = pair_load(e + i), e1 = pair_load(e + i + 2);
+            /* (a0 a1 c0 c1), (b0 b1 e0 e1) -> rows (a0 b0 c0 e0), (a1 b1 c1 e1); the same for 2, 3 */
+            const wd_quad ac0 = __builtin_shufflevector(a0, c0, 0, 1, 2, 3), be0 = __builtin_shufflevector(b0, e0, 0, 1, 2, 3),
+                          ac1 = __builtin_shufflevector(a1, c1, 0, 1, 2, 3), be1 = __builtin_shufflevector(b1, e1, 0, 1, 2, 3);
+            const wd_quad r0 = __builtin_shufflevector(ac0, be0, 0, 4, 2, 6), r1 = __builtin_shufflevector(ac0, be0, 1, 5, 3, 7),
+                          r2 = __builtin_shufflevector(ac1, be1, 0, 4, 2, 6), r3 = __builtin_shufflevector(ac1, be1, 1, 5, 3, 7);
+            double *restrict o = d + i * L;
+            memcpy(o, &r0, sizeof r0);
+            memcpy(o + L, &r1, sizeof r1);
+            memcpy(o + 2 * L, &r2, sizeof r2);
+            memcpy(o + 3 * L, &r3, sizeof r3);
+        }
+        if (i < end) pair_transpose(d + i * L, L, a + i, b + i, c + i, e + i);
+    }
+    if (last >= 0) d[last * L] = a[last], d[last * L + 1] = b[last], d[last * L + 2] = c[last], d[last * L + 3] = e[last];
+}
+
+/* 1 on a CPU with AVX2 (which also runs the kernels' AVX2 clones) */
+WD_INLINE int have_avx2(void) { return __builtin_cpu_supports("avx2"); }
+#endif
+
 WD_CLONES static void push_lanes(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem,
                                  const double *const *pos, const double *const *rot, double t, wd_mech_frame *out)
 {
@@ -1384,6 +1424,13 @@ WD_CLONES static void push_lanes(const wd_mech_params *p, wd_lanes *ln, wd_mech_
     for (int l = 0; l < L; l += 4) { /* the poses transposed: joints' values with the lanes fastest (those read) */
         const double *P[4], *R[4];
         for (int k = 0; k < 4; k++) P[k] = pos[mem[l + k] ? l + k : first], R[k] = rot[mem[l + k] ? l + k : first];
+#ifdef WD_QUADS
+        if (have_avx2()) {
+            transpose4_avx2(gp + l, L, P[0], P[1], P[2], P[3], p->tp[0], p->n_tp[0], p->tp_last);
+            transpose4_avx2(gr + l, L, R[0], R[1], R[2], R[3], p->tp[1], p->n_tp[1], -1);
+            continue;
+        }
+#endif
         transpose4(gp + l, L, P[0], P[1], P[2], P[3], p->tp[0], p->n_tp[0], p->tp_last);
         transpose4(gr + l, L, R[0], R[1], R[2], R[3], p->tp[1], p->n_tp[1], -1);
     }

@@ -264,6 +264,7 @@ void wd_mech_push_soa(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *con
 #if defined(__GNUC__) && defined(__x86_64__) && !defined(WD_NO_CLONES) && defined(__has_attribute)
 #if __has_attribute(target_clones) && !defined(__SANITIZE_ADDRESS__)
 #define WD_CLONES __attribute__((target_clones("avx2", "default")))
+#define WD_HAVE_CLONES 1
 #endif
 #endif
 #ifndef WD_CLONES
