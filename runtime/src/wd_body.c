@@ -809,7 +809,7 @@ WD_INLINE void member_after_tick(const wd_mech_params *p, wd_mech_member *m, int
  * third, whose energies and sample stay (the first one's are overwritten by the second's, which
  * do not depend on them; the second's energies only enter the third's power, never recorded).
  * One lane alone: the others keep computing in the block. */
-static void lane_preroll(const wd_mech_params *p, wd_lanes *ln, const int L, const int l, wd_mech_member *m,
+WD_CLONES static void lane_preroll(const wd_mech_params *p, wd_lanes *ln, const int L, const int l, wd_mech_member *m,
                          double t0, double t)
 {
     const int S = p->S, nx = p->nx;
@@ -819,6 +819,7 @@ static void lane_preroll(const wd_mech_params *p, wd_lanes *ln, const int L, con
     const wd_real z00 = (wd_real)p->pre_z[0][0], z01 = (wd_real)p->pre_z[0][1], z10 = (wd_real)p->pre_z[1][0],
                   z11 = (wd_real)p->pre_z[1][1];
     wd_real y1[WD_X_MAX], y2[WD_X_MAX];
+    WD_SIMD
     for (int i = 0; i < nx; i++) {
         const int j = i * L + l;
         wd_real x0 = ln->last_x[j], sl = (ln->x[j] - x0) / rt;
