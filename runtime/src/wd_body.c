@@ -1379,7 +1379,7 @@ WD_INLINE void transpose4(double *restrict d, const int L, const double *restric
     if (last >= 0) d[last * L] = a[last], d[last * L + 1] = b[last], d[last * L + 2] = c[last], d[last * L + 3] = e[last];
 }
 
-#ifdef WD_QUADS
+#if defined(__GNUC__) && defined(WD_QUADS)
 /* transpose4 four values at a time (a run's last pair two at a time) */
 __attribute__((target("avx2"))) static void transpose4_avx2(double *restrict d, const int L, const double *restrict a,
                                                             const double *restrict b, const double *restrict c,
