@@ -394,16 +394,41 @@ void wd_lanes_init(wd_lanes *ln, int L, double *buf)
 {
     memset(buf, 0, WD_LANES_BUF(L) * sizeof(double));
     ln->L = L;
-    /* G: the segments' room per value: L lanes of WD_MAX_SEG, or a lane alone's padded ones,
-     * after which it keeps its joint indices (solo_index) */
-    const int G = L == 1 ? WD_SOLO_SEG : L * WD_MAX_SEG;
+    ln->pf = NULL;
+    if (L > 1) {
+        /* a crowd block: the geometry first (a run of blocks of one body reads a shared copy of
+         * it: wd_pipeline.c, "crowd"), then the state every frame reads and writes, together and
+         * in the order a frame's step first reads it (so a block's state is one run of lines,
+         * which the hardware prefetcher follows); no x: the crowd's scratch, set by the caller */
+        const int G = L * WD_MAX_SEG;
+        double *d = buf;
+        ln->cw = d, d += G * WD_MAX_K;
+        ln->offset = d, d += G * 3;
+        ln->frame_q = d, d += G * 4;
+        ln->mass_w = d, d += G;
+        ln->last_v = d, d += G * 3;
+        wd_real *r = (wd_real *)d;
+        ln->last_x = r, r += G * 7;
+        ln->zi0 = r, r += G * 7;
+        ln->zi1 = r, r += G * 7;
+        ln->prev_q = r, r += G * 4;
+        ln->prev_c = r, r += G * 3;
+        ln->e_prev = r, r += G * 3;
+        ln->mass = r, r += G;
+        ln->inertia = r;
+        ln->x = NULL;
+        return;
+    }
+    /* a lane alone: G, the segments' room per value, is its padded segments, after which it
+     * keeps its joint indices (solo_index) */
+    const int G = WD_SOLO_SEG;
     double *d = buf;
     ln->cw = d, d += G * WD_MAX_K;
     ln->offset = d, d += G * 3;
     ln->frame_q = d, d += G * 4;
     ln->mass_w = d, d += G;
     ln->last_v = d, d += G * 3;
-    if (L == 1) d += WD_SOLO_SEG * (WD_MAX_K + 3) + 4;
+    d += WD_SOLO_SEG * (WD_MAX_K + 3) + 4;
     wd_real *r = (wd_real *)d;
     ln->mass = r, r += G;
     ln->inertia = r, r += G * 3;
@@ -732,7 +757,10 @@ WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, c
         }
     }
     const wd_real idt = (wd_real)1 / (wd_real)p->dt;
-    for (int s = 0; s < p->S; s++) seg_ticks(p, ln, L, masked, K, s, idt, y, act, total, reg);
+    for (int s = 0; s < p->S; s++) {
+        wd_prefetch_step(ln->pf); /* a crowd's hint for its next stages (wd_internal.h) */
+        seg_ticks(p, ln, L, masked, K, s, idt, y, act, total, reg);
+    }
 }
 
 /* a work-window ring index (>= 0, so the modulo of a power of two is a mask) */

@@ -179,9 +179,33 @@ typedef struct {
     int S, nx;
 } wd_mech_params;
 
+/* Lines a later stage of the same frame reads (a crowd larger than the caches: its members'
+ * records and frames, wd_pipeline.c), prefetched by the mechanics kernel `step` at a time
+ * between its segments, so that their misses overlap its arithmetic instead of stalling the
+ * stage that reads them (issued in one burst, most are dropped or stall: docs/runtime.md) */
+#define WD_PF_MAX (WD_LANES * 50)
+typedef struct {
+    const char *line[WD_PF_MAX];
+    int next, n, step;
+} wd_prefetch;
+
+/* the next `step` lines of q (NULL: none); a hint, with no effect on any value */
+static inline void wd_prefetch_step(wd_prefetch *q)
+{
+#if defined(__GNUC__)
+    if (!q) return;
+    const int e = q->next + q->step < q->n ? q->next + q->step : q->n;
+    for (int i = q->next; i < e; i++) __builtin_prefetch(q->line[i], 1, 3); /* for writing: most are */
+    q->next = e;
+#else
+    (void)q; /* MSVC: no prefetch (the same results) */
+#endif
+}
+
 /* Per-lane arrays of L lanes (lane fastest).  Geometry in double (used per frame), tick state in wd_real. */
 typedef struct {
     int L;
+    wd_prefetch *pf;                           /* lines to prefetch during the step, or NULL */
     double *cw, *offset, *frame_q;            /* S*WD_MAX_K, S*3, S*4 values per lane */
     double *mass_w, *last_v;                  /* S, S*3: the glitch and pose-cut tests */
     wd_real *mass, *inertia;                   /* S, S*3 */
@@ -189,9 +213,10 @@ typedef struct {
     wd_real *prev_c, *prev_q, *e_prev;         /* S*3, S*4, S*3: the last filtered sample and its energies */
 } wd_lanes;
 
-/* values per lane in a wd_lanes block (doubles; wd_real arrays are rounded up to doubles) */
+/* values per lane in a crowd block of L > 1 lanes (doubles; wd_real arrays are rounded up to
+ * doubles); it has no x of its own (the crowd's scratch: wd_lanes_init) */
 #define WD_LANE_DOUBLES (WD_MAX_SEG * (WD_MAX_K + 3 + 4 + 1 + 3))
-#define WD_LANE_REALS (WD_MAX_SEG * (1 + 3) + 4 * WD_X_MAX + WD_MAX_SEG * (3 + 4 + 3))
+#define WD_LANE_REALS (WD_MAX_SEG * (1 + 3) + 3 * WD_X_MAX + WD_MAX_SEG * (3 + 4 + 3))
 /* A lane alone (L = 1: a character alone, a crowd's last few members) has its segments as the
  * fastest index, padded to whole 32-byte vectors (WD_SOLO_V reals): value r of segment s at
  * [r WD_SOLO_SEG + s]; with the joints' indices of its CoM terms and rotations (wd_body.c). */

@@ -105,6 +105,12 @@ struct winded_character {
     wd_rules_lanes own_rules;
 };
 #define MEMBER_BYTES ((offsetof(winded_character, own) + 63) / 64 * 64)
+#define LINE_BYTES 64
+#define ROUND_UP(x, a) (((x) + (a) - 1) / (a) * (a))
+/* a block's region: its lane arrays (the state the mechanics step reads and writes last in
+ * them), then its physiology and rules, which the same frame reads next */
+static size_t lane_bytes(int L) { return ROUND_UP(WD_LANES_BUF(L) * sizeof(double), LINE_BYTES); }
+static size_t crowd_block_bytes(int L) { return lane_bytes(L) + ROUND_UP(sizeof(wd_phys_lanes) + sizeof(wd_rules_lanes), LINE_BYTES); }
 
 static int fail(winded_character *ch, int code, const char *fmt, const char *what, double v)
 {
@@ -263,9 +269,7 @@ int winded_character_info(const winded_character *ch, winded_info *info)
     info->in_gap = ch->in_gap;
     info->t_last_s = ch->have_t ? ch->t_last : NAN;
     /* a crowd member: its block without the lane of a character alone, and its lane in the crowd's block */
-    info->bytes = ch->lanes == &ch->own ? sizeof *ch
-                                        : MEMBER_BYTES + (WD_LANE_DOUBLES + WD_LANE_REALS) * sizeof(double)
-                                              + (sizeof(wd_phys_lanes) + sizeof(wd_rules_lanes)) / WD_LANES;
+    info->bytes = ch->lanes == &ch->own ? sizeof *ch : MEMBER_BYTES + crowd_block_bytes(WD_LANES) / WD_LANES;
     return WINDED_OK;
 }
 
@@ -729,16 +733,19 @@ typedef struct {
 #define GEOM_REALS(L) ((size_t)(L) * WD_MAX_SEG * (1 + 3))
 #define GEOM_BYTES(L) (GEOM_DOUBLES(L) * sizeof(double) + GEOM_REALS(L) * sizeof(wd_real))
 
+#define PF_MEMBER_LINES 40 /* at most 36 (21 Hampel rows) */
+_Static_assert(WD_PF_MAX >= WD_LANES * (PF_MEMBER_LINES + 1 + (int)sizeof(winded_frame) / 64 + 1), "a block's prefetch lines");
+
 typedef struct {
     int n, member[WD_LANES];
     wd_lanes lanes;
-    double *buf;        /* its lane arrays: in the crowd's allocation, or (buf_own) one of their own */
+    double *buf;        /* its lane arrays, then phys and rules: in the crowd's allocation, or (buf_own) their own */
     int buf_own, shares_prev;
     lane_geom home;     /* its geometry arrays in buf (lanes' point to a shared copy while shared) */
     wd_mech_params mp;  /* its first member's, with S the block's segments (seg_count) */
     const struct winded_crowd *crowd;
-    wd_phys_lanes phys; /* the members' physiology and rules, lane l: member[l] */
-    wd_rules_lanes rules;
+    wd_phys_lanes *phys; /* the members' physiology and rules, lane l: member[l] (after its lane arrays) */
+    wd_rules_lanes *rules;
 } crowd_block;
 
 struct winded_crowd {
@@ -750,6 +757,11 @@ struct winded_crowd {
     void *mem;              /* the one allocation: members, x, blocks' lane arrays */
     unsigned char *pool, *pool_end; /* its part not yet given to a block */
     void *geom;             /* the shared geometry copies */
+    /* prefetch (crowd_prefetch): on for a crowd larger than the caches; the lines of a member's
+     * record read after the mechanics (offsets in lines from its start, for pf_rows Hampel rows) */
+    int pf_on, pf_rows, n_pf_off;
+    unsigned short pf_off[PF_MEMBER_LINES];
+    wd_prefetch pf;
     char err[WINDED_ERROR_LEN];
 };
 
@@ -893,16 +905,16 @@ void winded_crowd_destroy(winded_crowd *c)
     free(c);
 }
 
-#define LINE_BYTES 64
-#define ROUND_UP(x, a) (((x) + (a) - 1) / (a) * (a))
-static size_t block_bytes(int L) { return ROUND_UP(WD_LANES_BUF(L) * sizeof(double), LINE_BYTES); }
+
+/* a crowd from this size on prefetches (crowd_prefetch): below it, its state stays in the caches */
+#define PF_FROM_BYTES ((size_t)4 << 20)
 
 /* n members' records, the blocks' x and the lane arrays of the blocks that n members of one layout
  * take (n / WD_LANES blocks of WD_LANES lanes, then one lane each), in one allocation */
 static int crowd_alloc(winded_crowd *c, int n)
 {
     size_t members = ROUND_UP((size_t)n * MEMBER_BYTES, LINE_BYTES), x = ROUND_UP(WD_LANES * WD_X_MAX * sizeof(wd_real), LINE_BYTES);
-    size_t bytes = members + x + (size_t)(n / WD_LANES) * block_bytes(WD_LANES) + (size_t)(n % WD_LANES) * block_bytes(1);
+    size_t bytes = members + x + (size_t)(n / WD_LANES) * crowd_block_bytes(WD_LANES) + (size_t)(n % WD_LANES) * crowd_block_bytes(1);
     size_t align = LINE_BYTES;
 #if defined(__linux__) && defined(__GNUC__) && defined(MADV_HUGEPAGE)
     const size_t huge = (size_t)2 << 20;
@@ -918,6 +930,7 @@ static int crowd_alloc(winded_crowd *c, int n)
     if (align == huge) (void)madvise(base, bytes, MADV_HUGEPAGE);
 #endif
     c->members = base;
+    c->pf_on = bytes >= PF_FROM_BYTES;
     c->x = (wd_real *)(void *)(base + members);
     c->pool = base + members + x;
     c->pool_end = base + bytes;
@@ -929,7 +942,7 @@ static int crowd_alloc(winded_crowd *c, int n)
 static crowd_block *open_block(winded_crowd *c, int L)
 {
     crowd_block *blk = &c->blocks[c->n_blocks];
-    size_t bytes = block_bytes(L);
+    size_t bytes = crowd_block_bytes(L);
     if ((size_t)(c->pool_end - c->pool) >= bytes) {
         blk->buf = (double *)(void *)c->pool;
         c->pool += bytes;
@@ -939,6 +952,8 @@ static crowd_block *open_block(winded_crowd *c, int L)
         blk->buf_own = 1;
     wd_lanes_init(&blk->lanes, L, blk->buf);
     blk->lanes.x = c->x;
+    blk->phys = (wd_phys_lanes *)(void *)((unsigned char *)blk->buf + lane_bytes(L));
+    blk->rules = (wd_rules_lanes *)(void *)(blk->phys + 1);
     blk->home = geom_of(&blk->lanes);
     c->n_blocks++;
     return blk;
@@ -968,6 +983,66 @@ static void share_geometry(winded_crowd *c)
         }
         geom_point(&q->lanes, &g);
     }
+}
+
+/* Prefetch.  In a crowd larger than the caches, the lines of a member's record that a frame
+ * reads after the mechanics (its expression's and Hampel filter's state, the events' state, its
+ * last frame) are scattered over the record (~20 of its ~7 KB of per-frame fields), so the
+ * hardware prefetcher does not fetch them, and each is a miss of its own when the face reads it;
+ * so are the lines of the frames it writes to the host.  The block's mechanics kernel issues them
+ * a few at a time between its segments (wd_prefetch_step), which overlaps their misses with its
+ * arithmetic (docs/runtime.md, "Thread-safety and memory").  A hint: no value changes. */
+static void pf_lines(winded_crowd *c, size_t from, size_t len)
+{
+    for (size_t k = from / LINE_BYTES; k <= (from + len - 1) / LINE_BYTES && c->n_pf_off < PF_MEMBER_LINES; k++)
+        if (!c->n_pf_off || c->pf_off[c->n_pf_off - 1] < k) c->pf_off[c->n_pf_off++] = (unsigned short)k;
+}
+
+/* the member lines for a Hampel window of `rows` frames, in the record's order */
+static void pf_table(winded_crowd *c, int rows)
+{
+    const size_t ex = offsetof(winded_character, expr), hp = ex + offsetof(wd_expression, hampel),
+                 ev = ex + offsetof(wd_expression, events), lo = offsetof(winded_character, last_out);
+    c->n_pf_off = 0;
+    c->pf_rows = rows;
+    /* the block's lanes (pointers), the expression's and the Hampel filter's scalars */
+    pf_lines(c, offsetof(winded_character, phys), hp + offsetof(wd_hampel, buf) - offsetof(winded_character, phys));
+    if (rows) {
+        pf_lines(c, hp + offsetof(wd_hampel, buf), (size_t)rows * sizeof(double[4]));
+        pf_lines(c, hp + offsetof(wd_hampel, dev), (size_t)rows * sizeof(double[4]));
+    }
+    pf_lines(c, hp + offsetof(wd_hampel, head), ev + offsetof(wd_events, te) - hp - offsetof(wd_hampel, head));
+    for (int i = 0; i < 2; i++) pf_lines(c, ev + offsetof(wd_events, te) + (size_t)i * sizeof(double[WD_MAX_PULSES]), sizeof(double));
+    for (int i = 0; i < 2; i++) pf_lines(c, ev + offsetof(wd_events, u) + (size_t)i * sizeof(double[WD_MAX_PULSES]), sizeof(double));
+    pf_lines(c, ev + offsetof(wd_events, n_active), ex + sizeof(wd_expression) - ev - offsetof(wd_events, n_active));
+    pf_lines(c, lo, offsetof(winded_frame, arkit)); /* last_out without the ARKit weights (never written) */
+    pf_lines(c, lo + offsetof(winded_frame, breath_puff), sizeof(winded_frame) - offsetof(winded_frame, breath_puff));
+}
+
+/* the lines block blk's members read after its mechanics, and their frames in out: the list its
+ * kernel prefetches (NULL: none; a lane alone's kernel has no hook) */
+static wd_prefetch *crowd_prefetch(winded_crowd *c, const crowd_block *blk, winded_frame *out)
+{
+    if (!c->pf_on || blk->lanes.L == 1) return NULL;
+    /* the crowd's frames have one clock, so its members' Hampel windows one length: member 0's
+     * (a line every block reads, so it stays cached) */
+    int rows = member_at(c, 0)->expr.hampel.size;
+    rows = rows < 0 ? 0 : rows > WD_MAX_HAMPEL ? WD_MAX_HAMPEL : rows;
+    if (rows != c->pf_rows || !c->n_pf_off) pf_table(c, rows);
+    wd_prefetch *q = &c->pf;
+    int n = 0;
+    for (int l = 0; l < blk->n; l++) {
+        const char *b = (const char *)member_at(c, blk->member[l]);
+        for (int j = 0; j < c->n_pf_off; j++) q->line[n++] = b + (size_t)c->pf_off[j] * LINE_BYTES;
+    }
+    for (int l = 0; l < blk->n; l++) { /* the frames: the lines they cover */
+        const uintptr_t o = (uintptr_t)(out + blk->member[l]);
+        for (uintptr_t a = o / LINE_BYTES * LINE_BYTES; a < o + sizeof *out; a += LINE_BYTES) q->line[n++] = (const char *)a;
+    }
+    q->next = 0;
+    q->n = n;
+    q->step = (n + blk->mp.S - 1) / blk->mp.S; /* spread over its segments */
+    return q;
 }
 
 /* after set_loads on a crowd member: its block steps the segments its members' loads need */
@@ -1010,7 +1085,7 @@ int winded_crowd_create(int n, const winded_options *opts, int n_bones, const in
                     return wd_set_error(err, err_len, "out of memory for %d characters", n), WINDED_ERR_ARGUMENT;
                 }
             }
-            rc = init_character(ch, &opts[i], n_bones, bones, rest_m, mode, NULL, &blk->lanes, &blk->phys, &blk->rules,
+            rc = init_character(ch, &opts[i], n_bones, bones, rest_m, mode, NULL, &blk->lanes, blk->phys, blk->rules,
                                 blk->n, sub, sizeof sub);
             /* the layout is known once the body is built: another one (a different scale can change
              * which joint ends a hand) goes to a block of its own */
@@ -1078,7 +1153,9 @@ int winded_crowd_push_world(winded_crowd *c, const double *pos, const double *ro
             winded_character *ch = member_at(c, blk->member[l]);
             before_mech(ch, P[ch->lane], t_s, -1);
         }
+        blk->lanes.pf = crowd_prefetch(c, blk, out);
         wd_mech_push(&blk->mp, &blk->lanes, mem, P, Q, t_s, mech);
+        blk->lanes.pf = NULL;
         after_mech_block(c, blk, t_s, mech, out);
     }
     return WINDED_OK;
@@ -1139,8 +1216,11 @@ int winded_crowd_push_world_soa(winded_crowd *c, const double *pos, const double
             for (size_t r = 0; r < 4 * B; r++) q[r] = rot[r * N + (size_t)blk->member[0]];
             memcpy(p, first->last_pos, 3 * B * sizeof(double));
             wd_mech_push(&blk->mp, &blk->lanes, mem, P, Q, t_s, mech);
-        } else if (consecutive)
+        } else if (consecutive) {
+            blk->lanes.pf = crowd_prefetch(c, blk, out);
             wd_mech_push_soa(&blk->mp, &blk->lanes, mem, pos + blk->member[0], rot + blk->member[0], N, sc, t_s, mech);
+            blk->lanes.pf = NULL;
+        }
         else { /* the block's members gathered, lanes without a member on the first one's pose */
             double *gp = c->scratch, *gr = gp + 3 * B * WD_LANES;
             for (int l = 0; l < L; l++) {
