@@ -182,11 +182,13 @@ typedef struct {
 /* Lines a later stage of the same frame reads (a crowd larger than the caches: its members'
  * records and frames, wd_pipeline.c), prefetched by the mechanics kernel `step` at a time
  * between its segments, so that their misses overlap its arithmetic instead of stalling the
- * stage that reads them (issued in one burst, most are dropped or stall: docs/runtime.md) */
-#define WD_PF_MAX (WD_LANES * 50)
+ * stage that reads them (issued in one burst, most are dropped or stall: docs/runtime.md).
+ * Runs of lines: run r's line j at run[r] + 64 ix[r][j], j < len[r] (ix[r] NULL: line j). */
+#define WD_PF_RUNS (WD_LANES + 1)
 typedef struct {
-    const char *line[WD_PF_MAX];
-    int next, n, step;
+    const char *run[WD_PF_RUNS];
+    const unsigned short *ix[WD_PF_RUNS];
+    int len[WD_PF_RUNS], n_run, r, j, step;
 } wd_prefetch;
 
 /* the next `step` lines of q (NULL: none); a hint, with no effect on any value */
@@ -194,9 +196,28 @@ static inline void wd_prefetch_step(wd_prefetch *q)
 {
 #if defined(__GNUC__)
     if (!q) return;
-    const int e = q->next + q->step < q->n ? q->next + q->step : q->n;
-    for (int i = q->next; i < e; i++) __builtin_prefetch(q->line[i], 1, 3); /* for writing: most are */
-    q->next = e;
+    for (int k = q->step; k > 0 && q->r < q->n_run;) {
+        const char *b = q->run[q->r];
+        const unsigned short *ix = q->ix[q->r];
+        const int j0 = q->j, e = j0 + k < q->len[q->r] ? j0 + k : q->len[q->r];
+        int j = j0; /* for writing: most of the lines are; four at a time (fewer instructions) */
+        if (ix) {
+            for (; j + 4 <= e; j += 4) {
+                __builtin_prefetch(b + 64 * (int)ix[j], 1, 3), __builtin_prefetch(b + 64 * (int)ix[j + 1], 1, 3);
+                __builtin_prefetch(b + 64 * (int)ix[j + 2], 1, 3), __builtin_prefetch(b + 64 * (int)ix[j + 3], 1, 3);
+            }
+            for (; j < e; j++) __builtin_prefetch(b + 64 * (int)ix[j], 1, 3);
+        } else {
+            for (; j + 4 <= e; j += 4) {
+                __builtin_prefetch(b + 64 * j, 1, 3), __builtin_prefetch(b + 64 * j + 64, 1, 3);
+                __builtin_prefetch(b + 64 * j + 128, 1, 3), __builtin_prefetch(b + 64 * j + 192, 1, 3);
+            }
+            for (; j < e; j++) __builtin_prefetch(b + 64 * j, 1, 3);
+        }
+        k -= e - j0;
+        if (e == q->len[q->r]) q->r++, q->j = 0;
+        else q->j = e;
+    }
 #else
     (void)q; /* MSVC: no prefetch (the same results) */
 #endif

@@ -734,7 +734,6 @@ typedef struct {
 #define GEOM_BYTES(L) (GEOM_DOUBLES(L) * sizeof(double) + GEOM_REALS(L) * sizeof(wd_real))
 
 #define PF_MEMBER_LINES 40 /* at most 36 (21 Hampel rows) */
-_Static_assert(WD_PF_MAX >= WD_LANES * (PF_MEMBER_LINES + 1 + (int)sizeof(winded_frame) / 64 + 1), "a block's prefetch lines");
 
 typedef struct {
     int n, member[WD_LANES];
@@ -987,7 +986,7 @@ static void share_geometry(winded_crowd *c)
 
 /* Prefetch.  In a crowd larger than the caches, the lines of a member's record that a frame
  * reads after the mechanics (its expression's and Hampel filter's state, the events' state, its
- * last frame) are scattered over the record (~20 of its ~7 KB of per-frame fields), so the
+ * last frame) are scattered over the record (~15-20 of its ~7 KB of per-frame fields), so the
  * hardware prefetcher does not fetch them, and each is a miss of its own when the face reads it;
  * so are the lines of the frames it writes to the host.  The block's mechanics kernel issues them
  * a few at a time between its segments (wd_prefetch_step), which overlaps their misses with its
@@ -1012,14 +1011,12 @@ static void pf_table(winded_crowd *c, int rows)
         pf_lines(c, hp + offsetof(wd_hampel, dev), (size_t)rows * sizeof(double[4]));
     }
     pf_lines(c, hp + offsetof(wd_hampel, head), ev + offsetof(wd_events, te) - hp - offsetof(wd_hampel, head));
-    for (int i = 0; i < 2; i++) pf_lines(c, ev + offsetof(wd_events, te) + (size_t)i * sizeof(double[WD_MAX_PULSES]), sizeof(double));
-    for (int i = 0; i < 2; i++) pf_lines(c, ev + offsetof(wd_events, u) + (size_t)i * sizeof(double[WD_MAX_PULSES]), sizeof(double));
     pf_lines(c, ev + offsetof(wd_events, n_active), ex + sizeof(wd_expression) - ev - offsetof(wd_events, n_active));
     pf_lines(c, lo, offsetof(winded_frame, arkit)); /* last_out without the ARKit weights (never written) */
     pf_lines(c, lo + offsetof(winded_frame, breath_puff), sizeof(winded_frame) - offsetof(winded_frame, breath_puff));
 }
 
-/* the lines block blk's members read after its mechanics, and their frames in out: the list its
+/* the lines block blk's members read after its mechanics, and their frames in out: the runs its
  * kernel prefetches (NULL: none; a lane alone's kernel has no hook) */
 static wd_prefetch *crowd_prefetch(winded_crowd *c, const crowd_block *blk, winded_frame *out)
 {
@@ -1031,17 +1028,19 @@ static wd_prefetch *crowd_prefetch(winded_crowd *c, const crowd_block *blk, wind
     if (rows != c->pf_rows || !c->n_pf_off) pf_table(c, rows);
     wd_prefetch *q = &c->pf;
     int n = 0;
-    for (int l = 0; l < blk->n; l++) {
-        const char *b = (const char *)member_at(c, blk->member[l]);
-        for (int j = 0; j < c->n_pf_off; j++) q->line[n++] = b + (size_t)c->pf_off[j] * LINE_BYTES;
+    for (int l = 0; l < blk->n; l++, n++) {
+        q->run[n] = (const char *)member_at(c, blk->member[l]);
+        q->ix[n] = c->pf_off;
+        q->len[n] = c->n_pf_off;
     }
-    for (int l = 0; l < blk->n; l++) { /* the frames: the lines they cover */
-        const uintptr_t o = (uintptr_t)(out + blk->member[l]);
-        for (uintptr_t a = o / LINE_BYTES * LINE_BYTES; a < o + sizeof *out; a += LINE_BYTES) q->line[n++] = (const char *)a;
-    }
-    q->next = 0;
-    q->n = n;
-    q->step = (n + blk->mp.S - 1) / blk->mp.S; /* spread over its segments */
+    /* the block's frames: consecutive members' are one range */
+    const uintptr_t o = (uintptr_t)(out + blk->member[0]), e = (uintptr_t)(out + blk->member[blk->n - 1] + 1);
+    q->run[n] = (const char *)(o / LINE_BYTES * LINE_BYTES);
+    q->ix[n] = NULL;
+    q->len[n] = blk->member[blk->n - 1] == blk->member[0] + blk->n - 1 ? (int)((e - o / LINE_BYTES * LINE_BYTES + LINE_BYTES - 1) / LINE_BYTES) : 0;
+    q->n_run = n + 1;
+    q->r = q->j = 0;
+    q->step = (blk->n * c->n_pf_off + q->len[n] + blk->mp.S - 1) / blk->mp.S; /* spread over its segments */
     return q;
 }
 
