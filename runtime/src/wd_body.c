@@ -388,6 +388,26 @@ void wd_mech_params_init(wd_mech_params *m, const wd_body *body, double cutoff_h
         m->pre_z[0][basis] = z0;
         m->pre_z[1][basis] = z1;
     }
+    /* the pose values lanes_state reads, for push_lanes' transposition (every segment's, also
+     * those a block may leave out) */
+    unsigned char used[2][4 * WINDED_N_BONES] = {{0}};
+    for (int s = 0; s < body->n_seg; s++) {
+        for (int k = 0; k < body->nk[s]; k++)
+            for (int c = 0; c < 3; c++) used[0][3 * body->cidx[s][k] + c] = 1;
+        for (int c = 0; c < 4; c++) used[1][4 * body->attach[s] + c] = 1;
+    }
+    const int nv[2] = {3 * body->n_joints, 4 * body->n_joints};
+    m->tp_last = -1;
+    for (int w = 0; w < 2; w++) {
+        m->n_tp[w] = 0;
+        for (int pr = 0, run = 0; 2 * pr < nv[w]; pr++) {
+            const int use = used[w][2 * pr] || used[w][2 * pr + 1];
+            if (use && 2 * pr + 1 == nv[w]) m->tp_last = 2 * pr;
+            else if (use && run) m->tp[w][2 * m->n_tp[w] - 1]++;
+            else if (use) m->tp[w][2 * m->n_tp[w]] = (unsigned char)pr, m->tp[w][2 * m->n_tp[w]++ + 1] = 1;
+            run = use && 2 * pr + 1 < nv[w];
+        }
+    }
 }
 
 void wd_lanes_init(wd_lanes *ln, int L, double *buf)
@@ -511,8 +531,9 @@ WD_INLINE void seg_pose(double x, double y, double z, double w, double v0, doubl
 /* segment CoMs and orientations of every lane (body.segment_state), into the lanes' x (pack).
  * gp, gr: the lanes' joint positions and rotations, value c of joint j of lane l at
  * [(3 j + c) gs + l] and [(4 j + c) gs + l]; positions in the world are gp sc[l] (the
- * stature's rescaling; 1: as given); hl[l]: the lane has a previous frame (its quaternions take
- * that frame's hemisphere). */
+ * stature's rescaling; sc NULL: 1 in every lane, as given, the same bits without the
+ * multiplications); hl[l]: the lane has a previous frame (its quaternions take that frame's
+ * hemisphere). */
 WD_INLINE void lanes_state(const wd_mech_params *p, wd_lanes *ln, const int L, const double *restrict gp,
                            const double *restrict gr, const size_t gs, const double *restrict sc,
                            const double *restrict hl)
@@ -530,8 +551,13 @@ WD_INLINE void lanes_state(const wd_mech_params *p, wd_lanes *ln, const int L, c
         for (int k = 0; k < b->nk[s]; k++)
             for (int c = 0; c < 3; c++) {
                 const double *restrict g = gp + (3 * b->cidx[s][k] + c) * gs, *restrict w = cw + k * L;
-                WD_SIMD
-                for (int l = 0; l < L; l++) com[c][l] += (g[l] * sc[l]) * w[l];
+                if (sc) {
+                    WD_SIMD
+                    for (int l = 0; l < L; l++) com[c][l] += (g[l] * sc[l]) * w[l];
+                } else {
+                    WD_SIMD
+                    for (int l = 0; l < L; l++) com[c][l] += g[l] * w[l];
+                }
             }
         WD_SIMD
         for (int l = 0; l < L; l++) {
@@ -722,9 +748,11 @@ WD_INLINE void seg_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, con
 }
 
 /* the ticks k < K (1 or 2) of every lane: every channel's resampling and filter over the ticks
- * (one pass over the rows, the filter's state in registers), then seg_ticks segment by segment */
+ * (one pass over the rows, the filter's state in registers), then seg_ticks segment by segment.
+ * keep (unmasked, the frame's last ticks): every lane's frame becomes its last one (last_x = x),
+ * in the same pass */
 WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, const int masked, const int K,
-                           wd_real (*am)[WD_LANES], wd_real (*ap)[WD_LANES], wd_real (*act)[WD_LANES],
+                           const int keep, wd_real (*am)[WD_LANES], wd_real (*ap)[WD_LANES], wd_real (*act)[WD_LANES],
                            wd_real (*total)[WD_LANES], wd_real (*reg)[4 * WD_LANES])
 {
     for (int k = 0; k < K; k++) {
@@ -737,7 +765,8 @@ WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, c
     const wd_real *restrict a0 = act[0], *restrict a1 = act[1];
     wd_real y[WD_TK][WD_X_MAX][WD_LANES];
     for (int i = 0; i < p->nx; i++) {
-        const wd_real *restrict x0 = ln->last_x + i * L, *restrict x1 = ln->x + i * L;
+        wd_real *restrict x0 = ln->last_x + i * L;
+        const wd_real *restrict x1 = ln->x + i * L;
         wd_real *restrict zi0 = ln->zi0 + i * L, *restrict zi1 = ln->zi1 + i * L, *restrict y0 = y[0][i],
                           *restrict y1 = y[1][i];
         WD_SIMD
@@ -754,6 +783,7 @@ WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, c
                 y1[l] = v.y;
             }
             zi0[l] = z0, zi1[l] = z1;
+            if (keep) x0[l] = x1[l];
         }
     }
     const wd_real idt = (wd_real)1 / (wd_real)p->dt;
@@ -951,12 +981,17 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
             lv[l] = ok[l] != 0 ? v : lv[l];
         }
     }
+    int kept = 0; /* last_x = x done by the last ticks' pass */
     for (int k0 = 0; k0 < kmax; k0 += WD_TK) { /* the ticks, WD_TK at a time */
         const int K = kmax - k0 < WD_TK ? kmax - k0 : WD_TK;
         wd_real am[WD_TK][WD_LANES], ap[WD_TK][WD_LANES], act[WD_TK][WD_LANES], total[WD_TK][WD_LANES],
             reg[WD_TK][4 * WD_LANES];
         double tick[WD_TK][WD_LANES];
-        int masked = 0;
+        /* masked: a member with a filter state does not tick at one of these ticks (the
+         * kernel's selects keep its state); all: every member ticks at every one.  A member
+         * without a state (have_zi 0: restarted, its preroll to come, which rewrites it) is
+         * stepped with the others, its state unread until then. */
+        int masked = 0, all = 1;
         for (int k = 0; k < K; k++)
             for (int l = 0; l < L; l++) {
                 act[k][l] = state[l] == LANE_TICK && k0 + k + 1 <= n[l];
@@ -968,14 +1003,18 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
                 }
                 am[k][l] = (wd_real)(1 - a);
                 ap[k][l] = (wd_real)a;
-                masked |= mem[l] && act[k][l] == 0;
+                masked |= mem[l] && mem[l]->have_zi && act[k][l] == 0;
+                all &= !mem[l] || act[k][l] != 0;
             }
-        if (masked) {
-            if (K == 1) block_ticks(p, ln, L, 1, 1, am, ap, act, total, reg);
-            else block_ticks(p, ln, L, 1, WD_TK, am, ap, act, total, reg);
-        } else {
-            if (K == 1) block_ticks(p, ln, L, 0, 1, am, ap, act, total, reg);
-            else block_ticks(p, ln, L, 0, WD_TK, am, ap, act, total, reg);
+        if (masked || (!all && K == 1)) {
+            if (K == 1) block_ticks(p, ln, L, 1, 1, 0, am, ap, act, total, reg);
+            else block_ticks(p, ln, L, 1, WD_TK, 0, am, ap, act, total, reg);
+        } else if (!all || k0 + K < kmax) /* not every member takes the frame, or ticks follow in another pass */
+            block_ticks(p, ln, L, 0, WD_TK, 0, am, ap, act, total, reg);
+        else { /* every member ticks at the frame's last ticks, so every one takes the frame */
+            if (K == 1) block_ticks(p, ln, L, 0, 1, 1, am, ap, act, total, reg);
+            else block_ticks(p, ln, L, 0, WD_TK, 1, am, ap, act, total, reg);
+            kept = 1;
         }
         for (int k = 0; k < K; k++)
             for (int l = 0; l < L; l++)
@@ -993,6 +1032,7 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
         out[l] = m->frame;
         n_upd++;
     }
+    if (kept) return;
     if (n_upd == L) memcpy(ln->last_x, ln->x, (size_t)(nx * L) * sizeof(wd_real));
     else if (n_upd) { /* the lanes that took the frame keep it as their last one (a select) */
         double tk[WD_LANES];
@@ -1314,36 +1354,68 @@ WD_CLONES static void push_solo(const wd_mech_params *p, wd_lanes *ln, wd_mech_m
     else push_solo_17(p, ln, m, pos, rot, t, out);
 }
 
-/* four lanes' values a[i], b[i], c[i], e[i] (i < n) into d[i L + 0..3], four values of each at a
- * time: the compiler loads them as vectors (one value at a time: ~3 instructions a value) */
-WD_INLINE void transpose4(double *restrict d, const int L, const double *restrict a, const double *restrict b,
-                          const double *restrict c, const double *restrict e, const int n)
+/* pairs of values: 2 doubles in one SIMD register (SSE2, SIMD128; AVX2's clones too) */
+#if defined(__GNUC__) && defined(__has_builtin)
+#if __has_builtin(__builtin_shufflevector)
+#define WD_PAIRS 1
+typedef double wd_pair __attribute__((vector_size(16)));
+WD_INLINE wd_pair pair_load(const double *p)
 {
-    int i = 0;
-    for (; i + 3 < n; i += 4)
-        for (int r = 0; r < 4; r++)
-            d[(i + r) * L] = a[i + r], d[(i + r) * L + 1] = b[i + r], d[(i + r) * L + 2] = c[i + r],
-                        d[(i + r) * L + 3] = e[i + r];
-    for (; i < n; i++) d[i * L] = a[i], d[i * L + 1] = b[i], d[i * L + 2] = c[i], d[i * L + 3] = e[i];
+    wd_pair v;
+    memcpy(&v, p, sizeof v);
+    return v;
+}
+WD_INLINE void pair_store(double *p, const wd_pair v) { memcpy(p, &v, sizeof v); }
+/* values i, i + 1 of four lanes a, b, c, e into o[0..3] and o[L + 0..3] (transposed two by two) */
+WD_INLINE void pair_transpose(double *restrict o, const int L, const double *restrict a, const double *restrict b,
+                              const double *restrict c, const double *restrict e)
+{
+    const wd_pair va = pair_load(a), vb = pair_load(b), vc = pair_load(c), ve = pair_load(e);
+    pair_store(o, __builtin_shufflevector(va, vb, 0, 2));
+    pair_store(o + 2, __builtin_shufflevector(vc, ve, 0, 2));
+    pair_store(o + L, __builtin_shufflevector(va, vb, 1, 3));
+    pair_store(o + L + 2, __builtin_shufflevector(vc, ve, 1, 3));
+}
+#endif
+#endif
+
+/* four lanes' values a[i], b[i], c[i], e[i] into d[i L + 0..3], i = 2 q, 2 q + 1 of the pairs q
+ * of the runs of tq (wd_mech_params.tp, n runs) and i = last when last >= 0: a pair of each lane
+ * loaded as a vector and transposed two by two, the values the kernel does not read left out
+ * (every value one at a time: ~2 instructions a value; the pairs: ~1.6) */
+WD_INLINE void transpose4(double *restrict d, const int L, const double *restrict a, const double *restrict b,
+                          const double *restrict c, const double *restrict e, const unsigned char *tq, const int n,
+                          const int last)
+{
+    for (int r = 0; r < n; r++)
+        for (int i = 2 * tq[2 * r]; i < 2 * (tq[2 * r] + tq[2 * r + 1]); i += 2) {
+            double *restrict o = d + i * L;
+#ifdef WD_PAIRS
+            pair_transpose(o, L, a + i, b + i, c + i, e + i);
+#else
+            o[0] = a[i], o[1] = b[i], o[2] = c[i], o[3] = e[i];
+            o[L] = a[i + 1], o[L + 1] = b[i + 1], o[L + 2] = c[i + 1], o[L + 3] = e[i + 1];
+#endif
+        }
+    if (last >= 0) d[last * L] = a[last], d[last * L + 1] = b[last], d[last * L + 2] = c[last], d[last * L + 3] = e[last];
 }
 
 WD_CLONES static void push_lanes(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem,
                                  const double *const *pos, const double *const *rot, double t, wd_mech_frame *out)
 {
-    static const double ones[WD_LANES] = {1, 1, 1, 1, 1, 1, 1, 1};
-    const int L = WD_LANES, J = p->body->n_joints;
+    const int L = WD_LANES;
     int first = -1;
     for (int l = 0; l < L && first < 0; l++) if (mem[l]) first = l;
     if (first < 0) return;
     double gp[WINDED_N_BONES * 3 * WD_LANES], gr[WINDED_N_BONES * 4 * WD_LANES];
     _Static_assert(WD_LANES % 4 == 0, "the poses are transposed four lanes at a time");
-    for (int l = 0; l < L; l += 4) { /* the poses transposed: joints' values with the lanes fastest */
+    for (int l = 0; l < L; l += 4) { /* the poses transposed: joints' values with the lanes fastest (those read) */
         const double *P[4], *R[4];
         for (int k = 0; k < 4; k++) P[k] = pos[mem[l + k] ? l + k : first], R[k] = rot[mem[l + k] ? l + k : first];
-        transpose4(gp + l, L, P[0], P[1], P[2], P[3], 3 * J);
-        transpose4(gr + l, L, R[0], R[1], R[2], R[3], 4 * J);
+        transpose4(gp + l, L, P[0], P[1], P[2], P[3], p->tp[0], p->n_tp[0], p->tp_last);
+        transpose4(gr + l, L, R[0], R[1], R[2], R[3], p->tp[1], p->n_tp[1], -1);
     }
-    push_block(p, ln, L, mem, gp, gr, (size_t)L, ones, t, out);
+    push_block(p, ln, L, mem, gp, gr, (size_t)L, NULL, t, out);
 }
 
 WD_CLONES static void push_lanes_soa(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *const *mem,
