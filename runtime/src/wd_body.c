@@ -807,17 +807,17 @@ WD_INLINE void member_after_tick(const wd_mech_params *p, wd_mech_member *m, int
     if (!had || !record) return;
     double dt = p->dt, pdt = total * dt;
     if (m->work_n == WD_WORK_CAP) { /* cannot happen at window_s * rate < WD_WORK_CAP */
-        m->work_sum -= m->work_v[m->work_head];
+        m->work_sum -= m->work[m->work_head].v;
         m->work_head = work_wrap(m->work_head + 1);
         m->work_n--;
     }
     int slot = work_wrap(m->work_head + m->work_n);
-    m->work_t[slot] = tick;
-    m->work_v[slot] = pdt;
+    m->work[slot].t = tick;
+    m->work[slot].v = pdt;
     m->work_n++;
     m->work_sum += pdt;
-    while (m->work_n && m->work_t[m->work_head] <= tick - p->window_s + 1e-6 * dt) {
-        m->work_sum -= m->work_v[m->work_head];
+    while (m->work_n && m->work[m->work_head].t <= tick - p->window_s + 1e-6 * dt) {
+        m->work_sum -= m->work[m->work_head].v;
         m->work_head = work_wrap(m->work_head + 1);
         m->work_n--;
     }

@@ -188,7 +188,8 @@ typedef struct {
 /* Lines a later stage of the same frame reads (a crowd larger than the caches: its members'
  * records and frames, wd_pipeline.c), prefetched by the mechanics kernel `step` at a time
  * between its segments, so that their misses overlap its arithmetic instead of stalling the
- * stage that reads them (issued in one burst, most are dropped or stall: docs/runtime.md).
+ * stage that reads them (issued in one burst, they stall the stage that issues them instead:
+ * docs/runtime.md, "Thread-safety and memory").
  * Runs of lines: run r's line j at run[r] + 64 ix[r][j], j < len[r] (ix[r] NULL: line j). */
 #define WD_PF_RUNS (WD_LANES + 1)
 typedef struct {
@@ -256,7 +257,9 @@ typedef struct {
 #define WD_LANES_BUF(L) ((L) == 1 ? WD_SOLO_DOUBLES : (size_t)(L) * (WD_LANE_DOUBLES + WD_LANE_REALS))
 
 /* The mechanics state of one member that scalar code handles (clock, gaps, glitches, the work window).
- * The scalars first and together, the work window's rings last (a frame touches a few of their lines). */
+ * The scalars first and together, the work window's ring last: a tick's time and power side by
+ * side (a frame touches the lines of its two ends: two, where two arrays were four). */
+typedef struct { double t, v; } wd_work_slot;
 typedef struct {
     int have_last, have_zi, have_prev, n_hist, glitches, have_last_v, have_dev_mean, n_seg_used;
     long rejected;
@@ -264,7 +267,7 @@ typedef struct {
     int work_head, work_n;
     double work_sum;
     wd_mech_frame frame;
-    double work_t[WD_WORK_CAP], work_v[WD_WORK_CAP];
+    wd_work_slot work[WD_WORK_CAP];
 } wd_mech_member;
 
 void wd_mech_params_init(wd_mech_params *p, const wd_body *body, double cutoff_hz, double window_s, double rate_hz,

@@ -748,15 +748,19 @@ int winded_character_set_nhr_target(winded_character *ch, double nhr, double tau
  * Placement.  A crowd larger than the caches streams every line a frame touches from memory
  * (N = 10,000: ~40 % of the frame's time; 11.6 KB per member-frame before what follows, 7.3 KB
  * with it: docs/runtime.md, "Thread-safety and memory"), so:
- * - the members' records and the blocks' lane arrays are one allocation, aligned to cache lines
- *   (to 2 MB, with transparent huge pages asked for, on Linux when it is that large: the frame's
- *   lines are spread over more pages than the TLB holds), the blocks in the order they are stepped;
+ * - the members' records and the blocks are one allocation, aligned to cache lines (to 2 MB,
+ *   with transparent huge pages asked for, on Linux when it is that large: the frame's lines are
+ *   spread over more pages than the TLB holds), the blocks in the order they are stepped, each
+ *   one region: its lane arrays (the per-frame state together, wd_lanes_init), then its
+ *   physiology's and rules' lanes (crowd_block_bytes);
  * - the blocks share one x (the segment state of the frame being stepped: scratch, rewritten by
  *   every block's push before it is read);
  * - a run of blocks whose geometry (masses, inertias, CoM weights, offsets, frames) is the same,
  *   bit for bit (members of one body: the same sex, mass, stature and loads), reads one copy of
  *   it, which stays in the caches; set_loads gives a block its own arrays back before it writes;
- * - a block steps its segments up to the last with mass in one of its lanes (seg_count).
+ * - a block steps its segments up to the last with mass in one of its lanes (seg_count);
+ * - from 4 MB on, the mechanics kernel prefetches the lines the block's face reads next
+ *   (crowd_prefetch).
  * Only where bytes are read changes, never a value: members still equal characters alone. */
 typedef struct {
     double *cw, *offset, *frame_q, *mass_w; /* S*WD_MAX_K, S*3, S*4, S values per lane */
