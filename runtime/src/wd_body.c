@@ -327,6 +327,11 @@ int wd_body_build(wd_body *b, int n, const int *bones, const int *parents, const
 
 #define ANGLE_SERIES_MAX 0.08
 
+/* the state of every segment's value c at [c RS + s L + l], RS = WD_MAX_SEG L (coordinate first:
+ * the kernel's loops run over the segments' lanes s L + l at once): prev_q, prev_c, e_prev,
+ * inertia (a block's; a lane alone lays out its own) */
+#define SEG_RS(L) (WD_MAX_SEG * (L))
+
 /* numpy's complex product and quotient (Smith's method with the denominator's reciprocal,
  * numpy's loops and scalar math), so the filter's coefficients are the reference's bits */
 typedef struct { double re, im; } wd_cx;
@@ -487,8 +492,8 @@ void wd_mech_member_init(wd_mech_member *m, const wd_lanes *ln, int l, const wd_
     double total = 0.0;
     for (int s = 0; s < b->n_seg; s++) total += b->mass[s];
     const int S = b->n_seg;
-    /* value r of segment s: at [(s R + r) L + l] in a block (R values per segment); a lane of
-     * its own is laid out by solo_layout */
+    /* value r of segment s: at [(s R + r) L + l] in a block (R values per segment), the
+     * inertias at [r SEG_RS(L) + s L + l]; a lane of its own is laid out by solo_layout */
 #define AT(R, r) ((s * (R) + (r)) * L + l)
     if (L == 1) solo_layout(ln, b, total);
     for (int s = 0; s < S; s++) {
@@ -499,7 +504,7 @@ void wd_mech_member_init(wd_mech_member *m, const wd_lanes *ln, int l, const wd_
         for (int c = 0; c < 3; c++) ln->offset[AT(3, c)] = b->offset[s][c];
         for (int c = 0; c < 4; c++) ln->frame_q[AT(4, c)] = b->frame_q[s][c];
         ln->mass[AT(1, 0)] = (wd_real)b->mass[s];
-        for (int c = 0; c < 3; c++) ln->inertia[AT(3, c)] = (wd_real)b->inertia[s][c];
+        for (int c = 0; c < 3; c++) ln->inertia[c * SEG_RS(L) + s * L + l] = (wd_real)b->inertia[s][c];
     }
 #undef AT
     m->body_mass = b->body_mass;
@@ -675,122 +680,159 @@ WD_INLINE wd_power seg_power(const wd_real idt, const wd_real cx, const wd_real 
 /* ticks a block's kernel (block_ticks) runs at once: seg_ticks spells out its ticks 0 and 1 */
 #define WD_TK 2
 
-/* the ticks k < K (1 or 2) of segment s of every lane from its filtered sample (rows of
- * yf[k], block_ticks): the rotation, energies and power, added to total[k][l] and
- * reg[k][region L + l]; the previous filtered sample stays in registers over the ticks.  The
- * caller runs the segments in their order, so the sums are the reference's.  masked: lanes
- * with act[k][l] == 0 keep their state at tick k; unmasked, every lane ticks (lanes without a
- * member hold nothing that is read). */
+/* segments seg_ticks steps at once (their lanes in one loop; the loops' set-up once a chunk) */
+#define SEG_CHUNK WD_MAX_SEG
+
+/* the ticks k < K (1 or 2) of segments s0 <= s < s1 of every lane from their filtered samples
+ * (yf[k][c], block_ticks): the rotation, energies and power, added to total[k][l] and
+ * reg[k][region L + l] in the segments' order (the reference's sums); the previous filtered
+ * sample stays in registers over the ticks.  masked: lanes with act[k][l] == 0 keep their state
+ * at tick k (as[k][s L + l]: act[k][l]); unmasked, every lane ticks (lanes without a member
+ * hold nothing that is read). */
 WD_INLINE void seg_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, const int masked, const int K,
-                         const int s, const wd_real idt, wd_real (*restrict yf)[WD_X_MAX][WD_LANES],
-                         wd_real (*restrict act)[WD_LANES], wd_real (*restrict total)[WD_LANES],
+                         const int s0, const int s1, const wd_real idt,
+                         wd_real (*restrict yf)[7][WD_MAX_SEG * WD_LANES],
+                         wd_real (*restrict as)[WD_MAX_SEG * WD_LANES], wd_real (*restrict total)[WD_LANES],
                          wd_real (*restrict reg)[4 * WD_LANES])
 {
-    const int S = p->S;
-    const wd_real *restrict a0 = act[0], *restrict a1 = act[1];
-    /* the segment's rows of the filtered sample yf[k][row][l]: its CoM's 3 values, then its quaternion's 4 */
-    const wd_real *restrict c0 = yf[0][3 * s], *restrict q0 = yf[0][3 * S + 4 * s], *restrict c1 = yf[1][3 * s],
-                            *restrict q1 = yf[1][3 * S + 4 * s];
-    wd_real rq[WD_TK][4][WD_LANES], sc[WD_TK][WD_LANES], big[WD_TK][WD_LANES], n_big = 0;
-    wd_real *restrict pq = ln->prev_q + 4 * s * L;
+    const int RS = SEG_RS(L), j0 = s0 * L, j1 = s1 * L;
+    const wd_real *restrict a0 = as[0], *restrict a1 = as[1];
+    /* the rows of the filtered sample yf[k][c][s L + l]: CoM value c < 3, quaternion value c - 3 */
+    const wd_real *restrict c0 = yf[0][0], *restrict q0 = yf[0][3], *restrict c1 = yf[1][0], *restrict q1 = yf[1][3];
+    const int RY = WD_MAX_SEG * WD_LANES;
+    wd_real rq[WD_TK][4][SEG_CHUNK * WD_LANES], sc[WD_TK][SEG_CHUNK * WD_LANES], big[WD_TK][SEG_CHUNK * WD_LANES],
+        ps[WD_TK][SEG_CHUNK * WD_LANES], n_big = 0;
+    wd_real *restrict pq = ln->prev_q;
     WD_SIMD_REDUCE(+ : n_big)
-    for (int l = 0; l < L; l++) {
-        wd_real p0 = pq[l], p1 = pq[L + l], p2 = pq[2 * L + l], p3 = pq[3 * L + l];
-        wd_rot r = rot_step(q0[l], q0[WD_LANES + l], q0[2 * WD_LANES + l], q0[3 * WD_LANES + l], p0, p1, p2, p3);
-        rq[0][0][l] = r.r0, rq[0][1][l] = r.r1, rq[0][2][l] = r.r2, rq[0][3][l] = r.r3;
-        sc[0][l] = r.sc;
-        big[0][l] = r.big;
+    for (int j = j0; j < j1; j++) {
+        const int u = j - j0;
+        wd_real p0 = pq[j], p1 = pq[RS + j], p2 = pq[2 * RS + j], p3 = pq[3 * RS + j];
+        wd_rot r = rot_step(q0[j], q0[RY + j], q0[2 * RY + j], q0[3 * RY + j], p0, p1, p2, p3);
+        rq[0][0][u] = r.r0, rq[0][1][u] = r.r1, rq[0][2][u] = r.r2, rq[0][3][u] = r.r3;
+        sc[0][u] = r.sc;
+        big[0][u] = r.big;
         n_big += r.big; /* a count: exact in any order */
-        const int t0 = !masked || a0[l] != 0;
+        const int t0 = !masked || a0[j] != 0;
         p0 = t0 ? r.q0 : p0, p1 = t0 ? r.q1 : p1, p2 = t0 ? r.q2 : p2, p3 = t0 ? r.q3 : p3;
         if (K > 1) {
-            wd_rot v = rot_step(q1[l], q1[WD_LANES + l], q1[2 * WD_LANES + l], q1[3 * WD_LANES + l], p0, p1, p2, p3);
-            rq[1][0][l] = v.r0, rq[1][1][l] = v.r1, rq[1][2][l] = v.r2, rq[1][3][l] = v.r3;
-            sc[1][l] = v.sc;
-            big[1][l] = v.big;
+            wd_rot v = rot_step(q1[j], q1[RY + j], q1[2 * RY + j], q1[3 * RY + j], p0, p1, p2, p3);
+            rq[1][0][u] = v.r0, rq[1][1][u] = v.r1, rq[1][2][u] = v.r2, rq[1][3][u] = v.r3;
+            sc[1][u] = v.sc;
+            big[1][u] = v.big;
             n_big += v.big;
-            const int t1 = !masked || a1[l] != 0;
+            const int t1 = !masked || a1[j] != 0;
             p0 = t1 ? v.q0 : p0, p1 = t1 ? v.q1 : p1, p2 = t1 ? v.q2 : p2, p3 = t1 ? v.q3 : p3;
         }
-        pq[l] = p0, pq[L + l] = p1, pq[2 * L + l] = p2, pq[3 * L + l] = p3;
+        pq[j] = p0, pq[RS + j] = p1, pq[2 * RS + j] = p2, pq[3 * RS + j] = p3;
     }
     if (n_big != 0)
         for (int k = 0; k < K; k++)
-            for (int l = 0; l < L; l++) /* large rotations within one tick */
-                if (act[k][l] != 0 && big[k][l] != 0) sc[k][l] = rot_big(rq[k][0][l], rq[k][1][l], rq[k][2][l], rq[k][3][l]);
-    wd_real *restrict pc = ln->prev_c + 3 * s * L, *restrict pe = ln->e_prev + 3 * s * L;
-    const wd_real *restrict ms = ln->mass + s * L, *restrict in = ln->inertia + 3 * s * L;
-    const int rg = p->body->region[s] * L;
-    wd_real *restrict rg0 = reg[0] + rg, *restrict rg1 = reg[1] + rg, *restrict tt0 = total[0], *restrict tt1 = total[1];
+            for (int u = 0; u < j1 - j0; u++) /* large rotations within one tick (of lanes that tick) */
+                if ((!masked || as[k][j0 + u] != 0) && big[k][u] != 0)
+                    sc[k][u] = rot_big(rq[k][0][u], rq[k][1][u], rq[k][2][u], rq[k][3][u]);
+    wd_real *restrict pc = ln->prev_c, *restrict pe = ln->e_prev;
+    const wd_real *restrict ms = ln->mass, *restrict in = ln->inertia;
     WD_SIMD
-    for (int l = 0; l < L; l++) {
-        wd_real px = pc[l], py = pc[L + l], pz = pc[2 * L + l], f0 = pe[l], f1 = pe[L + l], f2 = pe[2 * L + l];
-        wd_real cx = c0[l], cy = c0[WD_LANES + l], cz = c0[2 * WD_LANES + l];
-        wd_power e = seg_power(idt, cx, cy, cz, px, py, pz, rq[0][0][l], rq[0][1][l], rq[0][2][l], sc[0][l], ms[l], in[l],
-                               in[L + l], in[2 * L + l], f0, f1, f2);
-        tt0[l] += e.ps;
-        rg0[l] += e.ps;
-        const int t0 = !masked || a0[l] != 0;
+    for (int j = j0; j < j1; j++) {
+        const int u = j - j0;
+        wd_real px = pc[j], py = pc[RS + j], pz = pc[2 * RS + j], f0 = pe[j], f1 = pe[RS + j], f2 = pe[2 * RS + j];
+        wd_real cx = c0[j], cy = c0[RY + j], cz = c0[2 * RY + j];
+        wd_power e = seg_power(idt, cx, cy, cz, px, py, pz, rq[0][0][u], rq[0][1][u], rq[0][2][u], sc[0][u], ms[j], in[j],
+                               in[RS + j], in[2 * RS + j], f0, f1, f2);
+        ps[0][u] = e.ps;
+        const int t0 = !masked || a0[j] != 0;
         px = t0 ? cx : px, py = t0 ? cy : py, pz = t0 ? cz : pz;
         f0 = t0 ? e.e0 : f0, f1 = t0 ? e.e1 : f1, f2 = t0 ? e.e2 : f2;
         if (K > 1) {
-            cx = c1[l], cy = c1[WD_LANES + l], cz = c1[2 * WD_LANES + l];
-            wd_power g = seg_power(idt, cx, cy, cz, px, py, pz, rq[1][0][l], rq[1][1][l], rq[1][2][l], sc[1][l], ms[l],
-                                   in[l], in[L + l], in[2 * L + l], f0, f1, f2);
-            tt1[l] += g.ps;
-            rg1[l] += g.ps;
-            const int t1 = !masked || a1[l] != 0;
+            cx = c1[j], cy = c1[RY + j], cz = c1[2 * RY + j];
+            wd_power g = seg_power(idt, cx, cy, cz, px, py, pz, rq[1][0][u], rq[1][1][u], rq[1][2][u], sc[1][u], ms[j],
+                                   in[j], in[RS + j], in[2 * RS + j], f0, f1, f2);
+            ps[1][u] = g.ps;
+            const int t1 = !masked || a1[j] != 0;
             px = t1 ? cx : px, py = t1 ? cy : py, pz = t1 ? cz : pz;
             f0 = t1 ? g.e0 : f0, f1 = t1 ? g.e1 : f1, f2 = t1 ? g.e2 : f2;
         }
-        pc[l] = px, pc[L + l] = py, pc[2 * L + l] = pz, pe[l] = f0, pe[L + l] = f1, pe[2 * L + l] = f2;
+        pc[j] = px, pc[RS + j] = py, pc[2 * RS + j] = pz, pe[j] = f0, pe[RS + j] = f1, pe[2 * RS + j] = f2;
+    }
+    for (int s = s0; s < s1; s++) { /* the sums in the segments' order */
+        wd_prefetch_step(ln->pf); /* a crowd's hint for its next stages (wd_internal.h) */
+        const wd_real *restrict e0 = ps[0] + (s - s0) * L, *restrict e1 = ps[1] + (s - s0) * L;
+        wd_real *restrict rg0 = reg[0] + p->body->region[s] * L, *restrict rg1 = reg[1] + p->body->region[s] * L;
+        WD_SIMD
+        for (int l = 0; l < L; l++) {
+            total[0][l] += e0[l];
+            rg0[l] += e0[l];
+            if (K > 1) {
+                total[1][l] += e1[l];
+                rg1[l] += e1[l];
+            }
+        }
+    }
+}
+
+/* row i of every lane: the resampling between the last and current frames (weights am[k][l],
+ * ap[k][l]) and the filter over the ticks k < K (its state in registers; kept where act[k][l] ==
+ * 0 when masked; last_x = x when keep), its outputs into y0[l], y1[l] */
+WD_INLINE void filter_row(const wd_sos f, wd_lanes *ln, const int L, const int masked, const int K, const int keep,
+                          const int i, wd_real (*am)[WD_LANES], wd_real (*ap)[WD_LANES], wd_real (*act)[WD_LANES],
+                          wd_real *restrict y0, wd_real *restrict y1)
+{
+    wd_real *restrict x0 = ln->last_x + i * L, *restrict zi0 = ln->zi0 + i * L, *restrict zi1 = ln->zi1 + i * L;
+    const wd_real *restrict x1 = ln->x + i * L, *restrict a0 = act[0], *restrict a1 = act[1];
+    WD_SIMD
+    for (int l = 0; l < L; l++) {
+        wd_real z0 = zi0[l], z1 = zi1[l];
+        wd_sos_out u = sos_step(f, am[0][l] * x0[l] + ap[0][l] * x1[l], z0, z1);
+        const int t0 = !masked || a0[l] != 0;
+        z0 = t0 ? u.z0 : z0, z1 = t0 ? u.z1 : z1;
+        y0[l] = u.y;
+        if (K > 1) {
+            wd_sos_out v = sos_step(f, am[1][l] * x0[l] + ap[1][l] * x1[l], z0, z1);
+            const int t1 = !masked || a1[l] != 0;
+            z0 = t1 ? v.z0 : z0, z1 = t1 ? v.z1 : z1;
+            y1[l] = v.y;
+        }
+        zi0[l] = z0, zi1[l] = z1;
+        if (keep) x0[l] = x1[l];
     }
 }
 
 /* the ticks k < K (1 or 2) of every lane: every channel's resampling and filter over the ticks
- * (one pass over the rows, the filter's state in registers), then seg_ticks segment by segment.
- * keep (unmasked, the frame's last ticks): every lane's frame becomes its last one (last_x = x),
- * in the same pass */
+ * (one pass over the rows, the filter's state in registers), then seg_ticks SEG_CHUNK segments
+ * at a time.  keep (unmasked, the frame's last ticks): every lane's frame becomes its last one
+ * (last_x = x), in the same pass */
 WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, const int masked, const int K,
                            const int keep, wd_real (*am)[WD_LANES], wd_real (*ap)[WD_LANES], wd_real (*act)[WD_LANES],
                            wd_real (*total)[WD_LANES], wd_real (*reg)[4 * WD_LANES])
 {
+    const int S = p->S;
     for (int k = 0; k < K; k++) {
         for (int l = 0; l < L; l++) total[k][l] = 0;
         for (int l = 0; l < 4 * L; l++) reg[k][l] = 0;
     }
     /* every row of every lane: the resampling between the last and current frames (weights
-     * am[k][l], ap[k][l]) and the filter (kept where act[k][l] == 0 when masked) */
+     * am[k][l], ap[k][l]) and the filter (kept where act[k][l] == 0 when masked), its output
+     * value c of segment s at y[k][c][s L + l] (the rows of x: 3 S CoM values, segment first,
+     * then 4 S quaternion values) */
     const wd_sos f = sos_coefs(p);
-    const wd_real *restrict a0 = act[0], *restrict a1 = act[1];
-    wd_real y[WD_TK][WD_X_MAX][WD_LANES];
-    for (int i = 0; i < p->nx; i++) {
-        wd_real *restrict x0 = ln->last_x + i * L;
-        const wd_real *restrict x1 = ln->x + i * L;
-        wd_real *restrict zi0 = ln->zi0 + i * L, *restrict zi1 = ln->zi1 + i * L, *restrict y0 = y[0][i],
-                          *restrict y1 = y[1][i];
-        WD_SIMD
-        for (int l = 0; l < L; l++) {
-            wd_real z0 = zi0[l], z1 = zi1[l];
-            wd_sos_out u = sos_step(f, am[0][l] * x0[l] + ap[0][l] * x1[l], z0, z1);
-            const int t0 = !masked || a0[l] != 0;
-            z0 = t0 ? u.z0 : z0, z1 = t0 ? u.z1 : z1;
-            y0[l] = u.y;
-            if (K > 1) {
-                wd_sos_out v = sos_step(f, am[1][l] * x0[l] + ap[1][l] * x1[l], z0, z1);
-                const int t1 = !masked || a1[l] != 0;
-                z0 = t1 ? v.z0 : z0, z1 = t1 ? v.z1 : z1;
-                y1[l] = v.y;
-            }
-            zi0[l] = z0, zi1[l] = z1;
-            if (keep) x0[l] = x1[l];
-        }
+    wd_real y[WD_TK][7][WD_MAX_SEG * WD_LANES];
+    for (int s = 0; s < S; s++) { /* the CoMs' rows 3 s + c, then the quaternions' 3 S + 4 s + c */
+        filter_row(f, ln, L, masked, K, keep, 3 * s, am, ap, act, y[0][0] + s * L, y[1][0] + s * L);
+        filter_row(f, ln, L, masked, K, keep, 3 * s + 1, am, ap, act, y[0][1] + s * L, y[1][1] + s * L);
+        filter_row(f, ln, L, masked, K, keep, 3 * s + 2, am, ap, act, y[0][2] + s * L, y[1][2] + s * L);
     }
+    for (int s = 0; s < S; s++)
+        for (int c = 0; c < 4; c++)
+            filter_row(f, ln, L, masked, K, keep, 3 * S + 4 * s + c, am, ap, act, y[0][3 + c] + s * L,
+                       y[1][3 + c] + s * L);
+    wd_real as[WD_TK][WD_MAX_SEG * WD_LANES]; /* act over the segments' lanes */
+    if (masked)
+        for (int k = 0; k < K; k++)
+            for (int s = 0; s < S; s++)
+                for (int l = 0; l < L; l++) as[k][s * L + l] = act[k][l];
     const wd_real idt = (wd_real)1 / (wd_real)p->dt;
-    for (int s = 0; s < p->S; s++) {
-        wd_prefetch_step(ln->pf); /* a crowd's hint for its next stages (wd_internal.h) */
-        seg_ticks(p, ln, L, masked, K, s, idt, y, act, total, reg);
-    }
+    for (int s = 0; s < S; s += SEG_CHUNK)
+        seg_ticks(p, ln, L, masked, K, s, s + SEG_CHUNK < S ? s + SEG_CHUNK : S, idt, y, as, total, reg);
 }
 
 /* a work-window ring index (>= 0, so the modulo of a power of two is a mask) */
@@ -861,13 +903,14 @@ WD_CLONES static void lane_preroll(const wd_mech_params *p, wd_lanes *ln, const 
         wd_rot r1 = rot_step(q1[0], q1[1], q1[2], q1[3], 0, 0, 0, 1);
         wd_rot r2 = rot_step(q2[0], q2[1], q2[2], q2[3], r1.q0, r1.q1, r1.q2, r1.q3);
         wd_real sc = r2.big != 0 ? rot_big(r2.r0, r2.r1, r2.r2, r2.r3) : r2.sc;
-        const wd_real *in = ln->inertia + 3 * s * L + l;
-        wd_power e = seg_power(idt, c2[0], c2[1], c2[2], c1[0], c1[1], c1[2], r2.r0, r2.r1, r2.r2, sc,
-                               ln->mass[s * L + l], in[0], in[L], in[2 * L], 0, 0, 0);
-        wd_real *pc = ln->prev_c + 3 * s * L + l, *pq = ln->prev_q + 4 * s * L + l, *pe = ln->e_prev + 3 * s * L + l;
-        pc[0] = c2[0], pc[L] = c2[1], pc[2 * L] = c2[2];
-        pq[0] = r2.q0, pq[L] = r2.q1, pq[2 * L] = r2.q2, pq[3 * L] = r2.q3;
-        pe[0] = e.e0, pe[L] = e.e1, pe[2 * L] = e.e2;
+        const int RS = SEG_RS(L), j = s * L + l;
+        const wd_real *in = ln->inertia + j;
+        wd_power e = seg_power(idt, c2[0], c2[1], c2[2], c1[0], c1[1], c1[2], r2.r0, r2.r1, r2.r2, sc, ln->mass[j],
+                               in[0], in[RS], in[2 * RS], 0, 0, 0);
+        wd_real *pc = ln->prev_c + j, *pq = ln->prev_q + j, *pe = ln->e_prev + j;
+        pc[0] = c2[0], pc[RS] = c2[1], pc[2 * RS] = c2[2];
+        pq[0] = r2.q0, pq[RS] = r2.q1, pq[2 * RS] = r2.q2, pq[3 * RS] = r2.q3;
+        pe[0] = e.e0, pe[RS] = e.e1, pe[2 * RS] = e.e2;
     }
     const double none[4] = {0, 0, 0, 0};
     for (int k = 0; k < 3; k++) member_after_tick(p, m, 0, t0, 0.0, none); /* the sample counters */

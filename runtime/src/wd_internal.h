@@ -236,7 +236,7 @@ typedef struct {
     wd_prefetch *pf;                           /* lines to prefetch during the step, or NULL */
     double *cw, *offset, *frame_q;            /* S*WD_MAX_K, S*3, S*4 values per lane */
     double *mass_w, *last_v;                  /* S, S*3: the glitch and pose-cut tests */
-    wd_real *mass, *inertia;                   /* S, S*3 */
+    wd_real *mass, *inertia;                   /* S, S*3 (a block's inertias and the three below value first: wd_body.c SEG_RS) */
     wd_real *last_x, *zi0, *zi1, *x;           /* nx each */
     wd_real *prev_c, *prev_q, *e_prev;         /* S*3, S*4, S*3: the last filtered sample and its energies */
 } wd_lanes;
