@@ -559,18 +559,29 @@ WD_INLINE wd_sos_out sos_step(const wd_sos f, const wd_real xn, const wd_real z0
 /* a filtered sample's rotation against the previous one p: its quaternion (q0..q3) normalised
  * (q), r = conj(p) q (wd_quat_mul's order) in the hemisphere r3 >= 0, sc the angle's factor
  * 2 atan2(|r_xyz|, r3) / |r_xyz| as the series in tan(angle / 2); big: the series does not hold
- * there (rot_big's formula does) */
+ * there (rot_big's formula does).  rot_step is its three parts in a row (quat_unit, rot_rel,
+ * rot_angle); a character alone runs each part over all its segments before the next one
+ * (solo_ticks), the same operations on the same values. */
 typedef struct { wd_real q0, q1, q2, q3, r0, r1, r2, r3, sc, big; } wd_rot;
 
-WD_INLINE wd_rot rot_step(wd_real q0, wd_real q1, wd_real q2, wd_real q3, const wd_real p0, const wd_real p1,
-                          const wd_real p2, const wd_real p3)
+/* rot_step's first part: q0..q3 normalised */
+typedef struct { wd_real q0, q1, q2, q3; } wd_quat;
+
+WD_INLINE wd_quat quat_unit(const wd_real q0, const wd_real q1, const wd_real q2, const wd_real q3)
 {
-    const wd_real zmax = (wd_real)ANGLE_SERIES_MAX;
-    wd_rot o;
-    wd_real nq = WD_SQRT(((q0 * q0 + q1 * q1) + q2 * q2) + q3 * q3);
+    const wd_real nq = WD_SQRT(((q0 * q0 + q1 * q1) + q2 * q2) + q3 * q3);
     const wd_real inq = (wd_real)1 / nq;
-    o.q0 = q0 * inq, o.q1 = q1 * inq, o.q2 = q2 * inq, o.q3 = q3 * inq;
-    q0 = o.q0, q1 = o.q1, q2 = o.q2, q3 = o.q3;
+    wd_quat o = {q0 * inq, q1 * inq, q2 * inq, q3 * inq};
+    return o;
+}
+
+/* rot_step's second part: r = conj(p) u in the hemisphere r3 >= 0 of the normalised u, the norm sn
+ * of r's vector part and 1 / r3 */
+typedef struct { wd_real r0, r1, r2, r3, sn, ir3; } wd_rel;
+
+WD_INLINE wd_rel rot_rel(const wd_quat u, const wd_real p0, const wd_real p1, const wd_real p2, const wd_real p3)
+{
+    const wd_real q0 = u.q0, q1 = u.q1, q2 = u.q2, q3 = u.q3;
     /* conj(p) = (-p0, -p1, -p2, p3): its negations folded into the sums ((-a) b = -(a b) and
      * x + (-y) = x - y exactly) */
     wd_real r0 = p3 * q0 - p0 * q3 - p1 * q2 + p2 * q1;
@@ -578,17 +589,37 @@ WD_INLINE wd_rot rot_step(wd_real q0, wd_real q1, wd_real q2, wd_real q3, const 
     wd_real r2 = p3 * q2 - p0 * q1 + p1 * q0 - p2 * q3;
     wd_real r3 = p3 * q3 + p0 * q0 + p1 * q1 + p2 * q2;
     wd_real sg = r3 < 0 ? (wd_real)-1 : (wd_real)1;
-    r0 *= sg, r1 *= sg, r2 *= sg, r3 *= sg;
-    wd_real sn = WD_SQRT((r0 * r0 + r1 * r1) + r2 * r2);
-    const wd_real ir3 = (wd_real)1 / r3;
+    wd_rel o;
+    o.r0 = r0 * sg, o.r1 = r1 * sg, o.r2 = r2 * sg, o.r3 = r3 * sg;
+    o.sn = WD_SQRT((o.r0 * o.r0 + o.r1 * o.r1) + o.r2 * o.r2);
+    o.ir3 = (wd_real)1 / o.r3;
+    return o;
+}
+
+/* rot_step's third part: the angle's factor sc and big of r (r3, sn, ir3: rot_rel's) */
+typedef struct { wd_real sc, big; } wd_angle;
+
+WD_INLINE wd_angle rot_angle(const wd_real r3, const wd_real sn, const wd_real ir3)
+{
+    const wd_real zmax = (wd_real)ANGLE_SERIES_MAX;
     wd_real z = sn * ir3, w = z * z; /* tan(angle / 2) */
     /* atan(z) / z = 1 - z^2/3 + z^4/5 - ... */
     wd_real at = (wd_real)1
                  + w * ((wd_real)(-1.0 / 3) + w * ((wd_real)(1.0 / 5) + w * ((wd_real)(-1.0 / 7)
                  + w * ((wd_real)(1.0 / 9) + w * ((wd_real)(-1.0 / 11) + w * (wd_real)(1.0 / 13))))));
+    wd_angle o;
     o.sc = (wd_real)2 * ir3 * at;
     o.big = r3 > 0 && z < zmax ? (wd_real)0 : (wd_real)1; /* NaN: big */
-    o.r0 = r0, o.r1 = r1, o.r2 = r2, o.r3 = r3;
+    return o;
+}
+
+WD_INLINE wd_rot rot_step(wd_real q0, wd_real q1, wd_real q2, wd_real q3, const wd_real p0, const wd_real p1,
+                          const wd_real p2, const wd_real p3)
+{
+    const wd_quat u = quat_unit(q0, q1, q2, q3);
+    const wd_rel r = rot_rel(u, p0, p1, p2, p3);
+    const wd_angle a = rot_angle(r.r3, r.sn, r.ir3);
+    wd_rot o = {u.q0, u.q1, u.q2, u.q3, r.r0, r.r1, r.r2, r.r3, a.sc, a.big};
     return o;
 }
 
@@ -1083,11 +1114,14 @@ WD_INLINE void solo_state(wd_lanes *ln, const int SP, const double *restrict pos
 
 /* the ticks k < K (1 or 2) of a character alone: the resampled input am[k] last_x + ap[k] x
  * through the filter (or, yg, the filtered sample given: the preroll's, K = 1), the rotations,
- * energies and power of every segment (the crowd's helpers: sos_step, rot_step, seg_power), each
- * tick's summed in the segments' order into member_after_tick.  In stages over all the segments,
- * the filter's state and the previous sample kept over the ticks within a stage: a stage's
- * chains are short, so the segment vectors overlap in the CPU (one pass per vector with the
- * whole chain ran at 1.60 us per frame, the stages at 1.46). */
+ * energies and power of every segment (the crowd's helpers: sos_step, rot_step's three parts,
+ * seg_power), each tick's summed in the segments' order into member_after_tick.  In stages over
+ * all the segments, the filter's state and the previous sample kept over the ticks within a
+ * stage: a stage's chains are short, so the segment vectors overlap in the CPU (one pass per
+ * vector with the whole chain ran at 1.60 us per frame, the stages at 1.46).  The rotation is
+ * three stages (normalise, relative rotation, angle): as one its chain (two square roots and two
+ * divisions deep, then the series) left the vectors waiting on each other (1.230 -> 1.168 us
+ * per frame split, alternated). */
 WD_INLINE void solo_ticks(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const int S, const int SP,
                           const int K, const wd_real *am, const wd_real *ap, const wd_real *restrict yg, int record,
                           const double *tick)
@@ -1119,22 +1153,44 @@ WD_INLINE void solo_ticks(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
             }
         }
     }
+    wd_real un[WD_TK][4][SOLO_R];
+    WD_SIMD
+    for (int s = 0; s < SP; s++) { /* the filtered quaternions normalised (both ticks': independent) */
+        wd_quat u = quat_unit(y0[3 * R + s], y0[4 * R + s], y0[5 * R + s], y0[6 * R + s]);
+        un[0][0][s] = u.q0, un[0][1][s] = u.q1, un[0][2][s] = u.q2, un[0][3][s] = u.q3;
+        if (K > 1) {
+            u = quat_unit(y1[3 * R + s], y1[4 * R + s], y1[5 * R + s], y1[6 * R + s]);
+            un[1][0][s] = u.q0, un[1][1][s] = u.q1, un[1][2][s] = u.q2, un[1][3][s] = u.q3;
+        }
+    }
+    wd_real sn[WD_TK][SOLO_R], ir3[WD_TK][SOLO_R];
+    WD_SIMD
+    for (int s = 0; s < SP; s++) { /* each against the one before it */
+        const wd_quat u0 = {un[0][0][s], un[0][1][s], un[0][2][s], un[0][3][s]};
+        wd_rel r = rot_rel(u0, pq[s], pq[R + s], pq[2 * R + s], pq[3 * R + s]);
+        rq[0][0][s] = r.r0, rq[0][1][s] = r.r1, rq[0][2][s] = r.r2, rq[0][3][s] = r.r3;
+        sn[0][s] = r.sn, ir3[0][s] = r.ir3;
+        wd_quat u = u0;
+        if (K > 1) {
+            u = (wd_quat){un[1][0][s], un[1][1][s], un[1][2][s], un[1][3][s]};
+            r = rot_rel(u, u0.q0, u0.q1, u0.q2, u0.q3);
+            rq[1][0][s] = r.r0, rq[1][1][s] = r.r1, rq[1][2][s] = r.r2, rq[1][3][s] = r.r3;
+            sn[1][s] = r.sn, ir3[1][s] = r.ir3;
+        }
+        pq[s] = u.q0, pq[R + s] = u.q1, pq[2 * R + s] = u.q2, pq[3 * R + s] = u.q3;
+    }
     WD_SIMD_REDUCE(+ : n_big)
     for (int s = 0; s < SP; s++) {
-        wd_rot r = rot_step(y0[3 * R + s], y0[4 * R + s], y0[5 * R + s], y0[6 * R + s], pq[s], pq[R + s], pq[2 * R + s],
-                            pq[3 * R + s]);
-        rq[0][0][s] = r.r0, rq[0][1][s] = r.r1, rq[0][2][s] = r.r2, rq[0][3][s] = r.r3;
-        sc[0][s] = r.sc;
-        big[0][s] = r.big;
-        n_big += r.big; /* a count: exact in any order */
+        wd_angle a = rot_angle(rq[0][3][s], sn[0][s], ir3[0][s]);
+        sc[0][s] = a.sc;
+        big[0][s] = a.big;
+        n_big += a.big; /* a count: exact in any order */
         if (K > 1) {
-            r = rot_step(y1[3 * R + s], y1[4 * R + s], y1[5 * R + s], y1[6 * R + s], r.q0, r.q1, r.q2, r.q3);
-            rq[1][0][s] = r.r0, rq[1][1][s] = r.r1, rq[1][2][s] = r.r2, rq[1][3][s] = r.r3;
-            sc[1][s] = r.sc;
-            big[1][s] = r.big;
-            n_big += r.big;
+            a = rot_angle(rq[1][3][s], sn[1][s], ir3[1][s]);
+            sc[1][s] = a.sc;
+            big[1][s] = a.big;
+            n_big += a.big;
         }
-        pq[s] = r.q0, pq[R + s] = r.q1, pq[2 * R + s] = r.q2, pq[3 * R + s] = r.q3;
     }
     if (n_big != 0)
         for (int k = 0; k < K; k++)
@@ -1200,7 +1256,9 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
         *out = m->frame;
         return;
     }
-    /* the glitch and pose-cut tests: per segment over the segments, summed in their order */
+    /* the glitch and pose-cut tests: per segment over the segments, summed in their order; the
+     * largest step is the square root of the largest squared step (sqrt is monotonic and
+     * correctly rounded, so the same bits as the largest of the roots: one root, not 16) */
     const double dt_f = t - m->last_t;
     const wd_real *restrict xa = ln->x, *restrict xb = ln->last_x;
     const double *restrict mw = ln->mass_w;
@@ -1210,16 +1268,16 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
     for (int s = 0; s < SP; s++) {
         double d0 = (double)xa[s] - (double)xb[s], d1 = (double)xa[R + s] - (double)xb[R + s],
                d2 = (double)xa[2 * R + s] - (double)xb[2 * R + s];
-        dd[s] = sqrt((d0 * d0 + d1 * d1) + d2 * d2);
+        dd[s] = (d0 * d0 + d1 * d1) + d2 * d2;
         double e0 = d0 - lv[s] * dt_f, e1 = d1 - lv[R + s] * dt_f, e2 = d2 - lv[2 * R + s] * dt_f;
         t0[s] = e0 * e0 * mw[s], t1[s] = e1 * e1 * mw[s], t2[s] = e2 * e2 * mw[s];
     }
-    double jump = 0.0, acc = 0.0;
+    double jump2 = 0.0, acc = 0.0;
     for (int s = 0; s < S; s++) {
-        if (dd[s] > jump && mw[s] > 0) jump = dd[s];
+        if (dd[s] > jump2 && mw[s] > 0) jump2 = dd[s];
         acc = ((acc + t0[s]) + t1[s]) + t2[s];
     }
-    if (!member_verdict(m, jump, acc, dt_f)) {
+    if (!member_verdict(m, sqrt(jump2), acc, dt_f)) {
         if (m->glitches >= 3) solo_restart(ln, m, t);
         *out = m->frame;
         return;
