@@ -410,7 +410,7 @@ void wd_lanes_init(wd_lanes *ln, int L, double *buf)
     ln->last_x = r, r += G * 7;
     ln->zi0 = r, r += G * 7;
     ln->zi1 = r, r += G * 7;
-    ln->x = r, r += G * 7;
+    ln->x = ln->own_x = r, r += G * 7;
     ln->prev_c = r, r += G * 3;
     ln->prev_q = r, r += G * 4;
     ln->e_prev = r;
@@ -419,8 +419,8 @@ void wd_lanes_init(wd_lanes *ln, int L, double *buf)
 /* a lane alone's segment table (doubles holding small integers, so the buffer stays one type):
  * [k WD_SOLO_SEG + i] 3 x the joint of CoM term k of its segment i (none, and pads: 0, its
  * weight 0), [WD_MAX_K WD_SOLO_SEG + i] 4 x its attached joint, [(WD_MAX_K + 1) WD_SOLO_SEG + i]
- * its region, [(WD_MAX_K + 2) WD_SOLO_SEG + i] its number of terms, then the most terms of a
- * segment and the number of segments */
+ * its region, [(WD_MAX_K + 2) WD_SOLO_SEG + i] its number of terms, then the terms summed over
+ * the segments at once and the range of the segments with more (SOLO_IX_NK_VEC, _EX_LO, _EX_HI) */
 static double *solo_index(const wd_lanes *ln) { return ln->last_v + 3 * WD_SOLO_SEG; }
 static void solo_layout(const wd_lanes *ln, const wd_body *b, double total);
 
@@ -1014,54 +1014,92 @@ WD_INLINE void push_block(const wd_mech_params *p, wd_lanes *ln, const int L, wd
  * 32-byte vectors: value r of segment s at [r R + s], R = WD_SOLO_SEG, and every loop runs over
  * SP = S rounded up to WD_SOLO_V segments (pads: no mass, the identity frame, attached to joint
  * 0, no CoM term; computed and never summed), so the loops over the segments are whole SIMD
- * vectors with no remainder.  The CoM terms and rotations are gathered by the joint indices
- * solo_layout stores.  The ticks run two at a time over the segments (solo_ticks); the sums over
+ * vectors with no remainder.  The CoM terms are gathered by the joint indices solo_layout
+ * stores, the attached joints' rotations loaded whole four segments at a time and transposed; a
+ * frame's state x and the last one's swap buffers (own_x, last_x), no copy.  The ticks run two
+ * at a time over the segments (solo_ticks); the sums over
  * segments (the power, the regions, the cut test) are then taken in the segments' order, the
  * reference's, so the values are the crowd's to the last bit. */
-#define SOLO_R WD_SOLO_SEG
-/* after the per-segment rows of the solo index: the most CoM terms of a segment, and the segments
- * stepped (those with mass, in their order) */
-#define SOLO_IX_NK_MAX ((WD_MAX_K + 3) * SOLO_R)
-#define SOLO_IX_N_SEG (SOLO_IX_NK_MAX + 1)
+/* after the per-segment rows of the solo index: the CoM terms summed over the segments at once
+ * (NK_VEC: term k while more than two segments have one), and the range of the segments with
+ * more (the trunk, its third joint: the point between the hips), summed one by one */
+#define SOLO_IX_NK_VEC ((WD_MAX_K + 3) * WD_SOLO_SEG)
+#define SOLO_IX_EX_LO (SOLO_IX_NK_VEC + 1)
+#define SOLO_IX_EX_HI (SOLO_IX_NK_VEC + 2)
 /* the padded length of the common case: 14 de Leva segments and up to two loads */
 #define SOLO_SP_COMMON 16
 _Static_assert(SOLO_SP_COMMON % WD_SOLO_V == 0 && SOLO_SP_COMMON <= WD_SOLO_SEG, "whole vectors of segments");
+_Static_assert(SOLO_SP_COMMON % 4 == 0 && WD_SOLO_SEG % 4 == 0, "the rotations are transposed four segments at a time");
 
 static void solo_layout(const wd_lanes *ln, const wd_body *b, double total)
 {
     double *ix = solo_index(ln);
-    int nk_max = 0, n = 0;
+    int n = 0;
     for (int s = 0; s < b->n_seg; s++) {
         if (!(b->mass[s] > 0)) continue; /* a load of 0 kg: it adds exactly 0 to every sum */
         for (int k = 0; k < WD_MAX_K; k++) {
             const int on = k < b->nk[s];
-            ix[k * SOLO_R + n] = on ? 3 * b->cidx[s][k] : 0;
-            ln->cw[k * SOLO_R + n] = on ? b->cw[s][k] : 0.0;
+            ix[k * WD_SOLO_SEG + n] = on ? 3 * b->cidx[s][k] : 0;
+            ln->cw[k * WD_SOLO_SEG + n] = on ? b->cw[s][k] : 0.0;
         }
-        ix[WD_MAX_K * SOLO_R + n] = 4 * b->attach[s];
-        ix[(WD_MAX_K + 1) * SOLO_R + n] = b->region[s];
-        ix[(WD_MAX_K + 2) * SOLO_R + n] = b->nk[s];
-        if (b->nk[s] > nk_max) nk_max = b->nk[s];
+        ix[WD_MAX_K * WD_SOLO_SEG + n] = 4 * b->attach[s];
+        ix[(WD_MAX_K + 1) * WD_SOLO_SEG + n] = b->region[s];
+        ix[(WD_MAX_K + 2) * WD_SOLO_SEG + n] = b->nk[s];
         ln->mass_w[n] = b->mass[s] / total;
         ln->mass[n] = (wd_real)b->mass[s];
         for (int c = 0; c < 3; c++) {
-            ln->offset[c * SOLO_R + n] = b->offset[s][c];
-            ln->inertia[c * SOLO_R + n] = (wd_real)b->inertia[s][c];
+            ln->offset[c * WD_SOLO_SEG + n] = b->offset[s][c];
+            ln->inertia[c * WD_SOLO_SEG + n] = (wd_real)b->inertia[s][c];
         }
-        for (int c = 0; c < 4; c++) ln->frame_q[c * SOLO_R + n] = b->frame_q[s][c];
+        for (int c = 0; c < 4; c++) ln->frame_q[c * WD_SOLO_SEG + n] = b->frame_q[s][c];
         n++;
     }
-    for (int i = n; i < SOLO_R; i++) { /* the pads */
-        for (int k = 0; k < WD_MAX_K; k++) ix[k * SOLO_R + i] = 0, ln->cw[k * SOLO_R + i] = 0.0;
-        ix[WD_MAX_K * SOLO_R + i] = ix[(WD_MAX_K + 1) * SOLO_R + i] = ix[(WD_MAX_K + 2) * SOLO_R + i] = 0;
+    for (int i = n; i < WD_SOLO_SEG; i++) { /* the pads */
+        for (int k = 0; k < WD_MAX_K; k++) ix[k * WD_SOLO_SEG + i] = 0, ln->cw[k * WD_SOLO_SEG + i] = 0.0;
+        ix[WD_MAX_K * WD_SOLO_SEG + i] = ix[(WD_MAX_K + 1) * WD_SOLO_SEG + i] = ix[(WD_MAX_K + 2) * WD_SOLO_SEG + i] = 0;
         ln->mass_w[i] = 0.0;
         ln->mass[i] = 0;
-        for (int c = 0; c < 3; c++) ln->offset[c * SOLO_R + i] = 0.0, ln->inertia[c * SOLO_R + i] = 0;
-        for (int c = 0; c < 4; c++) ln->frame_q[c * SOLO_R + i] = c == 3;
+        for (int c = 0; c < 3; c++) ln->offset[c * WD_SOLO_SEG + i] = 0.0, ln->inertia[c * WD_SOLO_SEG + i] = 0;
+        for (int c = 0; c < 4; c++) ln->frame_q[c * WD_SOLO_SEG + i] = c == 3;
     }
-    ix[SOLO_IX_NK_MAX] = nk_max;
-    ix[SOLO_IX_N_SEG] = n;
+    int nv = 0, more = n;
+    for (; nv < WD_MAX_K && more > 2; nv++) {
+        more = 0;
+        for (int i = 0; i < n; i++) more += ix[(WD_MAX_K + 2) * WD_SOLO_SEG + i] > nv + 1;
+    }
+    /* summed at once, a term of weight 0 counts as missing: none is (de Leva's fractions lie
+     * strictly between 0 and 1), else every term is summed one by one */
+    for (int k = 0; k < nv; k++)
+        for (int i = 0; i < n; i++)
+            if (k < ix[(WD_MAX_K + 2) * WD_SOLO_SEG + i] && ln->cw[k * WD_SOLO_SEG + i] == 0.0) nv = 0;
+    int lo = n, hi = 0;
+    for (int i = 0; i < n; i++)
+        if (ix[(WD_MAX_K + 2) * WD_SOLO_SEG + i] > nv) lo = i < lo ? i : lo, hi = i + 1;
+    ix[SOLO_IX_NK_VEC] = nv;
+    ix[SOLO_IX_EX_LO] = lo < hi ? lo : 0;
+    ix[SOLO_IX_EX_HI] = hi;
 }
+
+/* v where the mask is all ones, +0 where it is 0 (a select in bits: as a conditional, gcc loads v
+ * only where it is taken, a masked gather it does not vectorize) */
+WD_INLINE double solo_mask(const double v, const uint64_t mask)
+{
+    uint64_t u;
+    memcpy(&u, &v, sizeof u);
+    u &= mask;
+    double o;
+    memcpy(&o, &u, sizeof o);
+    return o;
+}
+
+/* four doubles in one value (GNU C vectors: AVX2's clones load and shuffle them in one register,
+ * the baseline in two SSE2 halves, WebAssembly in two SIMD128 ones) */
+#if defined(__GNUC__) && defined(__has_builtin)
+#if __has_builtin(__builtin_shufflevector)
+#define WD_V4 1
+typedef double wd_v4 __attribute__((vector_size(32)));
+#endif
+#endif
 
 /* the segments' CoMs and orientations (body.segment_state, lanes_state's arithmetic) into x */
 WD_INLINE void solo_state(wd_lanes *ln, const int SP, const double *restrict pos,
@@ -1069,46 +1107,68 @@ WD_INLINE void solo_state(wd_lanes *ln, const int SP, const double *restrict pos
 {
     const double *restrict cw = ln->cw, *restrict off = ln->offset, *restrict fq = ln->frame_q,
                  *restrict ix = solo_index(ln);
-    const int nk = (int)ix[SOLO_IX_NK_MAX];
+    const int nk = (int)ix[SOLO_IX_NK_VEC], R = WD_SOLO_SEG;
     const int hl = have_last != 0;
-    const wd_real *restrict pq = ln->last_x + 3 * SOLO_R;
-    wd_real *restrict xc = ln->x, *restrict xq = ln->x + 3 * SOLO_R;
-    /* the joints' weighted sum, as body.segment_state adds it (from 0, term by term), over the
-     * segments at once: a segment's missing terms (and the pads') are 0 x joint 0, which adds
-     * exactly nothing (an exact 0 to a sum that cannot be -0) while that joint is finite: if a
-     * CoM is not (a pose far out, rescaled), they are summed again with their own terms only */
-    double com[3][SOLO_R];
+    const wd_real *restrict pq = ln->last_x + 3 * WD_SOLO_SEG;
+    wd_real *restrict xc = ln->own_x, *restrict xq = ln->own_x + 3 * WD_SOLO_SEG;
+    /* the joints' weighted sum, as body.segment_state and the crowd add it (from 0, term by
+     * term): the first terms over the segments at once, a missing one (weight 0, joint 0; the
+     * pads') adding an exact 0 (masked: 0 x joint 0 would be NaN for a joint that is not finite,
+     * a pose far out and rescaled), then the few segments' further terms one by one.  So each
+     * segment adds its own terms only: the crowd's sums to the last bit, whatever the pose. */
+    double com[3][WD_SOLO_SEG];
     for (int c = 0; c < 3; c++)
         for (int s = 0; s < SP; s++) com[c][s] = 0.0;
     for (int k = 0; k < nk; k++) {
-        const double *restrict ik = ix + k * SOLO_R, *restrict wk = cw + k * SOLO_R;
+        const double *restrict ik = ix + k * WD_SOLO_SEG, *restrict wk = cw + k * WD_SOLO_SEG;
         WD_SIMD
         for (int s = 0; s < SP; s++) {
             const int j = (int)ik[s];
             const double w = wk[s];
+            const uint64_t on = (uint64_t)0 - (uint64_t)(w != 0.0); /* all ones, or 0 */
+            com[0][s] += solo_mask(pos[j] * w, on);
+            com[1][s] += solo_mask(pos[j + 1] * w, on);
+            com[2][s] += solo_mask(pos[j + 2] * w, on);
+        }
+    }
+    for (int s = (int)ix[SOLO_IX_EX_LO]; s < (int)ix[SOLO_IX_EX_HI]; s++)
+        for (int k = nk; k < (int)ix[(WD_MAX_K + 2) * WD_SOLO_SEG + s]; k++) {
+            const int j = (int)ix[k * WD_SOLO_SEG + s];
+            const double w = cw[k * WD_SOLO_SEG + s];
             com[0][s] += pos[j] * w;
             com[1][s] += pos[j + 1] * w;
             com[2][s] += pos[j + 2] * w;
         }
+    const double *restrict ir = ix + WD_MAX_K * WD_SOLO_SEG;
+    /* the attached joints' rotations, each segment's a row ra[c][s]: four segments' quaternions
+     * loaded whole and transposed (the loop over the segments reading them by their indices
+     * loaded each value alone: ~30 instructions for four segments, ~20 this way) */
+    double ra[4][WD_SOLO_SEG];
+#ifdef WD_V4
+    for (int g = 0; g < SP; g += 4) {
+        wd_v4 v0, v1, v2, v3;
+        memcpy(&v0, rot + (int)ir[g], sizeof v0);
+        memcpy(&v1, rot + (int)ir[g + 1], sizeof v1);
+        memcpy(&v2, rot + (int)ir[g + 2], sizeof v2);
+        memcpy(&v3, rot + (int)ir[g + 3], sizeof v3);
+        const wd_v4 t0 = __builtin_shufflevector(v0, v1, 0, 4, 2, 6), t1 = __builtin_shufflevector(v0, v1, 1, 5, 3, 7),
+                    t2 = __builtin_shufflevector(v2, v3, 0, 4, 2, 6), t3 = __builtin_shufflevector(v2, v3, 1, 5, 3, 7);
+        const wd_v4 X = __builtin_shufflevector(t0, t2, 0, 1, 4, 5), Z = __builtin_shufflevector(t0, t2, 2, 3, 6, 7),
+                    Y = __builtin_shufflevector(t1, t3, 0, 1, 4, 5), W = __builtin_shufflevector(t1, t3, 2, 3, 6, 7);
+        memcpy(ra[0] + g, &X, sizeof X);
+        memcpy(ra[1] + g, &Y, sizeof Y);
+        memcpy(ra[2] + g, &Z, sizeof Z);
+        memcpy(ra[3] + g, &W, sizeof W);
     }
-    int bad = 0;
-    WD_SIMD_REDUCE(| : bad)
-    for (int s = 0; s < SP; s++) bad |= !(com[0][s] - com[0][s] == 0 && com[1][s] - com[1][s] == 0 && com[2][s] - com[2][s] == 0);
-    if (bad)
-        for (int s = 0; s < SP; s++)
-            for (int c = 0; c < 3; c++) {
-                double acc = 0.0;
-                for (int k = 0; k < ix[(WD_MAX_K + 2) * SOLO_R + s]; k++)
-                    acc += pos[(int)ix[k * SOLO_R + s] + c] * cw[k * SOLO_R + s];
-                com[c][s] = acc;
-            }
-    const double *restrict ir = ix + WD_MAX_K * SOLO_R;
+#else
+    for (int s = 0; s < SP; s++)
+        for (int c = 0; c < 4; c++) ra[c][s] = rot[(int)ir[s] + c];
+#endif
     WD_SIMD
     for (int s = 0; s < SP; s++) {
-        const int ia = (int)ir[s];
-        seg_pose(rot[ia], rot[ia + 1], rot[ia + 2], rot[ia + 3], off[s], off[SOLO_R + s], off[2 * SOLO_R + s], fq[s],
-                 fq[SOLO_R + s], fq[2 * SOLO_R + s], fq[3 * SOLO_R + s], pq[s], pq[SOLO_R + s], pq[2 * SOLO_R + s],
-                 pq[3 * SOLO_R + s], hl, com[0][s], com[1][s], com[2][s], xc + s, xq + s, SOLO_R);
+        seg_pose(ra[0][s], ra[1][s], ra[2][s], ra[3][s], off[s], off[R + s], off[2 * R + s], fq[s], fq[R + s],
+                 fq[2 * R + s], fq[3 * R + s], pq[s], pq[R + s], pq[2 * R + s], pq[3 * R + s], hl, com[0][s], com[1][s],
+                 com[2][s], xc + s, xq + s, R);
     }
 }
 
@@ -1126,15 +1186,16 @@ WD_INLINE void solo_ticks(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
                           const int K, const wd_real *am, const wd_real *ap, const wd_real *restrict yg, int record,
                           const double *tick)
 {
-    const int R = SOLO_R;
-    const double *rg = solo_index(ln) + (WD_MAX_K + 1) * SOLO_R;
+    const int R = WD_SOLO_SEG;
+    const double *rg = solo_index(ln) + (WD_MAX_K + 1) * WD_SOLO_SEG;
     const wd_sos f = sos_coefs(p);
     const wd_real idt = (wd_real)1 / (wd_real)p->dt;
-    const wd_real *restrict lx = ln->last_x, *restrict xx = ln->x, *restrict ms = ln->mass, *restrict in = ln->inertia;
+    const wd_real *restrict lx = ln->last_x, *restrict xx = ln->own_x, *restrict ms = ln->mass,
+                            *restrict in = ln->inertia;
     wd_real *restrict zi0 = ln->zi0, *restrict zi1 = ln->zi1, *restrict pc = ln->prev_c, *restrict pq = ln->prev_q,
             *restrict pe = ln->e_prev;
-    wd_real yb[WD_TK][7 * SOLO_R], rq[WD_TK][4][SOLO_R], sc[WD_TK][SOLO_R], big[WD_TK][SOLO_R], ps[WD_TK][SOLO_R],
-        n_big = 0;
+    wd_real yb[WD_TK][7 * WD_SOLO_SEG], rq[WD_TK][4][WD_SOLO_SEG], sc[WD_TK][WD_SOLO_SEG], big[WD_TK][WD_SOLO_SEG],
+        ps[WD_TK][WD_SOLO_SEG], n_big = 0;
     const wd_real *restrict y0 = yg ? yg : yb[0], *restrict y1 = yb[1];
     if (!yg) {
         const wd_real am0 = am[0], ap0 = ap[0], am1 = am[K - 1], ap1 = ap[K - 1];
@@ -1153,7 +1214,7 @@ WD_INLINE void solo_ticks(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
             }
         }
     }
-    wd_real un[WD_TK][4][SOLO_R];
+    wd_real un[WD_TK][4][WD_SOLO_SEG];
     WD_SIMD
     for (int s = 0; s < SP; s++) { /* the filtered quaternions normalised (both ticks': independent) */
         wd_quat u = quat_unit(y0[3 * R + s], y0[4 * R + s], y0[5 * R + s], y0[6 * R + s]);
@@ -1163,7 +1224,7 @@ WD_INLINE void solo_ticks(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
             un[1][0][s] = u.q0, un[1][1][s] = u.q1, un[1][2][s] = u.q2, un[1][3][s] = u.q3;
         }
     }
-    wd_real sn[WD_TK][SOLO_R], ir3[WD_TK][SOLO_R];
+    wd_real sn[WD_TK][WD_SOLO_SEG], ir3[WD_TK][WD_SOLO_SEG];
     WD_SIMD
     for (int s = 0; s < SP; s++) { /* each against the one before it */
         const wd_quat u0 = {un[0][0][s], un[0][1][s], un[0][2][s], un[0][3][s]};
@@ -1226,13 +1287,12 @@ WD_INLINE void solo_ticks(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
     }
 }
 
-/* the frame becomes the last one (x may be a crowd's scratch, which other blocks rewrite) */
+/* the frame becomes the last one: its buffer and last_x's swap (no copy) */
 WD_INLINE void solo_keep(wd_lanes *ln)
 {
-    wd_real *restrict d = ln->last_x;
-    const wd_real *restrict x = ln->x;
-    /* one contiguous copy (per row of the padded SP values: scalar code here, measured slower) */
-    for (int j = 0; j < 7 * SOLO_R; j++) d[j] = x[j];
+    wd_real *const last = ln->last_x;
+    ln->last_x = ln->own_x;
+    ln->own_x = last;
 }
 
 /* the filter restarts at this frame (lane_restart for a lane alone) */
@@ -1248,7 +1308,7 @@ WD_INLINE void solo_restart(wd_lanes *ln, wd_mech_member *m, double t)
 WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const double *pos,
                           const double *rot, double t, wd_mech_frame *out, const int SP)
 {
-    const int S = (int)solo_index(ln)[SOLO_IX_N_SEG], R = SOLO_R;
+    const int S = m->n_seg_used, R = WD_SOLO_SEG;
     if (m->have_last && t <= m->last_t) { *out = m->frame; return; }
     solo_state(ln, SP, pos, rot, m->have_last);
     if (!m->have_last || t - m->last_t > p->max_gap_s) {
@@ -1260,10 +1320,10 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
      * largest step is the square root of the largest squared step (sqrt is monotonic and
      * correctly rounded, so the same bits as the largest of the roots: one root, not 16) */
     const double dt_f = t - m->last_t;
-    const wd_real *restrict xa = ln->x, *restrict xb = ln->last_x;
+    const wd_real *restrict xa = ln->own_x, *restrict xb = ln->last_x;
     const double *restrict mw = ln->mass_w;
     double *restrict lv = ln->last_v;
-    double dd[SOLO_R], t0[SOLO_R], t1[SOLO_R], t2[SOLO_R];
+    double dd[WD_SOLO_SEG], t0[WD_SOLO_SEG], t1[WD_SOLO_SEG], t2[WD_SOLO_SEG];
     WD_SIMD
     for (int s = 0; s < SP; s++) {
         double d0 = (double)xa[s] - (double)xb[s], d1 = (double)xa[R + s] - (double)xb[R + s],
@@ -1287,22 +1347,38 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
         for (int s = 0; s < SP; s++) lv[c * R + s] = ((double)xa[c * R + s] - (double)xb[c * R + s]) / dt_f;
     }
     m->have_last_v = 1;
-    if (!m->have_zi) { /* the filter's history: the first two frames' line extended 0.5 s back (PREROLL_S) */
-        m->tick = m->last_t;
+    if (!m->have_zi) {
+        /* the filter's history: the first two frames' line extended 0.5 s back (PREROLL_S), in
+         * closed form (wd_mech_params.pre_z, pre_y).  Of the reference's three samples only the
+         * last two leave state (lane_preroll): the second one's CoM and normalised quaternion
+         * are the previous sample of the third, which is stepped (not recorded) */
         const double t0s = m->last_t;
-        wd_real slope[7 * SOLO_R], y[7 * SOLO_R];
+        m->tick = t0s;
+        wd_real slope[7 * WD_SOLO_SEG], y[7 * WD_SOLO_SEG];
         const wd_real dts = (wd_real)(t - t0s);
-        for (int j = 0; j < 7 * R; j++) slope[j] = (ln->x[j] - ln->last_x[j]) / dts;
-        for (int k = 0; k < 3; k++) {
-            const wd_real c0 = (wd_real)p->pre_y[k][0], c1 = (wd_real)p->pre_y[k][1];
-            WD_SIMD
-            for (int j = 0; j < 7 * R; j++) y[j] = c0 * ln->last_x[j] + c1 * slope[j];
-            solo_ticks(p, ln, m, S, SP, 1, NULL, NULL, y, 0, &t0s);
+        const wd_real *restrict lx = ln->last_x, *restrict xx = ln->own_x;
+        WD_SIMD
+        for (int j = 0; j < 7 * R; j++) slope[j] = (xx[j] - lx[j]) / dts;
+        const wd_real c10 = (wd_real)p->pre_y[1][0], c11 = (wd_real)p->pre_y[1][1], c20 = (wd_real)p->pre_y[2][0],
+                      c21 = (wd_real)p->pre_y[2][1];
+        wd_real *restrict pc = ln->prev_c, *restrict pq = ln->prev_q;
+        WD_SIMD
+        for (int j = 0; j < 7 * R; j++) y[j] = c10 * lx[j] + c11 * slope[j]; /* the second sample */
+        for (int j = 0; j < 3 * R; j++) pc[j] = y[j];
+        WD_SIMD
+        for (int s = 0; s < SP; s++) {
+            const wd_quat u = quat_unit(y[3 * R + s], y[4 * R + s], y[5 * R + s], y[6 * R + s]);
+            pq[s] = u.q0, pq[R + s] = u.q1, pq[2 * R + s] = u.q2, pq[3 * R + s] = u.q3;
         }
+        WD_SIMD
+        for (int j = 0; j < 7 * R; j++) y[j] = c20 * lx[j] + c21 * slope[j]; /* the third */
+        const double none[4] = {0, 0, 0, 0};
+        for (int k = 0; k < 2; k++) member_after_tick(p, m, 0, t0s, 0.0, none); /* the first two's counters */
+        solo_ticks(p, ln, m, S, SP, 1, NULL, NULL, y, 0, &t0s);
         const wd_real z00 = (wd_real)p->pre_z[0][0], z01 = (wd_real)p->pre_z[0][1], z10 = (wd_real)p->pre_z[1][0],
                       z11 = (wd_real)p->pre_z[1][1];
         for (int j = 0; j < 7 * R; j++) {
-            wd_real x0 = ln->last_x[j], sl = slope[j];
+            wd_real x0 = lx[j], sl = slope[j];
             ln->zi0[j] = z00 * x0 + z01 * sl;
             ln->zi1[j] = z10 * x0 + z11 * sl;
         }
@@ -1334,13 +1410,13 @@ WD_INLINE void solo_frame(const wd_mech_params *p, wd_lanes *ln, wd_mech_member 
 WD_CLONES static void push_solo_17(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const double *pos,
                                    const double *rot, double t, wd_mech_frame *out)
 {
-    solo_frame(p, ln, m, pos, rot, t, out, SOLO_R);
+    solo_frame(p, ln, m, pos, rot, t, out, WD_SOLO_SEG);
 }
 
 WD_CLONES static void push_solo(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *m, const double *pos,
                                 const double *rot, double t, wd_mech_frame *out)
 {
-    if (solo_index(ln)[SOLO_IX_N_SEG] <= SOLO_SP_COMMON) solo_frame(p, ln, m, pos, rot, t, out, SOLO_SP_COMMON);
+    if (m->n_seg_used <= SOLO_SP_COMMON) solo_frame(p, ln, m, pos, rot, t, out, SOLO_SP_COMMON);
     else push_solo_17(p, ln, m, pos, rot, t, out);
 }
 

@@ -186,6 +186,8 @@ typedef struct {
     double *mass_w, *last_v;                  /* S, S*3: the glitch and pose-cut tests */
     wd_real *mass, *inertia;                   /* S, S*3 */
     wd_real *last_x, *zi0, *zi1, *x;           /* nx each */
+    wd_real *own_x;                            /* a lane alone's x in its own buffer (a crowd's x is its blocks'
+                                                * shared one): it and last_x swap after each frame */
     wd_real *prev_c, *prev_q, *e_prev;         /* S*3, S*4, S*3: the last filtered sample and its energies */
 } wd_lanes;
 
