@@ -1144,7 +1144,7 @@ WD_INLINE void solo_state(wd_lanes *ln, const int SP, const double *restrict pos
      * loaded whole and transposed (the loop over the segments reading them by their indices
      * loaded each value alone: ~30 instructions for four segments, ~20 this way) */
     double ra[4][WD_SOLO_SEG];
-#ifdef WD_V4
+#if defined(__GNUC__) && defined(WD_V4) /* (the test of __GNUC__ again: the portability scan reads this #if) */
     for (int g = 0; g < SP; g += 4) {
         wd_v4 v0, v1, v2, v3;
         memcpy(&v0, rot + (int)ir[g], sizeof v0);
