@@ -931,8 +931,8 @@ WD_CLONES static void lane_preroll(const wd_mech_params *p, wd_lanes *ln, const 
     }
     for (int s = 0; s < S; s++) {
         const wd_real *c1 = y1 + 3 * s, *q1 = y1 + 3 * S + 4 * s, *c2 = y2 + 3 * s, *q2 = y2 + 3 * S + 4 * s;
-        wd_rot r1 = rot_step(q1[0], q1[1], q1[2], q1[3], 0, 0, 0, 1);
-        wd_rot r2 = rot_step(q2[0], q2[1], q2[2], q2[3], r1.q0, r1.q1, r1.q2, r1.q3);
+        const wd_quat u1 = quat_unit(q1[0], q1[1], q1[2], q1[3]); /* the second sample's, normalised */
+        wd_rot r2 = rot_step(q2[0], q2[1], q2[2], q2[3], u1.q0, u1.q1, u1.q2, u1.q3);
         wd_real sc = r2.big != 0 ? rot_big(r2.r0, r2.r1, r2.r2, r2.r3) : r2.sc;
         const int RS = SEG_RS(L), j = s * L + l;
         const wd_real *in = ln->inertia + j;
