@@ -787,10 +787,14 @@ WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, c
         }
     }
     const wd_real idt = (wd_real)1 / (wd_real)p->dt;
-    for (int s = 0; s < p->S; s++) {
-        wd_prefetch_step(ln->pf); /* a crowd's hint for its next stages (wd_internal.h) */
-        seg_ticks(p, ln, L, masked, K, s, idt, y, act, total, reg);
-    }
+    if (!ln->pf)
+        for (int s = 0; s < p->S; s++) seg_ticks(p, ln, L, masked, K, s, idt, y, act, total, reg);
+    else /* a large crowd's hint for its next stages (wd_internal.h); apart, as the test inside the
+          * loop cost ~55 instructions a member where it prefetches nothing (callgrind, 64 members) */
+        for (int s = 0; s < p->S; s++) {
+            wd_prefetch_step(ln->pf, s, p->S);
+            seg_ticks(p, ln, L, masked, K, s, idt, y, act, total, reg);
+        }
 }
 
 /* a work-window ring index (>= 0, so the modulo of a power of two is a mask) */

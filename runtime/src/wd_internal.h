@@ -186,54 +186,46 @@ typedef struct {
 } wd_mech_params;
 
 /* Lines a later stage of the same frame reads (a crowd larger than the caches: its members'
- * records and frames, wd_pipeline.c), prefetched by the mechanics kernel `step` at a time
- * between its segments, so that their misses overlap its arithmetic instead of stalling the
- * stage that reads them (issued in one burst, they stall the stage that issues them instead:
- * docs/runtime.md, "Thread-safety and memory").
- * Runs of lines: run r's line j at run[r] + 64 ix[r][j], j < len[r] (ix[r] NULL: line j). */
-#define WD_PF_RUNS (WD_LANES + 1)
+ * records and frames, wd_pipeline.c), prefetched by the mechanics kernel between its segments,
+ * so that their misses overlap its arithmetic instead of stalling the stage that reads them
+ * (issued in one burst, they stall the stage that issues them instead: docs/runtime.md,
+ * "Thread-safety and memory").  Runs of lines: run r's line j at run[r] + 64 ix[r][j], j < len[r]
+ * (ix[r] NULL: line j); segment s of S issues the runs r = s, s + S, ... */
+#define WD_PF_RUNS (2 * WD_LANES)
 typedef struct {
     const char *run[WD_PF_RUNS];
     const unsigned short *ix[WD_PF_RUNS];
-    int len[WD_PF_RUNS], n_run, r, j, step;
+    int len[WD_PF_RUNS], n_run;
 } wd_prefetch;
 
-/* the next `step` lines of q (NULL: none); a hint, with no effect on any value */
-static inline void wd_prefetch_step(wd_prefetch *q)
+/* segment s's runs of q; a hint, with no effect on any value.  It only reads q (no store the
+ * compiler would have to order against the kernel's) */
+static inline void wd_prefetch_step(const wd_prefetch *q, const int s, const int S)
 {
 #if defined(__GNUC__)
-    if (!q) return;
-    for (int k = q->step; k > 0 && q->r < q->n_run;) {
-        const char *b = q->run[q->r];
-        const unsigned short *ix = q->ix[q->r];
-        const int j0 = q->j, e = j0 + k < q->len[q->r] ? j0 + k : q->len[q->r];
-        int j = j0; /* for writing: most of the lines are; four at a time (fewer instructions) */
+    for (int r = s; r < q->n_run; r += S) {
+        const char *b = q->run[r];
+        const unsigned short *ix = q->ix[r];
+        const int n = q->len[r];
+        int j = 0; /* for writing: most of the lines are; four at a time (fewer instructions) */
         if (ix) {
-            for (; j + 4 <= e; j += 4) {
+            for (; j + 4 <= n; j += 4) {
                 __builtin_prefetch(b + 64 * (int)ix[j], 1, 3), __builtin_prefetch(b + 64 * (int)ix[j + 1], 1, 3);
                 __builtin_prefetch(b + 64 * (int)ix[j + 2], 1, 3), __builtin_prefetch(b + 64 * (int)ix[j + 3], 1, 3);
             }
-            for (; j < e; j++) __builtin_prefetch(b + 64 * (int)ix[j], 1, 3);
-        } else {
-            for (; j + 4 <= e; j += 4) {
-                __builtin_prefetch(b + 64 * j, 1, 3), __builtin_prefetch(b + 64 * j + 64, 1, 3);
-                __builtin_prefetch(b + 64 * j + 128, 1, 3), __builtin_prefetch(b + 64 * j + 192, 1, 3);
-            }
-            for (; j < e; j++) __builtin_prefetch(b + 64 * j, 1, 3);
-        }
-        k -= e - j0;
-        if (e == q->len[q->r]) q->r++, q->j = 0;
-        else q->j = e;
+            for (; j < n; j++) __builtin_prefetch(b + 64 * (int)ix[j], 1, 3);
+        } else
+            for (; j < n; j++) __builtin_prefetch(b + 64 * j, 1, 3);
     }
 #else
-    (void)q; /* MSVC: no prefetch (the same results) */
+    (void)q, (void)s, (void)S; /* MSVC: no prefetch (the same results) */
 #endif
 }
 
 /* Per-lane arrays of L lanes (lane fastest).  Geometry in double (used per frame), tick state in wd_real. */
 typedef struct {
     int L;
-    wd_prefetch *pf;                           /* lines to prefetch during the step, or NULL */
+    const wd_prefetch *pf;                     /* lines to prefetch during the step, or NULL */
     double *cw, *offset, *frame_q;            /* S*WD_MAX_K, S*3, S*4 values per lane */
     double *mass_w, *last_v;                  /* S, S*3: the glitch and pose-cut tests */
     wd_real *mass, *inertia;                   /* S, S*3 */

@@ -1056,7 +1056,7 @@ static void pf_table(winded_crowd *c, int rows)
 
 /* the lines block blk's members read after its mechanics, and their frames in out: the runs its
  * kernel prefetches (NULL: none; a lane alone's kernel has no hook) */
-static wd_prefetch *crowd_prefetch(winded_crowd *c, const crowd_block *blk, winded_frame *out)
+static const wd_prefetch *crowd_prefetch(winded_crowd *c, const crowd_block *blk, winded_frame *out)
 {
     if (!c->pf_on || blk->lanes.L == 1) return NULL;
     /* the crowd's frames have one clock, so its members' Hampel windows one length: member 0's
@@ -1066,19 +1066,18 @@ static wd_prefetch *crowd_prefetch(winded_crowd *c, const crowd_block *blk, wind
     if (rows != c->pf_rows || !c->n_pf_off) pf_table(c, rows);
     wd_prefetch *q = &c->pf;
     int n = 0;
-    for (int l = 0; l < blk->n; l++, n++) {
+    for (int l = 0; l < blk->n; l++, n++) { /* the members' records, then their frames */
         q->run[n] = (const char *)member_at(c, blk->member[l]);
         q->ix[n] = c->pf_off;
         q->len[n] = c->n_pf_off;
     }
-    /* the block's frames: consecutive members' are one range */
-    const uintptr_t o = (uintptr_t)(out + blk->member[0]), e = (uintptr_t)(out + blk->member[blk->n - 1] + 1);
-    q->run[n] = (const char *)(o / LINE_BYTES * LINE_BYTES);
-    q->ix[n] = NULL;
-    q->len[n] = blk->member[blk->n - 1] == blk->member[0] + blk->n - 1 ? (int)((e - o / LINE_BYTES * LINE_BYTES + LINE_BYTES - 1) / LINE_BYTES) : 0;
-    q->n_run = n + 1;
-    q->r = q->j = 0;
-    q->step = (blk->n * c->n_pf_off + q->len[n] + blk->mp.S - 1) / blk->mp.S; /* spread over its segments */
+    for (int l = 0; l < blk->n; l++, n++) {
+        const uintptr_t o = (uintptr_t)(out + blk->member[l]), a = o / LINE_BYTES * LINE_BYTES;
+        q->run[n] = (const char *)a;
+        q->ix[n] = NULL;
+        q->len[n] = (int)((o + sizeof *out - a + LINE_BYTES - 1) / LINE_BYTES);
+    }
+    q->n_run = n;
     return q;
 }
 
