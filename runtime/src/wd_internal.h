@@ -230,6 +230,8 @@ typedef struct {
     double *mass_w, *last_v;                  /* S, S*3: the glitch and pose-cut tests */
     wd_real *mass, *inertia;                   /* S, S*3 */
     wd_real *last_x, *zi0, *zi1, *x;           /* nx each */
+    wd_real *own_x;                            /* a lane alone's x in its own buffer (a crowd's x is its blocks'
+                                                * shared one): it and last_x swap after each frame */
     wd_real *prev_c, *prev_q, *e_prev;         /* S*3, S*4, S*3: the last filtered sample and its energies */
 } wd_lanes;
 
@@ -305,6 +307,7 @@ void wd_mech_push_soa(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *con
 #if defined(__GNUC__) && defined(__x86_64__) && !defined(WD_NO_CLONES) && defined(__has_attribute)
 #if __has_attribute(target_clones) && !defined(__SANITIZE_ADDRESS__)
 #define WD_CLONES __attribute__((target_clones("avx2", "default")))
+#define WD_HAVE_CLONES 1
 #endif
 #endif
 #ifndef WD_CLONES
