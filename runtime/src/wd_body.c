@@ -786,7 +786,6 @@ WD_INLINE void seg_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, con
         pc[j] = px, pc[RS + j] = py, pc[2 * RS + j] = pz, pe[j] = f0, pe[RS + j] = f1, pe[2 * RS + j] = f2;
     }
     for (int s = s0; s < s1; s++) { /* the sums in the segments' order */
-        wd_prefetch_step(ln->pf); /* a crowd's hint for its next stages (wd_internal.h) */
         const wd_real *restrict e0 = ps[0] + (s - s0) * L, *restrict e1 = ps[1] + (s - s0) * L;
         wd_real *restrict rg0 = reg[0] + p->body->region[s] * L, *restrict rg1 = reg[1] + p->body->region[s] * L;
         WD_SIMD
@@ -848,6 +847,7 @@ WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, c
     const wd_sos f = sos_coefs(p);
     wd_real y[WD_TK][7][WD_MAX_SEG * WD_LANES];
     for (int s = 0; s < S; s++) { /* the CoMs' rows 3 s + c, then the quaternions' 3 S + 4 s + c */
+        if (ln->pf) wd_prefetch_step(ln->pf, s, S); /* a large crowd's hint for its next stages (wd_internal.h) */
         filter_row(f, ln, L, masked, K, keep, 3 * s, am, ap, act, y[0][0] + s * L, y[1][0] + s * L);
         filter_row(f, ln, L, masked, K, keep, 3 * s + 1, am, ap, act, y[0][1] + s * L, y[1][1] + s * L);
         filter_row(f, ln, L, masked, K, keep, 3 * s + 2, am, ap, act, y[0][2] + s * L, y[1][2] + s * L);
