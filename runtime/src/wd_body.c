@@ -415,19 +415,21 @@ void wd_lanes_init(wd_lanes *ln, int L, double *buf)
     memset(buf, 0, WD_LANES_BUF(L) * sizeof(double));
     ln->L = L;
     ln->pf = NULL;
+    /* G: the segments' room per value: L lanes of WD_MAX_SEG, or a lane alone's padded ones */
+    const int G = L == 1 ? WD_SOLO_SEG : L * WD_MAX_SEG;
+    double *d = buf;
+    ln->cw = d, d += G * WD_MAX_K;
+    ln->offset = d, d += G * 3;
+    ln->frame_q = d, d += G * 4;
+    ln->mass_w = d, d += G;
+    ln->last_v = d, d += G * 3;
+    wd_real *r;
     if (L > 1) {
         /* a crowd block: the geometry first (a run of blocks of one body reads a shared copy of
          * it: wd_pipeline.c, "crowd"), then the state every frame reads and writes, together and
          * in the order a frame's step first reads it (so a block's state is one run of lines,
          * which the hardware prefetcher follows); no x: the crowd's scratch, set by the caller */
-        const int G = L * WD_MAX_SEG;
-        double *d = buf;
-        ln->cw = d, d += G * WD_MAX_K;
-        ln->offset = d, d += G * 3;
-        ln->frame_q = d, d += G * 4;
-        ln->mass_w = d, d += G;
-        ln->last_v = d, d += G * 3;
-        wd_real *r = (wd_real *)d;
+        r = (wd_real *)d;
         ln->last_x = r, r += G * 7;
         ln->zi0 = r, r += G * 7;
         ln->zi1 = r, r += G * 7;
@@ -439,17 +441,9 @@ void wd_lanes_init(wd_lanes *ln, int L, double *buf)
         ln->x = NULL;
         return;
     }
-    /* a lane alone: G, the segments' room per value, is its padded segments, after which it
-     * keeps its joint indices (solo_index) */
-    const int G = WD_SOLO_SEG;
-    double *d = buf;
-    ln->cw = d, d += G * WD_MAX_K;
-    ln->offset = d, d += G * 3;
-    ln->frame_q = d, d += G * 4;
-    ln->mass_w = d, d += G;
-    ln->last_v = d, d += G * 3;
+    /* a lane alone: after last_v its joint indices (solo_index) */
     d += WD_SOLO_SEG * (WD_MAX_K + 3) + 4;
-    wd_real *r = (wd_real *)d;
+    r = (wd_real *)d;
     ln->mass = r, r += G;
     ln->inertia = r, r += G * 3;
     ln->last_x = r, r += G * 7;
