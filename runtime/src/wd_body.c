@@ -840,16 +840,13 @@ WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, c
      * then 4 S quaternion values) */
     const wd_sos f = sos_coefs(p);
     wd_real y[WD_TK][7][WD_MAX_SEG * WD_LANES];
-    for (int s = 0; s < S; s++) { /* the CoMs' rows 3 s + c, then the quaternions' 3 S + 4 s + c */
-        if (ln->pf) wd_prefetch_step(ln->pf, s, S); /* a large crowd's hint for its next stages (wd_internal.h) */
-        filter_row(f, ln, L, masked, K, keep, 3 * s, am, ap, act, y[0][0] + s * L, y[1][0] + s * L);
-        filter_row(f, ln, L, masked, K, keep, 3 * s + 1, am, ap, act, y[0][1] + s * L, y[1][1] + s * L);
-        filter_row(f, ln, L, masked, K, keep, 3 * s + 2, am, ap, act, y[0][2] + s * L, y[1][2] + s * L);
+    for (int c = 0; c < 7; c++) { /* value c: the CoMs' rows 3 s + c, then the quaternions' 3 S + 4 s + c - 3 */
+        const int R = c < 3 ? 3 : 4, i0 = c < 3 ? c : 3 * S + c - 3;
+        for (int s = 0; s < S; s++) {
+            if (c == 0 && ln->pf) wd_prefetch_step(ln->pf, s, S); /* a large crowd's hint for its next stages (wd_internal.h) */
+            filter_row(f, ln, L, masked, K, keep, i0 + R * s, am, ap, act, y[0][c] + s * L, y[1][c] + s * L);
+        }
     }
-    for (int s = 0; s < S; s++)
-        for (int c = 0; c < 4; c++)
-            filter_row(f, ln, L, masked, K, keep, 3 * S + 4 * s + c, am, ap, act, y[0][3 + c] + s * L,
-                       y[1][3 + c] + s * L);
     wd_real as[WD_TK][WD_MAX_SEG * WD_LANES]; /* act over the segments' lanes */
     if (masked)
         for (int k = 0; k < K; k++)
