@@ -110,59 +110,72 @@ WD_MATH_INLINE double wd_cos(double x)
     return ((q + 1u) & 2u) ? -v : v;
 }
 
-/* exp(x) for |x| <= 1/8 (WD_EXP_NEAR0_MAX) only: its Taylor series to degree 10 (truncation
- * < 3e-18 relative), no range reduction and no scaling, ~20 operations instead of wd_exp's ~50.
- * The decays exp(-dt / tau) of the lane kernels have such arguments at any frame rate above a
- * few frames per second; wd_exp_any picks it per argument, so a lane's result depends on its own
- * argument only (a crowd member's equals its character's alone).  <= 1 ulp from libm
- * (test_winded.c, like wd_exp). */
-#define WD_EXP_NEAR0_MAX 0.125
-WD_MATH_INLINE double wd_exp_near0(double x)
+/* 1 / k!, k = 0..13 (a switch, not an array: a header's unused static array is a warning) */
+WD_MATH_INLINE double wd_inv_fact(int k)
 {
-    double p = 1.0 / 3628800.0;
-    p = p * x + 1.0 / 362880.0;
-    p = p * x + 1.0 / 40320.0;
-    p = p * x + 1.0 / 5040.0;
-    p = p * x + 1.0 / 720.0;
-    p = p * x + 1.0 / 120.0;
-    p = p * x + 1.0 / 24.0;
-    p = p * x + 1.0 / 6.0;
-    p = p * x + 0.5;
-    p = p * x + 1.0;
-    return p * x + 1.0;
-}
-/* exp(x): wd_exp_near0 where it holds, else wd_exp (both computed where a loop vectorizes: the
- * kernels call wd_exp_near0 directly when every lane's argument is known to be near 0) */
-WD_MATH_INLINE double wd_exp_any(double x)
-{
-    double near = wd_exp_near0(x), far = wd_exp(x);
-    return (x >= -WD_EXP_NEAR0_MAX && x <= WD_EXP_NEAR0_MAX) ? near : far;
+    switch (k) {
+    case 0: case 1: return 1.0;
+    case 2: return 0.5;
+    case 3: return 1.0 / 6.0;
+    case 4: return 1.0 / 24.0;
+    case 5: return 1.0 / 120.0;
+    case 6: return 1.0 / 720.0;
+    case 7: return 1.0 / 5040.0;
+    case 8: return 1.0 / 40320.0;
+    case 9: return 1.0 / 362880.0;
+    case 10: return 1.0 / 3628800.0;
+    case 11: return 1.0 / 39916800.0;
+    case 12: return 1.0 / 479001600.0;
+    default: return 1.0 / 6227020800.0;
+    }
 }
 
-/* (1 - exp(-x)) / x for 0 <= x < 0.25: its series */
-WD_MATH_INLINE double wd_one_minus_exp_neg_over_series(double x)
+/* exp(x) near 0: its Taylor series to degree d (4..10; a constant, so the loop unrolls), no
+ * range reduction and no scaling, 2 d operations instead of wd_exp's ~50, for |x| <=
+ * wd_exp_near_max(d) only (there the truncation is below 3e-18 relative and the result within 1
+ * ulp of libm: test_winded.c).  The decays exp(-dt / tau) of the lane kernels have such arguments
+ * at any usual frame rate, each site with the degree its smallest tau needs; wd_exp_near_any
+ * picks it per argument, so a lane's result depends on its own argument only (a crowd member's
+ * equals its character's alone). */
+WD_MATH_INLINE double wd_exp_near(double x, int d)
 {
-    /* sum over n of (-x)^n / (n + 1)!, n = 0..12 */
-    double p = 1.0 / 6227020800.0;
-    p = -x * p + 1.0 / 479001600.0;
-    p = -x * p + 1.0 / 39916800.0;
-    p = -x * p + 1.0 / 3628800.0;
-    p = -x * p + 1.0 / 362880.0;
-    p = -x * p + 1.0 / 40320.0;
-    p = -x * p + 1.0 / 5040.0;
-    p = -x * p + 1.0 / 720.0;
-    p = -x * p + 1.0 / 120.0;
-    p = -x * p + 1.0 / 24.0;
-    p = -x * p + 1.0 / 6.0;
-    p = -x * p + 0.5;
-    p = -x * p + 1.0;
+    double p = wd_inv_fact(d);
+    for (int k = d - 1; k >= 0; k--) p = p * x + wd_inv_fact(k);
+    return p;
+}
+WD_MATH_INLINE double wd_exp_near_max(int d)
+{
+    switch (d) {
+    case 4: return 4.8828125e-4; /* 2^-11 */
+    case 5: return 1.953125e-3;  /* 2^-9 */
+    case 6: return 7.8125e-3;    /* 2^-7 */
+    case 7: return 1.5625e-2;    /* 2^-6 */
+    case 8: return 3.125e-2;     /* 2^-5 */
+    case 9: return 6.25e-2;      /* 2^-4 */
+    default: return 0.125;       /* 2^-3, d = 10 */
+    }
+}
+/* exp(x): wd_exp_near(x, d) where it holds, else wd_exp (both computed where a loop vectorizes:
+ * the kernels call wd_exp_near directly when every lane's argument is known to be near 0) */
+WD_MATH_INLINE double wd_exp_near_any(double x, int d)
+{
+    double near = wd_exp_near(x, d), far = wd_exp(x);
+    return (x >= -wd_exp_near_max(d) && x <= wd_exp_near_max(d)) ? near : far;
+}
+
+/* (1 - exp(-x)) / x for 0 <= x: its series to degree d, sum over n of (-x)^n / (n + 1)!
+ * (d = 12: x < 0.25, truncation < 2e-19 relative; d = 4: x <= 2^-11, 1 ulp: test_winded.c) */
+WD_MATH_INLINE double wd_one_minus_exp_neg_over_series(double x, int d)
+{
+    double p = wd_inv_fact(d + 1);
+    for (int n = d - 1; n >= 0; n--) p = -x * p + wd_inv_fact(n + 1);
     return p;
 }
 
 /* (1 - exp(-x)) / x for x >= 0 (the EPOC gain's -expm1(-x) / x) */
 WD_MATH_INLINE double wd_one_minus_exp_neg_over(double x)
 {
-    double p = wd_one_minus_exp_neg_over_series(x);
+    double p = wd_one_minus_exp_neg_over_series(x, 12);
     double big = (1.0 - wd_exp(-x)) / (x >= 0.25 ? x : 1.0);
     return x < 0.25 ? p : big;
 }

@@ -59,19 +59,26 @@ static double uniform01(void) /* xorshift64 (Marsaglia 2003): reproducible sampl
  * use and beyond: random arguments plus the ends of the ranges */
 static void test_math(long n)
 {
-    int64_t e_exp = 0, e_g = 0, e_near = 0;
+    int64_t e_exp = 0, e_g = 0, e_near = 0, e_g4 = 0;
     long mid_differs = 0;
     double e_cos = 0.0;
     for (long i = 0; i < n; i++) {
         double x = i % 2 ? -745.0 + uniform01() * (709.7 + 745.0) : -50.0 + 100.0 * uniform01();
         int64_t d = ulps(wd_exp(x), exp(x));
         e_exp = d > e_exp ? d : e_exp;
-        /* the short exp on its whole range, and near 0 (the decays' arguments at high frame rates) */
-        x = (2.0 * uniform01() - 1.0) * WD_EXP_NEAR0_MAX * (i % 4 ? 1.0 : 1e-3);
-        d = ulps(wd_exp_near0(x), exp(x));
+        /* the short exps of degrees 4..10 on their whole ranges, and nearer 0 (the decays'
+         * arguments at high frame rates) */
+        const int deg = 4 + (int)(i % 7);
+        x = (2.0 * uniform01() - 1.0) * wd_exp_near_max(deg) * (i % 4 ? 1.0 : 1e-3);
+        d = ulps(wd_exp_near(x, deg), exp(x));
         e_near = d > e_near ? d : e_near;
-        d = ulps(wd_exp_any(x * 1e3), exp(x * 1e3)); /* both sides of its range */
+        d = ulps(wd_exp_near_any(x * 1e3, deg), exp(x * 1e3)); /* both sides of its range */
         e_exp = d > e_exp ? d : e_exp;
+        x = uniform01() * wd_exp_near_max(4) * (i % 4 ? 1.0 : 1e-3);
+        if (x > 0) {
+            d = ulps(wd_one_minus_exp_neg_over_series(x, 4), -expm1(-x) / x);
+            e_g4 = d > e_g4 ? d : e_g4;
+        }
         x = i % 3 ? (2.0 * uniform01() - 1.0) * WD_EXP_MID_MAX : (2.0 * uniform01() - 1.0) * 8.0;
         mid_differs += wd_bits(wd_exp_mid(x)) != wd_bits(wd_exp(x));
         x = i % 2 ? 400.0 * uniform01() : -1000.0 + 2000.0 * uniform01();
@@ -88,15 +95,18 @@ static void test_math(long n)
         int64_t d = ulps(wd_exp(ends[i]), exp(ends[i]));
         e_exp = d > e_exp ? d : e_exp;
     }
-    static const double near_ends[] = {-WD_EXP_NEAR0_MAX, -0.1249999999, -1e-300, -0.0, 0.0, 1e-300, 0.1249999999, WD_EXP_NEAR0_MAX};
-    for (size_t i = 0; i < sizeof near_ends / sizeof *near_ends; i++) {
-        int64_t d = ulps(wd_exp_near0(near_ends[i]), exp(near_ends[i]));
-        e_near = d > e_near ? d : e_near;
-    }
+    static const double near_ends[] = {-1.0, -0.9999999999, -1e-300, -0.0, 0.0, 1e-300, 0.9999999999, 1.0};
+    for (int deg = 4; deg <= 10; deg++)
+        for (size_t i = 0; i < sizeof near_ends / sizeof *near_ends; i++) {
+            const double x = near_ends[i] * wd_exp_near_max(deg);
+            int64_t d = ulps(wd_exp_near(x, deg), exp(x));
+            e_near = d > e_near ? d : e_near;
+        }
     CHECK(wd_exp(0.0) == 1.0 && wd_cos(0.0) == 1.0 && wd_one_minus_exp_neg_over(0.0) == 1.0, "exact points");
     CHECK(e_exp <= 1, "wd_exp within 1 ulp of libm, got %lld", (long long)e_exp);
-    CHECK(e_near <= 1, "wd_exp_near0 within 1 ulp of libm on |x| <= 1/8, got %lld", (long long)e_near);
-    CHECK(wd_exp_near0(0.0) == 1.0 && wd_exp_any(0.0) == 1.0, "exact points of the short exp");
+    CHECK(e_near <= 1, "wd_exp_near(x, d) within 1 ulp of libm on |x| <= wd_exp_near_max(d), got %lld", (long long)e_near);
+    CHECK(e_g4 <= 1, "(1 - exp(-x)) / x's degree-4 series within 1 ulp of -expm1(-x) / x on x <= 2^-11, got %lld", (long long)e_g4);
+    CHECK(wd_exp_near(0.0, 10) == 1.0 && wd_exp_near_any(0.0, 4) == 1.0, "exact points of the short exp");
     for (int e = -700; e <= 700; e += 50) mid_differs += wd_bits(wd_exp_mid(e)) != wd_bits(wd_exp(e));
     CHECK(mid_differs == 0, "wd_exp_mid equals wd_exp bit for bit on |x| <= 700, %ld arguments differ", mid_differs);
     CHECK(e_cos <= 2.3e-16, "wd_cos within 2.3e-16 of libm, got %g", e_cos);
