@@ -872,11 +872,17 @@ void wd_arkit_lanes(int n, const double (*c)[WD_LANES], const double *puff, cons
     arkit_lanes(n, c, puff, gulp, breath, out);
 }
 
-void wd_to_arkit(const double c[4], double puff, double gulp, double breath, double out[52])
+/* one frame's weights (an AVX2 copy too: its zeros go out as 32-byte stores) */
+WD_CLONES static void to_arkit(const double *c, double puff, double gulp, double breath, double *out)
 {
     double k[K_N];
     arkit_values(c[0], c[1], c[2], c[3], puff, gulp, breath, k, 1);
     arkit_store(k, 1, out);
+}
+
+void wd_to_arkit(const double c[4], double puff, double gulp, double breath, double out[52])
+{
+    to_arkit(c, puff, gulp, breath, out);
 }
 
 static const char *const FACS_NAMES[WINDED_N_FACS] = {"AU20", "AU10", "AU26", "AU7",  "AU6",  "AU43",
