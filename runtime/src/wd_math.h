@@ -6,15 +6,18 @@
  * kernels):
  * - wd_exp: x = n ln2 + r, |r| <= ln2/2 (ln2 in two parts, n ln2_hi exact), exp(r) by its Taylor
  *   series to degree 13 (truncation < 4e-18 relative), 2^n applied as two halves so that the
- *   whole range to the overflow and the subnormals comes out right.
+ *   whole range to the overflow and the subnormals comes out right.  wd_exp_mid: the same for
+ *   |x| <= 700 without the clamp and the split (bit for bit wd_exp's value there).
+ * - wd_exp_near(x, d): exp's Taylor series to degree d near 0 (|x| <= wd_exp_near_max(d)), for
+ *   the decays exp(-dt / tau); wd_exp_near_any picks it or wd_exp by the argument.
  * - wd_cos: x = n pi/2 + r (pi/2 in three parts: r good to ~1e-25 absolute for |x| < 1e5),
  *   fdlibm's k_cos.c / k_sin.c polynomials on |r| <= pi/4, picked by the quadrant.
  * - wd_one_minus_exp_neg_over(x) = (1 - exp(-x)) / x (= -expm1(-x) / x), x >= 0: its series for
  *   x < 0.25 (truncation < 2e-19 relative), else through wd_exp.
  * Errors against glibc's libm (itself within an ulp of the exact values), asserted by
  * runtime/tests/test_winded.c over the ranges the kernels use (docs/runtime.md): wd_exp <= 1
- * ulp on [-745, 709.7] (subnormal results too, in their ulps), wd_cos <= 2.3e-16 absolute on
- * [-1e3, 1e3], the EPOC factor <= 4 ulp.  (The rules' decays need no log: see decay_of.)
+ * ulp on [-745, 709.7] (subnormal results too, in their ulps), wd_exp_near <= 1 ulp on its
+ * ranges, wd_cos <= 2.3e-16 absolute on [-1e3, 1e3], the EPOC factor <= 4 ulp.  (The rules' decays need no log: see decay_of.)
  * No NaN or infinite argument reaches them (inputs are checked at the API). */
 #ifndef WD_MATH_H
 #define WD_MATH_H
