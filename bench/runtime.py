@@ -66,7 +66,8 @@ STAGES = {"mechanics (segment state, glitch tests, 120 Hz ticks)": ("wd_mech_pus
 # ... and the instructions on the source lines of these functions, wherever gcc put them (inlined
 # or not; the frame checks' functions call one another, and the crowd's block check calls
 # all_finite outside prepare_world); needs the build's line tables (-g)
-STAGES_LINES = {"frame checks": ("prepare_world", "all_finite", "finite_rows", "check_time")}
+STAGES_LINES = {"frame checks": ("prepare_world", "all_finite", "all_finite_pair", "sum16", "sum16_finite", "finite_rows",
+                                  "check_time")}
 GCC_SUFFIX = re.compile(r"\.(?:part|constprop|isra|cold|avx2|default|lto_priv|resolver)(?:\.\d+)?")
 
 
