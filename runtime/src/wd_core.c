@@ -620,7 +620,7 @@ static void hampel_init(wd_hampel *h, int half)
     h->size = 2 * half + 1;
 }
 
-WD_CLONES static void hampel_push(wd_hampel *h, const double *x, double *out)
+WD_INLINE void hampel_push(wd_hampel *h, const double *x, double *out)
 {
     const double n_sigma = 3.0, min_jump = 0.1, mad_to_sigma = 1.4826;
     int size = h->size;
@@ -720,6 +720,24 @@ WD_CLONES static void breath_lanes(int l0, int l1, const double *ph, const doubl
     for (int l = l0; l < l1; l++) br[l] = breath_depth(ph[l], mb[l], e1[l]);
 }
 
+/* one member's components through the Hampel filter, the rate limit and its expressiveness, in
+ * one function with an AVX2 copy (the 4 components are one vector; with the events in it too,
+ * +59 instructions alone, +57 a member) */
+WD_CLONES static void face_filter(wd_expression *x, const double *raw, double dt, double *comps)
+{
+    double clean[4];
+    hampel_push(&x->hampel, raw, clean);
+    if (x->have_last) {
+        double st = 5.0 * dt; /* FilterParams.max_rate_per_s */
+        for (int c = 0; c < 4; c++) clean[c] = wd_clip(clean[c], x->last_out[c] - st, x->last_out[c] + st);
+    }
+    memcpy(x->last_out, clean, sizeof clean);
+    x->have_last = 1;
+    for (int c = 0; c < 4; c++) comps[c] = clean[c] * x->expr[c];
+    for (int c = 0; c < 3; c++) comps[c] = wd_clip(comps[c], 0.0, 1.0);
+    comps[3] = wd_clip(comps[3], -1.0, 1.0);
+}
+
 void wd_expression_push_lanes(int l0, int l1, wd_expression *const *xs, const double *power_w,
                               const double (*regions)[4], const double *work_j, const double *nhr, const double *rr,
                               const double *epoc, const double *dt, wd_expr_frame *const *outs)
@@ -752,17 +770,7 @@ void wd_expression_push_lanes(int l0, int l1, wd_expression *const *xs, const do
             raw[3] = wd_clip(raw[3], -1.0, 1.0);
             mb = wd_clip(raw[1] / wd_fmax(0.75, 1e-9), 0.0, 1.0);
         }
-        double clean[4];
-        hampel_push(&x->hampel, raw, clean);
-        if (x->have_last) {
-            double st = 5.0 * dt[l]; /* FilterParams.max_rate_per_s */
-            for (int c = 0; c < 4; c++) clean[c] = wd_clip(clean[c], x->last_out[c] - st, x->last_out[c] + st);
-        }
-        memcpy(x->last_out, clean, sizeof clean);
-        x->have_last = 1;
-        for (int c = 0; c < 4; c++) out->comps[c] = clean[c] * x->expr[c];
-        for (int c = 0; c < 3; c++) out->comps[c] = wd_clip(out->comps[c], 0.0, 1.0);
-        out->comps[3] = wd_clip(out->comps[3], -1.0, 1.0);
+        face_filter(x, raw, dt[l], out->comps);
         double puff = (PUFF_REST + PUFF_FATIGUE * r.fatigue[l] + PUFF_RESP * r.resp[l]) / 60.0;
         double gulp = (GULP_REST + GULP_RATE * r.fatigue[l] * r.resp[l]) / 60.0;
         int f0, f1;
