@@ -185,9 +185,54 @@ typedef struct {
     int n_tp[2], tp_last;
 } wd_mech_params;
 
+/* Lines a later stage of the same frame reads (a crowd larger than the caches: its members'
+ * records and frames, wd_pipeline.c), prefetched by the mechanics kernel `step` at a time
+ * between its segments, so that their misses overlap its arithmetic instead of stalling the
+ * stage that reads them (issued in one burst, most are dropped or stall: docs/runtime.md).
+ * Runs of lines: run r's line j at run[r] + 64 ix[r][j], j < len[r] (ix[r] NULL: line j). */
+#define WD_PF_RUNS (WD_LANES + 1)
+typedef struct {
+    const char *run[WD_PF_RUNS];
+    const unsigned short *ix[WD_PF_RUNS];
+    int len[WD_PF_RUNS], n_run, r, j, step;
+} wd_prefetch;
+
+/* the next `step` lines of q (NULL: none); a hint, with no effect on any value */
+static inline void wd_prefetch_step(wd_prefetch *q)
+{
+#if defined(__GNUC__)
+    if (!q) return;
+    for (int k = q->step; k > 0 && q->r < q->n_run;) {
+        const char *b = q->run[q->r];
+        const unsigned short *ix = q->ix[q->r];
+        const int j0 = q->j, e = j0 + k < q->len[q->r] ? j0 + k : q->len[q->r];
+        int j = j0; /* for writing: most of the lines are; four at a time (fewer instructions) */
+        if (ix) {
+            for (; j + 4 <= e; j += 4) {
+                __builtin_prefetch(b + 64 * (int)ix[j], 1, 3), __builtin_prefetch(b + 64 * (int)ix[j + 1], 1, 3);
+                __builtin_prefetch(b + 64 * (int)ix[j + 2], 1, 3), __builtin_prefetch(b + 64 * (int)ix[j + 3], 1, 3);
+            }
+            for (; j < e; j++) __builtin_prefetch(b + 64 * (int)ix[j], 1, 3);
+        } else {
+            for (; j + 4 <= e; j += 4) {
+                __builtin_prefetch(b + 64 * j, 1, 3), __builtin_prefetch(b + 64 * j + 64, 1, 3);
+                __builtin_prefetch(b + 64 * j + 128, 1, 3), __builtin_prefetch(b + 64 * j + 192, 1, 3);
+            }
+            for (; j < e; j++) __builtin_prefetch(b + 64 * j, 1, 3);
+        }
+        k -= e - j0;
+        if (e == q->len[q->r]) q->r++, q->j = 0;
+        else q->j = e;
+    }
+#else
+    (void)q; /* MSVC: no prefetch (the same results) */
+#endif
+}
+
 /* Per-lane arrays of L lanes (lane fastest).  Geometry in double (used per frame), tick state in wd_real. */
 typedef struct {
     int L;
+    wd_prefetch *pf;                           /* lines to prefetch during the step, or NULL */
     double *cw, *offset, *frame_q;            /* S*WD_MAX_K, S*3, S*4 values per lane */
     double *mass_w, *last_v;                  /* S, S*3: the glitch and pose-cut tests */
     wd_real *mass, *inertia;                   /* S, S*3 */
@@ -195,9 +240,10 @@ typedef struct {
     wd_real *prev_c, *prev_q, *e_prev;         /* S*3, S*4, S*3: the last filtered sample and its energies */
 } wd_lanes;
 
-/* values per lane in a wd_lanes block (doubles; wd_real arrays are rounded up to doubles) */
+/* values per lane in a crowd block of L > 1 lanes (doubles; wd_real arrays are rounded up to
+ * doubles); it has no x of its own (the crowd's scratch: wd_lanes_init) */
 #define WD_LANE_DOUBLES (WD_MAX_SEG * (WD_MAX_K + 3 + 4 + 1 + 3))
-#define WD_LANE_REALS (WD_MAX_SEG * (1 + 3) + 4 * WD_X_MAX + WD_MAX_SEG * (3 + 4 + 3))
+#define WD_LANE_REALS (WD_MAX_SEG * (1 + 3) + 3 * WD_X_MAX + WD_MAX_SEG * (3 + 4 + 3))
 /* A lane alone (L = 1: a character alone, a crowd's last few members) has its segments as the
  * fastest index, padded to whole 32-byte vectors (WD_SOLO_V reals): value r of segment s at
  * [r WD_SOLO_SEG + s]; with the joints' indices of its CoM terms and rotations (wd_body.c). */
