@@ -188,7 +188,8 @@ typedef struct {
 /* Lines a later stage of the same frame reads (a crowd larger than the caches: its members'
  * records and frames, wd_pipeline.c), prefetched by the mechanics kernel `step` at a time
  * between its segments, so that their misses overlap its arithmetic instead of stalling the
- * stage that reads them (issued in one burst, most are dropped or stall: docs/runtime.md).
+ * stage that reads them (issued in one burst, they stall the stage that issues them instead:
+ * docs/runtime.md, "Thread-safety and memory").
  * Runs of lines: run r's line j at run[r] + 64 ix[r][j], j < len[r] (ix[r] NULL: line j). */
 #define WD_PF_RUNS (WD_LANES + 1)
 typedef struct {
@@ -237,6 +238,8 @@ typedef struct {
     double *mass_w, *last_v;                  /* S, S*3: the glitch and pose-cut tests */
     wd_real *mass, *inertia;                   /* S, S*3 */
     wd_real *last_x, *zi0, *zi1, *x;           /* nx each */
+    wd_real *own_x;                            /* a lane alone's x in its own buffer (a crowd's x is its blocks'
+                                                * shared one): it and last_x swap after each frame */
     wd_real *prev_c, *prev_q, *e_prev;         /* S*3, S*4, S*3: the last filtered sample and its energies */
 } wd_lanes;
 
@@ -256,7 +259,9 @@ typedef struct {
 #define WD_LANES_BUF(L) ((L) == 1 ? WD_SOLO_DOUBLES : (size_t)(L) * (WD_LANE_DOUBLES + WD_LANE_REALS))
 
 /* The mechanics state of one member that scalar code handles (clock, gaps, glitches, the work window).
- * The scalars first and together, the work window's rings last (a frame touches a few of their lines). */
+ * The scalars first and together, the work window's ring last: a tick's time and power side by
+ * side (a frame touches the lines of its two ends: two, where two arrays were four). */
+typedef struct { double t, v; } wd_work_slot;
 typedef struct {
     int have_last, have_zi, have_prev, n_hist, glitches, have_last_v, have_dev_mean, n_seg_used;
     long rejected;
@@ -264,7 +269,7 @@ typedef struct {
     int work_head, work_n;
     double work_sum;
     wd_mech_frame frame;
-    double work_t[WD_WORK_CAP], work_v[WD_WORK_CAP];
+    wd_work_slot work[WD_WORK_CAP];
 } wd_mech_member;
 
 void wd_mech_params_init(wd_mech_params *p, const wd_body *body, double cutoff_hz, double window_s, double rate_hz,
@@ -310,6 +315,7 @@ void wd_mech_push_soa(const wd_mech_params *p, wd_lanes *ln, wd_mech_member *con
 #if defined(__GNUC__) && defined(__x86_64__) && !defined(WD_NO_CLONES) && defined(__has_attribute)
 #if __has_attribute(target_clones) && !defined(__SANITIZE_ADDRESS__)
 #define WD_CLONES __attribute__((target_clones("avx2", "default")))
+#define WD_HAVE_CLONES 1
 #endif
 #endif
 #ifndef WD_CLONES
