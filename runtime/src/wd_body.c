@@ -840,12 +840,14 @@ WD_INLINE void block_ticks(const wd_mech_params *p, wd_lanes *ln, const int L, c
      * then 4 S quaternion values) */
     const wd_sos f = sos_coefs(p);
     wd_real y[WD_TK][7][WD_MAX_SEG * WD_LANES];
-    for (int c = 0; c < 7; c++) { /* value c: the CoMs' rows 3 s + c, then the quaternions' 3 S + 4 s + c - 3 */
-        const int R = c < 3 ? 3 : 4, i0 = c < 3 ? c : 3 * S + c - 3;
-        for (int s = 0; s < S; s++) {
-            if (c == 0 && ln->pf) wd_prefetch_step(ln->pf, s, S); /* a large crowd's hint for its next stages (wd_internal.h) */
-            filter_row(f, ln, L, masked, K, keep, i0 + R * s, am, ap, act, y[0][c] + s * L, y[1][c] + s * L);
-        }
+    /* segment by segment, its values c: the CoM's rows 3 s + c, then the quaternion's 3 S + 4 s + c - 3,
+     * so the state is read in memory order (two sequential runs the hardware prefetcher follows; value
+     * by value, rows 3 apart, a crowd of 10,000 took 1.76 against 1.43 us a member-frame) */
+    for (int s = 0; s < S; s++) {
+        if (ln->pf) wd_prefetch_step(ln->pf, s, S); /* a large crowd's hint for its next stages (wd_internal.h) */
+        for (int c = 0; c < 7; c++)
+            filter_row(f, ln, L, masked, K, keep, c < 3 ? 3 * s + c : 3 * S + 4 * s + c - 3, am, ap, act,
+                       y[0][c] + s * L, y[1][c] + s * L);
     }
     wd_real as[WD_TK][WD_MAX_SEG * WD_LANES]; /* act over the segments' lanes */
     if (masked)
