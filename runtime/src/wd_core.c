@@ -143,16 +143,15 @@ WD_INLINE double epoc_k(double i) { return EPOC_K0 / (1.0 + wd_exp_mid((i - EPOC
 
 /* near: dt_s <= HEART_NEAR_DT (then kdt < EPOC_K0 x 0.25 / 60 = 3.6e-4, within 2^-11: the decay
  * and the gain by their degree-4 series) */
-#define EPOC_KDT_NEAR 4.8828125e-4 /* 2^-11 */
 WD_INLINE double epoc_step(double e, double i, double dt_s, const int near)
 {
     const double a_floor = EPOC_A_FLOOR;
     double a = EPOC_A * wd_fmax(wd_exp_mid(EPOC_B * (i - 1.0)) - a_floor, 0.0);
     double k = epoc_k(i);
-    double dt_min = dt_s / 60.0, kdt = k * dt_min, decay = near ? wd_exp_near(-kdt, 4) : wd_exp_near_any(-kdt, 4);
+    double dt_min = dt_s / 60.0, kdt = k * dt_min, decay = wd_exp_decay(-kdt, 4, near);
     /* -expm1(-kdt) / kdt */
     double g4 = wd_one_minus_exp_neg_over_series(kdt, 4), g_any = wd_one_minus_exp_neg_over(kdt);
-    double g = near || kdt <= EPOC_KDT_NEAR ? g4 : g_any;
+    double g = near || kdt <= wd_exp_near_max(4) ? g4 : g_any;
     double gain = (kdt > 1e-9 ? g : 1.0) * a * dt_min;
     return e * decay + gain;
 }
@@ -165,7 +164,6 @@ WD_INLINE double epoc_step(double e, double i, double dt_s, const int near)
  * have such a dt calls it directly; otherwise wd_exp_near_any picks it per lane (the same bits for
  * a lane either way) */
 #define HEART_NEAR_DT 0.25
-#define HEART_DECAY(x, d) (near ? wd_exp_near(x, d) : wd_exp_near_any(x, d))
 
 /* one lane of the heart step (heart_near_lanes, heart_any_lanes) */
 WD_INLINE void heart_lane(wd_phys_lanes *restrict v, int l, const double *restrict on_in,
@@ -179,7 +177,7 @@ WD_INLINE void heart_lane(wd_phys_lanes *restrict v, int l, const double *restri
         const double n0 = v->nhr[l], drift0 = v->drift[l], epoc0 = v->epoc[l];
         const int has_obs = observed == observed, has_gain = gain == gain, on = on_in[l] != 0.0;
         double w_in = wd_fmin(1.0 + wd_fmax(power, 0.0) / (v->efficiency[l] * w_per_kg_per_met), 40.0);
-        double a_in = HEART_DECAY(-dt / 2.0, 10);
+        double a_in = wd_exp_decay(-dt / 2.0, 10, near);
         double w_f = w_in + (mets - w_in) * a_in;
         double w = 0.5 * (mets + w_f);
         /* EPOC's repayment rate at the present intensity (used twice below, as in the reference) */
@@ -194,12 +192,12 @@ WD_INLINE void heart_lane(wd_phys_lanes *restrict v, int l, const double *restri
         /* the improved model */
         double x = (w - 1.0) * VO2_REST / (vo2max - VO2_REST);
         x = x + 1.0 * k_now * epoc0 / (vo2max - VO2_REST);
-        double a = HEART_DECAY(-dt / 420.0, 5);
+        double a = wd_exp_decay(-dt / 420.0, 5, near);
         double drift_ss = v->drift_gain[l] * wd_fmax(x - 0.5, 0.0);
         double drift_imp = drift_ss + (drift0 - drift_ss) * a;
         double target = wd_clip01(x + 0.5 * (drift0 + drift_imp));
         double tau = target > n0 ? v->tau_on[l] * (0.4 + (1.0 - 0.4) * target) : v->tau_off[l];
-        double n1_imp = target + (n0 - target) * HEART_DECAY(-dt / tau, 8);
+        double n1_imp = target + (n0 - target) * wd_exp_decay(-dt / tau, 8, near);
         const int paper = v->paper[l] != 0;
         double n1 = paper ? n1_paper : n1_imp, drift1 = paper ? drift0 : drift_imp;
         double obs01 = wd_clip01(observed);
@@ -211,7 +209,7 @@ WD_INLINE void heart_lane(wd_phys_lanes *restrict v, int l, const double *restri
         double x_work = (w - 1.0) * VO2_REST / reserve;
         double repay = k_now * epoc0 / reserve;
         double xd = x_work + repay;
-        double lp1 = n1 + (v->nhr_lp[l] - n1) * HEART_DECAY(-dt / 15.0, 8);
+        double lp1 = n1 + (v->nhr_lp[l] - n1) * wd_exp_decay(-dt / 15.0, 8, near);
         double tau_hr = n1 > lp1 ? v->tau_on[l] * (0.4 + (1.0 - 0.4) * n1) : v->tau_off[l];
         double x_hr = n1 + tau_hr * (n1 - lp1) / 15.0;
         double x_obs = 0.5 * x_hr + (1.0 - 0.5) * xd;
@@ -220,15 +218,15 @@ WD_INLINE void heart_lane(wd_phys_lanes *restrict v, int l, const double *restri
         xd = has_obs ? x_obs : xd;
         double v_target = wd_clip01(xd);
         double tau_f = v_target > v->vo2_fast[l] ? v->tau_vo2_on[l] : v->tau_vo2_off[l];
-        double f1 = v_target + (v->vo2_fast[l] - v_target) * HEART_DECAY(-dt / tau_f, 10);
-        double sl1 = v_target + (v->vo2_slow[l] - v_target) * HEART_DECAY(-dt / v->tau_vo2_slow[l], 6);
+        double f1 = v_target + (v->vo2_fast[l] - v_target) * wd_exp_decay(-dt / tau_f, 10, near);
+        double sl1 = v_target + (v->vo2_slow[l] - v_target) * wd_exp_decay(-dt / v->tau_vo2_slow[l], 6, near);
         double v1 = (1.0 - 0.6) * f1 + 0.6 * sl1;
         double vm = 0.5 * (v->vo2r[l] + v1);
         double vo2 = VO2_REST + vm * reserve;
         double i_demand = (VO2_REST + wd_clip01(x_work) * reserve) / vo2max;
         double epoc1 = epoc_step(epoc0, i_demand, dt, near);
         double energy1 = v->energy[l] + vo2 * v->mass[l] * 1e-3 * 5.0 * dt / 60.0;
-        double strain1 = nm + (v->strain[l] - nm) * HEART_DECAY(-dt / 60.0, 6);
+        double strain1 = nm + (v->strain[l] - nm) * wd_exp_decay(-dt / 60.0, 6, near);
         double time1 = v->time_s[l] + dt;
         demand1 = wd_fmax(demand1, 0.0);
         v->epoc[l] = on ? epoc1 : epoc0;
@@ -493,10 +491,9 @@ WD_INLINE double smoothstep(double x, double lo, double hi)
 typedef struct { double comps[4][WD_LANES], fatigue[WD_LANES], resp[WD_LANES], mb[WD_LANES]; } rules_out;
 
 /* The rules' two decays for dt up to RULES_NEAR_DT = 0.35 s / 8 (23 frames per second and more;
- * as the heart's HEART_DECAY): exp(-dt / 0.35), |x| <= 0.125, degree 10, and exp(-dt / tau_rec)
+ * as the heart's, by wd_exp_decay): exp(-dt / 0.35), |x| <= 0.125, degree 10, and exp(-dt / tau_rec)
  * with tau_rec >= 3 / (1 + 0.15 x 10) = 1.2 s, |x| <= 0.037, degree 9 */
 #define RULES_NEAR_DT (0.35 / 8.0)
-#define RULES_DECAY(x, d) (near ? wd_exp_near(x, d) : wd_exp_near_any(x, d))
 
 /* one lane of the rules engine (rules_near_lanes, rules_any_lanes); on[l]: 0 the lane keeps its state, 1 it steps,
  * 2 it steps for the first time (its filters start at the frame's values) */
@@ -514,7 +511,7 @@ WD_INLINE void rules_lane(wd_rules_lanes *restrict v, int l, const double *restr
         const double P_lp0 = started ? v->power_lp[l] : P;
         const double R_lp0 = started ? v->region_lp[0][l] : Q0, R_lp1 = started ? v->region_lp[1][l] : Q1;
         const double R_lp2 = started ? v->region_lp[2][l] : Q2, R_lp3 = started ? v->region_lp[3][l] : Q3;
-        const double ya = -dtl / 0.35, a = RULES_DECAY(ya, 10); /* exertion_smoothing_s */
+        const double ya = -dtl / 0.35, a = wd_exp_decay(ya, 10, near); /* exertion_smoothing_s */
         decay_factors fa = decay_of(ya, a);
         double P_lp = decay_sum(fa, (1 - a) * P, P_lp0);
         double R0 = decay_sum(fa, (1 - a) * Q0, R_lp0);
@@ -535,7 +532,7 @@ WD_INLINE void rules_lane(wd_rules_lanes *restrict v, int l, const double *restr
         double fatigue = 1.0 - exp_neg_from_1(-drive);
         double tau_rec = 3.0 * (1.0 + 6.0 * fatigue) / (1.0 + 0.15 * v->tl[l]);
         const double ys = -dtl / tau_rec;
-        double strain = decay_max(ys, RULES_DECAY(ys, 9), exertion, v->strain[l]);
+        double strain = decay_max(ys, wd_exp_decay(ys, 9, near), exertion, v->strain[l]);
         double resp = wd_clip((rr[l] - 12.0) / (50.0 - 12.0), 0.0, 1.0);
         double stretch = 1.0 - (1.0 - 0.85 * strain) * (1.0 - 0.45 * fatigue);
         double demand = 0.6 * resp + 0.6 * fatigue;

@@ -165,6 +165,9 @@ WD_MATH_INLINE double wd_exp_near_any(double x, int d)
     double near = wd_exp_near(x, d), far = wd_exp(x);
     return (x >= -wd_exp_near_max(d) && x <= wd_exp_near_max(d)) ? near : far;
 }
+/* a lane kernel's decay: wd_exp_near where the caller knows every lane's argument is in range
+ * (near, a constant of the kernel's copy), else wd_exp_near_any (the same bits for a lane either way) */
+WD_MATH_INLINE double wd_exp_decay(double x, int d, int near) { return near ? wd_exp_near(x, d) : wd_exp_near_any(x, d); }
 
 /* (1 - exp(-x)) / x for 0 <= x: its series to degree d, sum over n of (-x)^n / (n + 1)!
  * (d = 12: x < 0.25, truncation < 2e-19 relative; d = 4: x <= 2^-11, 1 ulp: test_winded.c) */
