@@ -1547,11 +1547,10 @@ WD_INLINE void pair_transpose(double *restrict o, const int L, const double *res
     pair_store(o + L, __builtin_shufflevector(va, vb, 1, 3));
     pair_store(o + L + 2, __builtin_shufflevector(vc, ve, 1, 3));
 }
-#if defined(WD_HAVE_CLONES)
-/* the same for four values i..i+3 at a time in AVX registers (into o[0..3], o[L..], o[2 L..],
- * o[3 L..]): AVX2 machines (where the kernels' AVX2 clones run) take this one (push_lanes) */
+#if defined(WD_HAVE_CLONES) && defined(WD_V4)
+/* the same for four values i..i+3 at a time in AVX registers (wd_v4; into o[0..3], o[L..],
+ * o[2 L..], o[3 L..]): AVX2 machines (where the kernels' AVX2 clones run) take this one (push_lanes) */
 #define WD_QUADS 1
-typedef double wd_quad __attribute__((vector_size(32)));
 #endif
 #endif
 #endif
@@ -1592,9 +1591,9 @@ __attribute__((target("avx2"))) static void transpose4_avx2(double *restrict d, 
                           b1 = pair_load(b + i + 2), c0 = pair_load(c + i), c1 = pair_load(c + i + 2),
                           e0 = pair_load(e + i), e1 = pair_load(e + i + 2);
             /* (a0 a1 c0 c1), (b0 b1 e0 e1) -> rows (a0 b0 c0 e0), (a1 b1 c1 e1); the same for 2, 3 */
-            const wd_quad ac0 = __builtin_shufflevector(a0, c0, 0, 1, 2, 3), be0 = __builtin_shufflevector(b0, e0, 0, 1, 2, 3),
+            const wd_v4 ac0 = __builtin_shufflevector(a0, c0, 0, 1, 2, 3), be0 = __builtin_shufflevector(b0, e0, 0, 1, 2, 3),
                           ac1 = __builtin_shufflevector(a1, c1, 0, 1, 2, 3), be1 = __builtin_shufflevector(b1, e1, 0, 1, 2, 3);
-            const wd_quad r0 = __builtin_shufflevector(ac0, be0, 0, 4, 2, 6), r1 = __builtin_shufflevector(ac0, be0, 1, 5, 3, 7),
+            const wd_v4 r0 = __builtin_shufflevector(ac0, be0, 0, 4, 2, 6), r1 = __builtin_shufflevector(ac0, be0, 1, 5, 3, 7),
                           r2 = __builtin_shufflevector(ac1, be1, 0, 4, 2, 6), r3 = __builtin_shufflevector(ac1, be1, 1, 5, 3, 7);
             double *restrict o = d + i * L;
             memcpy(o, &r0, sizeof r0);
